@@ -1,0 +1,154 @@
+"""Moving obstacles: mocap bodies that shuttle along a segment inside their env tile.
+
+Each obstacle is one mjlab entity (a mocap body, replicated per env). Its trajectory is a
+straight segment ``a -> b`` (world frame, inside the env's tile) travelled back and forth
+at constant speed. The pose is advanced in ``update(dt)``, which mjlab calls after every
+physics sub-step, so the obstacle moves every physics step and sensors never see a stale
+pose. Trajectories are (re)sampled by the goal command when an episode starts, because
+some of them must cross the robot-goal line.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import torch
+from mjlab.entity import Entity, EntityCfg
+
+from focusnav.terrains.geom_groups import MOVING_OBSTACLE_GROUP
+
+PARK_Z = -20.0
+"""Height [m] at which inactive obstacles are parked, far below every terrain."""
+
+
+def triangle_wave(s: torch.Tensor) -> torch.Tensor:
+  """Back-and-forth fraction in [0, 1]: 0 -> 1 for s in [0, 1], 1 -> 0 for [1, 2]."""
+  s = torch.remainder(s, 2.0)
+  return torch.where(s <= 1.0, s, 2.0 - s)
+
+
+def _obstacle_spec(shape: str, size: tuple[float, ...], rgba) -> mujoco.MjSpec:
+  spec = mujoco.MjSpec()
+  body = spec.worldbody.add_body(name="body", mocap=True, pos=(0.0, 0.0, PARK_Z))
+  geom_type = {
+    "cylinder": mujoco.mjtGeom.mjGEOM_CYLINDER,
+    "box": mujoco.mjtGeom.mjGEOM_BOX,
+  }[shape]
+  half_height = size[-1]
+  body.add_geom(
+    name="geom",
+    type=geom_type,
+    size=size if len(size) == 3 else (*size, 0.0),
+    pos=(0.0, 0.0, half_height),
+    rgba=rgba,
+    group=MOVING_OBSTACLE_GROUP,
+    contype=1,
+    conaffinity=1,
+  )
+  return spec
+
+
+@dataclass(kw_only=True)
+class MovingObstacleCfg(EntityCfg):
+  """A person-sized cylinder or a small-robot box moving on a random segment."""
+
+  shape: str = "cylinder"
+  """"cylinder" (a person) or "box" (a small robot)."""
+  size: tuple[float, ...] = (0.25, 0.85)
+  """Cylinder (radius, half-height) or box (hx, hy, hz) [m]."""
+  speed_range: tuple[float, float] = (0.3, 1.2)
+  """Speed along the segment [m/s]."""
+  rgba: tuple[float, float, float, float] = (0.85, 0.2, 0.2, 1.0)
+
+  def __post_init__(self) -> None:
+    self.spec_fn = lambda: _obstacle_spec(self.shape, self.size, self.rgba)
+    self.init_state = EntityCfg.InitialStateCfg(pos=(0.0, 0.0, PARK_Z))
+
+  @property
+  def radius(self) -> float:
+    """Footprint radius [m] (circumscribed for boxes)."""
+    if self.shape == "cylinder":
+      return self.size[0]
+    return float((self.size[0] ** 2 + self.size[1] ** 2) ** 0.5)
+
+  def build(self) -> MovingObstacle:
+    return MovingObstacle(self)
+
+
+class MovingObstacle(Entity):
+  """Mocap entity whose pose follows ``a + (b - a) * triangle_wave(phase)``."""
+
+  cfg: MovingObstacleCfg
+
+  def initialize(self, mj_model, model, data, device: str) -> None:
+    super().initialize(mj_model, model, data, device)
+    n = data.nworld
+    self.start_w = torch.zeros(n, 2, device=device)
+    """[B, 2] segment start, world frame [m]."""
+    self.end_w = torch.zeros(n, 2, device=device)
+    """[B, 2] segment end, world frame [m]."""
+    self.speed = torch.zeros(n, device=device)
+    """[B] speed along the segment [m/s]."""
+    self.phase = torch.zeros(n, device=device)
+    """[B] position on the triangle wave, in segment lengths."""
+    self.ground_z = torch.full((n,), PARK_Z, device=device)
+    """[B] z of the obstacle's bottom, world frame [m]."""
+    self._pose = torch.zeros(n, 7, device=device)
+    self._pose[:, 3] = 1.0
+    self._all_ids = torch.arange(n, device=device)
+
+  def set_trajectory(
+    self,
+    env_ids: torch.Tensor,
+    start_w: torch.Tensor,
+    end_w: torch.Tensor,
+    speed: torch.Tensor,
+    ground_z: torch.Tensor,
+    phase: torch.Tensor | None = None,
+  ) -> None:
+    """Give envs ``env_ids`` a new segment ([K, 2] each), speed [K] and bottom z [K]."""
+    self.start_w[env_ids] = start_w
+    self.end_w[env_ids] = end_w
+    self.speed[env_ids] = speed
+    self.ground_z[env_ids] = ground_z
+    self.phase[env_ids] = 0.0 if phase is None else phase
+    self._write_pose(env_ids)
+
+  def park(self, env_ids: torch.Tensor) -> None:
+    """Move envs' obstacle far below the world (inactive)."""
+    self.speed[env_ids] = 0.0
+    self.ground_z[env_ids] = PARK_Z
+    self._write_pose(env_ids)
+
+  @property
+  def pos_w(self) -> torch.Tensor:
+    """[B, 3] current position of the obstacle's bottom centre, world frame [m]."""
+    return self._pose[:, :3]
+
+  def update(self, dt: float) -> None:
+    super().update(dt)
+    length = (self.end_w - self.start_w).norm(dim=-1).clamp(min=1e-6)
+    self.phase += self.speed * dt / length
+    self._write_pose(self._all_ids)
+
+  def _write_pose(self, env_ids) -> None:
+    frac = triangle_wave(self.phase[env_ids]).unsqueeze(-1)
+    xy = self.start_w[env_ids] + frac * (self.end_w[env_ids] - self.start_w[env_ids])
+    self._pose[env_ids, 0:2] = xy
+    self._pose[env_ids, 2] = self.ground_z[env_ids]
+    self.write_mocap_pose_to_sim(self._pose[env_ids], env_ids=env_ids)
+
+
+def make_moving_obstacle_cfgs(count: int) -> dict[str, MovingObstacleCfg]:
+  """``count`` obstacles alternating person-sized cylinders and small-robot boxes."""
+  cfgs: dict[str, MovingObstacleCfg] = {}
+  for i in range(count):
+    if i % 2 == 0:
+      cfg = MovingObstacleCfg(shape="cylinder", size=(0.25, 0.85))
+    else:
+      cfg = MovingObstacleCfg(
+        shape="box", size=(0.35, 0.25, 0.3), rgba=(0.9, 0.35, 0.1, 1.0)
+      )
+    cfgs[f"obstacle_{i}"] = cfg
+  return cfgs

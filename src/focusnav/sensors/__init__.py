@@ -1,0 +1,1 @@
+"""Sensor code: the only place that talks to MuJoCo Warp directly."""

@@ -1,0 +1,101 @@
+"""Batched ray casting on the live simulation (eq. 4 is what MuJoCo's ray functions do
+per geom: the ray is moved into the geom's frame, intersected, and moved back).
+
+``BatchRaycaster`` casts arbitrary per-env rays through ``mujoco_warp.rays`` with the
+scene's BVH, at the current poses of every body (moving obstacles included). It is used
+for queries that a fixed mjlab ``RayCastSensor`` pattern cannot express, such as the
+reachability projection of a goal along the robot-goal line.
+
+Relies on mjlab's private ``Simulation._sensor_context`` (pinned in
+``tests/test_mjlab_api.py``); the scene must contain at least one ``RayCastSensor`` whose
+geom groups cover ``geom_groups`` (the BVH is built for the union of those groups).
+"""
+
+from __future__ import annotations
+
+import mujoco
+import mujoco_warp as mjwarp
+import torch
+import warp as wp
+from mujoco_warp import rays
+
+_vec6 = wp.types.vector(length=6, dtype=float)
+
+
+def geom_group_mask(groups: tuple[int, ...]):
+  """mujoco_warp's geom-group filter: -1 includes a group, 0 excludes it."""
+  out = [0.0] * mujoco.mjNGROUP
+  for g in groups:
+    if not 0 <= g < mujoco.mjNGROUP:
+      raise ValueError(f"geom group must be in [0, {mujoco.mjNGROUP}), got {g}")
+    out[g] = -1.0
+  return _vec6(*out)
+
+
+class BatchRaycaster:
+  """Cast ``num_rays`` rays per env against geoms of ``geom_groups``.
+
+  Args:
+    sim: mjlab ``Simulation`` (``env.sim``).
+    num_rays: Rays per env (fixed; buffers are allocated once).
+    geom_groups: Geom groups that rays may hit.
+    max_distance: Hits farther than this are reported as misses [m].
+  """
+
+  def __init__(
+    self, sim, num_rays: int, geom_groups: tuple[int, ...], max_distance: float
+  ) -> None:
+    self._sim = sim
+    self.num_rays = num_rays
+    self.max_distance = max_distance
+    n = sim.num_envs
+    dev = sim.wp_device
+    self._pnt = wp.zeros((n, num_rays), dtype=wp.vec3, device=dev)
+    self._vec = wp.zeros((n, num_rays), dtype=wp.vec3, device=dev)
+    self._dist = wp.zeros((n, num_rays), dtype=float, device=dev)
+    self._geomid = wp.zeros((n, num_rays), dtype=int, device=dev)
+    self._normal = wp.zeros((n, num_rays), dtype=wp.vec3, device=dev)
+    self._exclude = wp.array([-1] * num_rays, dtype=int, device=dev)
+    self._groups = geom_group_mask(geom_groups)
+
+  def cast(
+    self, origins_w: torch.Tensor, dirs_w: torch.Tensor
+  ) -> tuple[torch.Tensor, torch.Tensor]:
+    """Cast rays (all envs at once).
+
+    Args:
+      origins_w: [B, N, 3] ray origins, world frame [m].
+      dirs_w: [B, N, 3] unit ray directions, world frame.
+
+    Returns:
+      distances [B, N] (-1 where nothing within ``max_distance``) and the hit geom id
+      [B, N] (-1 on a miss).
+    """
+    ctx = self._sim._sensor_context
+    if ctx is None:
+      raise RuntimeError("BatchRaycaster needs a scene with a RayCastSensor.")
+    b = origins_w.shape[0]
+    wp.to_torch(self._pnt).view(b, self.num_rays, 3).copy_(origins_w)
+    wp.to_torch(self._vec).view(b, self.num_rays, 3).copy_(dirs_w)
+    model, data = self._sim.wp_model, self._sim.wp_data
+    with wp.ScopedDevice(self._sim.wp_device):
+      mjwarp.refit_bvh(model, data, ctx.render_context)
+      rays(
+        m=model,
+        d=data,
+        pnt=self._pnt,
+        vec=self._vec,
+        geomgroup=self._groups,
+        flg_static=True,
+        bodyexclude=self._exclude,
+        dist=self._dist,
+        geomid=self._geomid,
+        normal=self._normal,
+        rc=ctx.render_context,
+      )
+    dist = wp.to_torch(self._dist).clone()
+    geomid = wp.to_torch(self._geomid).clone()
+    miss = (dist < 0) | (dist > self.max_distance)
+    dist[miss] = -1.0
+    geomid[miss] = -1
+    return dist, geomid

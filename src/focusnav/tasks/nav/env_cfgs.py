@@ -1,0 +1,213 @@
+"""GuideOracle env configs (paper §III), built on mjlab's G1 rough velocity config.
+
+The velocity-tracking rewards and the twist command are replaced by the goal command,
+eq. 2 / eq. 3 rewards and an obstacle-collision penalty; the humanoid regularisers of
+mjlab's G1 task are kept (weights below). Everything is a plain override of a fresh
+config, so CLI flags are never overwritten.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Literal
+
+from mjlab.envs import ManagerBasedRlEnvCfg
+from mjlab.envs import mdp as envs_mdp
+from mjlab.managers.curriculum_manager import CurriculumTermCfg
+from mjlab.managers.observation_manager import ObservationGroupCfg, ObservationTermCfg
+from mjlab.managers.reward_manager import RewardTermCfg
+from mjlab.managers.scene_entity_config import SceneEntityCfg
+from mjlab.managers.termination_manager import TerminationTermCfg
+from mjlab.sensor import ContactMatch, ContactSensorCfg, ObjRef, RayCastSensorCfg
+from mjlab.tasks.velocity import mdp as velocity_mdp
+from mjlab.tasks.velocity.config.g1.env_cfgs import unitree_g1_rough_env_cfg
+
+from focusnav.obstacles import make_moving_obstacle_cfgs
+from focusnav.robots import BASE_BODY
+from focusnav.sensors.map_pattern import MapGridPatternCfg
+from focusnav.tasks.nav import mdp
+from focusnav.tasks.nav.mdp.curriculums import terrain_levels_nav
+from focusnav.terrains.geom_groups import MOVING_OBSTACLE_GROUP, PILLAR_GROUP
+from focusnav.terrains.presets import SCENARIOS, TILE_SIZE, nav_terrain_cfg
+from focusnav.terrains.sub_terrains import PillarForestTerrainCfg
+
+GOAL = "goal"
+MAP_TERRAIN = "map_terrain"
+MAP_FULL = "map_full"
+PILLAR_CONTACT = "pillar_contact"
+ILLEGAL_CONTACT = "illegal_contact"
+
+_VELOCITY_ONLY_REWARDS = (
+  "track_linear_velocity",
+  "track_angular_velocity",
+  "pose",
+  "air_time",
+  "foot_clearance",
+  "foot_swing_height",
+  "foot_slip",
+  "soft_landing",
+)
+
+
+def _map_sensors(pattern: MapGridPatternCfg) -> tuple[RayCastSensorCfg, RayCastSensorCfg]:
+  def make(name: str, groups: tuple[int, ...]) -> RayCastSensorCfg:
+    return RayCastSensorCfg(
+      name=name,
+      frame=ObjRef(type="body", name=BASE_BODY, entity="robot"),
+      ray_alignment="yaw",
+      pattern=pattern,
+      max_distance=pattern.origin_height + 5.0,
+      exclude_parent_body=True,
+      include_geom_groups=groups,
+    )
+
+  return make(MAP_TERRAIN, (0,)), make(MAP_FULL, (0, PILLAR_GROUP, MOVING_OBSTACLE_GROUP))
+
+
+def _obstacle_contact(name: str, primary: ContactMatch) -> ContactSensorCfg:
+  return ContactSensorCfg(
+    name=name,
+    primary=primary,
+    secondary=ContactMatch(mode="subtree", pattern=BASE_BODY, entity="robot"),
+    fields=("found",),
+    reduce="none",
+    num_slots=1,
+  )
+
+
+def oracle_env_cfg(
+  terrain: Literal["rough", "flat", "unstructured"] = "rough",
+  num_obstacles: int = 4,
+  play: bool = False,
+  num_rows: int = 10,
+) -> ManagerBasedRlEnvCfg:
+  """GuideOracle env config.
+
+  Args:
+    terrain: ``rough`` (all sub-terrains, curriculum), ``flat`` or ``unstructured``.
+    num_obstacles: Moving obstacles per env (0 for a static world).
+    play: Evaluation variant: no observation noise, no pushes, random levels.
+    num_rows: Curriculum levels (rows of the terrain grid).
+  """
+  cfg = unitree_g1_rough_env_cfg(play=False)
+  gen = nav_terrain_cfg(terrain, num_rows=num_rows, curriculum=not play)
+  assert cfg.scene.terrain is not None
+  cfg.scene.terrain.terrain_generator = gen
+  cfg.scene.terrain.max_init_terrain_level = max(0, num_rows // 2 - 1)
+  has_forest = any(isinstance(s, PillarForestTerrainCfg) for s in gen.sub_terrains.values())
+
+  # Scene: robot, moving obstacles, map rays, collision sensors.
+  obstacles = make_moving_obstacle_cfgs(num_obstacles)
+  cfg.scene.entities.update(obstacles)
+  pattern = MapGridPatternCfg()
+  sensors = [s for s in cfg.scene.sensors or () if s.name != "terrain_scan"]
+  sensors.extend(_map_sensors(pattern))
+  contact_names = []
+  if has_forest:
+    sensors.append(_obstacle_contact(PILLAR_CONTACT, ContactMatch(mode="body", pattern="pillars")))
+    contact_names.append(PILLAR_CONTACT)
+  for name in obstacles:
+    sensor_name = f"{name}_contact"
+    sensors.append(
+      _obstacle_contact(sensor_name, ContactMatch(mode="body", pattern="body", entity=name))
+    )
+    contact_names.append(sensor_name)
+  sensors.append(
+    ContactSensorCfg(
+      name=ILLEGAL_CONTACT,
+      primary=ContactMatch(
+        mode="body", pattern=r"^(pelvis|torso_link)$", entity="robot"
+      ),
+      secondary=ContactMatch(mode="body", pattern="terrain"),
+      fields=("found",),
+      reduce="none",
+      num_slots=1,
+    )
+  )
+  cfg.scene.sensors = tuple(sensors)
+  cfg.sim.nconmax = 120
+  cfg.sim.njmax = 1500
+
+  # Command.
+  cfg.commands = {
+    GOAL: mdp.GoalCommandCfg(
+      tile_half=TILE_SIZE / 2,
+      obstacle_names=tuple(obstacles),
+      collision_sensor_names=tuple(contact_names),
+    )
+  }
+
+  # Observations: proprioception + c_t (1D) and the two maps (2D, [B, 2, H, W]).
+  shape = pattern.shape
+  for group in ("actor", "critic"):
+    terms = cfg.observations[group].terms
+    terms.pop("height_scan", None)
+    terms.pop("command", None)
+    terms["command"] = ObservationTermCfg(func=mdp.goal_command, params={"command_name": GOAL})
+  cfg.observations["maps"] = ObservationGroupCfg(
+    terms={
+      "maps": ObservationTermCfg(
+        func=mdp.privileged_maps,
+        params={"terrain_sensor": MAP_TERRAIN, "full_sensor": MAP_FULL, "shape": shape},
+      )
+    },
+    concatenate_terms=True,
+    enable_corruption=False,
+  )
+
+  # Rewards.
+  for name in _VELOCITY_ONLY_REWARDS:
+    cfg.rewards.pop(name, None)
+  cfg.rewards["task"] = RewardTermCfg(
+    func=mdp.track_target_position,
+    weight=10.0,
+    params={"command_name": GOAL, "window_fraction": 0.25, "min_window": 1.0},
+  )
+  cfg.rewards["orientation"] = RewardTermCfg(
+    func=mdp.track_target_orientation,
+    weight=0.5,
+    params={"command_name": GOAL, "delta_yaw": 1.0},
+  )
+  cfg.rewards["obstacle_collision"] = RewardTermCfg(
+    func=mdp.obstacle_collision, weight=-2.0, params={"sensor_names": tuple(contact_names)}
+  )
+  cfg.rewards["posture"] = RewardTermCfg(
+    func=envs_mdp.posture,
+    weight=0.5,
+    params={
+      "std": {".*": 0.3},
+      "asset_cfg": SceneEntityCfg("robot", joint_names=(".*",)),
+    },
+  )
+
+  # Terminations: fall (orientation, illegal contact), NaN, time budget.
+  cfg.terminations["goal_time_out"] = TerminationTermCfg(
+    func=mdp.goal_time_out, params={"command_name": GOAL}, time_out=True
+  )
+  cfg.terminations["illegal_contact"] = TerminationTermCfg(
+    func=velocity_mdp.illegal_contact, params={"sensor_name": ILLEGAL_CONTACT}
+  )
+  cfg.terminations["nan_detection"] = TerminationTermCfg(func=envs_mdp.nan_detection)
+  cfg.terminations["fell_over"].params["limit_angle"] = math.radians(60.0)
+  cfg.episode_length_s = 20.0
+
+  # Curriculum on navigation outcome.
+  cfg.curriculum = {
+    "terrain_levels": CurriculumTermCfg(func=terrain_levels_nav, params={"command_name": GOAL})
+  }
+
+  if play:
+    cfg.observations["actor"].enable_corruption = False
+    cfg.events.pop("push_robot", None)
+    cfg.curriculum = {}
+  return cfg
+
+
+def scenario_env_cfg(name: str, num_envs: int = 1, num_rows: int = 5) -> ManagerBasedRlEnvCfg:
+  """Evaluation config of one of the four scenarios in ``SCENARIOS``."""
+  if name not in SCENARIOS:
+    raise ValueError(f"unknown scenario {name!r}; valid: {', '.join(SCENARIOS)}")
+  terrain, dynamic = SCENARIOS[name]
+  cfg = oracle_env_cfg(terrain, num_obstacles=4 if dynamic else 0, play=True, num_rows=num_rows)
+  cfg.scene.num_envs = num_envs
+  return cfg

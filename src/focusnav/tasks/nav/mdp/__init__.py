@@ -1,0 +1,21 @@
+"""MDP terms of the navigation tasks."""
+
+from focusnav.tasks.nav.mdp.commands import GoalCommand, GoalCommandCfg
+from focusnav.tasks.nav.mdp.observations import goal_command, privileged_maps
+from focusnav.tasks.nav.mdp.rewards import (
+  obstacle_collision,
+  track_target_orientation,
+  track_target_position,
+)
+from focusnav.tasks.nav.mdp.terminations import goal_time_out
+
+__all__ = [
+  "GoalCommand",
+  "GoalCommandCfg",
+  "goal_command",
+  "goal_time_out",
+  "obstacle_collision",
+  "privileged_maps",
+  "track_target_orientation",
+  "track_target_position",
+]

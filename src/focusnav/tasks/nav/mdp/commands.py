@@ -1,0 +1,346 @@
+"""Goal command c_t = [p_x, p_y, e_yaw, t_remaining] (paper §III-B).
+
+At episode start a goal is sampled in the robot's yaw frame, kept inside the env tile,
+projected onto traversable ground along the robot-goal line (reachability layer), and
+given a time budget T_max. The term also (re)samples the moving obstacles' trajectories,
+some across the robot-goal line, and accumulates the episode metrics of DESIGN.md.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
+
+import torch
+from mjlab.managers.command_manager import CommandTerm, CommandTermCfg
+from mjlab.utils.lab_api.math import quat_apply_inverse, yaw_quat
+
+from focusnav.sensors.raycast import BatchRaycaster
+from focusnav.stability import stability_metric
+from focusnav.tasks.nav.mdp.reachability import (
+  non_traversable_along_line,
+  project_goal_index,
+)
+from focusnav.terrains.geom_groups import PILLAR_GROUP, TERRAIN_GROUP
+
+if TYPE_CHECKING:
+  from mjlab.entity import Entity
+  from mjlab.envs import ManagerBasedRlEnv
+
+_NEVER = (1.0e9, 1.0e9)
+
+
+def root_pose_from_qpos(asset: Entity) -> torch.Tensor:
+  """[B, 7] root pose (pos, quat wxyz) read from qpos, valid right after a reset write."""
+  return asset.data.data.qpos[:, asset.indexing.free_joint_q_adr]
+
+
+def goal_in_yaw_frame(
+  goal_w: torch.Tensor, root_pos_w: torch.Tensor, root_quat_w: torch.Tensor
+) -> torch.Tensor:
+  """[B, 2] goal relative to the robot in its yaw-aligned frame (p_xy of §III-B)."""
+  rel = goal_w - root_pos_w
+  rel[:, 2] = 0.0
+  return quat_apply_inverse(yaw_quat(root_quat_w), rel)[:, :2]
+
+
+def heading_error(p_xy: torch.Tensor) -> torch.Tensor:
+  """[B] angle between the robot's x axis and p_xy (e_yaw of §III-B) [rad]."""
+  return torch.atan2(p_xy[:, 1], p_xy[:, 0])
+
+
+@dataclass(kw_only=True)
+class GoalCommandCfg(CommandTermCfg):
+  """Goal sampling, time budget, reachability and episode metrics."""
+
+  resampling_time_range: tuple[float, float] = _NEVER
+  """Goals are only sampled at episode start."""
+  entity_name: str = "robot"
+  distance_range: tuple[float, float] = (1.5, 6.0)
+  """Goal distance from the robot at episode start [m]."""
+  heading_range: tuple[float, float] = (-math.pi, math.pi)
+  """Goal bearing in the robot yaw frame [rad]."""
+  speed_range: tuple[float, float] = (0.4, 1.0)
+  """T_max = distance / v + time_slack with v drawn from this range [m/s]."""
+  time_slack: float = 2.0
+  """Extra time added to T_max [s]."""
+  success_radius: float = 0.3
+  """epsilon of §III-A: reached when |p_xy| < epsilon [m]."""
+  tile_half: float = 5.0
+  """Half side of an env tile [m]; goals and obstacles stay inside."""
+  tile_margin: float = 0.5
+  """Goals stay this far inside the tile edge [m]."""
+  reachability: bool = True
+  """Project goals in non-traversable cells back along the robot-goal line."""
+  line_spacing: float = 0.1
+  """Sample spacing along the robot-goal line for the reachability test [m]."""
+  gap_depth: float = 0.5
+  """Ground this much below its neighbourhood (within gap_radius) is a gap [m]."""
+  gap_radius: float = 0.3
+  """Neighbourhood half-width for the gap test [m]."""
+  clearance: float = 0.3
+  """Non-traversable samples are dilated by this robot footprint radius [m]."""
+  obstacle_names: tuple[str, ...] = ()
+  """Moving-obstacle entities whose trajectories are resampled with the goal."""
+  obstacle_cross_prob: float = 0.5
+  """Probability that an obstacle's segment crosses the robot-goal line."""
+  collision_sensor_names: tuple[str, ...] = ()
+  """Contact sensors (robot vs obstacles) counted for the collision metric."""
+  stability_k: tuple[float, float] | None = None
+  """(k1, k2) of eq. 13; None uses the defaults of ``focusnav.stability``."""
+  episode_log_size: int = 10_000
+  """Finished episodes kept in ``episode_log`` for evaluation."""
+
+  @dataclass
+  class VizCfg:
+    z_offset: float = 0.2
+
+  viz: VizCfg = field(default_factory=VizCfg)
+
+  def build(self, env: ManagerBasedRlEnv) -> GoalCommand:
+    return GoalCommand(self, env)
+
+
+class GoalCommand(CommandTerm):
+  cfg: GoalCommandCfg
+
+  def __init__(self, cfg: GoalCommandCfg, env: ManagerBasedRlEnv):
+    super().__init__(cfg, env)
+    self.robot: Entity = env.scene[cfg.entity_name]
+    n, dev = self.num_envs, self.device
+    self.goal_w = torch.zeros(n, 3, device=dev)
+    """[B, 3] goal position, world frame [m] (z = ground height)."""
+    self.start_w = torch.zeros(n, 3, device=dev)
+    """[B, 3] robot position at episode start, world frame [m]."""
+    self.t_max = torch.ones(n, device=dev)
+    """[B] time budget T_max [s]."""
+    self.distance0 = torch.ones(n, device=dev)
+    """[B] straight-line distance to the (projected) goal at episode start [m]."""
+    self.projected = torch.zeros(n, dtype=torch.bool, device=dev)
+    """[B] whether the reachability layer moved this episode's goal."""
+    self._command = torch.zeros(n, 4, device=dev)
+    self._num_line = int(math.ceil(cfg.distance_range[1] / cfg.line_spacing)) + 1
+    self._raycaster: BatchRaycaster | None = None
+    self._geom_group = torch.as_tensor(
+      env.sim.mj_model.geom_group, device=dev, dtype=torch.long
+    )
+    # Episode metric accumulators.
+    self.reached = torch.zeros(n, dtype=torch.bool, device=dev)
+    self._steps = torch.zeros(n, device=dev)
+    self._stability_sum = torch.zeros(n, device=dev)
+    self._collision_events = torch.zeros(n, device=dev)
+    self._colliding = torch.zeros(n, dtype=torch.bool, device=dev)
+    self._last_dist = torch.ones(n, device=dev)
+    for key in ("success", "traverse_rate", "collision_frequency", "stability"):
+      self.metrics[key] = torch.zeros(n, device=dev)
+    self.episode_log: list[dict[str, float]] = []
+    """Finished episodes (success, traverse_rate, collision_frequency, stability, ...)."""
+
+  # --- command ---------------------------------------------------------------
+
+  @property
+  def command(self) -> torch.Tensor:
+    """[B, 4] c_t = [p_x, p_y, e_yaw, t_remaining] (yaw frame, m, rad, s)."""
+    return self._command
+
+  @property
+  def time_remaining(self) -> torch.Tensor:
+    """[B] T_max - t [s], clipped at 0."""
+    return self.time_left.clamp(min=0.0)
+
+  @property
+  def time_elapsed(self) -> torch.Tensor:
+    """[B] time since the episode started [s]."""
+    return self.t_max - self.time_left
+
+  def compute(self, dt, env_ids: torch.Tensor | None = None) -> None:
+    """Count time down without time-based resampling (goals change only on reset)."""
+    self._update_metrics()
+    if env_ids is None:
+      self.time_left -= dt
+    else:
+      self.time_left[env_ids] -= dt
+    self._update_command(env_ids)
+
+  def _update_command(self, env_ids: torch.Tensor | None) -> None:
+    data = self.robot.data
+    p_xy = goal_in_yaw_frame(self.goal_w, data.root_link_pos_w, data.root_link_quat_w)
+    self._command[:, :2] = p_xy
+    self._command[:, 2] = heading_error(p_xy)
+    self._command[:, 3] = self.time_remaining
+
+  # --- sampling --------------------------------------------------------------
+
+  def _resample_command(self, env_ids: torch.Tensor) -> None:
+    cfg = self.cfg
+    k = len(env_ids)
+    pose = root_pose_from_qpos(self.robot)[env_ids]
+    start = pose[:, :3]
+    yaw_q = yaw_quat(pose[:, 3:7])
+    yaw = 2.0 * torch.atan2(yaw_q[:, 3], yaw_q[:, 0])
+    dist = torch.empty(k, device=self.device).uniform_(*cfg.distance_range)
+    bearing = yaw + torch.empty(k, device=self.device).uniform_(*cfg.heading_range)
+    direction = torch.stack([torch.cos(bearing), torch.sin(bearing)], dim=-1)
+    center = self._env.scene.env_origins[env_ids, :2]
+    dist = torch.minimum(dist, self._distance_to_tile_edge(start[:, :2], direction, center))
+    goal_xy, goal_z, projected = self._reachable_goal(start, direction, dist, env_ids)
+
+    self.start_w[env_ids] = start
+    self.goal_w[env_ids, :2] = goal_xy
+    self.goal_w[env_ids, 2] = goal_z
+    self.projected[env_ids] = projected
+    d0 = (goal_xy - start[:, :2]).norm(dim=-1).clamp(min=1e-3)
+    speed = torch.empty(k, device=self.device).uniform_(*cfg.speed_range)
+    self.distance0[env_ids] = d0
+    self.t_max[env_ids] = d0 / speed + cfg.time_slack
+    self.time_left[env_ids] = self.t_max[env_ids]
+    self._last_dist[env_ids] = d0
+    self._resample_obstacles(env_ids, start, goal_xy, center)
+
+  def _distance_to_tile_edge(
+    self, start_xy: torch.Tensor, direction: torch.Tensor, center: torch.Tensor
+  ) -> torch.Tensor:
+    """[K] how far one can go from start along direction and stay inside the tile."""
+    half = self.cfg.tile_half - self.cfg.tile_margin
+    safe = torch.where(direction.abs() < 1e-6, torch.full_like(direction, 1e-6), direction)
+    bound = torch.where(safe > 0, center + half, center - half)
+    t = ((bound - start_xy) / safe).clamp(min=0.0)
+    return t.min(dim=-1).values
+
+  def _reachable_goal(
+    self,
+    start: torch.Tensor,
+    direction: torch.Tensor,
+    dist: torch.Tensor,
+    env_ids: torch.Tensor,
+  ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Cast vertical rays along the robot-goal line; return goal xy [K, 2], z, moved."""
+    cfg = self.cfg
+    m = self._num_line
+    steps = torch.arange(m, device=self.device) * cfg.line_spacing
+    last = (dist / cfg.line_spacing).floor().long().clamp(max=m - 1)
+    along = torch.minimum(steps.unsqueeze(0), dist.unsqueeze(-1))
+    pts = start[:, None, :2] + along.unsqueeze(-1) * direction[:, None, :]
+    z0 = start[:, 2:3] + 3.0
+    ground_z, obstacle = self._probe(env_ids, pts, z0)
+    if cfg.reachability:
+      bad = non_traversable_along_line(
+        ground_z,
+        obstacle,
+        cfg.gap_depth,
+        round(cfg.gap_radius / cfg.line_spacing),
+        round(cfg.clearance / cfg.line_spacing),
+      )
+      idx = project_goal_index(bad, last)
+    else:
+      idx = last
+    moved = idx < last
+    rows = torch.arange(len(env_ids), device=self.device)
+    goal_xy = torch.where(
+      moved.unsqueeze(-1), pts[rows, idx], start[:, :2] + dist.unsqueeze(-1) * direction
+    )
+    goal_z = torch.nan_to_num(ground_z[rows, idx], nan=float(start[:, 2].mean()))
+    return goal_xy, goal_z, moved
+
+  def _probe(
+    self, env_ids: torch.Tensor, pts_xy: torch.Tensor, z0: torch.Tensor
+  ) -> tuple[torch.Tensor, torch.Tensor]:
+    """Ground height (NaN if none) and pillar presence under points [K, M, 2]."""
+    if self._raycaster is None:
+      self._raycaster = BatchRaycaster(
+        self._env.sim, self._num_line, (TERRAIN_GROUP, PILLAR_GROUP), max_distance=10.0
+      )
+    n, k, m = self.num_envs, len(env_ids), self._num_line
+    origins = torch.zeros(n, m, 3, device=self.device)
+    origins[..., 2] = 100.0  # rays of envs that are not resampled point away
+    origins[env_ids, :, :2] = pts_xy
+    origins[env_ids, :, 2] = z0
+    dirs = torch.zeros(n, m, 3, device=self.device)
+    dirs[..., 2] = -1.0
+    dist, geomid = self._raycaster.cast(origins, dirs)
+    dist, geomid = dist[env_ids], geomid[env_ids]
+    hit = dist >= 0
+    ground_z = torch.where(hit, z0 - dist, torch.full_like(dist, float("nan")))
+    group = self._geom_group[geomid.clamp(min=0)]
+    obstacle = hit & (group == PILLAR_GROUP)
+    del k
+    return ground_z, obstacle
+
+  def _resample_obstacles(self, env_ids, start, goal_xy, center) -> None:
+    from focusnav.obstacles.trajectories import sample_segments
+
+    for name in self.cfg.obstacle_names:
+      obstacle = self._env.scene[name]
+      a, b = sample_segments(
+        start[:, :2],
+        goal_xy,
+        center,
+        self.cfg.tile_half,
+        obstacle.cfg.radius,
+        cross_prob=self.cfg.obstacle_cross_prob,
+      )
+      speed = torch.empty(len(env_ids), device=self.device).uniform_(
+        *obstacle.cfg.speed_range
+      )
+      ground = start[:, 2] - 1.0  # bottoms sink below the ground on any terrain
+      obstacle.set_trajectory(env_ids, a, b, speed, ground)
+
+  # --- metrics ---------------------------------------------------------------
+
+  def _update_metrics(self) -> None:
+    data = self.robot.data
+    dist = (self.goal_w[:, :2] - data.root_link_pos_w[:, :2]).norm(dim=-1)
+    self._last_dist = dist
+    self.reached |= dist < self.cfg.success_radius
+    k = self.cfg.stability_k or ()
+    self._stability_sum += stability_metric(
+      data.projected_gravity_b, data.root_link_ang_vel_b, *k
+    )
+    self._steps += 1
+    colliding = self._obstacle_contact()
+    self._collision_events += (colliding & ~self._colliding).float()
+    self._colliding = colliding
+
+  def _obstacle_contact(self) -> torch.Tensor:
+    contact = torch.zeros(self.num_envs, dtype=torch.bool, device=self.device)
+    for name in self.cfg.collision_sensor_names:
+      found = self._env.scene[name].data.found
+      contact |= (found > 0).any(dim=-1)
+    return contact
+
+  def reset(self, env_ids: torch.Tensor | slice | None) -> dict[str, float]:
+    assert isinstance(env_ids, torch.Tensor)
+    ran = env_ids[self._steps[env_ids] > 0]
+    if len(ran) > 0:
+      self._finish_episodes(ran)
+    self.reached[env_ids] = False
+    self._steps[env_ids] = 0
+    self._stability_sum[env_ids] = 0
+    self._collision_events[env_ids] = 0
+    self._colliding[env_ids] = False
+    return super().reset(env_ids)
+
+  def _finish_episodes(self, ids: torch.Tensor) -> None:
+    failed = self._env.termination_manager.terminated[ids]
+    success = self.reached[ids] & ~failed
+    progress = (1.0 - self._last_dist[ids] / self.distance0[ids]).clamp(0.0, 1.0)
+    traverse = torch.where(success, torch.ones_like(progress), progress)
+    duration = (self._steps[ids] * self._env.step_dt).clamp(min=self._env.step_dt)
+    collision = 100.0 * self._collision_events[ids] / duration
+    stability = self._stability_sum[ids] / self._steps[ids].clamp(min=1)
+    values = {
+      "success": success.float(),
+      "traverse_rate": traverse,
+      "collision_frequency": collision,
+      "stability": stability,
+    }
+    for key, v in values.items():
+      self.metrics[key][ids] = v
+    rows = torch.stack(
+      [*values.values(), duration, self.distance0[ids], failed.float()], dim=-1
+    ).tolist()
+    keys = [*values, "duration_s", "distance0_m", "failed"]
+    for row in rows:
+      self.episode_log.append(dict(zip(keys, row, strict=True)))
+    del self.episode_log[: -self.cfg.episode_log_size]

@@ -1,0 +1,74 @@
+"""PPO config of the GuideOracle teacher: a small CNN over (I_e, I_t) plus an MLP."""
+
+from __future__ import annotations
+
+from mjlab.rl import RslRlModelCfg, RslRlOnPolicyRunnerCfg, RslRlPpoAlgorithmCfg
+
+MAP_CNN = {
+  "output_channels": (16, 32, 32),
+  "kernel_size": (3, 3, 3),
+  "stride": (2, 2, 2),
+  "activation": "elu",
+  "padding": "none",
+  "flatten": True,
+}
+"""40 x 40 x 2 maps -> 32 x 4 x 4 features (rsl_rl ``CNN``)."""
+
+
+def oracle_ppo_runner_cfg() -> RslRlOnPolicyRunnerCfg:
+  """PPO sized for a GPU: 4096 envs x 24 steps per iteration."""
+  return RslRlOnPolicyRunnerCfg(
+    actor=RslRlModelCfg(
+      class_name="CNNModel",
+      hidden_dims=(512, 256, 128),
+      activation="elu",
+      obs_normalization=True,
+      cnn_cfg=dict(MAP_CNN),
+      distribution_cfg={
+        "class_name": "GaussianDistribution",
+        "init_std": 1.0,
+        "std_type": "scalar",
+      },
+    ),
+    critic=RslRlModelCfg(
+      class_name="CNNModel",
+      hidden_dims=(512, 256, 128),
+      activation="elu",
+      obs_normalization=True,
+      cnn_cfg=dict(MAP_CNN),
+    ),
+    algorithm=RslRlPpoAlgorithmCfg(
+      value_loss_coef=1.0,
+      use_clipped_value_loss=True,
+      clip_param=0.2,
+      entropy_coef=0.01,
+      num_learning_epochs=5,
+      num_mini_batches=4,
+      learning_rate=1.0e-3,
+      schedule="adaptive",
+      gamma=0.99,
+      lam=0.95,
+      desired_kl=0.01,
+      max_grad_norm=1.0,
+    ),
+    obs_groups={"actor": ("actor", "maps"), "critic": ("critic", "maps")},
+    experiment_name="focusnav_oracle",
+    logger="tensorboard",
+    save_interval=50,
+    num_steps_per_env=24,
+    max_iterations=30_000,
+  )
+
+
+def cpu_smoke(cfg: RslRlOnPolicyRunnerCfg, iterations: int = 3) -> RslRlOnPolicyRunnerCfg:
+  """CPU smoke preset: a few short iterations (checks the pipeline, learns nothing).
+
+  Same as ``--agent.max-iterations 3 --agent.num-steps-per-env 8
+  --agent.algorithm.num-learning-epochs 1 --agent.algorithm.num-mini-batches 1``.
+  """
+  cfg.max_iterations = iterations
+  cfg.num_steps_per_env = 8
+  cfg.algorithm.num_learning_epochs = 1
+  cfg.algorithm.num_mini_batches = 1
+  cfg.save_interval = 1
+  return cfg

@@ -1,0 +1,12 @@
+"""Geom groups that separate what the privileged maps and sensors see.
+
+The G1 uses group 2 for visual meshes and 3 for collision capsules; sites live in 5.
+"""
+
+TERRAIN_GROUP = 0
+"""Ground: flat, stairs, slopes, gaps, rough boxes."""
+PILLAR_GROUP = 1
+"""Static obstacles (pillar forest)."""
+MOVING_OBSTACLE_GROUP = 4
+"""Kinematic (mocap) moving obstacles."""
+OBSTACLE_GROUPS = (PILLAR_GROUP, MOVING_OBSTACLE_GROUP)

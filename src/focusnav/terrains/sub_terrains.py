@@ -1,0 +1,206 @@
+"""Sub-terrains the paper needs beyond mjlab's (paper §III-C, Fig. 3).
+
+Each config plugs into mjlab's ``TerrainGeneratorCfg.sub_terrains`` like mjlab's own
+box terrains. Geometry is built from boxes and convex meshes (not heightfields) because
+ray casting against heightfields is ~70x slower than against primitives (DESIGN.md).
+All coordinates are in the sub-terrain's local frame, corner at (0, 0), ground at z=0.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import mujoco
+import numpy as np
+from mjlab.terrains.terrain_generator import (
+  SubTerrainCfg,
+  TerrainGeometry,
+  TerrainOutput,
+)
+
+from focusnav.terrains.geom_groups import PILLAR_GROUP
+
+_GROUND_RGBA = (0.55, 0.55, 0.55, 1.0)
+_PILLAR_RGBA = (0.35, 0.55, 0.30, 1.0)
+_PILLAR_BODY = "pillars"
+
+
+def _lerp(bounds: tuple[float, float], t: float) -> float:
+  return bounds[0] + t * (bounds[1] - bounds[0])
+
+
+def _box(body: mujoco.MjsBody, center, half_size) -> TerrainGeometry:
+  geom = body.add_geom(type=mujoco.mjtGeom.mjGEOM_BOX, size=half_size, pos=center)
+  return TerrainGeometry(geom=geom, color=_GROUND_RGBA)
+
+
+def _square_ring(
+  body: mujoco.MjsBody, cx: float, cy: float, inner: float, outer: float, top: float
+) -> list[TerrainGeometry]:
+  """Four boxes forming a square annulus between half-widths ``inner`` and ``outer``."""
+  t = outer - inner
+  hz = 0.25
+  z = top - hz
+  return [
+    _box(body, (cx, cy + inner + t / 2, z), (outer, t / 2, hz)),
+    _box(body, (cx, cy - inner - t / 2, z), (outer, t / 2, hz)),
+    _box(body, (cx + inner + t / 2, cy, z), (t / 2, inner, hz)),
+    _box(body, (cx - inner - t / 2, cy, z), (t / 2, inner, hz)),
+  ]
+
+
+@dataclass(kw_only=True)
+class GapTerrainCfg(SubTerrainCfg):
+  """Concentric square trenches around a central platform.
+
+  The robot spawns on the platform; every path outward crosses trenches of width
+  ``gap_width_range`` (interpolated by difficulty), with the trench floor
+  ``gap_depth`` below the ground so that it is non-traversable.
+  """
+
+  gap_width_range: tuple[float, float] = (0.05, 0.30)
+  """Trench width [m] at difficulty 0 and 1."""
+  ring_width: float = 0.9
+  """Width of the walkable ring between two trenches [m]."""
+  platform_width: float = 2.0
+  """Side of the central square platform [m]."""
+  gap_depth: float = 1.0
+  """Depth of the trench floor below the ground [m]."""
+
+  def gap_width(self, difficulty: float) -> float:
+    return _lerp(self.gap_width_range, difficulty)
+
+  def function(
+    self, difficulty: float, spec: mujoco.MjSpec, rng: np.random.Generator
+  ) -> TerrainOutput:
+    del rng
+    body = spec.body("terrain")
+    cx, cy = self.size[0] / 2, self.size[1] / 2
+    half = min(self.size) / 2
+    gap = self.gap_width(difficulty)
+    geoms = [_box(body, (cx, cy, -self.gap_depth - 0.25), (cx, cy, 0.25))]
+    inner = self.platform_width / 2
+    geoms.append(_box(body, (cx, cy, -0.25), (inner, inner, 0.25)))
+    while inner + gap < half:
+      start = inner + gap
+      outer = min(start + self.ring_width, half)
+      geoms.extend(_square_ring(body, cx, cy, start, outer, 0.0))
+      inner = outer
+    return TerrainOutput(origin=np.array([cx, cy, 0.0]), geometries=geoms)
+
+
+def _wedge_mesh(spec: mujoco.MjSpec, name: str, top, bottom_z: float) -> str:
+  """Convex prism under a planar quad ``top`` (4 x 3 vertices) down to ``bottom_z``."""
+  top = np.asarray(top, dtype=float)
+  bottom = top.copy()
+  bottom[:, 2] = bottom_z
+  verts = np.concatenate([top, bottom])
+  mesh = spec.add_mesh(name=name, uservert=verts.flatten().tolist())
+  return mesh.name
+
+
+@dataclass(kw_only=True)
+class PyramidSlopeTerrainCfg(SubTerrainCfg):
+  """Four planar ramps around a square platform (up-pyramid or, inverted, a bowl).
+
+  The ramp angle is ``slope_range_deg`` interpolated by difficulty. Built from convex
+  meshes so that rays and contacts see exact planes.
+  """
+
+  slope_range_deg: tuple[float, float] = (0.0, 22.0)
+  """Ramp inclination [deg] at difficulty 0 and 1."""
+  platform_width: float = 2.0
+  """Side of the flat platform at the centre [m]."""
+  inverted: bool = False
+  """If True the platform is the lowest point (a bowl)."""
+
+  def slope_deg(self, difficulty: float) -> float:
+    return _lerp(self.slope_range_deg, difficulty)
+
+  def function(
+    self, difficulty: float, spec: mujoco.MjSpec, rng: np.random.Generator
+  ) -> TerrainOutput:
+    body = spec.body("terrain")
+    cx, cy = self.size[0] / 2, self.size[1] / 2
+    half = min(self.size) / 2
+    p = self.platform_width / 2
+    rise = (half - p) * np.tan(np.radians(self.slope_deg(difficulty)))
+    h_in, h_out = (-rise, 0.0) if self.inverted else (rise, 0.0)
+    bottom = min(h_in, h_out) - 0.5
+    geoms = [
+      _box(body, (cx, cy, (h_in + bottom) / 2), (p, p, (h_in - bottom) / 2 + 1e-4))
+    ]
+    # Ramp k has its outward direction along +x rotated by k * 90 deg.
+    tag = int(rng.integers(1 << 30))
+    for k in range(4):
+      c, s = np.cos(k * np.pi / 2), np.sin(k * np.pi / 2)
+      local = [(p, -p, h_in), (p, p, h_in), (half, half, h_out), (half, -half, h_out)]
+      top = [(cx + c * x - s * y, cy + s * x + c * y, z) for x, y, z in local]
+      name = _wedge_mesh(spec, f"slope_{tag}_{k}", top, bottom)
+      geom = body.add_geom(type=mujoco.mjtGeom.mjGEOM_MESH, meshname=name)
+      geoms.append(TerrainGeometry(geom=geom, color=_GROUND_RGBA))
+    return TerrainOutput(origin=np.array([cx, cy, h_in]), geometries=geoms)
+
+
+@dataclass(kw_only=True)
+class PillarForestTerrainCfg(SubTerrainCfg):
+  """A "forest" of static pillars (cylinders and boxes) on top of a base sub-terrain.
+
+  Pillar density (per m^2) is interpolated by difficulty, so the curriculum level sets
+  how dense the forest is. A disc of ``clear_radius`` around the spawn is kept free.
+  Pillars go into their own static body and geom group so that the maps and the
+  collision sensor can tell them apart from the ground.
+  """
+
+  base: SubTerrainCfg = field(default_factory=lambda: _flat_base())
+  """Ground under the forest (any mjlab or FocusNav sub-terrain)."""
+  density_range: tuple[float, float] = (0.02, 0.15)
+  """Pillars per square metre at difficulty 0 and 1."""
+  radius_range: tuple[float, float] = (0.1, 0.3)
+  """Pillar radius (cylinders) or half-width (boxes) [m]."""
+  height: float = 2.0
+  """Pillar top above the tile ground level [m]."""
+  clear_radius: float = 1.0
+  """No pillar centre closer than this to the spawn origin [m]."""
+  box_fraction: float = 0.3
+  """Fraction of pillars that are boxes instead of cylinders."""
+
+  def num_pillars(self, difficulty: float) -> int:
+    return int(round(_lerp(self.density_range, difficulty) * self.size[0] * self.size[1]))
+
+  def function(
+    self, difficulty: float, spec: mujoco.MjSpec, rng: np.random.Generator
+  ) -> TerrainOutput:
+    self.base.size = self.size
+    out = self.base.function(difficulty, spec, rng)
+    body = spec.body(_PILLAR_BODY) or spec.worldbody.add_body(name=_PILLAR_BODY)
+    origin_xy = out.origin[:2]
+    margin = self.radius_range[1]
+    for _ in range(self.num_pillars(difficulty)):
+      for _attempt in range(20):
+        xy = rng.uniform(margin, np.array(self.size) - margin)
+        if np.linalg.norm(xy - origin_xy) > self.clear_radius:
+          break
+      else:
+        continue
+      r = rng.uniform(*self.radius_range)
+      bottom = -1.0
+      hz = (self.height - bottom) / 2
+      pos = (xy[0], xy[1], bottom + hz)
+      if rng.uniform() < self.box_fraction:
+        geom = body.add_geom(type=mujoco.mjtGeom.mjGEOM_BOX, size=(r, r, hz), pos=pos)
+      else:
+        geom = body.add_geom(
+          type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=(r, hz, 0), pos=pos
+        )
+      geom.group = PILLAR_GROUP
+      geom.mass = 0
+      geom.rgba = _PILLAR_RGBA
+      out.geometries.append(TerrainGeometry(geom=geom, color=_PILLAR_RGBA))
+    return out
+
+
+def _flat_base() -> SubTerrainCfg:
+  from mjlab.terrains import BoxFlatTerrainCfg
+
+  return BoxFlatTerrainCfg()
