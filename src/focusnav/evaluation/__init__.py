@@ -1,0 +1,1 @@
+"""Roll-outs, episode metrics tables and top-down figures."""

@@ -1,0 +1,80 @@
+"""``make demo``: a small CPU run of the whole oracle pipeline, with pictures."""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import replace
+from datetime import datetime
+from pathlib import Path
+
+DISCLAIMER = (
+  "NOTE: this is a few PPO iterations on a CPU with a handful of envs. It checks the\n"
+  "pipeline end to end; it does NOT make a walking policy. The metrics below are those\n"
+  "of an untrained robot, not the paper's results. Train on a GPU with\n"
+  "`focusnav train FocusNav-Oracle-Rough-Unitree-G1 --env.scene.num-envs 4096`."
+)
+
+
+def run_demo(cfg) -> Path:
+  """Train briefly on the rough world, then play one episode in each scenario."""
+  from mjlab.tasks.registry import load_env_cfg, load_rl_cfg
+
+  from focusnav.cli import TrainConfig, default_device, play, run_train
+  from focusnav.evaluation.rollout import format_table, summarize
+  from focusnav.evaluation.topdown import plot_topdown, tile_heightmap
+  from focusnav.tasks.nav import ORACLE_ROUGH
+  from focusnav.tasks.nav.env_cfgs import GOAL, scenario_env_cfg
+
+  t0 = time.time()
+  device = cfg.device or default_device()
+  out = Path(cfg.out) / datetime.now().strftime("%Y-%m-%d_%H-%M-%S")
+  out.mkdir(parents=True, exist_ok=True)
+  print(DISCLAIMER)
+
+  env_cfg = load_env_cfg(ORACLE_ROUGH)
+  env_cfg.scene.num_envs = cfg.num_envs
+  assert env_cfg.scene.terrain is not None and env_cfg.scene.terrain.terrain_generator
+  env_cfg.scene.terrain.terrain_generator.num_rows = 2
+  env_cfg.scene.terrain.max_init_terrain_level = 1
+  agent = load_rl_cfg(ORACLE_ROUGH)
+  train = TrainConfig(env=env_cfg, agent=agent, log_root=str(out / "train"), smoke=True, device=device)
+  train.agent = replace(agent, max_iterations=cfg.iterations)
+  print(f"[demo] 1/2 training {ORACLE_ROUGH} for {cfg.iterations} PPO iterations")
+  run_dir = run_train(ORACLE_ROUGH, train)
+  checkpoint = sorted(run_dir.glob("model_*.pt"), key=lambda p: int(p.stem.split("_")[1]))[-1]
+
+  rows, figures = {}, {}
+  for i, name in enumerate(cfg.scenarios, start=1):
+    print(f"[demo] 2/2 scenario {i}/{len(cfg.scenarios)}: {name}")
+    sc_cfg = scenario_env_cfg(name, num_envs=1, num_rows=2)
+    episodes, track, env = play(sc_cfg, train.agent, str(checkpoint), 1, device)
+    base = env.unwrapped
+    half = base.command_manager.get_term(GOAL).cfg.tile_half
+    heights, pillars, extent = tile_heightmap(base, 0, half)
+    env.close()
+    png = out / f"{name}.png"
+    ep = episodes[0]
+    title = (
+      f"{name}: success {ep['success']:.0f}, traverse {100 * ep['traverse_rate']:.0f} %, "
+      f"{ep['duration_s']:.1f} s"
+    )
+    plot_topdown(png, heights, pillars, extent, track, title)
+    rows[name] = summarize(episodes)
+    figures[name] = png.name
+
+  metrics = {
+    "note": DISCLAIMER,
+    "checkpoint": str(checkpoint),
+    "iterations": cfg.iterations,
+    "num_envs": cfg.num_envs,
+    "device": device,
+    "scenarios": rows,
+    "figures": figures,
+    "wall_time_s": round(time.time() - t0, 1),
+  }
+  (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
+  print(format_table(rows))
+  print(DISCLAIMER)
+  print(f"[demo] wrote {out} ({metrics['wall_time_s']} s)")
+  return out

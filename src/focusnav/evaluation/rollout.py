@@ -1,0 +1,91 @@
+"""Roll a policy out in a navigation env and collect per-episode metrics and tracks."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+
+from focusnav.tasks.nav.env_cfgs import GOAL
+
+METRIC_KEYS = ("success", "traverse_rate", "collision_frequency", "stability")
+
+
+@dataclass
+class Track:
+  """What env 0 did during its first episode (world frame, metres)."""
+
+  robot_xy: list[np.ndarray] = field(default_factory=list)
+  obstacles_xy: dict[str, list[np.ndarray]] = field(default_factory=dict)
+  start_xy: np.ndarray | None = None
+  goal_xy: np.ndarray | None = None
+
+
+def rollout(
+  env,
+  policy: Callable[[object], torch.Tensor],
+  num_episodes: int,
+  max_steps: int = 100_000,
+  progress: Callable[[int, int], None] | None = None,
+) -> tuple[list[dict[str, float]], Track]:
+  """Step ``env`` (an ``RslRlVecEnvWrapper``) until ``num_episodes`` episodes finished.
+
+  Returns the finished episodes' metrics (from the goal command's episode log) and the
+  track of env 0's first episode.
+  """
+  base = env.unwrapped
+  term = base.command_manager.get_term(GOAL)
+  obstacle_names = list(term.cfg.obstacle_names)
+  log_start = len(term.episode_log)
+  track = Track(obstacles_xy={n: [] for n in obstacle_names})
+  obs = env.get_observations()
+  track.start_xy = term.start_w[0, :2].cpu().numpy()
+  track.goal_xy = term.goal_w[0, :2].cpu().numpy()
+  recording = True
+  for step in range(max_steps):
+    if recording:
+      track.robot_xy.append(term.robot.data.root_link_pos_w[0, :2].cpu().numpy())
+      for n in obstacle_names:
+        track.obstacles_xy[n].append(base.scene[n].pos_w[0, :2].cpu().numpy())
+    with torch.inference_mode():
+      obs, _, dones, _ = env.step(policy(obs))
+    if recording and bool(dones[0]):
+      recording = False
+    done_count = len(term.episode_log) - log_start
+    if progress is not None:
+      progress(min(done_count, num_episodes), num_episodes)
+    if done_count >= num_episodes:
+      break
+    del step
+  return term.episode_log[log_start : log_start + num_episodes], track
+
+
+def summarize(episodes: list[dict[str, float]]) -> dict[str, dict[str, float]]:
+  """Mean and std of each metric over episodes (success and traverse in %)."""
+  out: dict[str, dict[str, float]] = {}
+  for key in METRIC_KEYS:
+    vals = np.array([e[key] for e in episodes], dtype=float)
+    scale = 100.0 if key in ("success", "traverse_rate") else 1.0
+    if len(vals) == 0:
+      out[key] = {"mean": float("nan"), "std": float("nan"), "n": 0}
+    else:
+      out[key] = {
+        "mean": float(vals.mean() * scale),
+        "std": float(vals.std() * scale),
+        "n": len(vals),
+      }
+  return out
+
+
+def format_table(rows: dict[str, dict[str, dict[str, float]]]) -> str:
+  """Plain-text table: one row per scenario, mean +- std of each metric."""
+  head = ["scenario", "success %", "traverse %", "collision %/s", "stability", "episodes"]
+  lines = [" | ".join(f"{h:>14}" for h in head)]
+  for name, s in rows.items():
+    cells = [name] + [
+      f"{s[k]['mean']:.2f}+-{s[k]['std']:.2f}" for k in METRIC_KEYS
+    ] + [str(s["success"]["n"])]
+    lines.append(" | ".join(f"{c:>14}" for c in cells))
+  return "\n".join(lines)
