@@ -40,7 +40,7 @@ def rollout(
   obstacle_names = list(term.cfg.obstacle_names)
   log_start = len(term.episode_log)
   track = Track(obstacles_xy={n: [] for n in obstacle_names})
-  obs = env.get_observations()
+  obs, _ = env.reset()
   track.start_xy = term.start_w[0, :2].cpu().numpy()
   track.goal_xy = term.goal_w[0, :2].cpu().numpy()
   recording = True
