@@ -1,0 +1,115 @@
+"""Each sub-terrain has the geometry asked for, measured with MuJoCo's ray casts."""
+
+import math
+
+import mujoco
+import numpy as np
+import pytest
+from mjlab.terrains import BoxInvertedPyramidStairsTerrainCfg, BoxPyramidStairsTerrainCfg
+from mjlab.terrains.terrain_generator import TerrainGenerator, TerrainGeneratorCfg
+
+from focusnav.terrains.geom_groups import PILLAR_GROUP
+from focusnav.terrains.presets import STAIR_HEIGHT_RANGE, TILE_SIZE, nav_terrain_cfg
+from focusnav.terrains.sub_terrains import (
+  GapTerrainCfg,
+  PillarForestTerrainCfg,
+  PyramidSlopeTerrainCfg,
+)
+
+
+def build(sub, difficulty: float):
+  """Compile one tile of ``sub`` at ``difficulty``; return (model, data, origin)."""
+  cfg = TerrainGeneratorCfg(
+    size=(TILE_SIZE, TILE_SIZE),
+    num_rows=1,
+    num_cols=1,
+    sub_terrains={"t": sub},
+    difficulty_range=(difficulty, difficulty),
+    seed=3,
+  )
+  gen = TerrainGenerator(cfg)
+  spec = mujoco.MjSpec()
+  gen.compile(spec)
+  model = spec.compile()
+  data = mujoco.MjData(model)
+  mujoco.mj_forward(model, data)
+  return model, data, gen.terrain_origins[0, 0]
+
+
+def heights_along_x(model, data, origin, xs, y=0.0, groups=(0,)):
+  """Ground height under (origin.x + x, origin.y + y) by downward ``mujoco.mj_ray``."""
+  geomgroup = np.zeros(6, dtype=np.uint8)
+  geomgroup[list(groups)] = 1
+  geomid = np.zeros(1, dtype=np.int32)
+  heights = []
+  for x in xs:
+    pnt = np.array([origin[0] + x, origin[1] + y, 10.0])
+    dist = mujoco.mj_ray(model, data, pnt, np.array([0.0, 0.0, -1.0]), geomgroup, 1, -1, geomid)
+    heights.append(10.0 - dist if dist >= 0 else np.nan)
+  return np.array(heights)
+
+
+@pytest.mark.parametrize("cls", [BoxPyramidStairsTerrainCfg, BoxInvertedPyramidStairsTerrainCfg])
+def test_stair_rise(cls):
+  sub = cls(step_height_range=STAIR_HEIGHT_RANGE, step_width=0.3, platform_width=3.0, border_width=0.5)
+  d = 0.8
+  model, data, origin = build(sub, d)
+  xs = np.arange(1.6, 4.4, 0.05)
+  h = heights_along_x(model, data, origin, xs)
+  steps = np.diff(h)
+  rises = np.abs(steps[np.abs(steps) > 1e-3])
+  expected = STAIR_HEIGHT_RANGE[0] + d * (STAIR_HEIGHT_RANGE[1] - STAIR_HEIGHT_RANGE[0])
+  assert expected == pytest.approx(0.164)
+  assert len(rises) >= 5
+  assert rises == pytest.approx(np.full_like(rises, expected), abs=1e-4)
+
+
+@pytest.mark.parametrize("inverted", [False, True])
+def test_slope_angle(inverted):
+  sub = PyramidSlopeTerrainCfg(slope_range_deg=(0.0, 22.0), inverted=inverted)
+  model, data, origin = build(sub, 1.0)
+  xs = np.linspace(1.5, 4.5, 13)
+  h = heights_along_x(model, data, origin, xs, y=0.3)
+  slope = np.polyfit(xs, h, 1)[0]
+  angle = math.degrees(math.atan(abs(slope)))
+  assert angle == pytest.approx(22.0, abs=0.01)
+  assert (slope < 0) != inverted  # up-pyramid descends away from the platform
+
+
+def test_gap_width_and_depth():
+  sub = GapTerrainCfg(gap_width_range=(0.05, 0.30))
+  model, data, origin = build(sub, 1.0)
+  xs = np.arange(0.0, 4.9, 0.002)
+  h = heights_along_x(model, data, origin, xs, y=0.1)
+  deep = h < -0.5
+  edges = np.flatnonzero(np.diff(deep.astype(int)))
+  edges = edges[: len(edges) // 2 * 2]
+  widths = (edges[1::2] - edges[0::2]) * 0.002
+  assert len(widths) >= 3
+  assert widths == pytest.approx(np.full_like(widths, 0.30), abs=0.005)
+  assert np.nanmin(h) == pytest.approx(-1.0, abs=1e-6)
+  assert np.nanmax(h) == pytest.approx(0.0, abs=1e-6)
+
+
+def test_forest_density_and_clearance():
+  sub = PillarForestTerrainCfg(density_range=(0.02, 0.10))
+  assert sub.num_pillars(1.0) == 10
+  model, data, origin = build(sub, 1.0)
+  pillar_geoms = [g for g in range(model.ngeom) if model.geom_group[g] == PILLAR_GROUP]
+  assert len(pillar_geoms) == 10
+  xy = model.geom_pos[pillar_geoms, :2] - origin[:2]
+  assert (np.linalg.norm(xy, axis=1) > sub.clear_radius).all()
+  assert (np.abs(xy) < TILE_SIZE / 2).all()
+  top = model.geom_pos[pillar_geoms, 2] + np.where(
+    model.geom_type[pillar_geoms] == mujoco.mjtGeom.mjGEOM_BOX,
+    model.geom_size[pillar_geoms, 2],
+    model.geom_size[pillar_geoms, 1],
+  )
+  assert top == pytest.approx(np.full(10, sub.height))
+
+
+def test_rough_world_has_every_sub_terrain():
+  cfg = nav_terrain_cfg("rough", num_rows=2)
+  assert {"flat", "forest", "stairs_up", "stairs_down", "slope_up", "slope_down", "gaps", "rough"} <= set(cfg.sub_terrains)
+  with pytest.raises(ValueError, match="unknown terrain kind"):
+    nav_terrain_cfg("moon")
