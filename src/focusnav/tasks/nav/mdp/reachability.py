@@ -29,7 +29,8 @@ def non_traversable_along_line(
   """Non-traversability of samples along a line.
 
   Args:
-    ground_z: [K, M] terrain height under each sample [m]; NaN where no ground was hit.
+    ground_z: [K, M] height of the first hit under each sample [m] (an obstacle's top
+      where ``obstacle``); NaN where nothing was hit.
     obstacle: [K, M] True where an obstacle stands on the sample.
     gap_depth: A sample lower than the highest sample within ``gap_radius`` by more
       than this is a gap [m].
@@ -41,7 +42,8 @@ def non_traversable_along_line(
     [K, M] bool, True = non-traversable.
   """
   void = torch.isnan(ground_z)
-  z = torch.where(void, torch.full_like(ground_z, -1e3), ground_z)
+  # Obstacle tops are not ground: keep them out of the gap test's neighbourhood max.
+  z = torch.where(void | obstacle, torch.full_like(ground_z, -1e3), ground_z)
   gap = (window_max_1d(z, gap_radius) - z) > gap_depth
   bad = (void | gap | obstacle).float()
   return window_max_1d(bad, clearance_radius) > 0.5

@@ -1,0 +1,77 @@
+"""Tiny scenes shared by the simulator tests."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+import pytest
+from mjlab.terrains.terrain_generator import TerrainGeometry, TerrainOutput
+
+import focusnav.tasks  # noqa: F401
+from focusnav.terrains.geom_groups import PILLAR_GROUP
+from focusnav.terrains.sub_terrains import PillarForestTerrainCfg
+
+STEP_X = 1.0
+"""The known step starts this far ahead of the spawn [m]."""
+STEP_HEIGHT = 0.15
+PILLAR_XY = (2.0, -1.0)
+"""Known box pillar centre relative to the spawn [m]."""
+PILLAR_HALF = 0.2
+PILLAR_TOP = 2.0
+
+
+@dataclass(kw_only=True)
+class KnownSceneCfg(PillarForestTerrainCfg):
+  """Flat ground, a 0.15 m step at x >= 1 m and one box pillar at (2, -1) m."""
+
+  def function(self, difficulty, spec, rng) -> TerrainOutput:
+    del difficulty, rng
+    body = spec.body("terrain")
+    pillars = spec.worldbody.add_body(name="pillars")
+    cx, cy = self.size[0] / 2, self.size[1] / 2
+    geoms = [
+      body.add_geom(type=mujoco.mjtGeom.mjGEOM_BOX, size=(cx, cy, 0.5), pos=(cx, cy, -0.5)),
+      body.add_geom(
+        type=mujoco.mjtGeom.mjGEOM_BOX,
+        size=((cx - STEP_X) / 2, cy, 0.5),
+        pos=(cx + STEP_X + (cx - STEP_X) / 2, cy, STEP_HEIGHT - 0.5),
+      ),
+    ]
+    hz = (PILLAR_TOP + 0.5) / 2
+    pillar = pillars.add_geom(
+      type=mujoco.mjtGeom.mjGEOM_BOX,
+      size=(PILLAR_HALF, PILLAR_HALF, hz),
+      pos=(cx + PILLAR_XY[0], cy + PILLAR_XY[1], PILLAR_TOP - hz),
+    )
+    pillar.group = PILLAR_GROUP
+    geoms.append(pillar)
+    out = [TerrainGeometry(geom=g) for g in geoms]
+    return TerrainOutput(origin=np.array([cx, cy, 0.0]), geometries=out)
+
+
+def known_scene_cfg(num_envs: int = 2, num_obstacles: int = 1):
+  """Oracle env config on the known scene, robots at the spawn facing +x."""
+  from focusnav.tasks.nav.env_cfgs import oracle_env_cfg
+
+  cfg = oracle_env_cfg("flat", num_obstacles=num_obstacles, play=True, num_rows=1)
+  gen = cfg.scene.terrain.terrain_generator
+  gen.sub_terrains = {"known": KnownSceneCfg()}
+  gen.num_cols = 1
+  gen.curriculum = False
+  cfg.scene.num_envs = num_envs
+  cfg.events["reset_base"].params["pose_range"] = {}
+  for name in ("foot_friction", "encoder_bias", "base_com"):
+    cfg.events.pop(name, None)
+  return cfg
+
+
+@pytest.fixture(scope="module")
+def known_env():
+  from mjlab.envs import ManagerBasedRlEnv
+
+  env = ManagerBasedRlEnv(known_scene_cfg(), device="cpu")
+  env.reset()
+  yield env
+  env.close()

@@ -1,0 +1,162 @@
+"""The oracle task on a tiny known scene: maps, reachability, obstacles, time, NaN."""
+
+import math
+
+import pytest
+import torch
+from mjlab.envs import ManagerBasedRlEnv
+from mjlab.tasks.registry import load_env_cfg
+
+from conftest import PILLAR_HALF, PILLAR_TOP, PILLAR_XY, STEP_HEIGHT
+from focusnav.sensors.map_pattern import MapGridPatternCfg
+from focusnav.tasks.nav import ORACLE_FLAT, ORACLE_ROUGH
+from focusnav.tasks.nav.env_cfgs import GOAL
+
+PATTERN = MapGridPatternCfg()
+
+
+def zero_action(env):
+  return torch.zeros(env.num_envs, env.action_manager.total_action_dim)
+
+
+def cell(x: float, y: float) -> tuple[int, int]:
+  """Map indices of the cell containing yaw-frame point (x, y)."""
+  r = PATTERN.resolution
+  return int((x - PATTERN.x_range[0]) // r), int((y - PATTERN.y_range[0]) // r)
+
+
+def maps(env):
+  return env.observation_manager.compute()["maps"]
+
+
+def test_maps_see_known_step_and_pillar(known_env):
+  env = known_env
+  env.reset()
+  env.scene["obstacle_0"].park(torch.arange(env.num_envs))
+  env.step(zero_action(env))
+  m = maps(env)[0]
+  base_z = float(env.scene["map_full"].data.pos_w[0, 2])
+  assert m.shape == (2, 40, 40)
+  assert float(m[0][cell(0.45, 0.05)]) == pytest.approx(0.0 - base_z, abs=1e-3)
+  assert float(m[0][cell(1.45, 0.05)]) == pytest.approx(STEP_HEIGHT - base_z, abs=1e-3)
+  i, j = cell(*PILLAR_XY)
+  assert float(m[1, i, j]) == 0.0
+  assert float(m[0, i, j]) == pytest.approx(PILLAR_TOP - base_z, abs=1e-3)
+  # Exactly the pillar's footprint (0.4 m = 4 x 4 cells) is non-traversable.
+  assert int((m[1] == 0).sum()) == 16
+  assert float(m[1][cell(PILLAR_XY[0] + PILLAR_HALF + 0.1, PILLAR_XY[1])]) == 1.0
+
+
+def test_moving_obstacle_mapped_at_current_pose(known_env):
+  env = known_env
+  env.reset()
+  obstacle = env.scene["obstacle_0"]
+  origin = env.scene.env_origins
+  ids = torch.arange(env.num_envs)
+  start = origin[:, :2] + torch.tensor([0.5, 1.5])
+  end = origin[:, :2] + torch.tensor([3.0, 1.5])
+  obstacle.set_trajectory(ids, start, end, torch.full((2,), 1.2), origin[:, 2])
+  env.step(zero_action(env))
+  assert float(maps(env)[0, 1][cell(0.45, 1.45)]) == 0.0
+  for _ in range(24):
+    env.step(zero_action(env))
+  t = 25 * env.step_dt
+  x = float(obstacle.pos_w[0, 0] - origin[0, 0])
+  assert x == pytest.approx(0.5 + 1.2 * t, abs=1e-4)
+  m = maps(env)[0, 1]
+  assert float(m[cell(x, 1.45)]) == 0.0
+  assert float(m[cell(0.45, 1.45)]) == 1.0  # where it was is free again
+
+
+def test_obstacles_stay_in_tile_at_sampled_speed(known_env):
+  env = known_env
+  env.reset()
+  obstacle = env.scene["obstacle_0"]
+  half = env.command_manager.get_term(GOAL).cfg.tile_half
+  prev = obstacle.pos_w[:, :2].clone()
+  ratios = []
+  for _ in range(40):
+    env.step(zero_action(env))
+    pos = obstacle.pos_w[:, :2]
+    assert ((pos - env.scene.env_origins[:, :2]).abs() <= half).all()
+    ratios.append((pos - prev).norm(dim=-1) / (obstacle.speed * env.step_dt))
+    prev = pos.clone()
+  ratios = torch.stack(ratios)
+  assert obstacle.speed.min() >= 0.3 and obstacle.speed.max() <= 1.2
+  # Constant speed except in the step where it turns around.
+  assert (ratios - 1.0).abs().lt(1e-3).float().mean() > 0.9
+
+
+def test_time_remaining_counts_down(known_env):
+  env = known_env
+  env.reset()
+  term = env.command_manager.get_term(GOAL)
+  t0 = term.command[:, 3].clone()
+  assert torch.allclose(t0, term.t_max)
+  for _ in range(5):
+    env.step(zero_action(env))
+  assert torch.allclose(term.command[:, 3], t0 - 5 * env.step_dt, atol=1e-5)
+  expected = term.distance0 / torch.tensor(term.cfg.speed_range[1]) + term.cfg.time_slack
+  assert (term.t_max >= expected - 1e-5).all()
+
+
+def test_reachability_projects_goal_off_the_pillar(known_env):
+  env = known_env
+  env.reset()
+  term = env.command_manager.get_term(GOAL)
+  ids = torch.arange(env.num_envs)
+  start = env.scene.env_origins.clone()
+  start[:, 2] = 0.8
+  target = torch.tensor(PILLAR_XY)
+  direction = (target / target.norm()).expand(env.num_envs, 2)
+  dist = torch.full((env.num_envs,), float(target.norm()))
+  goal_xy, goal_z, moved = term._reachable_goal(start, direction, dist, ids)
+  assert moved.all()
+  rel = goal_xy - start[:, :2]
+  # On the robot-goal line, before the pillar with the 0.3 m clearance.
+  cross = rel[:, 0] * direction[:, 1] - rel[:, 1] * direction[:, 0]
+  assert cross.abs().max() < 1e-5
+  along = rel.norm(dim=-1)
+  entry = (PILLAR_XY[0] - PILLAR_HALF) / direction[0, 0]  # where the line enters the box
+  assert (along <= entry - term.cfg.clearance + 1e-5).all()
+  assert (along >= entry - term.cfg.clearance - 2 * term.cfg.line_spacing).all()
+  assert goal_z.tolist() == pytest.approx([STEP_HEIGHT] * 2, abs=1e-5)  # on the step
+  # A goal short of the pillar is left alone.
+  short = torch.full((env.num_envs,), 1.0)
+  goal_xy, _, moved = term._reachable_goal(start, direction, short, ids)
+  assert not moved.any()
+  assert (goal_xy - start[:, :2]).norm(dim=-1).tolist() == pytest.approx([1.0, 1.0])
+
+
+def test_nan_in_one_env_resets_only_that_env(known_env):
+  env = known_env
+  env.reset()
+  for _ in range(3):
+    env.step(zero_action(env))
+  before = env.episode_length_buf.clone()
+  env.sim.data.qvel[1, 0] = math.nan
+  _, _, terminated, _, extras = env.step(zero_action(env))
+  assert terminated.tolist() == [False, True]
+  assert env.episode_length_buf.tolist() == [int(before[0]) + 1, 0]
+  assert extras["log"]["Episode_Termination/nan_detection"] > 0
+  assert torch.isfinite(env.sim.data.qpos).all() and torch.isfinite(env.sim.data.qvel).all()
+  env.step(zero_action(env))
+  assert torch.isfinite(env.sim.data.qvel).all()
+
+
+@pytest.mark.parametrize("task", [ORACLE_FLAT, ORACLE_ROUGH])
+@pytest.mark.parametrize("play", [False, True])
+def test_registered_tasks_step_without_nan(task, play):
+  cfg = load_env_cfg(task, play=play)
+  cfg.scene.num_envs = 2
+  cfg.scene.terrain.terrain_generator.num_rows = 1
+  cfg.scene.terrain.max_init_terrain_level = 0
+  env = ManagerBasedRlEnv(cfg, device="cpu")
+  obs, _ = env.reset()
+  assert obs["maps"].shape == (2, 2, 40, 40)
+  assert obs["actor"].shape[-1] == env.observation_manager.group_obs_dim["actor"][0]
+  for _ in range(5):
+    obs, rew, *_ = env.step(zero_action(env))
+    assert all(torch.isfinite(v).all() for v in obs.values())
+    assert torch.isfinite(rew).all()
+  env.close()
