@@ -77,7 +77,7 @@ class TrainConfig:
   resume: str | None = None
   """Checkpoint to continue from (iteration count and optimiser state)."""
   smoke: bool = False
-  """CPU smoke preset: 3 short PPO iterations (checks the pipeline, learns nothing)."""
+  """CPU smoke preset: at most 3 short PPO iterations (checks the pipeline, learns nothing)."""
   device: str | None = None
   """Torch/Warp device; default cuda:LOCAL_RANK when CUDA is available, else cpu."""
 
@@ -260,3 +260,5 @@ def main(argv: list[str] | None = None) -> None:
   else:
     print(f"error: unknown verb '{verb}'\n\n{USAGE}")
     raise SystemExit(2)
+if __name__ == "__main__":
+  main()

@@ -63,10 +63,10 @@ def oracle_ppo_runner_cfg() -> RslRlOnPolicyRunnerCfg:
 def cpu_smoke(cfg: RslRlOnPolicyRunnerCfg, iterations: int = 3) -> RslRlOnPolicyRunnerCfg:
   """CPU smoke preset: a few short iterations (checks the pipeline, learns nothing).
 
-  Same as ``--agent.max-iterations 3 --agent.num-steps-per-env 8
-  --agent.algorithm.num-learning-epochs 1 --agent.algorithm.num-mini-batches 1``.
+  Caps ``max_iterations`` at ``iterations`` and sets ``num_steps_per_env 8``,
+  ``num_learning_epochs 1``, ``num_mini_batches 1``, ``save_interval 1``.
   """
-  cfg.max_iterations = iterations
+  cfg.max_iterations = min(cfg.max_iterations, iterations)
   cfg.num_steps_per_env = 8
   cfg.algorithm.num_learning_epochs = 1
   cfg.algorithm.num_mini_batches = 1

@@ -1,0 +1,122 @@
+"""Training, checkpoints, resume, play and the CLI's error paths."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+from mjlab.tasks.registry import load_env_cfg, load_rl_cfg
+
+from focusnav.cli import TrainConfig, play, run_train
+from focusnav.learning.checkpoint import CheckpointMismatchError, atomic_torch_save
+from focusnav.tasks.nav import ORACLE_FLAT, ORACLE_ROUGH
+
+
+def small_cfg(tmp_path: Path, iterations: int = 2) -> TrainConfig:
+  env = load_env_cfg(ORACLE_FLAT)
+  env.scene.num_envs = 2
+  env.scene.terrain.terrain_generator.num_rows = 1
+  env.scene.terrain.max_init_terrain_level = 0
+  cfg = TrainConfig(env=env, agent=load_rl_cfg(ORACLE_FLAT), log_root=str(tmp_path), smoke=True)
+  cfg.agent.max_iterations = iterations
+  return cfg
+
+
+def checkpoints(run_dir: Path) -> list[Path]:
+  return sorted(run_dir.glob("model_*.pt"), key=lambda p: int(p.stem.split("_")[1]))
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory):
+  tmp = tmp_path_factory.mktemp("train")
+  cfg = small_cfg(tmp)
+  run_dir = run_train(ORACLE_FLAT, cfg)
+  return cfg, run_dir
+
+
+def test_smoke_run_writes_checkpoints(trained):
+  cfg, run_dir = trained
+  ckpts = checkpoints(run_dir)
+  assert [p.name for p in ckpts][-1] == "model_1.pt"
+  data = torch.load(ckpts[-1], weights_only=False)
+  assert data["iter"] == 1
+  assert "optimizer_state_dict" in data and "actor_state_dict" in data
+  assert not list(run_dir.glob(".model_*"))  # no temp files left behind
+
+
+def test_resume_continues_iterations_and_optimizer(trained, tmp_path):
+  cfg, run_dir = trained
+  last = checkpoints(run_dir)[-1]
+  resumed = small_cfg(tmp_path, iterations=2)
+  resumed.resume = str(last)
+  new_dir = run_train(ORACLE_FLAT, resumed)
+  data = torch.load(checkpoints(new_dir)[-1], weights_only=False)
+  assert data["iter"] == 2  # continued from iteration 1
+  old = torch.load(last, weights_only=False)
+  assert old["optimizer_state_dict"]["state"], "optimiser state was saved"
+  step_old = old["optimizer_state_dict"]["state"][0]["step"]
+  step_new = data["optimizer_state_dict"]["state"][0]["step"]
+  assert float(step_new) > float(step_old)
+
+
+def test_play_loads_checkpoint_and_reports_metrics(trained):
+  cfg, run_dir = trained
+  env_cfg = load_env_cfg(ORACLE_FLAT, play=True)
+  env_cfg.scene.num_envs = 2
+  env_cfg.scene.terrain.terrain_generator.num_rows = 1
+  episodes, track, env = play(env_cfg, cfg.agent, str(checkpoints(run_dir)[-1]), 2, "cpu")
+  env.close()
+  assert len(episodes) == 2
+  for ep in episodes:
+    assert 0.0 <= ep["traverse_rate"] <= 1.0
+    assert 0.0 < ep["stability"] <= 1.0
+    assert ep["success"] in (0.0, 1.0)
+    assert ep["duration_s"] > 0
+  assert len(track.robot_xy) > 0
+
+
+def test_checkpoint_of_other_shape_names_the_tensor(trained, tmp_path):
+  cfg, run_dir = trained
+  data = torch.load(checkpoints(run_dir)[-1], weights_only=False)
+  key = next(k for k in data["actor_state_dict"] if k.endswith("weight"))
+  w = data["actor_state_dict"][key]
+  data["actor_state_dict"][key] = torch.zeros(w.shape[0] + 1, *w.shape[1:])
+  bad = tmp_path / "bad.pt"
+  atomic_torch_save(data, bad)
+  env_cfg = load_env_cfg(ORACLE_FLAT, play=True)
+  env_cfg.scene.num_envs = 1
+  env_cfg.scene.terrain.terrain_generator.num_rows = 1
+  with pytest.raises(CheckpointMismatchError, match=key.replace(".", r"\.")):
+    play(env_cfg, cfg.agent, str(bad), 1, "cpu")
+  (tmp_path / "junk.pt").write_text("not a checkpoint")
+  with pytest.raises(CheckpointMismatchError, match="not a readable checkpoint"):
+    play(env_cfg, cfg.agent, str(tmp_path / "junk.pt"), 1, "cpu")
+
+
+def focusnav(*args: str) -> subprocess.CompletedProcess:
+  return subprocess.run(
+    [sys.executable, "-m", "focusnav.cli", *args], capture_output=True, text=True, timeout=300
+  )
+
+
+def test_cli_lists_tasks_and_rejects_unknown_ones():
+  out = focusnav("tasks")
+  assert out.returncode == 0
+  assert ORACLE_FLAT in out.stdout and ORACLE_ROUGH + "-Play" in out.stdout
+  bad = focusnav("train", "FocusNav-Oracle-Moon-Unitree-G1")
+  assert bad.returncode == 2
+  assert "unknown task id 'FocusNav-Oracle-Moon-Unitree-G1'" in bad.stdout
+  assert ORACLE_ROUGH in bad.stdout
+
+
+def test_cli_malformed_flag_names_the_flag():
+  out = focusnav("train", ORACLE_FLAT, "--env.scene.num-envs", "many")
+  assert out.returncode != 0
+  assert "--env.scene.num-envs" in out.stdout + out.stderr
+
+
+def test_cli_play_missing_checkpoint_is_a_clear_error(tmp_path):
+  out = focusnav("play", ORACLE_FLAT, "--checkpoint", str(tmp_path / "nope.pt"))
+  assert out.returncode == 2
+  assert "checkpoint not found" in out.stdout

@@ -1,0 +1,29 @@
+"""Pins the non-public mjlab / mujoco_warp names FocusNav relies on.
+
+If an upgrade renames one of these, this test fails loudly instead of the task breaking
+silently.
+"""
+
+import inspect
+
+import mujoco_warp
+from mjlab.entity import Entity
+from mjlab.managers.command_manager import CommandTerm
+from mjlab.sim import Simulation
+
+
+def test_private_names_exist(known_env):
+  # focusnav.sensors.raycast reads the scene's BVH render context.
+  assert known_env.sim._sensor_context is not None
+  assert hasattr(known_env.sim._sensor_context, "render_context")
+  assert isinstance(known_env.sim, Simulation)
+  params = inspect.signature(mujoco_warp.rays).parameters
+  for name in ("m", "d", "pnt", "vec", "geomgroup", "flg_static", "bodyexclude", "dist", "geomid", "normal", "rc"):
+    assert name in params
+  # Moving obstacles advance in Entity.update(dt), called after every physics sub-step.
+  assert "dt" in inspect.signature(Entity.update).parameters
+  # GoalCommand overrides compute() and uses the base class's time_left buffer.
+  assert "time_left" in inspect.getsource(CommandTerm.__init__)
+  # The goal command's curriculum reads its private last distance.
+  term = known_env.command_manager.get_term("goal")
+  assert term._last_dist.shape == (known_env.num_envs,)
