@@ -32,7 +32,9 @@ class KnownSceneCfg(PillarForestTerrainCfg):
     pillars = spec.worldbody.add_body(name="pillars")
     cx, cy = self.size[0] / 2, self.size[1] / 2
     geoms = [
-      body.add_geom(type=mujoco.mjtGeom.mjGEOM_BOX, size=(cx, cy, 0.5), pos=(cx, cy, -0.5)),
+      body.add_geom(
+        type=mujoco.mjtGeom.mjGEOM_BOX, size=(cx, cy, 0.5), pos=(cx, cy, -0.5)
+      ),
       body.add_geom(
         type=mujoco.mjtGeom.mjGEOM_BOX,
         size=((cx - STEP_X) / 2, cy, 0.5),

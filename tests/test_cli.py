@@ -18,7 +18,9 @@ def small_cfg(tmp_path: Path, iterations: int = 2) -> TrainConfig:
   env.scene.num_envs = 2
   env.scene.terrain.terrain_generator.num_rows = 1
   env.scene.terrain.max_init_terrain_level = 0
-  cfg = TrainConfig(env=env, agent=load_rl_cfg(ORACLE_FLAT), log_root=str(tmp_path), smoke=True)
+  cfg = TrainConfig(
+    env=env, agent=load_rl_cfg(ORACLE_FLAT), log_root=str(tmp_path), smoke=True
+  )
   cfg.agent.max_iterations = iterations
   return cfg
 
@@ -65,7 +67,9 @@ def test_play_loads_checkpoint_and_reports_metrics(trained):
   env_cfg = load_env_cfg(ORACLE_FLAT, play=True)
   env_cfg.scene.num_envs = 2
   env_cfg.scene.terrain.terrain_generator.num_rows = 1
-  episodes, track, env = play(env_cfg, cfg.agent, str(checkpoints(run_dir)[-1]), 2, "cpu")
+  episodes, track, env = play(
+    env_cfg, cfg.agent, str(checkpoints(run_dir)[-1]), 2, "cpu"
+  )
   env.close()
   assert len(episodes) == 2
   for ep in episodes:
@@ -96,7 +100,10 @@ def test_checkpoint_of_other_shape_names_the_tensor(trained, tmp_path):
 
 def focusnav(*args: str) -> subprocess.CompletedProcess:
   return subprocess.run(
-    [sys.executable, "-m", "focusnav.cli", *args], capture_output=True, text=True, timeout=300
+    [sys.executable, "-m", "focusnav.cli", *args],
+    capture_output=True,
+    text=True,
+    timeout=300,
   )
 
 

@@ -4,10 +4,10 @@ import math
 
 import pytest
 import torch
+from conftest import PILLAR_HALF, PILLAR_TOP, PILLAR_XY, STEP_HEIGHT
 from mjlab.envs import ManagerBasedRlEnv
 from mjlab.tasks.registry import load_env_cfg
 
-from conftest import PILLAR_HALF, PILLAR_TOP, PILLAR_XY, STEP_HEIGHT
 from focusnav.sensors.map_pattern import MapGridPatternCfg
 from focusnav.tasks.nav import ORACLE_FLAT, ORACLE_ROUGH
 from focusnav.tasks.nav.env_cfgs import GOAL
@@ -96,7 +96,9 @@ def test_time_remaining_counts_down(known_env):
   for _ in range(5):
     env.step(zero_action(env))
   assert torch.allclose(term.command[:, 3], t0 - 5 * env.step_dt, atol=1e-5)
-  expected = term.distance0 / torch.tensor(term.cfg.speed_range[1]) + term.cfg.time_slack
+  expected = (
+    term.distance0 / torch.tensor(term.cfg.speed_range[1]) + term.cfg.time_slack
+  )
   assert (term.t_max >= expected - 1e-5).all()
 
 
@@ -117,7 +119,9 @@ def test_reachability_projects_goal_off_the_pillar(known_env):
   cross = rel[:, 0] * direction[:, 1] - rel[:, 1] * direction[:, 0]
   assert cross.abs().max() < 1e-5
   along = rel.norm(dim=-1)
-  entry = (PILLAR_XY[0] - PILLAR_HALF) / direction[0, 0]  # where the line enters the box
+  entry = (PILLAR_XY[0] - PILLAR_HALF) / direction[
+    0, 0
+  ]  # where the line enters the box
   assert (along <= entry - term.cfg.clearance + 1e-5).all()
   assert (along >= entry - term.cfg.clearance - 2 * term.cfg.line_spacing).all()
   assert goal_z.tolist() == pytest.approx([STEP_HEIGHT] * 2, abs=1e-5)  # on the step
@@ -139,7 +143,9 @@ def test_nan_in_one_env_resets_only_that_env(known_env):
   assert terminated.tolist() == [False, True]
   assert env.episode_length_buf.tolist() == [int(before[0]) + 1, 0]
   assert extras["log"]["Episode_Termination/nan_detection"] > 0
-  assert torch.isfinite(env.sim.data.qpos).all() and torch.isfinite(env.sim.data.qvel).all()
+  assert (
+    torch.isfinite(env.sim.data.qpos).all() and torch.isfinite(env.sim.data.qvel).all()
+  )
   env.step(zero_action(env))
   assert torch.isfinite(env.sim.data.qvel).all()
 

@@ -60,7 +60,9 @@ def test_eq13_stability_metric_hand_values():
 
 def test_roll_pitch_from_gravity():
   a = 0.3
-  g = torch.tensor([[math.sin(a), 0.0, -math.cos(a)], [0.0, -math.sin(a), -math.cos(a)]])
+  g = torch.tensor(
+    [[math.sin(a), 0.0, -math.cos(a)], [0.0, -math.sin(a), -math.cos(a)]]
+  )
   rp = roll_pitch_from_gravity(g)
   assert rp.flatten().tolist() == pytest.approx([0.0, a, a, 0.0], abs=1e-6)
 
@@ -71,10 +73,12 @@ def test_goal_in_yaw_frame_and_heading_error():
   p = goal_in_yaw_frame(
     torch.tensor([[1.0, 3.0, 0.0]]), torch.tensor([[1.0, 1.0, 0.7]]), quat
   )
-  assert p.flatten().tolist() == pytest.approx([2.0, 0.0], abs=1e-6)  # goal straight ahead
-  assert heading_error(torch.tensor([[1.0, 1.0], [-1.0, 0.0]])).tolist() == pytest.approx(
-    [math.pi / 4, math.pi]
-  )
+  assert p.flatten().tolist() == pytest.approx(
+    [2.0, 0.0], abs=1e-6
+  )  # goal straight ahead
+  assert heading_error(
+    torch.tensor([[1.0, 1.0], [-1.0, 0.0]])
+  ).tolist() == pytest.approx([math.pi / 4, math.pi])
 
 
 def test_window_max_and_reachability_projection():

@@ -18,7 +18,19 @@ def test_private_names_exist(known_env):
   assert hasattr(known_env.sim._sensor_context, "render_context")
   assert isinstance(known_env.sim, Simulation)
   params = inspect.signature(mujoco_warp.rays).parameters
-  for name in ("m", "d", "pnt", "vec", "geomgroup", "flg_static", "bodyexclude", "dist", "geomid", "normal", "rc"):
+  for name in (
+    "m",
+    "d",
+    "pnt",
+    "vec",
+    "geomgroup",
+    "flg_static",
+    "bodyexclude",
+    "dist",
+    "geomid",
+    "normal",
+    "rc",
+  ):
     assert name in params
   # Moving obstacles advance in Entity.update(dt), called after every physics sub-step.
   assert "dt" in inspect.signature(Entity.update).parameters

@@ -5,7 +5,10 @@ import math
 import mujoco
 import numpy as np
 import pytest
-from mjlab.terrains import BoxInvertedPyramidStairsTerrainCfg, BoxPyramidStairsTerrainCfg
+from mjlab.terrains import (
+  BoxInvertedPyramidStairsTerrainCfg,
+  BoxPyramidStairsTerrainCfg,
+)
 from mjlab.terrains.terrain_generator import TerrainGenerator, TerrainGeneratorCfg
 
 from focusnav.terrains.geom_groups import PILLAR_GROUP
@@ -44,14 +47,23 @@ def heights_along_x(model, data, origin, xs, y=0.0, groups=(0,)):
   heights = []
   for x in xs:
     pnt = np.array([origin[0] + x, origin[1] + y, 10.0])
-    dist = mujoco.mj_ray(model, data, pnt, np.array([0.0, 0.0, -1.0]), geomgroup, 1, -1, geomid)
+    dist = mujoco.mj_ray(
+      model, data, pnt, np.array([0.0, 0.0, -1.0]), geomgroup, 1, -1, geomid
+    )
     heights.append(10.0 - dist if dist >= 0 else np.nan)
   return np.array(heights)
 
 
-@pytest.mark.parametrize("cls", [BoxPyramidStairsTerrainCfg, BoxInvertedPyramidStairsTerrainCfg])
+@pytest.mark.parametrize(
+  "cls", [BoxPyramidStairsTerrainCfg, BoxInvertedPyramidStairsTerrainCfg]
+)
 def test_stair_rise(cls):
-  sub = cls(step_height_range=STAIR_HEIGHT_RANGE, step_width=0.3, platform_width=3.0, border_width=0.5)
+  sub = cls(
+    step_height_range=STAIR_HEIGHT_RANGE,
+    step_width=0.3,
+    platform_width=3.0,
+    border_width=0.5,
+  )
   d = 0.8
   model, data, origin = build(sub, d)
   xs = np.arange(1.6, 4.4, 0.05)
@@ -110,6 +122,15 @@ def test_forest_density_and_clearance():
 
 def test_rough_world_has_every_sub_terrain():
   cfg = nav_terrain_cfg("rough", num_rows=2)
-  assert {"flat", "forest", "stairs_up", "stairs_down", "slope_up", "slope_down", "gaps", "rough"} <= set(cfg.sub_terrains)
+  assert {
+    "flat",
+    "forest",
+    "stairs_up",
+    "stairs_down",
+    "slope_up",
+    "slope_down",
+    "gaps",
+    "rough",
+  } <= set(cfg.sub_terrains)
   with pytest.raises(ValueError, match="unknown terrain kind"):
     nav_terrain_cfg("moon")

@@ -34,8 +34,9 @@ def _tyro_flags():
 
 
 def _task_ids() -> list[str]:
-  import focusnav.tasks  # noqa: F401
   from mjlab.tasks.registry import list_tasks
+
+  import focusnav.tasks  # noqa: F401
 
   return [t for t in list_tasks() if t.startswith("FocusNav-")]
 
@@ -43,10 +44,14 @@ def _task_ids() -> list[str]:
 def _require_task(argv: list[str], verb: str) -> tuple[str, list[str]]:
   tasks = _task_ids()
   if not argv or argv[0].startswith("-"):
-    print(f"usage: focusnav {verb} <task> [flags]\nvalid task ids:\n  " + "\n  ".join(tasks))
+    print(
+      f"usage: focusnav {verb} <task> [flags]\nvalid task ids:\n  " + "\n  ".join(tasks)
+    )
     raise SystemExit(2)
   if argv[0] not in tasks:
-    print(f"error: unknown task id '{argv[0]}'. Valid task ids:\n  " + "\n  ".join(tasks))
+    print(
+      f"error: unknown task id '{argv[0]}'. Valid task ids:\n  " + "\n  ".join(tasks)
+    )
     raise SystemExit(2)
   return argv[0], argv[1:]
 
@@ -106,16 +111,22 @@ def run_train(task: str, cfg: TrainConfig) -> Path:
     cpu_smoke(cfg.agent)
   device = cfg.device or default_device()
   log_dir = (
-    Path(cfg.log_root) / cfg.agent.experiment_name / datetime.now().strftime("%Y-%m-%d_%H-%M-%S")
+    Path(cfg.log_root)
+    / cfg.agent.experiment_name
+    / datetime.now().strftime("%Y-%m-%d_%H-%M-%S")
   ).resolve()
-  print(f"[focusnav] training {task} on {device}, {cfg.env.scene.num_envs} envs -> {log_dir}")
+  print(
+    f"[focusnav] training {task} on {device}, {cfg.env.scene.num_envs} envs -> {log_dir}"
+  )
   env = build_env(cfg.env, device, cfg.agent.clip_actions)
   dump_yaml(log_dir / "params" / "env.yaml", asdict(cfg.env))
   dump_yaml(log_dir / "params" / "agent.yaml", asdict(cfg.agent))
   runner = build_runner(env, cfg.agent, str(log_dir), device)
   if cfg.resume:
     runner.load(cfg.resume)
-    print(f"[focusnav] resumed from {cfg.resume} at iteration {runner.current_learning_iteration}")
+    print(
+      f"[focusnav] resumed from {cfg.resume} at iteration {runner.current_learning_iteration}"
+    )
   runner.learn(cfg.agent.max_iterations, init_at_random_ep_len=cfg.resume is None)
   env.close()
   return log_dir
@@ -127,7 +138,11 @@ def train_main(argv: list[str]) -> None:
   task, rest = _require_task(argv, "train")
   default = TrainConfig(env=load_env_cfg(task), agent=load_rl_cfg(task))
   cfg = tyro.cli(
-    TrainConfig, args=rest, default=default, prog=f"focusnav train {task}", config=_tyro_flags()
+    TrainConfig,
+    args=rest,
+    default=default,
+    prog=f"focusnav train {task}",
+    config=_tyro_flags(),
   )
   run_train(task, cfg)
 
@@ -178,13 +193,21 @@ def play_main(argv: list[str]) -> None:
 
   task, rest = _require_task(argv, "play")
   default = PlayConfig(env=load_env_cfg(task, play=True), agent=load_rl_cfg(task))
-  cfg = tyro.cli(PlayConfig, args=rest, default=default, prog=f"focusnav play {task}", config=_tyro_flags())
+  cfg = tyro.cli(
+    PlayConfig,
+    args=rest,
+    default=default,
+    prog=f"focusnav play {task}",
+    config=_tyro_flags(),
+  )
   if not cfg.checkpoint:
     print("error: --checkpoint PATH is required")
     raise SystemExit(2)
   cfg.env.scene.num_envs = cfg.num_envs
   try:
-    episodes, _, env = play(cfg.env, cfg.agent, cfg.checkpoint, cfg.episodes, cfg.device or default_device())
+    episodes, _, env = play(
+      cfg.env, cfg.agent, cfg.checkpoint, cfg.episodes, cfg.device or default_device()
+    )
   except (CheckpointMismatchError, FileNotFoundError) as exc:
     print(f"error: {exc}")
     raise SystemExit(2) from None
@@ -193,7 +216,9 @@ def play_main(argv: list[str]) -> None:
   print(format_table({task: summary}))
   if cfg.json:
     Path(cfg.json).parent.mkdir(parents=True, exist_ok=True)
-    Path(cfg.json).write_text(json.dumps({"task": task, "summary": summary, "episodes": episodes}, indent=2))
+    Path(cfg.json).write_text(
+      json.dumps({"task": task, "summary": summary, "episodes": episodes}, indent=2)
+    )
 
 
 # --- demo ------------------------------------------------------------------
@@ -236,7 +261,9 @@ def bench_main(argv: list[str]) -> None:
     raise SystemExit(2)
   from focusnav.evaluation.bench import EnvBenchConfig, bench_env
 
-  cfg = tyro.cli(EnvBenchConfig, args=argv[1:], prog="focusnav bench env", config=_tyro_flags())
+  cfg = tyro.cli(
+    EnvBenchConfig, args=argv[1:], prog="focusnav bench env", config=_tyro_flags()
+  )
   result = bench_env(cfg)
   print(json.dumps(result, indent=2))
 
@@ -260,5 +287,7 @@ def main(argv: list[str] | None = None) -> None:
   else:
     print(f"error: unknown verb '{verb}'\n\n{USAGE}")
     raise SystemExit(2)
+
+
 if __name__ == "__main__":
   main()

@@ -38,11 +38,15 @@ def run_demo(cfg) -> Path:
   env_cfg.scene.terrain.terrain_generator.num_rows = 2
   env_cfg.scene.terrain.max_init_terrain_level = 1
   agent = load_rl_cfg(ORACLE_ROUGH)
-  train = TrainConfig(env=env_cfg, agent=agent, log_root=str(out / "train"), smoke=True, device=device)
+  train = TrainConfig(
+    env=env_cfg, agent=agent, log_root=str(out / "train"), smoke=True, device=device
+  )
   train.agent = replace(agent, max_iterations=cfg.iterations)
   print(f"[demo] 1/2 training {ORACLE_ROUGH} for {cfg.iterations} PPO iterations")
   run_dir = run_train(ORACLE_ROUGH, train)
-  checkpoint = sorted(run_dir.glob("model_*.pt"), key=lambda p: int(p.stem.split("_")[1]))[-1]
+  checkpoint = sorted(
+    run_dir.glob("model_*.pt"), key=lambda p: int(p.stem.split("_")[1])
+  )[-1]
 
   rows, figures = {}, {}
   for i, name in enumerate(cfg.scenarios, start=1):

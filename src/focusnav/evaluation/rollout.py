@@ -81,11 +81,20 @@ def summarize(episodes: list[dict[str, float]]) -> dict[str, dict[str, float]]:
 
 def format_table(rows: dict[str, dict[str, dict[str, float]]]) -> str:
   """Plain-text table: one row per scenario, mean +- std of each metric."""
-  head = ["scenario", "success %", "traverse %", "collision %/s", "stability", "episodes"]
+  head = [
+    "scenario",
+    "success %",
+    "traverse %",
+    "collision %/s",
+    "stability",
+    "episodes",
+  ]
   lines = [" | ".join(f"{h:>14}" for h in head)]
   for name, s in rows.items():
-    cells = [name] + [
-      f"{s[k]['mean']:.2f}+-{s[k]['std']:.2f}" for k in METRIC_KEYS
-    ] + [str(s["success"]["n"])]
+    cells = (
+      [name]
+      + [f"{s[k]['mean']:.2f}+-{s[k]['std']:.2f}" for k in METRIC_KEYS]
+      + [str(s["success"]["n"])]
+    )
     lines.append(" | ".join(f"{c:>14}" for c in cells))
   return "\n".join(lines)

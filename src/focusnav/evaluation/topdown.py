@@ -26,7 +26,9 @@ def tile_heightmap(
   n = int(round(2 * half / resolution))
   c = (torch.arange(n, device=env.device) + 0.5) * resolution - half
   gy, gx = torch.meshgrid(c, c, indexing="ij")
-  caster = BatchRaycaster(env.sim, n * n, (TERRAIN_GROUP, PILLAR_GROUP), max_distance=50.0)
+  caster = BatchRaycaster(
+    env.sim, n * n, (TERRAIN_GROUP, PILLAR_GROUP), max_distance=50.0
+  )
   origins = torch.zeros(env.num_envs, n * n, 3, device=env.device)
   origins[..., 2] = 100.0
   origins[env_id, :, 0] = center[0] + gx.flatten()
@@ -69,12 +71,19 @@ def plot_topdown(
     colors=["#222222"],
   )
   fig.colorbar(im, ax=ax, fraction=0.046, label="ground height [m]")
-  for i, (name, xy) in enumerate(track.obstacles_xy.items()):
+  for i, xy in enumerate(track.obstacles_xy.values()):
     if not xy:
       continue
     xy = np.asarray(xy)
-    ax.plot(xy[:, 0], xy[:, 1], "-", color="tab:red", alpha=0.6, lw=1.5,
-            label="moving obstacles" if i == 0 else None)
+    ax.plot(
+      xy[:, 0],
+      xy[:, 1],
+      "-",
+      color="tab:red",
+      alpha=0.6,
+      lw=1.5,
+      label="moving obstacles" if i == 0 else None,
+    )
     ax.plot(xy[-1, 0], xy[-1, 1], "o", color="tab:red", ms=6)
   if track.robot_xy:
     xy = np.asarray(track.robot_xy)

@@ -38,7 +38,9 @@ def check_state_dict_fits(
   if missing:
     raise CheckpointMismatchError(f"{what}: checkpoint lacks tensor '{missing[0]}'")
   if extra:
-    raise CheckpointMismatchError(f"{what}: checkpoint has unexpected tensor '{extra[0]}'")
+    raise CheckpointMismatchError(
+      f"{what}: checkpoint has unexpected tensor '{extra[0]}'"
+    )
   for key, tensor in expected.items():
     if tuple(found[key].shape) != tuple(tensor.shape):
       raise CheckpointMismatchError(
@@ -55,7 +57,9 @@ def load_checkpoint(path: str | os.PathLike) -> dict:
   try:
     data = torch.load(path, map_location="cpu", weights_only=False)
   except Exception as exc:  # noqa: BLE001 - any unpickling failure means "not ours"
-    raise CheckpointMismatchError(f"{path} is not a readable checkpoint ({exc})") from exc
+    raise CheckpointMismatchError(
+      f"{path} is not a readable checkpoint ({exc})"
+    ) from exc
   if not isinstance(data, dict) or "actor_state_dict" not in data:
     raise CheckpointMismatchError(f"{path} is not a FocusNav/rsl_rl runner checkpoint")
   return data

@@ -23,7 +23,9 @@ class OracleRunner(MjlabOnPolicyRunner):
 
   def load(self, path: str, load_cfg=None, strict: bool = True, map_location=None):
     data = load_checkpoint(path)
-    check_state_dict_fits(self.alg.actor.state_dict(), data["actor_state_dict"], "actor")
+    check_state_dict_fits(
+      self.alg.actor.state_dict(), data["actor_state_dict"], "actor"
+    )
     if "critic_state_dict" in data:
       check_state_dict_fits(
         self.alg.critic.state_dict(), data["critic_state_dict"], "critic"

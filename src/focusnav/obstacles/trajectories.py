@@ -43,7 +43,9 @@ def sample_segments(
   mid = torch.where(crossing.unsqueeze(-1), mid_line, mid_free)
 
   line_yaw = torch.atan2(line[:, 1], line[:, 0])
-  perp = line_yaw + math.pi / 2 + torch.empty(k, device=dev).uniform_(-1, 1) * math.pi / 4
+  perp = (
+    line_yaw + math.pi / 2 + torch.empty(k, device=dev).uniform_(-1, 1) * math.pi / 4
+  )
   free = torch.empty(k, device=dev).uniform_(-math.pi, math.pi)
   yaw = torch.where(crossing, perp, free)
   direction = torch.stack([torch.cos(yaw), torch.sin(yaw)], dim=-1)

@@ -36,7 +36,9 @@ def rough_ground() -> BoxRandomGridTerrainCfg:
 
 def unstructured_sub_terrains() -> dict[str, SubTerrainCfg]:
   """Stairs up and down, slopes, gaps and rough ground (with a forest on it)."""
-  stairs = dict(step_height_range=STAIR_HEIGHT_RANGE, step_width=0.3, platform_width=3.0)
+  stairs = dict(
+    step_height_range=STAIR_HEIGHT_RANGE, step_width=0.3, platform_width=3.0
+  )
   return {
     "stairs_down": BoxPyramidStairsTerrainCfg(border_width=0.5, **stairs),
     "stairs_up": BoxInvertedPyramidStairsTerrainCfg(border_width=0.5, **stairs),

@@ -166,7 +166,9 @@ class PillarForestTerrainCfg(SubTerrainCfg):
   """Fraction of pillars that are boxes instead of cylinders."""
 
   def num_pillars(self, difficulty: float) -> int:
-    return int(round(_lerp(self.density_range, difficulty) * self.size[0] * self.size[1]))
+    return int(
+      round(_lerp(self.density_range, difficulty) * self.size[0] * self.size[1])
+    )
 
   def function(
     self, difficulty: float, spec: mujoco.MjSpec, rng: np.random.Generator

@@ -49,7 +49,9 @@ _VELOCITY_ONLY_REWARDS = (
 )
 
 
-def _map_sensors(pattern: MapGridPatternCfg) -> tuple[RayCastSensorCfg, RayCastSensorCfg]:
+def _map_sensors(
+  pattern: MapGridPatternCfg,
+) -> tuple[RayCastSensorCfg, RayCastSensorCfg]:
   def make(name: str, groups: tuple[int, ...]) -> RayCastSensorCfg:
     return RayCastSensorCfg(
       name=name,
@@ -61,7 +63,9 @@ def _map_sensors(pattern: MapGridPatternCfg) -> tuple[RayCastSensorCfg, RayCastS
       include_geom_groups=groups,
     )
 
-  return make(MAP_TERRAIN, (0,)), make(MAP_FULL, (0, PILLAR_GROUP, MOVING_OBSTACLE_GROUP))
+  return make(MAP_TERRAIN, (0,)), make(
+    MAP_FULL, (0, PILLAR_GROUP, MOVING_OBSTACLE_GROUP)
+  )
 
 
 def _obstacle_contact(name: str, primary: ContactMatch) -> ContactSensorCfg:
@@ -94,7 +98,9 @@ def oracle_env_cfg(
   assert cfg.scene.terrain is not None
   cfg.scene.terrain.terrain_generator = gen
   cfg.scene.terrain.max_init_terrain_level = max(0, num_rows // 2 - 1)
-  has_forest = any(isinstance(s, PillarForestTerrainCfg) for s in gen.sub_terrains.values())
+  has_forest = any(
+    isinstance(s, PillarForestTerrainCfg) for s in gen.sub_terrains.values()
+  )
 
   # Scene: robot, moving obstacles, map rays, collision sensors.
   obstacles = make_moving_obstacle_cfgs(num_obstacles)
@@ -104,12 +110,16 @@ def oracle_env_cfg(
   sensors.extend(_map_sensors(pattern))
   contact_names = []
   if has_forest:
-    sensors.append(_obstacle_contact(PILLAR_CONTACT, ContactMatch(mode="body", pattern="pillars")))
+    sensors.append(
+      _obstacle_contact(PILLAR_CONTACT, ContactMatch(mode="body", pattern="pillars"))
+    )
     contact_names.append(PILLAR_CONTACT)
   for name in obstacles:
     sensor_name = f"{name}_contact"
     sensors.append(
-      _obstacle_contact(sensor_name, ContactMatch(mode="body", pattern="body", entity=name))
+      _obstacle_contact(
+        sensor_name, ContactMatch(mode="body", pattern="body", entity=name)
+      )
     )
     contact_names.append(sensor_name)
   sensors.append(
@@ -143,7 +153,9 @@ def oracle_env_cfg(
     terms = cfg.observations[group].terms
     terms.pop("height_scan", None)
     terms.pop("command", None)
-    terms["command"] = ObservationTermCfg(func=mdp.goal_command, params={"command_name": GOAL})
+    terms["command"] = ObservationTermCfg(
+      func=mdp.goal_command, params={"command_name": GOAL}
+    )
   cfg.observations["maps"] = ObservationGroupCfg(
     terms={
       "maps": ObservationTermCfg(
@@ -169,7 +181,9 @@ def oracle_env_cfg(
     params={"command_name": GOAL, "delta_yaw": 1.0},
   )
   cfg.rewards["obstacle_collision"] = RewardTermCfg(
-    func=mdp.obstacle_collision, weight=-2.0, params={"sensor_names": tuple(contact_names)}
+    func=mdp.obstacle_collision,
+    weight=-2.0,
+    params={"sensor_names": tuple(contact_names)},
   )
   cfg.rewards["posture"] = RewardTermCfg(
     func=envs_mdp.posture,
@@ -193,7 +207,9 @@ def oracle_env_cfg(
 
   # Curriculum on navigation outcome.
   cfg.curriculum = {
-    "terrain_levels": CurriculumTermCfg(func=terrain_levels_nav, params={"command_name": GOAL})
+    "terrain_levels": CurriculumTermCfg(
+      func=terrain_levels_nav, params={"command_name": GOAL}
+    )
   }
 
   if play:
@@ -203,11 +219,15 @@ def oracle_env_cfg(
   return cfg
 
 
-def scenario_env_cfg(name: str, num_envs: int = 1, num_rows: int = 5) -> ManagerBasedRlEnvCfg:
+def scenario_env_cfg(
+  name: str, num_envs: int = 1, num_rows: int = 5
+) -> ManagerBasedRlEnvCfg:
   """Evaluation config of one of the four scenarios in ``SCENARIOS``."""
   if name not in SCENARIOS:
     raise ValueError(f"unknown scenario {name!r}; valid: {', '.join(SCENARIOS)}")
   terrain, dynamic = SCENARIOS[name]
-  cfg = oracle_env_cfg(terrain, num_obstacles=4 if dynamic else 0, play=True, num_rows=num_rows)
+  cfg = oracle_env_cfg(
+    terrain, num_obstacles=4 if dynamic else 0, play=True, num_rows=num_rows
+  )
   cfg.scene.num_envs = num_envs
   return cfg

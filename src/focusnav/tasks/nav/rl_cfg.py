@@ -60,7 +60,9 @@ def oracle_ppo_runner_cfg() -> RslRlOnPolicyRunnerCfg:
   )
 
 
-def cpu_smoke(cfg: RslRlOnPolicyRunnerCfg, iterations: int = 3) -> RslRlOnPolicyRunnerCfg:
+def cpu_smoke(
+  cfg: RslRlOnPolicyRunnerCfg, iterations: int = 3
+) -> RslRlOnPolicyRunnerCfg:
   """CPU smoke preset: a few short iterations (checks the pipeline, learns nothing).
 
   Caps ``max_iterations`` at ``iterations`` and sets ``num_steps_per_env 8``,

@@ -183,7 +183,9 @@ class GoalCommand(CommandTerm):
     bearing = yaw + torch.empty(k, device=self.device).uniform_(*cfg.heading_range)
     direction = torch.stack([torch.cos(bearing), torch.sin(bearing)], dim=-1)
     center = self._env.scene.env_origins[env_ids, :2]
-    dist = torch.minimum(dist, self._distance_to_tile_edge(start[:, :2], direction, center))
+    dist = torch.minimum(
+      dist, self._distance_to_tile_edge(start[:, :2], direction, center)
+    )
     goal_xy, goal_z, projected = self._reachable_goal(start, direction, dist, env_ids)
 
     self.start_w[env_ids] = start
@@ -203,7 +205,9 @@ class GoalCommand(CommandTerm):
   ) -> torch.Tensor:
     """[K] how far one can go from start along direction and stay inside the tile."""
     half = self.cfg.tile_half - self.cfg.tile_margin
-    safe = torch.where(direction.abs() < 1e-6, torch.full_like(direction, 1e-6), direction)
+    safe = torch.where(
+      direction.abs() < 1e-6, torch.full_like(direction, 1e-6), direction
+    )
     bound = torch.where(safe > 0, center + half, center - half)
     t = ((bound - start_xy) / safe).clamp(min=0.0)
     return t.min(dim=-1).values

@@ -15,7 +15,9 @@ def _grid(sensor, shape: tuple[int, int]) -> tuple[torch.Tensor, torch.Tensor]:
   """Hit heights [B, H, W] (NaN on a miss) and the sensor frame z [B, 1, 1]."""
   data = sensor.data
   hit_z = torch.where(
-    data.distances >= 0, data.hit_pos_w[..., 2], torch.full_like(data.distances, torch.nan)
+    data.distances >= 0,
+    data.hit_pos_w[..., 2],
+    torch.full_like(data.distances, torch.nan),
   )
   return hit_z.view(-1, *shape), data.pos_w[:, 2].view(-1, 1, 1)
 

@@ -49,7 +49,9 @@ def non_traversable_along_line(
   return window_max_1d(bad, clearance_radius) > 0.5
 
 
-def project_goal_index(non_traversable: torch.Tensor, last: torch.Tensor) -> torch.Tensor:
+def project_goal_index(
+  non_traversable: torch.Tensor, last: torch.Tensor
+) -> torch.Tensor:
   """Index of the projected goal sample.
 
   Args:

@@ -51,7 +51,10 @@ def track_target_position(
 
 
 def track_target_orientation(
-  env: ManagerBasedRlEnv, command_name: str, delta_yaw: float, entity_name: str = "robot"
+  env: ManagerBasedRlEnv,
+  command_name: str,
+  delta_yaw: float,
+  entity_name: str = "robot",
 ) -> torch.Tensor:
   """Eq. 3 on the live command and the base yaw rate."""
   e_yaw = env.command_manager.get_command(command_name)[:, 2]
@@ -59,7 +62,9 @@ def track_target_orientation(
   return orientation_reward(e_yaw, yaw_rate, delta_yaw)
 
 
-def obstacle_collision(env: ManagerBasedRlEnv, sensor_names: tuple[str, ...]) -> torch.Tensor:
+def obstacle_collision(
+  env: ManagerBasedRlEnv, sensor_names: tuple[str, ...]
+) -> torch.Tensor:
   """[B] 1.0 while the robot touches any obstacle (pillar or moving obstacle)."""
   contact = torch.zeros(env.num_envs, device=env.device)
   for name in sensor_names:
