@@ -8,7 +8,7 @@ from mjlab.terrains import (
   BoxFlatTerrainCfg,
   BoxInvertedPyramidStairsTerrainCfg,
   BoxPyramidStairsTerrainCfg,
-  BoxRandomGridTerrainCfg,
+  HfRandomUniformTerrainCfg,
 )
 from mjlab.terrains.terrain_generator import SubTerrainCfg, TerrainGeneratorCfg
 
@@ -25,12 +25,15 @@ STAIR_HEIGHT_RANGE = (0.02, 0.20)
 """Step rise over the curriculum [m]; 0.16 m is reached at 78 % of the levels."""
 
 
-def rough_ground() -> BoxRandomGridTerrainCfg:
-  return BoxRandomGridTerrainCfg(
-    grid_width=0.5,
-    grid_height_range=(0.01, 0.06),
-    platform_width=1.5,
-    merge_similar_heights=True,
+def rough_ground() -> HfRandomUniformTerrainCfg:
+  """Random rough ground, 1-6 cm bumps.
+
+  A heightfield rather than a grid of boxes: one geom per tile instead of ~400 keeps
+  MuJoCo Warp's CPU collision pass fast (measured 55 -> 83 env-steps/s at 16 envs);
+  the price is slower map rays on these tiles only.
+  """
+  return HfRandomUniformTerrainCfg(
+    noise_range=(0.01, 0.06), noise_step=0.01, border_width=0.25
   )
 
 

@@ -135,7 +135,7 @@ def oracle_env_cfg(
     )
   )
   cfg.scene.sensors = tuple(sensors)
-  cfg.sim.nconmax = 120
+  cfg.sim.nconmax = 80
   cfg.sim.njmax = 1500
 
   # Command.
