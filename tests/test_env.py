@@ -166,3 +166,21 @@ def test_registered_tasks_step_without_nan(task, play):
     assert all(torch.isfinite(v).all() for v in obs.values())
     assert torch.isfinite(rew).all()
   env.close()
+
+
+def test_episode_metrics_of_a_finished_episode(known_env):
+  env = known_env
+  env.reset()
+  term = env.command_manager.get_term(GOAL)
+  n_log = len(term.episode_log)
+  steps = 0
+  for steps in range(1, 400):
+    _, _, terminated, timed_out, _ = env.step(zero_action(env))
+    if terminated[0] or timed_out[0]:
+      break
+  done = term.episode_log[n_log:]
+  ep = next(e for e in done if abs(e["duration_s"] - steps * env.step_dt) < 1e-5)
+  assert ep["failed"] == float(bool(terminated[0]))
+  assert 0.0 < ep["stability"] < 1.0  # a standing-then-falling robot wobbles
+  assert 0.0 <= ep["traverse_rate"] <= 1.0
+  assert ep["success"] == 0.0

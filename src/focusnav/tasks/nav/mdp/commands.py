@@ -155,10 +155,15 @@ class GoalCommand(CommandTerm):
     return self.t_max - self.time_left
 
   def compute(self, dt, env_ids: torch.Tensor | None = None) -> None:
-    """Count time down without time-based resampling (goals change only on reset)."""
-    self._update_metrics()
+    """Count time down without time-based resampling (goals change only on reset).
+
+    Episode metrics accumulate only on real env steps (``env_ids`` None) and only for
+    envs that advanced (``dt`` > 0; freshly reset envs get dt = 0).
+    """
     if env_ids is None:
       self.time_left -= dt
+      advanced = torch.as_tensor(dt, device=self.device).expand(self.num_envs) > 0
+      self._accumulate(advanced)
     else:
       self.time_left[env_ids] -= dt
     self._update_command(env_ids)
@@ -293,18 +298,21 @@ class GoalCommand(CommandTerm):
   # --- metrics ---------------------------------------------------------------
 
   def _update_metrics(self) -> None:
+    """Unused: metrics accumulate in ``_accumulate``, called from ``compute``."""
+
+  def _accumulate(self, mask: torch.Tensor) -> None:
+    """Add this step's state to the episode metrics of envs in ``mask`` [B] bool."""
     data = self.robot.data
     dist = (self.goal_w[:, :2] - data.root_link_pos_w[:, :2]).norm(dim=-1)
-    self._last_dist = dist
-    self.reached |= dist < self.cfg.success_radius
+    self._last_dist = torch.where(mask, dist, self._last_dist)
+    self.reached |= mask & (dist < self.cfg.success_radius)
     k = self.cfg.stability_k or ()
-    self._stability_sum += stability_metric(
-      data.projected_gravity_b, data.root_link_ang_vel_b, *k
-    )
-    self._steps += 1
-    colliding = self._obstacle_contact()
+    s_m = stability_metric(data.projected_gravity_b, data.root_link_ang_vel_b, *k)
+    self._stability_sum += torch.where(mask, s_m, torch.zeros_like(s_m))
+    self._steps += mask.float()
+    colliding = self._obstacle_contact() & mask
     self._collision_events += (colliding & ~self._colliding).float()
-    self._colliding = colliding
+    self._colliding = torch.where(mask, colliding, self._colliding)
 
   def _obstacle_contact(self) -> torch.Tensor:
     contact = torch.zeros(self.num_envs, dtype=torch.bool, device=self.device)
