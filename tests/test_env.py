@@ -174,7 +174,8 @@ def test_episode_metrics_of_a_finished_episode(known_env):
   term = env.command_manager.get_term(GOAL)
   n_log = len(term.episode_log)
   steps = 0
-  for steps in range(1, 400):
+  for _ in range(400):
+    steps += 1
     _, _, terminated, timed_out, _ = env.step(zero_action(env))
     if terminated[0] or timed_out[0]:
       break

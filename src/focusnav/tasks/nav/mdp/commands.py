@@ -338,7 +338,9 @@ class GoalCommand(CommandTerm):
     success = self.reached[ids] & ~failed
     progress = (1.0 - self._last_dist[ids] / self.distance0[ids]).clamp(0.0, 1.0)
     traverse = torch.where(success, torch.ones_like(progress), progress)
-    duration = (self._steps[ids] * self._env.step_dt).clamp(min=self._env.step_dt)
+    # mjlab resets a finished env before commands update, so the command never sees the
+    # terminal step's state; the step itself still counts towards the duration.
+    duration = (self._steps[ids] + 1) * self._env.step_dt
     collision = 100.0 * self._collision_events[ids] / duration
     stability = self._stability_sum[ids] / self._steps[ids].clamp(min=1)
     values = {
