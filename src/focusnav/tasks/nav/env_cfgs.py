@@ -136,6 +136,9 @@ def oracle_env_cfg(
   )
   cfg.scene.sensors = tuple(sensors)
   cfg.sim.nconmax = 80
+  # ~2.4x mjlab's geom count (pillars, stairs, gap rings): sweep-and-prune beats the
+  # default all-pairs broadphase here (measured 74 -> 84 env-steps/s, 16 envs, CPU).
+  cfg.sim.mujoco.broadphase = "sap_segmented"
   cfg.sim.njmax = 1500
 
   # Command.
