@@ -12,9 +12,13 @@ from mjlab.terrains import (
 from mjlab.terrains.terrain_generator import TerrainGenerator, TerrainGeneratorCfg
 
 from focusnav.terrains.geom_groups import PILLAR_GROUP
-from focusnav.terrains.presets import STAIR_HEIGHT_RANGE, TILE_SIZE, nav_terrain_cfg
+from focusnav.terrains.presets import (
+  STAIR_HEIGHT_RANGE,
+  TILE_SIZE,
+  nav_terrain_cfg,
+  unstructured_sub_terrains,
+)
 from focusnav.terrains.sub_terrains import (
-  GapTerrainCfg,
   PillarForestTerrainCfg,
   PyramidSlopeTerrainCfg,
 )
@@ -58,12 +62,9 @@ def heights_along_x(model, data, origin, xs, y=0.0, groups=(0,)):
   "cls", [BoxPyramidStairsTerrainCfg, BoxInvertedPyramidStairsTerrainCfg]
 )
 def test_stair_rise(cls):
-  sub = cls(
-    step_height_range=STAIR_HEIGHT_RANGE,
-    step_width=0.3,
-    platform_width=3.0,
-    border_width=0.5,
-  )
+  name = "stairs_down" if cls is BoxPyramidStairsTerrainCfg else "stairs_up"
+  sub = unstructured_sub_terrains()[name]
+  assert isinstance(sub, cls)
   d = 0.8
   model, data, origin = build(sub, d)
   xs = np.arange(1.6, 4.4, 0.05)
@@ -89,7 +90,7 @@ def test_slope_angle(inverted):
 
 
 def test_gap_width_and_depth():
-  sub = GapTerrainCfg(gap_width_range=(0.05, 0.30))
+  sub = unstructured_sub_terrains()["gaps"]
   model, data, origin = build(sub, 1.0)
   xs = np.arange(0.0, 4.9, 0.002)
   h = heights_along_x(model, data, origin, xs, y=0.1)

@@ -39,15 +39,20 @@ def rough_ground() -> HfRandomUniformTerrainCfg:
 
 def unstructured_sub_terrains() -> dict[str, SubTerrainCfg]:
   """Stairs up and down, slopes, gaps and rough ground (with a forest on it)."""
+  # Five 0.3 m steps between a 4 m platform and a 1.5 m flat border: enough stairs to
+  # climb, and half the geoms of filling the tile with steps (CPU collision cost).
   stairs = dict(
-    step_height_range=STAIR_HEIGHT_RANGE, step_width=0.3, platform_width=3.0
+    step_height_range=STAIR_HEIGHT_RANGE,
+    step_width=0.3,
+    platform_width=4.0,
+    border_width=1.5,
   )
   return {
-    "stairs_down": BoxPyramidStairsTerrainCfg(border_width=0.5, **stairs),
-    "stairs_up": BoxInvertedPyramidStairsTerrainCfg(border_width=0.5, **stairs),
+    "stairs_down": BoxPyramidStairsTerrainCfg(**stairs),
+    "stairs_up": BoxInvertedPyramidStairsTerrainCfg(**stairs),
     "slope_down": PyramidSlopeTerrainCfg(slope_range_deg=(0.0, 22.0)),
     "slope_up": PyramidSlopeTerrainCfg(slope_range_deg=(0.0, 22.0), inverted=True),
-    "gaps": GapTerrainCfg(gap_width_range=(0.05, 0.30)),
+    "gaps": GapTerrainCfg(gap_width_range=(0.05, 0.30), ring_width=1.2),
     "rough": rough_ground(),
     "forest_rough": PillarForestTerrainCfg(base=rough_ground()),
   }
