@@ -35,7 +35,7 @@ def test_maps_see_known_step_and_pillar(known_env):
   env.scene["obstacle_0"].park(torch.arange(env.num_envs))
   env.step(zero_action(env))
   m = maps(env)[0]
-  base_z = float(env.scene["map_full"].data.pos_w[0, 2])
+  base_z = float(env.scene["map_rays"].data.pos_w[0, 2])
   assert m.shape == (2, 40, 40)
   assert float(m[0][cell(0.45, 0.05)]) == pytest.approx(0.0 - base_z, abs=1e-3)
   assert float(m[0][cell(1.45, 0.05)]) == pytest.approx(STEP_HEIGHT - base_z, abs=1e-3)

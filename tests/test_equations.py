@@ -104,18 +104,23 @@ def test_gap_is_non_traversable_along_line():
   assert bad[0].tolist() == [False] * 5 + [True] * 3 + [False] * 3 + [True]
 
 
-def test_maps_from_ray_grids():
-  terrain = torch.zeros(1, 6, 6)
-  terrain[0, 4:, :] = 0.15  # a step at rows 4..5
-  terrain[0, 0, 0] = float("nan")  # void
-  full = terrain.clone()
-  full[0, 2, 3] = 1.8  # an obstacle top
-  ie, it = elevation_and_traversability(terrain, full, torch.full((1, 1, 1), 0.8))
+def test_maps_from_ray_grid():
+  top = torch.zeros(1, 8, 8)
+  top[0, 5:, :] = 0.15  # a step at rows 5..7
+  top[0, 0, 0] = float("nan")  # void
+  top[0, 2, 3] = 1.8  # an obstacle top
+  obstacle = torch.zeros(1, 8, 8, dtype=torch.bool)
+  obstacle[0, 2, 3] = True
+  top[0, 7, 6:] = -0.9  # a 2-cell trench, 1.05 m below the step
+  ie, it = elevation_and_traversability(top, obstacle, torch.full((1, 1, 1), 0.8))
   assert float(ie[0, 1, 1]) == pytest.approx(-0.8)
-  assert float(ie[0, 5, 5]) == pytest.approx(0.15 - 0.8)
+  assert float(ie[0, 6, 5]) == pytest.approx(0.15 - 0.8)
   assert float(ie[0, 2, 3]) == pytest.approx(1.0)
+  assert float(ie[0, 0, 0]) == -2.0  # void reads as the low clip
   assert float(it[0, 2, 3]) == 0.0 and float(it[0, 0, 0]) == 0.0
-  assert float(it.sum()) == 36 - 2  # the step is traversable
+  assert it[0, 7, 6:].tolist() == [0.0, 0.0]  # the trench is a gap
+  # The obstacle's top does not turn its neighbours into "gaps"; the step is walkable.
+  assert float(it.sum()) == 64 - 4
 
 
 def test_triangle_wave():

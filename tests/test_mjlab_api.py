@@ -39,3 +39,11 @@ def test_private_names_exist(known_env):
   # The goal command's curriculum reads its private last distance.
   term = known_env.command_manager.get_term("goal")
   assert term._last_dist.shape == (known_env.num_envs,)
+
+
+def test_map_sensor_reads_hit_geom_ids(known_env):
+  sensor = known_env.scene["map_rays"]
+  assert hasattr(sensor, "_ray_geomid")
+  ids = sensor.geom_ids
+  assert ids.shape == sensor.data.distances.shape
+  assert ((ids >= 0) == (sensor.data.distances >= 0)).all()

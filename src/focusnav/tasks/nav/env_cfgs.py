@@ -18,22 +18,22 @@ from mjlab.managers.observation_manager import ObservationGroupCfg, ObservationT
 from mjlab.managers.reward_manager import RewardTermCfg
 from mjlab.managers.scene_entity_config import SceneEntityCfg
 from mjlab.managers.termination_manager import TerminationTermCfg
-from mjlab.sensor import ContactMatch, ContactSensorCfg, ObjRef, RayCastSensorCfg
+from mjlab.sensor import ContactMatch, ContactSensorCfg, ObjRef
 from mjlab.tasks.velocity import mdp as velocity_mdp
 from mjlab.tasks.velocity.config.g1.env_cfgs import unitree_g1_rough_env_cfg
 
 from focusnav.obstacles import make_moving_obstacle_cfgs
 from focusnav.robots import BASE_BODY
 from focusnav.sensors.map_pattern import MapGridPatternCfg
+from focusnav.sensors.map_sensor import MapRayCastSensorCfg
 from focusnav.tasks.nav import mdp
 from focusnav.tasks.nav.mdp.curriculums import terrain_levels_nav
-from focusnav.terrains.geom_groups import MOVING_OBSTACLE_GROUP, PILLAR_GROUP
+from focusnav.terrains.geom_groups import OBSTACLE_GROUPS, TERRAIN_GROUP
 from focusnav.terrains.presets import SCENARIOS, TILE_SIZE, nav_terrain_cfg
 from focusnav.terrains.sub_terrains import PillarForestTerrainCfg
 
 GOAL = "goal"
-MAP_TERRAIN = "map_terrain"
-MAP_FULL = "map_full"
+MAP_SENSOR = "map_rays"
 PILLAR_CONTACT = "pillar_contact"
 ILLEGAL_CONTACT = "illegal_contact"
 
@@ -49,22 +49,15 @@ _VELOCITY_ONLY_REWARDS = (
 )
 
 
-def _map_sensors(
-  pattern: MapGridPatternCfg,
-) -> tuple[RayCastSensorCfg, RayCastSensorCfg]:
-  def make(name: str, groups: tuple[int, ...]) -> RayCastSensorCfg:
-    return RayCastSensorCfg(
-      name=name,
-      frame=ObjRef(type="body", name=BASE_BODY, entity="robot"),
-      ray_alignment="yaw",
-      pattern=pattern,
-      max_distance=pattern.origin_height + 5.0,
-      exclude_parent_body=True,
-      include_geom_groups=groups,
-    )
-
-  return make(MAP_TERRAIN, (0,)), make(
-    MAP_FULL, (0, PILLAR_GROUP, MOVING_OBSTACLE_GROUP)
+def _map_sensor(pattern: MapGridPatternCfg) -> MapRayCastSensorCfg:
+  return MapRayCastSensorCfg(
+    name=MAP_SENSOR,
+    frame=ObjRef(type="body", name=BASE_BODY, entity="robot"),
+    ray_alignment="yaw",
+    pattern=pattern,
+    max_distance=pattern.origin_height + 5.0,
+    exclude_parent_body=True,
+    include_geom_groups=(TERRAIN_GROUP, *OBSTACLE_GROUPS),
   )
 
 
@@ -107,7 +100,7 @@ def oracle_env_cfg(
   cfg.scene.entities.update(obstacles)
   pattern = MapGridPatternCfg()
   sensors = [s for s in cfg.scene.sensors or () if s.name != "terrain_scan"]
-  sensors.extend(_map_sensors(pattern))
+  sensors.append(_map_sensor(pattern))
   contact_names = []
   if has_forest:
     sensors.append(
@@ -163,7 +156,7 @@ def oracle_env_cfg(
     terms={
       "maps": ObservationTermCfg(
         func=mdp.privileged_maps,
-        params={"terrain_sensor": MAP_TERRAIN, "full_sensor": MAP_FULL, "shape": shape},
+        params={"sensor_name": MAP_SENSOR, "shape": shape},
       )
     },
     concatenate_terms=True,
