@@ -11,6 +11,7 @@ from mjlab.tasks.registry import load_env_cfg
 from focusnav.sensors.map_pattern import MapGridPatternCfg
 from focusnav.tasks.nav import ORACLE_FLAT, ORACLE_ROUGH
 from focusnav.tasks.nav.env_cfgs import GOAL
+from focusnav.tasks.nav.mdp import state_blow_up
 
 PATTERN = MapGridPatternCfg()
 
@@ -148,6 +149,10 @@ def test_nan_in_one_env_resets_only_that_env(known_env):
   )
   env.step(zero_action(env))
   assert torch.isfinite(env.sim.data.qvel).all()
+  # A finite blow-up is a failure too (large enough values turn into NaN, caught above).
+  env.sim.data.qvel[0, 0] = 5.0e3
+  assert state_blow_up(env).tolist() == [True, False]
+  assert env.termination_manager.get_term_cfg("state_blow_up").time_out is False
 
 
 @pytest.mark.parametrize("task", [ORACLE_FLAT, ORACLE_ROUGH])

@@ -7,6 +7,7 @@ the task's typed config (``--env.scene.num-envs 4096``, ``--agent.max-iterations
 from __future__ import annotations
 
 import json
+import os
 import sys
 from dataclasses import asdict, dataclass, field
 from datetime import datetime
@@ -57,8 +58,6 @@ def _require_task(argv: list[str], verb: str) -> tuple[str, list[str]]:
 
 
 def default_device() -> str:
-  import os
-
   import torch
 
   if torch.cuda.is_available():
@@ -110,6 +109,9 @@ def run_train(task: str, cfg: TrainConfig) -> Path:
   if cfg.smoke:
     cpu_smoke(cfg.agent)
   device = cfg.device or default_device()
+  rank = int(os.environ.get("RANK", "0"))
+  cfg.agent.seed += rank  # torchrun: each process samples different episodes
+  cfg.env.seed = cfg.agent.seed
   log_dir = (
     Path(cfg.log_root)
     / cfg.agent.experiment_name
@@ -168,6 +170,12 @@ class PlayConfig:
   """Also write the metrics to this JSON file."""
 
 
+def _print_progress(done: int, total: int) -> None:
+  if done != getattr(_print_progress, "last", None):
+    _print_progress.last = done
+    print(f"[focusnav] episodes finished: {done}/{total}", flush=True)
+
+
 def play(env_cfg, agent_cfg, checkpoint: str, episodes: int, device: str):
   """Load ``checkpoint`` into a runner on a fresh env and roll it out."""
   from focusnav.evaluation.rollout import rollout
@@ -178,7 +186,9 @@ def play(env_cfg, agent_cfg, checkpoint: str, episodes: int, device: str):
     runner.load(checkpoint, map_location=device)
     policy = runner.get_inference_policy(device)
     max_steps = int(episodes * env.unwrapped.max_episode_length) + 10
-    episodes_log, track = rollout(env, policy, episodes, max_steps=max_steps)
+    episodes_log, track = rollout(
+      env, policy, episodes, max_steps=max_steps, progress=_print_progress
+    )
     return episodes_log, track, env
   except BaseException:
     env.close()

@@ -190,7 +190,7 @@ def oracle_env_cfg(
     },
   )
 
-  # Terminations: fall (orientation, illegal contact), NaN, time budget.
+  # Terminations: fall (orientation, illegal contact), NaN or blow-up, time budget.
   cfg.terminations["goal_time_out"] = TerminationTermCfg(
     func=mdp.goal_time_out, params={"command_name": GOAL}, time_out=True
   )
@@ -198,6 +198,7 @@ def oracle_env_cfg(
     func=velocity_mdp.illegal_contact, params={"sensor_name": ILLEGAL_CONTACT}
   )
   cfg.terminations["nan_detection"] = TerminationTermCfg(func=envs_mdp.nan_detection)
+  cfg.terminations["state_blow_up"] = TerminationTermCfg(func=mdp.state_blow_up)
   cfg.terminations["fell_over"].params["limit_angle"] = math.radians(60.0)
   cfg.episode_length_s = 20.0
 

@@ -7,7 +7,7 @@ from focusnav.tasks.nav.mdp.rewards import (
   track_target_orientation,
   track_target_position,
 )
-from focusnav.tasks.nav.mdp.terminations import goal_time_out
+from focusnav.tasks.nav.mdp.terminations import goal_time_out, state_blow_up
 
 __all__ = [
   "GoalCommand",
@@ -16,6 +16,7 @@ __all__ = [
   "goal_time_out",
   "obstacle_collision",
   "privileged_maps",
+  "state_blow_up",
   "track_target_orientation",
   "track_target_position",
 ]
