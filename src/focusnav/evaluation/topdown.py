@@ -29,15 +29,10 @@ def tile_heightmap(
   caster = BatchRaycaster(
     env.sim, n * n, (TERRAIN_GROUP, PILLAR_GROUP), max_distance=50.0
   )
-  origins = torch.zeros(env.num_envs, n * n, 3, device=env.device)
-  origins[..., 2] = 100.0
-  origins[env_id, :, 0] = center[0] + gx.flatten()
-  origins[env_id, :, 1] = center[1] + gy.flatten()
-  origins[env_id, :, 2] = 20.0
-  dirs = torch.zeros_like(origins)
-  dirs[..., 2] = -1.0
-  dist, geomid = caster.cast(origins, dirs)
-  dist, geomid = dist[env_id], geomid[env_id]
+  xy = center + torch.stack([gx.flatten(), gy.flatten()], dim=-1)
+  ids = torch.tensor([env_id], device=env.device)
+  dist, geomid = caster.cast_down(ids, xy.unsqueeze(0), torch.full((1, 1), 20.0))
+  dist, geomid = dist[0], geomid[0]
   heights = torch.where(dist >= 0, 20.0 - dist, torch.full_like(dist, float("nan")))
   groups = torch.as_tensor(env.sim.mj_model.geom_group, device=env.device)
   pillars = (geomid >= 0) & (groups[geomid.clamp(min=0)] == PILLAR_GROUP)

@@ -99,3 +99,22 @@ class BatchRaycaster:
     dist[miss] = -1.0
     geomid[miss] = -1
     return dist, geomid
+
+  def cast_down(
+    self, env_ids: torch.Tensor, xy_w: torch.Tensor, z0: torch.Tensor
+  ) -> tuple[torch.Tensor, torch.Tensor]:
+    """Vertical rays from height ``z0`` [K, 1] over points ``xy_w`` [K, N, 2] of envs
+    ``env_ids`` [K] (world frame); other envs cast nothing useful.
+
+    Returns distances [K, N] (-1 on a miss) and hit geom ids [K, N] (-1 on a miss).
+    """
+    n = self._sim.num_envs
+    dev = xy_w.device
+    origins = torch.zeros(n, self.num_rays, 3, device=dev)
+    origins[env_ids, :, :2] = xy_w
+    origins[env_ids, :, 2] = z0
+    dirs = torch.zeros(n, self.num_rays, 3, device=dev)
+    dirs[..., 2] = 1.0  # idle envs look up, at nothing
+    dirs[env_ids, :, 2] = -1.0
+    dist, geomid = self.cast(origins, dirs)
+    return dist[env_ids], geomid[env_ids]

@@ -16,8 +16,10 @@ import torch
 from mjlab.managers.command_manager import CommandTerm, CommandTermCfg
 from mjlab.utils.lab_api.math import quat_apply_inverse, yaw_quat
 
+from focusnav.obstacles.trajectories import sample_segments
 from focusnav.sensors.raycast import BatchRaycaster
 from focusnav.stability import stability_metric
+from focusnav.tasks.nav.mdp.contacts import obstacle_contact
 from focusnav.tasks.nav.mdp.reachability import (
   non_traversable_along_line,
   project_goal_index,
@@ -260,25 +262,14 @@ class GoalCommand(CommandTerm):
       self._raycaster = BatchRaycaster(
         self._env.sim, self._num_line, (TERRAIN_GROUP, PILLAR_GROUP), max_distance=10.0
       )
-    n, k, m = self.num_envs, len(env_ids), self._num_line
-    origins = torch.zeros(n, m, 3, device=self.device)
-    origins[..., 2] = 100.0  # rays of envs that are not resampled point away
-    origins[env_ids, :, :2] = pts_xy
-    origins[env_ids, :, 2] = z0
-    dirs = torch.zeros(n, m, 3, device=self.device)
-    dirs[..., 2] = -1.0
-    dist, geomid = self._raycaster.cast(origins, dirs)
-    dist, geomid = dist[env_ids], geomid[env_ids]
+    dist, geomid = self._raycaster.cast_down(env_ids, pts_xy, z0)
     hit = dist >= 0
     ground_z = torch.where(hit, z0 - dist, torch.full_like(dist, float("nan")))
     group = self._geom_group[geomid.clamp(min=0)]
     obstacle = hit & (group == PILLAR_GROUP)
-    del k
     return ground_z, obstacle
 
   def _resample_obstacles(self, env_ids, start, goal_xy, center) -> None:
-    from focusnav.obstacles.trajectories import sample_segments
-
     for name in self.cfg.obstacle_names:
       obstacle = self._env.scene[name]
       a, b = sample_segments(
@@ -310,16 +301,9 @@ class GoalCommand(CommandTerm):
     s_m = stability_metric(data.projected_gravity_b, data.root_link_ang_vel_b, *k)
     self._stability_sum += torch.where(mask, s_m, torch.zeros_like(s_m))
     self._steps += mask.float()
-    colliding = self._obstacle_contact() & mask
+    colliding = obstacle_contact(self._env, self.cfg.collision_sensor_names) & mask
     self._collision_events += (colliding & ~self._colliding).float()
     self._colliding = torch.where(mask, colliding, self._colliding)
-
-  def _obstacle_contact(self) -> torch.Tensor:
-    contact = torch.zeros(self.num_envs, dtype=torch.bool, device=self.device)
-    for name in self.cfg.collision_sensor_names:
-      found = self._env.scene[name].data.found
-      contact |= (found > 0).any(dim=-1)
-    return contact
 
   def reset(self, env_ids: torch.Tensor | slice | None) -> dict[str, float]:
     assert isinstance(env_ids, torch.Tensor)

@@ -6,6 +6,8 @@ from typing import TYPE_CHECKING
 
 import torch
 
+from focusnav.tasks.nav.mdp.contacts import obstacle_contact
+
 if TYPE_CHECKING:
   from mjlab.envs import ManagerBasedRlEnv
 
@@ -66,8 +68,4 @@ def obstacle_collision(
   env: ManagerBasedRlEnv, sensor_names: tuple[str, ...]
 ) -> torch.Tensor:
   """[B] 1.0 while the robot touches any obstacle (pillar or moving obstacle)."""
-  contact = torch.zeros(env.num_envs, device=env.device)
-  for name in sensor_names:
-    found = env.scene[name].data.found
-    contact = torch.maximum(contact, (found > 0).any(dim=-1).float())
-  return contact
+  return obstacle_contact(env, sensor_names).float()
