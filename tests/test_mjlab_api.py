@@ -36,9 +36,6 @@ def test_private_names_exist(known_env):
   assert "dt" in inspect.signature(Entity.update).parameters
   # GoalCommand overrides compute() and uses the base class's time_left buffer.
   assert "time_left" in inspect.getsource(CommandTerm.__init__)
-  # The goal command's curriculum reads its private last distance.
-  term = known_env.command_manager.get_term("goal")
-  assert term._last_dist.shape == (known_env.num_envs,)
 
 
 def test_map_sensor_reads_hit_geom_ids(known_env):

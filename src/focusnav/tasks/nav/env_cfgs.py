@@ -210,6 +210,7 @@ def oracle_env_cfg(
   }
 
   if play:
+    cfg.commands[GOAL].record_episodes = True
     cfg.observations["actor"].enable_corruption = False
     cfg.events.pop("push_robot", None)
     cfg.curriculum = {}

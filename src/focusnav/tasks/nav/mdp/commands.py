@@ -9,7 +9,7 @@ some across the robot-goal line, and accumulates the episode metrics of DESIGN.m
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import torch
@@ -91,14 +91,11 @@ class GoalCommandCfg(CommandTermCfg):
   """Contact sensors (robot vs obstacles) counted for the collision metric."""
   stability_k: tuple[float, float] | None = None
   """(k1, k2) of eq. 13; None uses the defaults of ``focusnav.stability``."""
+  record_episodes: bool = False
+  """Keep every finished episode's metrics in ``episode_log`` (evaluation; costs a
+  device-to-host copy per reset, so it is off for training)."""
   episode_log_size: int = 10_000
-  """Finished episodes kept in ``episode_log`` for evaluation."""
-
-  @dataclass
-  class VizCfg:
-    z_offset: float = 0.2
-
-  viz: VizCfg = field(default_factory=VizCfg)
+  """Finished episodes kept in ``episode_log``."""
 
   def build(self, env: ManagerBasedRlEnv) -> GoalCommand:
     return GoalCommand(self, env)
@@ -133,7 +130,8 @@ class GoalCommand(CommandTerm):
     self._stability_sum = torch.zeros(n, device=dev)
     self._collision_events = torch.zeros(n, device=dev)
     self._colliding = torch.zeros(n, dtype=torch.bool, device=dev)
-    self._last_dist = torch.ones(n, device=dev)
+    self.last_distance = torch.ones(n, device=dev)
+    """[B] distance to the goal at the last observed step [m]."""
     for key in ("success", "traverse_rate", "collision_frequency", "stability"):
       self.metrics[key] = torch.zeros(n, device=dev)
     self.episode_log: list[dict[str, float]] = []
@@ -204,7 +202,7 @@ class GoalCommand(CommandTerm):
     self.distance0[env_ids] = d0
     self.t_max[env_ids] = d0 / speed + cfg.time_slack
     self.time_left[env_ids] = self.t_max[env_ids]
-    self._last_dist[env_ids] = d0
+    self.last_distance[env_ids] = d0
     self._resample_obstacles(env_ids, start, goal_xy, center)
 
   def _distance_to_tile_edge(
@@ -295,7 +293,7 @@ class GoalCommand(CommandTerm):
     """Add this step's state to the episode metrics of envs in ``mask`` [B] bool."""
     data = self.robot.data
     dist = (self.goal_w[:, :2] - data.root_link_pos_w[:, :2]).norm(dim=-1)
-    self._last_dist = torch.where(mask, dist, self._last_dist)
+    self.last_distance = torch.where(mask, dist, self.last_distance)
     self.reached |= mask & (dist < self.cfg.success_radius)
     k = self.cfg.stability_k or ()
     s_m = stability_metric(data.projected_gravity_b, data.root_link_ang_vel_b, *k)
@@ -320,7 +318,7 @@ class GoalCommand(CommandTerm):
   def _finish_episodes(self, ids: torch.Tensor) -> None:
     failed = self._env.termination_manager.terminated[ids]
     success = self.reached[ids] & ~failed
-    progress = (1.0 - self._last_dist[ids] / self.distance0[ids]).clamp(0.0, 1.0)
+    progress = (1.0 - self.last_distance[ids] / self.distance0[ids]).clamp(0.0, 1.0)
     traverse = torch.where(success, torch.ones_like(progress), progress)
     # mjlab resets a finished env before commands update, so the command never sees the
     # terminal step's state; the step itself still counts towards the duration.
@@ -335,6 +333,8 @@ class GoalCommand(CommandTerm):
     }
     for key, v in values.items():
       self.metrics[key][ids] = v
+    if not self.cfg.record_episodes:
+      return
     rows = torch.stack(
       [*values.values(), duration, self.distance0[ids], failed.float()], dim=-1
     ).tolist()

@@ -19,7 +19,7 @@ def terrain_levels_nav(
   if env.common_step_counter == 0 or terrain is None or terrain.terrain_origins is None:
     return {}
   move_up = term.reached[env_ids]
-  progress = 1.0 - term._last_dist[env_ids] / term.distance0[env_ids]
+  progress = 1.0 - term.last_distance[env_ids] / term.distance0[env_ids]
   move_down = (progress < 0.5) & ~move_up
   terrain.update_env_origins(env_ids, move_up, move_down)
   return {"mean_level": terrain.terrain_levels.float().mean()}
