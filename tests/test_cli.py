@@ -9,7 +9,11 @@ import torch
 from mjlab.tasks.registry import load_env_cfg, load_rl_cfg
 
 from focusnav.cli import TrainConfig, play, run_train
-from focusnav.learning.checkpoint import CheckpointMismatchError, atomic_torch_save
+from focusnav.learning.checkpoint import (
+  CheckpointMismatchError,
+  atomic_torch_save,
+  checkpoints_in,
+)
 from focusnav.tasks.nav import ORACLE_FLAT, ORACLE_ROUGH
 
 
@@ -25,10 +29,6 @@ def small_cfg(tmp_path: Path, iterations: int = 2) -> TrainConfig:
   return cfg
 
 
-def checkpoints(run_dir: Path) -> list[Path]:
-  return sorted(run_dir.glob("model_*.pt"), key=lambda p: int(p.stem.split("_")[1]))
-
-
 @pytest.fixture(scope="module")
 def trained(tmp_path_factory):
   tmp = tmp_path_factory.mktemp("train")
@@ -37,9 +37,9 @@ def trained(tmp_path_factory):
   return cfg, run_dir
 
 
-def test_smoke_run_writes_checkpoints(trained):
+def test_smoke_run_writes_checkpoints_in(trained):
   cfg, run_dir = trained
-  ckpts = checkpoints(run_dir)
+  ckpts = checkpoints_in(run_dir)
   assert [p.name for p in ckpts][-1] == "model_1.pt"
   data = torch.load(ckpts[-1], weights_only=False)
   assert data["iter"] == 1
@@ -49,11 +49,11 @@ def test_smoke_run_writes_checkpoints(trained):
 
 def test_resume_continues_iterations_and_optimizer(trained, tmp_path):
   cfg, run_dir = trained
-  last = checkpoints(run_dir)[-1]
+  last = checkpoints_in(run_dir)[-1]
   resumed = small_cfg(tmp_path, iterations=2)
   resumed.resume = str(last)
   new_dir = run_train(ORACLE_FLAT, resumed)
-  data = torch.load(checkpoints(new_dir)[-1], weights_only=False)
+  data = torch.load(checkpoints_in(new_dir)[-1], weights_only=False)
   assert data["iter"] == 2  # continued from iteration 1
   old = torch.load(last, weights_only=False)
   assert old["optimizer_state_dict"]["state"], "optimiser state was saved"
@@ -68,7 +68,7 @@ def test_play_loads_checkpoint_and_reports_metrics(trained):
   env_cfg.scene.num_envs = 2
   env_cfg.scene.terrain.terrain_generator.num_rows = 1
   episodes, track, env = play(
-    env_cfg, cfg.agent, str(checkpoints(run_dir)[-1]), 2, "cpu"
+    env_cfg, cfg.agent, str(checkpoints_in(run_dir)[-1]), 2, "cpu"
   )
   env.close()
   assert len(episodes) == 2
@@ -82,7 +82,7 @@ def test_play_loads_checkpoint_and_reports_metrics(trained):
 
 def test_checkpoint_of_other_shape_names_the_tensor(trained, tmp_path):
   cfg, run_dir = trained
-  data = torch.load(checkpoints(run_dir)[-1], weights_only=False)
+  data = torch.load(checkpoints_in(run_dir)[-1], weights_only=False)
   key = next(k for k in data["actor_state_dict"] if k.endswith("weight"))
   w = data["actor_state_dict"][key]
   data["actor_state_dict"][key] = torch.zeros(w.shape[0] + 1, *w.shape[1:])

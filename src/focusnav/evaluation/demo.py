@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 import time
-from dataclasses import replace
 from datetime import datetime
 from pathlib import Path
 
@@ -23,6 +22,7 @@ def run_demo(cfg) -> Path:
   from focusnav.cli import TrainConfig, default_device, play, run_train
   from focusnav.evaluation.rollout import format_table, summarize
   from focusnav.evaluation.topdown import plot_topdown, tile_heightmap
+  from focusnav.learning.checkpoint import checkpoints_in
   from focusnav.tasks.nav import ORACLE_ROUGH
   from focusnav.tasks.nav.env_cfgs import GOAL, scenario_env_cfg
 
@@ -38,15 +38,13 @@ def run_demo(cfg) -> Path:
   env_cfg.scene.terrain.terrain_generator.num_rows = 2
   env_cfg.scene.terrain.max_init_terrain_level = 1
   agent = load_rl_cfg(ORACLE_ROUGH)
+  agent.max_iterations = cfg.iterations
   train = TrainConfig(
     env=env_cfg, agent=agent, log_root=str(out / "train"), smoke=True, device=device
   )
-  train.agent = replace(agent, max_iterations=cfg.iterations)
   print(f"[demo] 1/2 training {ORACLE_ROUGH} for {cfg.iterations} PPO iterations")
   run_dir = run_train(ORACLE_ROUGH, train)
-  checkpoint = sorted(
-    run_dir.glob("model_*.pt"), key=lambda p: int(p.stem.split("_")[1])
-  )[-1]
+  checkpoint = checkpoints_in(run_dir)[-1]
 
   rows, figures = {}, {}
   for i, name in enumerate(cfg.scenarios, start=1):

@@ -63,3 +63,10 @@ def load_checkpoint(path: str | os.PathLike) -> dict:
   if not isinstance(data, dict) or "actor_state_dict" not in data:
     raise CheckpointMismatchError(f"{path} is not a FocusNav/rsl_rl runner checkpoint")
   return data
+
+
+def checkpoints_in(run_dir: str | os.PathLike) -> list[Path]:
+  """``model_<iteration>.pt`` files of a run, oldest iteration first."""
+  return sorted(
+    Path(run_dir).glob("model_*.pt"), key=lambda p: int(p.stem.split("_")[1])
+  )
