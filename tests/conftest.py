@@ -11,7 +11,7 @@ from mjlab.terrains.terrain_generator import TerrainGeometry, TerrainOutput
 
 import focusnav.tasks  # noqa: F401
 from focusnav.terrains.geom_groups import PILLAR_GROUP
-from focusnav.terrains.sub_terrains import PillarForestTerrainCfg
+from focusnav.terrains.sub_terrains import PILLAR_BODY, PillarForestTerrainCfg
 
 STEP_X = 1.0
 """The known step starts this far ahead of the spawn [m]."""
@@ -29,7 +29,7 @@ class KnownSceneCfg(PillarForestTerrainCfg):
   def function(self, difficulty, spec, rng) -> TerrainOutput:
     del difficulty, rng
     body = spec.body("terrain")
-    pillars = spec.worldbody.add_body(name="pillars")
+    pillars = spec.worldbody.add_body(name=PILLAR_BODY)
     cx, cy = self.size[0] / 2, self.size[1] / 2
     geoms = [
       body.add_geom(

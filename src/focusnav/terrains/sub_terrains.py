@@ -22,7 +22,8 @@ from focusnav.terrains.geom_groups import PILLAR_GROUP
 
 _GROUND_RGBA = (0.55, 0.55, 0.55, 1.0)
 _PILLAR_RGBA = (0.35, 0.55, 0.30, 1.0)
-_PILLAR_BODY = "pillars"
+PILLAR_BODY = "pillars"
+"""Static body that holds every pillar of the terrain."""
 
 
 def _lerp(bounds: tuple[float, float], t: float) -> float:
@@ -175,7 +176,7 @@ class PillarForestTerrainCfg(SubTerrainCfg):
   ) -> TerrainOutput:
     self.base.size = self.size
     out = self.base.function(difficulty, spec, rng)
-    body = spec.body(_PILLAR_BODY) or spec.worldbody.add_body(name=_PILLAR_BODY)
+    body = spec.body(PILLAR_BODY) or spec.worldbody.add_body(name=PILLAR_BODY)
     origin_xy = out.origin[:2]
     margin = self.radius_range[1]
     for _ in range(self.num_pillars(difficulty)):

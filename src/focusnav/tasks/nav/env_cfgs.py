@@ -30,7 +30,7 @@ from focusnav.tasks.nav import mdp
 from focusnav.tasks.nav.mdp.curriculums import terrain_levels_nav
 from focusnav.terrains.geom_groups import OBSTACLE_GROUPS, TERRAIN_GROUP
 from focusnav.terrains.presets import SCENARIOS, TILE_SIZE, nav_terrain_cfg
-from focusnav.terrains.sub_terrains import PillarForestTerrainCfg
+from focusnav.terrains.sub_terrains import PILLAR_BODY, PillarForestTerrainCfg
 
 GOAL = "goal"
 MAP_SENSOR = "map_rays"
@@ -104,7 +104,7 @@ def oracle_env_cfg(
   contact_names = []
   if has_forest:
     sensors.append(
-      _obstacle_contact(PILLAR_CONTACT, ContactMatch(mode="body", pattern="pillars"))
+      _obstacle_contact(PILLAR_CONTACT, ContactMatch(mode="body", pattern=PILLAR_BODY))
     )
     contact_names.append(PILLAR_CONTACT)
   for name in obstacles:
@@ -129,8 +129,8 @@ def oracle_env_cfg(
   )
   cfg.scene.sensors = tuple(sensors)
   cfg.sim.nconmax = 80
-  # ~2.4x mjlab's geom count (pillars, stairs, gap rings): sweep-and-prune beats the
-  # default all-pairs broadphase here (measured 74 -> 84 env-steps/s, 16 envs, CPU).
+  # Many more static geoms than mjlab's G1 world (pillars, stairs, gap rings):
+  # sweep-and-prune beat the default all-pairs broadphase (74 -> 84 env-steps/s, CPU).
   cfg.sim.mujoco.broadphase = "sap_segmented"
   cfg.sim.njmax = 1500
 
