@@ -77,7 +77,12 @@ def test_play_loads_checkpoint_and_reports_metrics(trained):
     assert 0.0 < ep["stability"] <= 1.0
     assert ep["success"] in (0.0, 1.0)
     assert ep["duration_s"] > 0
-  assert len(track.robot_xy) > 0
+  assert len(track.robot_xy) > 10
+  # The track is env 0's first episode: it starts where that episode's robot started,
+  # and the moving obstacles' tracks record motion, not one aliased final position.
+  assert abs(track.robot_xy[0] - track.start_xy).max() < 1e-4
+  for xy in track.obstacles_xy.values():
+    assert abs(xy[-1] - xy[0]).max() > 0.05
 
 
 def test_checkpoint_of_other_shape_names_the_tensor(trained, tmp_path):

@@ -23,6 +23,11 @@ class Track:
   goal_xy: np.ndarray | None = None
 
 
+def _snapshot(t: torch.Tensor) -> np.ndarray:
+  """A copy: ``.numpy()`` of a CPU tensor shares memory that the env overwrites."""
+  return t.detach().cpu().numpy().copy()
+
+
 def rollout(
   env,
   policy: Callable[[object], torch.Tensor],
@@ -41,14 +46,14 @@ def rollout(
   log_start = len(term.episode_log)
   track = Track(obstacles_xy={n: [] for n in obstacle_names})
   obs, _ = env.reset()
-  track.start_xy = term.start_w[0, :2].cpu().numpy()
-  track.goal_xy = term.goal_w[0, :2].cpu().numpy()
+  track.start_xy = _snapshot(term.start_w[0, :2])
+  track.goal_xy = _snapshot(term.goal_w[0, :2])
   recording = True
   for step in range(max_steps):
     if recording:
-      track.robot_xy.append(term.robot.data.root_link_pos_w[0, :2].cpu().numpy())
+      track.robot_xy.append(_snapshot(term.robot.data.root_link_pos_w[0, :2]))
       for n in obstacle_names:
-        track.obstacles_xy[n].append(base.scene[n].pos_w[0, :2].cpu().numpy())
+        track.obstacles_xy[n].append(_snapshot(base.scene[n].pos_w[0, :2]))
     with torch.inference_mode():
       obs, _, dones, _ = env.step(policy(obs))
     if recording and bool(dones[0]):
