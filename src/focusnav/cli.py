@@ -159,9 +159,9 @@ class PlayConfig:
   env: ManagerBasedRlEnvCfg
   """Environment config of the task (its -Play variant)."""
   agent: RslRlOnPolicyRunnerCfg
+  """Runner config the checkpoint was trained with."""
   checkpoint: str = ""
   """Checkpoint written by ``focusnav train`` (required)."""
-  """Runner config the checkpoint was trained with."""
   episodes: int = 8
   """Finished episodes to collect."""
   num_envs: int = 4
