@@ -134,18 +134,25 @@ def run_train(task: str, cfg: TrainConfig) -> Path:
   return log_dir
 
 
-def train_main(argv: list[str]) -> None:
+def _parse_task_config(argv: list[str], verb: str, cls, play: bool):
+  """Stage 1: the task id; stage 2: ``cls`` filled with the task's env and agent configs,
+  overridden by typed flags. Returns (task id, parsed config)."""
   from mjlab.tasks.registry import load_env_cfg, load_rl_cfg
 
-  task, rest = _require_task(argv, "train")
-  default = TrainConfig(env=load_env_cfg(task), agent=load_rl_cfg(task))
+  task, rest = _require_task(argv, verb)
+  default = cls(env=load_env_cfg(task, play=play), agent=load_rl_cfg(task))
   cfg = tyro.cli(
-    TrainConfig,
+    cls,
     args=rest,
     default=default,
-    prog=f"focusnav train {task}",
+    prog=f"focusnav {verb} {task}",
     config=_tyro_flags(),
   )
+  return task, cfg
+
+
+def train_main(argv: list[str]) -> None:
+  task, cfg = _parse_task_config(argv, "train", TrainConfig, play=False)
   run_train(task, cfg)
 
 
@@ -196,20 +203,10 @@ def play(env_cfg, agent_cfg, checkpoint: str, episodes: int, device: str):
 
 
 def play_main(argv: list[str]) -> None:
-  from mjlab.tasks.registry import load_env_cfg, load_rl_cfg
-
   from focusnav.evaluation.rollout import format_table, summarize
   from focusnav.learning.checkpoint import CheckpointMismatchError
 
-  task, rest = _require_task(argv, "play")
-  default = PlayConfig(env=load_env_cfg(task, play=True), agent=load_rl_cfg(task))
-  cfg = tyro.cli(
-    PlayConfig,
-    args=rest,
-    default=default,
-    prog=f"focusnav play {task}",
-    config=_tyro_flags(),
-  )
+  task, cfg = _parse_task_config(argv, "play", PlayConfig, play=True)
   if not cfg.checkpoint:
     print("error: --checkpoint PATH is required")
     raise SystemExit(2)

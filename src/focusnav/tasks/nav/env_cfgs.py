@@ -150,7 +150,7 @@ def oracle_env_cfg(
     terms.pop("height_scan", None)
     terms.pop("command", None)
     terms["command"] = ObservationTermCfg(
-      func=mdp.goal_command, params={"command_name": GOAL}
+      func=envs_mdp.generated_commands, params={"command_name": GOAL}
     )
   cfg.observations["maps"] = ObservationGroupCfg(
     terms={

@@ -15,28 +15,29 @@ MAP_CNN = {
 """40 x 40 x 2 maps -> 32 x 4 x 4 features (rsl_rl ``CNN``)."""
 
 
+def _map_model(distribution_cfg: dict | None) -> RslRlModelCfg:
+  """CNN over the maps + MLP; stochastic (actor) when given a distribution config."""
+  return RslRlModelCfg(
+    class_name="CNNModel",
+    hidden_dims=(512, 256, 128),
+    activation="elu",
+    obs_normalization=True,
+    cnn_cfg=dict(MAP_CNN),
+    distribution_cfg=distribution_cfg,
+  )
+
+
 def oracle_ppo_runner_cfg() -> RslRlOnPolicyRunnerCfg:
   """PPO sized for a GPU: 4096 envs x 24 steps per iteration."""
   return RslRlOnPolicyRunnerCfg(
-    actor=RslRlModelCfg(
-      class_name="CNNModel",
-      hidden_dims=(512, 256, 128),
-      activation="elu",
-      obs_normalization=True,
-      cnn_cfg=dict(MAP_CNN),
+    actor=_map_model(
       distribution_cfg={
         "class_name": "GaussianDistribution",
         "init_std": 1.0,
         "std_type": "scalar",
-      },
+      }
     ),
-    critic=RslRlModelCfg(
-      class_name="CNNModel",
-      hidden_dims=(512, 256, 128),
-      activation="elu",
-      obs_normalization=True,
-      cnn_cfg=dict(MAP_CNN),
-    ),
+    critic=_map_model(distribution_cfg=None),
     algorithm=RslRlPpoAlgorithmCfg(
       value_loss_coef=1.0,
       use_clipped_value_loss=True,

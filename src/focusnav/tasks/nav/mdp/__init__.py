@@ -1,7 +1,7 @@
 """MDP terms of the navigation tasks."""
 
 from focusnav.tasks.nav.mdp.commands import GoalCommand, GoalCommandCfg
-from focusnav.tasks.nav.mdp.observations import goal_command, privileged_maps
+from focusnav.tasks.nav.mdp.observations import privileged_maps
 from focusnav.tasks.nav.mdp.rewards import (
   obstacle_collision,
   track_target_orientation,
@@ -12,7 +12,6 @@ from focusnav.tasks.nav.mdp.terminations import goal_time_out, state_blow_up
 __all__ = [
   "GoalCommand",
   "GoalCommandCfg",
-  "goal_command",
   "goal_time_out",
   "obstacle_collision",
   "privileged_maps",

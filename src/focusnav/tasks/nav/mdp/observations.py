@@ -88,8 +88,3 @@ class privileged_maps:
       gap_radius_cells,
     )
     return torch.stack([ie, it], dim=1)
-
-
-def goal_command(env: ManagerBasedRlEnv, command_name: str) -> torch.Tensor:
-  """[B, 4] c_t = [p_x, p_y, e_yaw, t_remaining]."""
-  return env.command_manager.get_command(command_name)
