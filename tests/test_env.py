@@ -10,7 +10,7 @@ from mjlab.tasks.registry import load_env_cfg
 
 from focusnav.sensors.map_pattern import MapGridPatternCfg
 from focusnav.tasks.nav import ORACLE_FLAT, ORACLE_ROUGH
-from focusnav.tasks.nav.env_cfgs import GOAL
+from focusnav.tasks.nav.env_cfgs import GOAL, OBSTACLE_CONTACT
 from focusnav.tasks.nav.mdp import state_blow_up
 
 PATTERN = MapGridPatternCfg()
@@ -131,6 +131,32 @@ def test_reachability_projects_goal_off_the_pillar(known_env):
   goal_xy, _, moved = term._reachable_goal(start, direction, short, ids)
   assert not moved.any()
   assert (goal_xy - start[:, :2]).norm(dim=-1).tolist() == pytest.approx([1.0, 1.0])
+
+
+def test_obstacle_contact_flags_the_touching_env_only(known_env):
+  env = known_env
+  env.reset()
+  sensor = env.scene[OBSTACLE_CONTACT]
+  obstacle = env.scene["obstacle_0"]
+  ids = torch.arange(env.num_envs)
+  obstacle.park(ids)
+  env.step(zero_action(env))
+  assert sensor.data.found.tolist() == [False, False]
+  # Env 0: a person-sized obstacle standing where the robot is (still).
+  robot_xy = env.scene["robot"].data.root_link_pos_w[:1, :2].clone()
+  obstacle.set_trajectory(
+    ids[:1], robot_xy, robot_xy, torch.zeros(1), env.scene.env_origins[:1, 2]
+  )
+  # Env 1: the robot's pelvis put against the box pillar's -x face.
+  pose = env.scene["robot"].data.root_link_pose_w[1:].clone()
+  pose[:, :2] = env.scene.env_origins[1:, :2] + torch.tensor(
+    [PILLAR_XY[0] - PILLAR_HALF - 0.05, PILLAR_XY[1]]
+  )
+  env.scene["robot"].write_root_link_pose_to_sim(pose, ids[1:])
+  env.step(zero_action(env))
+  assert sensor.data.found.tolist() == [True, True]
+  reward = env.reward_manager.get_term_cfg("obstacle_collision")
+  assert reward.func(env, **reward.params).tolist() == [1.0, 1.0]
 
 
 def test_nan_in_one_env_resets_only_that_env(known_env):

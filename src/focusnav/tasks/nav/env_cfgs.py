@@ -26,15 +26,15 @@ from focusnav.obstacles import make_moving_obstacle_cfgs
 from focusnav.robots import BASE_BODY
 from focusnav.sensors.map_pattern import MapGridPatternCfg
 from focusnav.sensors.map_sensor import MapRayCastSensorCfg
+from focusnav.sensors.obstacle_contact import ObstacleContactSensorCfg
 from focusnav.tasks.nav import mdp
 from focusnav.tasks.nav.mdp.curriculums import terrain_levels_nav
 from focusnav.terrains.geom_groups import OBSTACLE_GROUPS, TERRAIN_GROUP
 from focusnav.terrains.presets import SCENARIOS, TILE_SIZE, nav_terrain_cfg
-from focusnav.terrains.sub_terrains import PILLAR_BODY, PillarForestTerrainCfg
 
 GOAL = "goal"
 MAP_SENSOR = "map_rays"
-PILLAR_CONTACT = "pillar_contact"
+OBSTACLE_CONTACT = "obstacle_contact"
 ILLEGAL_CONTACT = "illegal_contact"
 
 _VELOCITY_ONLY_REWARDS = (
@@ -61,17 +61,6 @@ def _map_sensor(pattern: MapGridPatternCfg) -> MapRayCastSensorCfg:
   )
 
 
-def _obstacle_contact(name: str, primary: ContactMatch) -> ContactSensorCfg:
-  return ContactSensorCfg(
-    name=name,
-    primary=primary,
-    secondary=ContactMatch(mode="subtree", pattern=BASE_BODY, entity="robot"),
-    fields=("found",),
-    reduce="none",
-    num_slots=1,
-  )
-
-
 def oracle_env_cfg(
   terrain: Literal["rough", "flat", "unstructured"] = "rough",
   num_obstacles: int = 4,
@@ -91,9 +80,6 @@ def oracle_env_cfg(
   assert cfg.scene.terrain is not None
   cfg.scene.terrain.terrain_generator = gen
   cfg.scene.terrain.max_init_terrain_level = max(0, num_rows // 2 - 1)
-  has_forest = any(
-    isinstance(s, PillarForestTerrainCfg) for s in gen.sub_terrains.values()
-  )
 
   # Scene: robot, moving obstacles, map rays, collision sensors.
   obstacles = make_moving_obstacle_cfgs(num_obstacles)
@@ -101,20 +87,9 @@ def oracle_env_cfg(
   pattern = MapGridPatternCfg()
   sensors = [s for s in cfg.scene.sensors or () if s.name != "terrain_scan"]
   sensors.append(_map_sensor(pattern))
-  contact_names = []
-  if has_forest:
-    sensors.append(
-      _obstacle_contact(PILLAR_CONTACT, ContactMatch(mode="body", pattern=PILLAR_BODY))
-    )
-    contact_names.append(PILLAR_CONTACT)
-  for name in obstacles:
-    sensor_name = f"{name}_contact"
-    sensors.append(
-      _obstacle_contact(
-        sensor_name, ContactMatch(mode="body", pattern="body", entity=name)
-      )
-    )
-    contact_names.append(sensor_name)
+  # One pass over the contact list instead of a MuJoCo sensor per obstacle entity.
+  sensors.append(ObstacleContactSensorCfg(name=OBSTACLE_CONTACT))
+  contact_names = [OBSTACLE_CONTACT]
   sensors.append(
     ContactSensorCfg(
       name=ILLEGAL_CONTACT,

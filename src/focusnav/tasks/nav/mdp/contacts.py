@@ -16,5 +16,6 @@ def obstacle_contact(
   """[B] bool: the robot touches an obstacle seen by any of the contact sensors."""
   contact = torch.zeros(env.num_envs, dtype=torch.bool, device=env.device)
   for name in sensor_names:
-    contact |= (env.scene[name].data.found > 0).any(dim=-1)
+    found = env.scene[name].data.found > 0  # [B] or [B, P]
+    contact |= found.reshape(env.num_envs, -1).any(dim=-1)
   return contact
