@@ -1,4 +1,4 @@
-"""``focusnav <verb>``: tasks, train, play, demo, bench.
+"""``focusnav <verb>``: tasks, train, play, demo, export, bench.
 
 ``train`` and ``play`` parse in two stages like mjlab's scripts: first the task id, then
 the task's typed config (``--env.scene.num-envs 4096``, ``--agent.max-iterations 10``).
@@ -9,13 +9,15 @@ from __future__ import annotations
 import json
 import os
 import sys
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from datetime import datetime
 from pathlib import Path
 
 import tyro
 from mjlab.envs import ManagerBasedRlEnvCfg
 from mjlab.rl import RslRlOnPolicyRunnerCfg
+
+from focusnav.models.config import Method, StudentModelCfg
 
 USAGE = """usage: focusnav <verb> [args]
 
@@ -24,7 +26,10 @@ verbs:
   train <task> [config flags]   train with PPO (see `focusnav train <task> --help`)
   play <task> --checkpoint PATH roll the policy out and report episode metrics
   demo                          small CPU run: train a few iterations, play 4 scenarios
+  export --method M --checkpoint PATH
+                                ONNX of a student's inference step, checked in onnxruntime
   bench env [--json PATH]       env-steps/s against mjlab's G1 rough task
+  bench policy [--json PATH]    student latency (torch, onnxruntime), params, throughput
 """
 
 
@@ -262,17 +267,70 @@ def demo_main(argv: list[str]) -> None:
 # --- bench -----------------------------------------------------------------
 
 
-def bench_main(argv: list[str]) -> None:
-  if not argv or argv[0] != "env":
-    print("usage: focusnav bench env [--json PATH] [--num-envs 16] [--steps 40]")
-    raise SystemExit(2)
-  from focusnav.evaluation.bench import EnvBenchConfig, bench_env
+_BENCH_USAGE = """usage: focusnav bench env|policy [--json PATH] [flags]
+  env     env-steps/s of the oracle task next to mjlab's G1 rough task
+  policy  student latency, parameters and batch throughput of the four variants"""
 
-  cfg = tyro.cli(
-    EnvBenchConfig, args=argv[1:], prog="focusnav bench env", config=_tyro_flags()
-  )
-  result = bench_env(cfg)
+
+def bench_main(argv: list[str]) -> None:
+  if not argv or argv[0] not in ("env", "policy"):
+    print(_BENCH_USAGE)
+    raise SystemExit(2)
+  if argv[0] == "env":
+    from focusnav.evaluation.bench import EnvBenchConfig, bench_env
+
+    cfg = tyro.cli(
+      EnvBenchConfig, args=argv[1:], prog="focusnav bench env", config=_tyro_flags()
+    )
+    result = bench_env(cfg)
+  else:
+    from focusnav.evaluation.bench_policy import PolicyBenchConfig, bench_policy
+
+    cfg = tyro.cli(
+      PolicyBenchConfig,
+      args=argv[1:],
+      prog="focusnav bench policy",
+      config=_tyro_flags(),
+    )
+    result = bench_policy(cfg)
   print(json.dumps(result, indent=2))
+
+
+# --- export ----------------------------------------------------------------
+
+
+@dataclass
+class ExportConfig:
+  """Export a student checkpoint's inference step to ONNX and check it in onnxruntime."""
+
+  checkpoint: str
+  """Student checkpoint (``focusnav.models.checkpoint.save_student``)."""
+  method: Method = "focusnav"
+  """Variant the checkpoint must hold: focusnav, wgsca_only, pgca or gallant."""
+  model: StudentModelCfg = field(default_factory=StudentModelCfg)
+  """Sizes the checkpoint must have (its method comes from ``--method``)."""
+  out: str | None = None
+  """ONNX file to write; default: the checkpoint's path with ``.onnx``."""
+  num_points: int = 4096
+  """Points per cloud of the example input (the exported graph takes any P)."""
+
+
+def export_main(argv: list[str]) -> None:
+  from focusnav.deploy.onnx_export import check_onnx, export_onnx
+  from focusnav.learning.checkpoint import CheckpointMismatchError
+  from focusnav.models.checkpoint import load_student
+
+  cfg = tyro.cli(ExportConfig, args=argv, prog="focusnav export", config=_tyro_flags())
+  try:
+    model_cfg = replace(cfg.model, method=cfg.method)
+    policy = load_student(cfg.checkpoint, model_cfg)
+  except (FileNotFoundError, CheckpointMismatchError, ValueError) as exc:
+    print(f"error: {exc}")
+    raise SystemExit(1) from exc
+  out = Path(cfg.out) if cfg.out else Path(cfg.checkpoint).with_suffix(".onnx")
+  export_onnx(policy, out, cfg.num_points)
+  diff = check_onnx(policy, out, cfg.num_points)
+  print(f"wrote {out} ({cfg.method}); onnxruntime vs torch max abs diff {diff:.2e}")
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -289,6 +347,8 @@ def main(argv: list[str] | None = None) -> None:
     play_main(rest)
   elif verb == "demo":
     demo_main(rest)
+  elif verb == "export":
+    export_main(rest)
   elif verb == "bench":
     bench_main(rest)
   else:

@@ -45,7 +45,7 @@ def check_state_dict_fits(
     if tuple(found[key].shape) != tuple(tensor.shape):
       raise CheckpointMismatchError(
         f"{what}: tensor '{key}' has shape {tuple(found[key].shape)} in the checkpoint "
-        f"but the task's model needs {tuple(tensor.shape)}"
+        f"but the model built here needs {tuple(tensor.shape)}"
       )
 
 

@@ -1,0 +1,94 @@
+"""Student checkpoints: the state dict together with the config that built it."""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+from pathlib import Path
+
+import torch
+
+from focusnav.learning.checkpoint import (
+  CheckpointMismatchError,
+  atomic_torch_save,
+  check_state_dict_fits,
+)
+from focusnav.models.config import BevGridCfg, StudentModelCfg
+from focusnav.models.policy import StudentPolicy
+
+FORMAT = "focusnav-student-v1"
+
+
+def cfg_to_dict(cfg: StudentModelCfg) -> dict:
+  return dataclasses.asdict(cfg)
+
+
+def _tuples(data: dict) -> dict:
+  return {k: tuple(v) if isinstance(v, list) else v for k, v in data.items()}
+
+
+def cfg_from_dict(data: dict) -> StudentModelCfg:
+  data = dict(data)
+  grid = BevGridCfg(**_tuples(data.pop("grid")))
+  return StudentModelCfg(**_tuples(data), grid=grid)
+
+
+def save_student(policy: StudentPolicy, path: str | os.PathLike, **extra) -> None:
+  """Atomically write ``policy`` (weights + config) and any ``extra`` entries."""
+  atomic_torch_save(
+    {
+      "format": FORMAT,
+      "method": policy.cfg.method,
+      "model_cfg": cfg_to_dict(policy.cfg),
+      "model_state_dict": policy.state_dict(),
+      **extra,
+    },
+    path,
+  )
+
+
+def load_student(
+  path: str | os.PathLike, cfg: StudentModelCfg | None = None
+) -> StudentPolicy:
+  """Rebuild the student of a checkpoint.
+
+  Args:
+    path: File written by ``save_student``.
+    cfg: The model asked for. None takes the checkpoint's own config; otherwise a
+      checkpoint of another method or size is refused, naming the difference.
+
+  Raises:
+    FileNotFoundError: No such file.
+    CheckpointMismatchError: Not a student checkpoint, or it does not fit ``cfg``.
+  """
+  path = Path(path)
+  if not path.is_file():
+    raise FileNotFoundError(f"checkpoint not found: {path}")
+  try:
+    data = torch.load(path, map_location="cpu", weights_only=False)
+  except Exception as exc:  # noqa: BLE001 - any unpickling failure means "not ours"
+    raise CheckpointMismatchError(
+      f"{path} is not a readable checkpoint ({exc})"
+    ) from exc
+  if not isinstance(data, dict) or data.get("format") != FORMAT:
+    raise CheckpointMismatchError(f"{path} is not a FocusNav student checkpoint")
+  stored = cfg_from_dict(data["model_cfg"])
+  if cfg is None:
+    cfg = stored
+  elif stored.method != cfg.method:
+    raise CheckpointMismatchError(
+      f"{path} holds a '{stored.method}' student, not '{cfg.method}'"
+    )
+  else:
+    want, have = cfg_to_dict(cfg), cfg_to_dict(stored)
+    diff = [
+      f"{k}: checkpoint {have[k]}, asked {want[k]}" for k in want if have[k] != want[k]
+    ]
+    if diff:
+      raise CheckpointMismatchError(
+        f"{path} was built with other sizes ({'; '.join(diff)})"
+      )
+  policy = StudentPolicy(cfg)
+  check_state_dict_fits(policy.state_dict(), data["model_state_dict"], str(path))
+  policy.load_state_dict(data["model_state_dict"])
+  return policy

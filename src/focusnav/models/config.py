@@ -1,0 +1,142 @@
+"""Sizes of the student networks (paper §IV) and the method switch for the baselines."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Literal
+
+Method = Literal["focusnav", "wgsca_only", "pgca", "gallant"]
+METHODS: tuple[str, ...] = ("focusnav", "wgsca_only", "pgca", "gallant")
+
+
+@dataclass
+class BevGridCfg:
+  """Voxel grid of the BEV encoder in the robot's yaw-aligned frame (DESIGN.md).
+
+  x/y extent and cell size equal the privileged maps', so the traversability decoder
+  predicts on the map's grid; z is relative to the base.
+  """
+
+  x_range: tuple[float, float] = (-1.0, 3.0)
+  """Forward extent [m]; the grid's H axis."""
+  y_range: tuple[float, float] = (-2.0, 2.0)
+  """Leftward extent [m]; the grid's W axis."""
+  z_range: tuple[float, float] = (-1.0, 1.0)
+  """Height relative to the base [m]; the grid's D axis."""
+  xy_resolution: float = 0.1
+  """Voxel side in x and y [m]."""
+  z_resolution: float = 0.25
+  """Voxel height [m]."""
+
+  @property
+  def shape(self) -> tuple[int, int, int]:
+    """(D, H, W) = (z bins, x bins, y bins)."""
+    return (
+      _bins(self.z_range, self.z_resolution),
+      _bins(self.x_range, self.xy_resolution),
+      _bins(self.y_range, self.xy_resolution),
+    )
+
+
+def _bins(extent: tuple[float, float], resolution: float) -> int:
+  n = (extent[1] - extent[0]) / resolution
+  if n < 1 or abs(n - round(n)) > 1e-6:
+    raise ValueError(f"extent {extent} is not a whole number of {resolution} m cells")
+  return round(n)
+
+
+@dataclass
+class StudentModelCfg:
+  """The FocusNav student and its baselines; one ``method`` switch picks the variant.
+
+  Defaults meet the onboard latency budget (``focusnav bench policy``): a whole step,
+  voxelisation included, in a few ms on one CPU thread with onnxruntime.
+  """
+
+  method: Method = "focusnav"
+  """focusnav (WGSCA + SASG), wgsca_only (gate fixed open), pgca (proprioception query
+  over BEV patches) or gallant (pooled BEV features concatenated with S_p)."""
+  proprio_dim: int = 93
+  """Size of S_p; the student task derives it (G1: angular velocity 3, projected gravity
+  3, joint positions 29, joint velocities 29, previous action 29)."""
+  command_dim: int = 4
+  """Size of c_t = [p_x, p_y, e_yaw, t_remaining]; g_n is its first two entries."""
+  num_actions: int = 29
+  grid: BevGridCfg = field(default_factory=BevGridCfg)
+  vfe_channels: int = 8
+  """Channels of the voxel feature encoding."""
+  conv3d_channels: int = 16
+  """Channels after the stride-2 3D convolution C_3D."""
+  bev_channels: int = 32
+  """C of F_bev."""
+  patch: int = 2
+  """F_bev cells per BEV patch side (F_bev is half the voxel grid; 2 -> 10 x 10 patches)."""
+  d_model: int = 64
+  """Width of tokens, waypoint latents and map embeddings m_k."""
+  num_heads: int = 4
+  ff_dim: int = 128
+  encoder_layers: int = 1
+  decoder_layers: int = 1
+  num_waypoints: int = 5
+  """N of eq. 8-12."""
+  pe_wavelengths: tuple[float, float] = (0.8, 10.0)
+  """Shortest and longest wavelength of the metric sinusoidal PE [m]; the shortest is
+  twice the patch pitch, so neighbouring patches never alias."""
+  wgsca_init_gain: float = 3.0
+  """WGSCA's query/key projections start as gain x identity, which makes the attention
+  of an untrained query already sit around its waypoint (test_models)."""
+  gru_hidden: int = 128
+  gate_hidden: int = 64
+  gumbel_tau: float = 1.0
+  """Temperature tau of eq. 11."""
+  lambda_reg: float = 0.1
+  """Weight of the latent-consistency term of eq. 9."""
+  lambda_t: float = 1.0
+  """lambda_1 of eq. 15 (traversability)."""
+  lambda_p: float = 1.0
+  """lambda_2 of eq. 15 (waypoints)."""
+  lambda_g: float = 0.1
+  """lambda_3 of eq. 15 (gate)."""
+
+  def __post_init__(self) -> None:
+    if self.method not in METHODS:
+      raise ValueError(f"unknown method {self.method!r}; use one of {METHODS}")
+    if self.d_model % self.num_heads:
+      raise ValueError(
+        f"d_model {self.d_model} not divisible by {self.num_heads} heads"
+      )
+    if self.d_model % 4:
+      raise ValueError("d_model must be a multiple of 4 (sin/cos of x and y in the PE)")
+    _, h, w = self.grid.shape
+    if h % (2 * self.patch) or w % (2 * self.patch):
+      raise ValueError(f"grid {h} x {w} is not divisible into patches of {self.patch}")
+
+  @property
+  def bev_shape(self) -> tuple[int, int]:
+    """(H, W) of F_bev: the voxel grid after the stride-2 3D convolution."""
+    _, h, w = self.grid.shape
+    return h // 2, w // 2
+
+  @property
+  def patch_grid(self) -> tuple[int, int]:
+    """(rows along x, columns along y) of BEV patches (tokens)."""
+    h, w = self.bev_shape
+    return h // self.patch, w // self.patch
+
+  @property
+  def uses_waypoints(self) -> bool:
+    return self.method in ("focusnav", "wgsca_only")
+
+  @property
+  def uses_gate(self) -> bool:
+    return self.method == "focusnav"
+
+  @property
+  def patch_size_m(self) -> float:
+    """Side of a BEV patch [m]."""
+    return self.grid.xy_resolution * 2 * self.patch
+
+
+def num_parameters(module) -> int:
+  return sum(math.prod(p.shape) for p in module.parameters())

@@ -1,0 +1,241 @@
+"""The student policy (paper Fig. 4) and its baselines behind one interface.
+
+    points, mask, source ─> BEVEncoder ─> F_bev ─┬─> TraversabilityDecoder ─> Î_t
+                                                 └─> BEV patches (tokens, centres)
+    focusnav / wgsca_only: WaypointPredictor(tokens, S_p, g_n) ─> x̂_k, q̂_k
+                           WGSCA(x̂_k, q̂_k, tokens) ─> m_k;  SASG(S_p) ─> g (1 for
+                           wgsca_only);  m^h = m_1 + g Σ_{k≥2} m_k
+    pgca:                  Attn(query(S_p), tokens) ─> m^h
+    gallant:               flatten(tokens) ─> m^h
+    all:                   GRU([m^h, S_p, c_t]) ─> actions (29 joint targets)
+
+The command c_t enters the GRU in every variant (the baselines have no other route
+to the goal); g_n = c_t[:, :2] also starts the waypoint decoder.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from torch import nn
+
+from focusnav.models.attention import (
+  MetricPositionEmbedding,
+  ProprioceptionGuidedCrossAttention,
+  WaypointGuidedCrossAttention,
+)
+from focusnav.models.bev_encoder import (
+  BEVEncoder,
+  TraversabilityDecoder,
+  traversability_loss,
+)
+from focusnav.models.config import StudentModelCfg
+from focusnav.models.gating import StabilityAwareGate, gate_loss, hybrid_map_embedding
+from focusnav.models.waypoint_predictor import (
+  WaypointPrediction,
+  WaypointPredictor,
+  waypoint_loss,
+)
+
+
+@dataclass
+class StudentInput:
+  points: torch.Tensor
+  """[B, P, 3] fused cloud P_LC, yaw-aligned robot frame, z relative to the base [m]."""
+  mask: torch.Tensor
+  """[B, P] bool, True for real points."""
+  source: torch.Tensor
+  """[B, P] 0 = LiDAR, 1 = depth camera."""
+  proprio: torch.Tensor
+  """[B, S] proprioception S_p."""
+  command: torch.Tensor
+  """[B, 4] c_t = [p_x, p_y, e_yaw, t_remaining] (goal in the yaw frame [m], [rad], [s])."""
+
+
+@dataclass
+class StudentOutput:
+  actions: torch.Tensor
+  """[B, A] joint position targets (mjlab's action scaling)."""
+  hidden: torch.Tensor
+  """[B, H] GRU state after this step."""
+  traversability_logits: torch.Tensor
+  """[B, H_t, W_t] logits of Î_t on the privileged map's grid."""
+  waypoints: WaypointPrediction | None
+  """q̂_k, x̂_k (focusnav, wgsca_only)."""
+  gate: torch.Tensor | None
+  """[B] g (focusnav; exactly 0 or 1)."""
+  gate_logits: torch.Tensor | None
+  """[B, 2] V^g (focusnav)."""
+  attention: torch.Tensor | None
+  """[B, Q, T] attention over BEV patches (Q = N for WGSCA, 1 for PGCA)."""
+
+
+@dataclass
+class AuxiliaryLosses:
+  traversability: torch.Tensor
+  """L_t (eq. 7)."""
+  waypoints: torch.Tensor
+  """L_p (eq. 9); 0 for variants without waypoints."""
+  gate: torch.Tensor
+  """L_g (eq. 14); 0 for variants without the gate."""
+  total: torch.Tensor
+  """lambda_1 L_t + lambda_2 L_p + lambda_3 L_g (eq. 15 without L_bc)."""
+
+
+class GruPolicy(nn.Module):
+  """One GRU step and an MLP head; keeps the rollout state for ``act`` / ``reset``."""
+
+  def __init__(self, input_dim: int, hidden: int, num_actions: int) -> None:
+    super().__init__()
+    self.cell = nn.GRUCell(input_dim, hidden)
+    self.head = nn.Sequential(
+      nn.Linear(hidden, hidden), nn.ELU(), nn.Linear(hidden, num_actions)
+    )
+    self.hidden_size = hidden
+    self.state: torch.Tensor | None = None
+    """[B, H] hidden state of the ongoing rollout."""
+
+  def forward(
+    self, x: torch.Tensor, hidden: torch.Tensor | None
+  ) -> tuple[torch.Tensor, torch.Tensor]:
+    """x [B, I], hidden [B, H] (None = zeros) -> actions [B, A], hidden [B, H]."""
+    if hidden is None:
+      hidden = x.new_zeros(x.shape[0], self.hidden_size)
+    h = self.cell(x, hidden)
+    return self.head(h), h
+
+  def reset(self, dones: torch.Tensor | None = None) -> None:
+    """Zero the rollout state of finished envs (``dones`` [B] bool), all if None."""
+    if self.state is None:
+      return
+    if dones is None:
+      self.state = torch.zeros_like(self.state)
+    else:
+      self.state = self.state * (~dones.bool()).unsqueeze(-1).to(self.state.dtype)
+
+
+class StudentPolicy(nn.Module):
+  """FocusNav student or one of its baselines, chosen by ``cfg.method``."""
+
+  def __init__(self, cfg: StudentModelCfg) -> None:
+    super().__init__()
+    self.cfg = cfg
+    d = cfg.d_model
+    self.bev = BEVEncoder(cfg)
+    self.traversability = TraversabilityDecoder(cfg)
+    self.patch_embed = nn.Linear(cfg.bev_channels * cfg.patch**2, d)
+    self.pe = MetricPositionEmbedding(d, cfg.pe_wavelengths)
+    self.register_buffer("centres", _patch_centres(cfg), persistent=False)
+    self.waypoint_predictor = (
+      WaypointPredictor(cfg, self.pe) if cfg.uses_waypoints else None
+    )
+    self.wgsca = (
+      WaypointGuidedCrossAttention(cfg, self.pe) if cfg.uses_waypoints else None
+    )
+    self.gate = StabilityAwareGate(cfg) if cfg.uses_gate else None
+    self.pgca = (
+      ProprioceptionGuidedCrossAttention(cfg, self.pe) if cfg.method == "pgca" else None
+    )
+    num_tokens = cfg.patch_grid[0] * cfg.patch_grid[1]
+    self.flatten = (
+      nn.Sequential(nn.Linear(d, 4), nn.Flatten(), nn.Linear(4 * num_tokens, d))
+      if cfg.method == "gallant"
+      else None
+    )
+    self.policy = GruPolicy(
+      d + cfg.proprio_dim + cfg.command_dim, cfg.gru_hidden, cfg.num_actions
+    )
+
+  def tokens(self, bev: torch.Tensor) -> torch.Tensor:
+    """F_bev [B, C, H, W] -> flattened BEV patches [B, T, d], row-major (x, then y)."""
+    b, c, h, w = bev.shape
+    p = self.cfg.patch
+    x = bev.reshape(b, c, h // p, p, w // p, p).permute(0, 2, 4, 1, 3, 5)
+    return self.patch_embed(x.reshape(b, (h // p) * (w // p), c * p * p))
+
+  def forward(
+    self,
+    inp: StudentInput,
+    hidden: torch.Tensor | None = None,
+    teacher_waypoints: torch.Tensor | None = None,
+  ) -> StudentOutput:
+    """One student step.
+
+    Args:
+      inp: Observation of this step.
+      hidden: [B, H] GRU state (None = zeros).
+      teacher_waypoints: [B, N, 2] ground-truth waypoints (index 0 = q_1) for teacher
+        forcing the waypoint decoder; needed for L_p.
+    """
+    bev = self.bev(inp.points, inp.mask, inp.source)
+    trav = self.traversability(bev)
+    tokens = self.tokens(bev)
+    pred = gate = gate_logits = attention = None
+    if self.waypoint_predictor is not None and self.wgsca is not None:
+      memory = self.waypoint_predictor.encode(tokens, self.centres, inp.proprio)
+      pred = self.waypoint_predictor(memory, inp.command[:, :2], teacher_waypoints)
+      m, attention = self.wgsca(pred.latents, pred.waypoints, tokens, self.centres)
+      if self.gate is not None:
+        gate, gate_logits = self.gate(inp.proprio)
+        m_h = hybrid_map_embedding(m, gate)
+      else:
+        m_h = hybrid_map_embedding(m, m.new_ones(m.shape[0]))
+    elif self.pgca is not None:
+      m_h, attention = self.pgca(inp.proprio, tokens, self.centres)
+    else:
+      assert self.flatten is not None
+      m_h = self.flatten(tokens)
+    actions, h = self.policy(torch.cat([m_h, inp.proprio, inp.command], dim=-1), hidden)
+    return StudentOutput(actions, h, trav, pred, gate, gate_logits, attention)
+
+  @torch.no_grad()
+  def act(self, inp: StudentInput) -> torch.Tensor:
+    """Rollout step that keeps the GRU state inside; pair with ``reset(dones)``."""
+    out = self.forward(inp, self.policy.state)
+    self.policy.state = out.hidden
+    return out.actions
+
+  def reset(self, dones: torch.Tensor | None = None) -> None:
+    """Zero the GRU state of the finished envs only."""
+    self.policy.reset(dones)
+
+  def auxiliary_losses(
+    self,
+    out: StudentOutput,
+    traversability: torch.Tensor,
+    waypoints: torch.Tensor | None = None,
+    stability: torch.Tensor | None = None,
+  ) -> AuxiliaryLosses:
+    """L_t, L_p, L_g and their weighted sum (eq. 15 less L_bc).
+
+    Args:
+      out: ``forward`` output (teacher-forced when the variant predicts waypoints).
+      traversability: [B, H_t, W_t] I_t in {0, 1}.
+      waypoints: [B, N, 2] ground-truth q_k (variants with waypoints).
+      stability: [B] S_m (the focusnav variant).
+    """
+    cfg = self.cfg
+    l_t = traversability_loss(out.traversability_logits, traversability)
+    zero = l_t.new_zeros(())
+    l_p = l_g = zero
+    if out.waypoints is not None:
+      if waypoints is None:
+        raise ValueError(f"method {cfg.method!r} needs ground-truth waypoints for L_p")
+      l_p = waypoint_loss(out.waypoints, waypoints, cfg.lambda_reg)
+    if out.gate_logits is not None:
+      if stability is None:
+        raise ValueError(f"method {cfg.method!r} needs the stability metric for L_g")
+      l_g = gate_loss(out.gate_logits, stability)
+    total = cfg.lambda_t * l_t + cfg.lambda_p * l_p + cfg.lambda_g * l_g
+    return AuxiliaryLosses(l_t, l_p, l_g, total)
+
+
+def _patch_centres(cfg: StudentModelCfg) -> torch.Tensor:
+  """[T, 2] (x, y) of each BEV patch centre in the yaw frame [m], row-major."""
+  rows, cols = cfg.patch_grid
+  size = cfg.patch_size_m
+  x = cfg.grid.x_range[0] + (torch.arange(rows) + 0.5) * size
+  y = cfg.grid.y_range[0] + (torch.arange(cols) + 0.5) * size
+  gx, gy = torch.meshgrid(x, y, indexing="ij")
+  return torch.stack([gx, gy], dim=-1).reshape(-1, 2)

@@ -1,0 +1,78 @@
+"""ONNX export of the student's inference step and student checkpoints."""
+
+import numpy as np
+import onnxruntime as ort
+import pytest
+import torch
+
+from focusnav.cli import main
+from focusnav.deploy.onnx_export import (
+  InferenceStep,
+  check_onnx,
+  example_inputs,
+  export_onnx,
+)
+from focusnav.learning.checkpoint import CheckpointMismatchError
+from focusnav.models import METHODS, StudentModelCfg, StudentPolicy
+from focusnav.models.checkpoint import load_student, save_student
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_onnx_matches_torch_and_survives_an_empty_cloud(method, tmp_path):
+  torch.manual_seed(0)
+  policy = StudentPolicy(StudentModelCfg(method=method))
+  path = export_onnx(policy, tmp_path / f"{method}.onnx", num_points=512)
+  assert policy.training  # export leaves the caller's mode alone
+  assert check_onnx(policy, path, num_points=300) <= 1e-4  # another P than exported
+  session = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
+  args = list(example_inputs(policy, 3, 256))
+  args[1] = torch.zeros_like(args[1])  # fully masked cloud
+  args[5] = torch.randn_like(args[5])  # a running GRU state
+  outs = session.run(
+    None, {i.name: a.numpy() for i, a in zip(session.get_inputs(), args, strict=True)}
+  )
+  assert all(np.isfinite(o).all() for o in outs)
+  with torch.no_grad():
+    ref = InferenceStep(policy.eval())(*args)
+  for o, r in zip(outs, ref, strict=True):
+    np.testing.assert_allclose(o, r.numpy(), atol=1e-4)
+  assert outs[0].shape == (3, 29) and outs[1].shape == (3, 128)
+
+
+def test_checkpoint_of_another_variant_or_size_is_refused(tmp_path):
+  path = tmp_path / "student.pt"
+  save_student(StudentPolicy(StudentModelCfg(method="gallant")), path)
+  with pytest.raises(
+    CheckpointMismatchError, match="'gallant' student, not 'focusnav'"
+  ):
+    load_student(path, StudentModelCfg(method="focusnav"))
+  with pytest.raises(
+    CheckpointMismatchError, match="d_model: checkpoint 64, asked 128"
+  ):
+    load_student(path, StudentModelCfg(method="gallant", d_model=128))
+  assert load_student(path).cfg.method == "gallant"
+  # A state dict edited behind the config's back is caught tensor by tensor.
+  data = torch.load(path, weights_only=False)
+  data["model_state_dict"]["policy.head.2.weight"] = torch.zeros(12, 128)
+  torch.save(data, path)
+  with pytest.raises(
+    CheckpointMismatchError, match=r"policy.head.2.weight.*\(12, 128\)"
+  ):
+    load_student(path, StudentModelCfg(method="gallant"))
+  with pytest.raises(FileNotFoundError):
+    load_student(tmp_path / "missing.pt")
+
+
+def test_export_cli(tmp_path, capsys):
+  path = tmp_path / "wgsca.pt"
+  policy = StudentPolicy(StudentModelCfg(method="wgsca_only"))
+  save_student(policy, path)
+  main(["export", "--method", "wgsca_only", "--checkpoint", str(path)])
+  out = capsys.readouterr().out
+  assert "wrote" in out and (tmp_path / "wgsca.onnx").is_file()
+  diff = float(out.rsplit("diff", 1)[1])
+  assert diff <= 1e-4
+  with pytest.raises(SystemExit) as exc:
+    main(["export", "--method", "pgca", "--checkpoint", str(path)])
+  assert exc.value.code == 1
+  assert "'wgsca_only' student, not 'pgca'" in capsys.readouterr().out

@@ -1,0 +1,389 @@
+"""Student networks (paper eq. 6-14): references, invariances and losses that fall."""
+
+import math
+
+import numpy as np
+import pytest
+import torch
+import torch.nn.functional as F
+
+from focusnav.models import (
+  METHODS,
+  BevGridCfg,
+  MetricPositionEmbedding,
+  StudentInput,
+  StudentModelCfg,
+  StudentPolicy,
+  VoxelFeatureEncoding,
+  WaypointGuidedCrossAttention,
+  WaypointPredictor,
+  gate_loss,
+  gumbel_hard_gate,
+  hybrid_map_embedding,
+  traversability_loss,
+  voxel_indices,
+  waypoint_loss,
+)
+from focusnav.sensors.map_pattern import MapGridPatternCfg
+from focusnav.stability import stability_metric
+
+GRID = BevGridCfg()
+
+
+def cloud(b: int, p: int, seed: int = 0, spill: float = 0.2):
+  """Random cloud around the grid (some points outside), 80 % valid."""
+  g = torch.Generator().manual_seed(seed)
+  lo = torch.tensor([-1.0, -2.0, -1.0]) - spill
+  hi = torch.tensor([3.0, 2.0, 1.0]) + spill
+  points = lo + (hi - lo) * torch.rand(b, p, 3, generator=g)
+  mask = torch.rand(b, p, generator=g) > 0.2
+  source = (torch.rand(b, p, generator=g) > 0.5).long()
+  return points, mask, source
+
+
+def student_input(b: int, p: int = 512, seed: int = 0, cfg=None) -> StudentInput:
+  cfg = cfg or StudentModelCfg()
+  g = torch.Generator().manual_seed(seed + 1)
+  points, mask, source = cloud(b, p, seed)
+  return StudentInput(
+    points,
+    mask,
+    source,
+    torch.randn(b, cfg.proprio_dim, generator=g),
+    torch.randn(b, cfg.command_dim, generator=g),
+  )
+
+
+def test_bev_grid_matches_privileged_map_grid():
+  pattern = MapGridPatternCfg()
+  assert GRID.x_range == pattern.x_range and GRID.y_range == pattern.y_range
+  assert GRID.xy_resolution == pattern.resolution
+  assert GRID.shape == (8, 40, 40)
+  assert StudentModelCfg().bev_shape == (20, 20)
+  assert StudentModelCfg().patch_grid == (10, 10)
+
+
+def test_bad_config_is_refused():
+  with pytest.raises(ValueError, match="unknown method"):
+    StudentModelCfg(method="transformer")
+  with pytest.raises(ValueError, match="heads"):
+    StudentModelCfg(d_model=64, num_heads=5)
+  with pytest.raises(ValueError, match="whole number"):
+    _ = BevGridCfg(xy_resolution=0.3).shape
+
+
+# --- eq. 6: voxelisation and VFE -----------------------------------------------------
+
+
+def slow_voxel_index(p, valid):
+  """Per-point reference of ``voxel_indices`` (plain Python)."""
+  d, h, w = GRID.shape
+  if not valid:
+    return d * h * w
+  ix = math.floor((p[0] - GRID.x_range[0]) / GRID.xy_resolution)
+  iy = math.floor((p[1] - GRID.y_range[0]) / GRID.xy_resolution)
+  iz = math.floor((p[2] - GRID.z_range[0]) / GRID.z_resolution)
+  if not (0 <= ix < h and 0 <= iy < w and 0 <= iz < d):
+    return d * h * w
+  return (iz * h + ix) * w + iy
+
+
+def test_voxelisation_and_vfe_equal_slow_reference():
+  torch.manual_seed(0)
+  points, mask, source = cloud(2, 300, spill=0.3)
+  # Force several points into one voxel so the centroid and the max matter.
+  points[0, :5] = torch.tensor([0.52, 0.33, 0.1]) + 0.01 * torch.rand(5, 3)
+  mask[0, :5] = True
+  index = voxel_indices(points, mask, GRID)
+  pts = points.double().numpy()
+  expected = [
+    [slow_voxel_index(pts[b, i], bool(mask[b, i])) for i in range(300)]
+    for b in range(2)
+  ]
+  assert index.tolist() == expected
+  assert (index[0, :5] == index[0, 0]).all()
+
+  vfe = VoxelFeatureEncoding(GRID, 8)
+  dense = vfe(points, mask, source)
+  d, h, w = GRID.shape
+  assert dense.shape == (2, 8, d, h, w)
+  ref = np.zeros((2, d * h * w, 8), dtype=np.float64)
+  for b in range(2):
+    for v in set(expected[b]) - {d * h * w}:
+      members = [i for i in range(300) if expected[b][i] == v]
+      centroid = pts[b, members].mean(axis=0)
+      for i in members:
+        x = np.concatenate([pts[b, i], pts[b, i] - centroid, [float(source[b, i])]])
+        with torch.no_grad():
+          f = vfe.mlp(torch.tensor(x, dtype=torch.float32)).double().numpy()
+        ref[b, v] = np.maximum(ref[b, v], f)
+  got = dense.detach().reshape(2, 8, -1).transpose(1, 2).double().numpy()
+  np.testing.assert_allclose(got, ref, atol=1e-5)
+  assert (got[ref.sum(-1) == 0] == 0).all()  # empty voxels are exactly 0
+
+
+def test_padded_points_change_nothing():
+  torch.manual_seed(0)
+  cfg = StudentModelCfg(method="gallant")
+  net = StudentPolicy(cfg).eval()
+  inp = student_input(2, 256)
+  pad = 300
+  garbage = torch.randn(2, pad, 3) * 50
+  garbage[0, :10] = float("nan")  # whatever a sensor leaves in padded slots
+  padded = StudentInput(
+    torch.cat([inp.points, garbage], 1),
+    torch.cat([inp.mask, torch.zeros(2, pad, dtype=torch.bool)], 1),
+    torch.cat([inp.source, torch.ones(2, pad, dtype=torch.long)], 1),
+    inp.proprio,
+    inp.command,
+  )
+  with torch.no_grad():
+    a, b = net(inp), net(padded)
+  assert torch.equal(
+    net.bev.vfe(inp.points, inp.mask, inp.source),
+    net.bev.vfe(padded.points, padded.mask, padded.source),
+  )
+  torch.testing.assert_close(a.actions, b.actions, rtol=0, atol=1e-6)
+
+
+def test_empty_cloud_gives_finite_outputs_for_every_variant():
+  for method in METHODS:
+    net = StudentPolicy(StudentModelCfg(method=method)).eval()
+    inp = student_input(2, 64)
+    inp.mask[:] = False
+    with torch.no_grad():
+      out = net(inp)
+    assert torch.isfinite(out.actions).all() and torch.isfinite(out.hidden).all()
+    assert torch.isfinite(out.traversability_logits).all()
+
+
+# --- eq. 7 -------------------------------------------------------------------
+
+
+def test_eq7_traversability_bce_equals_torch_bce_on_probabilities():
+  torch.manual_seed(0)
+  logits = torch.randn(3, 40, 40)
+  target = (torch.rand(3, 40, 40) > 0.4).float()
+  ref = F.binary_cross_entropy(torch.sigmoid(logits), target)
+  assert float(traversability_loss(logits, target)) == pytest.approx(
+    float(ref), rel=1e-5
+  )
+  # Hand value: one cell, p = sigmoid(0) = 0.5 -> -log 0.5.
+  one = traversability_loss(torch.zeros(1, 1, 1), torch.ones(1, 1, 1))
+  assert float(one) == pytest.approx(math.log(2.0))
+
+
+# --- eq. 8-9: backward waypoint decoder ---------------------------------------------
+
+
+@pytest.fixture
+def predictor():
+  torch.manual_seed(0)
+  cfg = StudentModelCfg()
+  pe = MetricPositionEmbedding(cfg.d_model, cfg.pe_wavelengths)
+  net = WaypointPredictor(cfg, pe).eval()
+  memory = torch.randn(2, 11, cfg.d_model)
+  goal = torch.tensor([[4.0, 1.0], [2.0, -1.5]])
+  return net, memory, goal
+
+
+def test_decoder_is_causal(predictor):
+  net, memory, _ = predictor
+  inputs = torch.randn(2, 5, 64)
+  base = net.decode(memory, inputs)
+  later = inputs.clone()
+  later[:, 3] += 10.0
+  out = net.decode(memory, later)
+  torch.testing.assert_close(out[:, :3], base[:, :3], rtol=0, atol=1e-6)
+  assert (out[:, 3] - base[:, 3]).abs().max() > 1e-3
+
+
+def test_first_emitted_waypoint_conditions_on_goal_last_is_proximal(predictor):
+  net, memory, goal = predictor
+  with torch.no_grad():
+    pred = net(memory, goal)
+    teacher = pred.waypoints.clone()
+    # Changing q_1 (index 0, emitted last) as a decoder input changes nothing: no step
+    # consumes it. Changing q_N (index -1, emitted first) changes everything after it.
+    moved_near, moved_far = teacher.clone(), teacher.clone()
+    moved_near[:, 0] += 1.0
+    moved_far[:, -1] += 1.0
+    near = net(memory, goal, teacher=moved_near)
+    far = net(memory, goal, teacher=moved_far)
+    base = net(memory, goal, teacher=teacher)
+    other_goal = net(memory, goal + 1.0)
+  torch.testing.assert_close(near.waypoints, base.waypoints)
+  assert torch.equal(far.waypoints[:, -1], base.waypoints[:, -1])  # q̂_N: goal only
+  assert (far.waypoints[:, :-1] - base.waypoints[:, :-1]).abs().amin() > 0
+  # Every waypoint, the first emitted included, depends on the goal.
+  assert (other_goal.waypoints - pred.waypoints).norm(dim=-1).amin() > 0
+
+
+def test_teacher_forcing_with_perfect_predictions_gives_zero_reconstruction(predictor):
+  net, memory, goal = predictor
+  with torch.no_grad():
+    free = net(memory, goal)
+    forced = net(memory, goal, teacher=free.waypoints)
+  # Fed its own predictions, teacher forcing reproduces free decoding exactly ...
+  torch.testing.assert_close(forced.waypoints, free.waypoints, rtol=0, atol=1e-5)
+  torch.testing.assert_close(forced.latents, free.latents, rtol=0, atol=1e-5)
+  # ... so with q = q̂ the reconstruction term is 0 and L_p is lambda_reg * L_reg.
+  assert float(waypoint_loss(forced, free.waypoints, 0.0)) == pytest.approx(0, abs=1e-9)
+  reg = (forced.latents - forced.target_latents).square().sum(dim=(1, 2)).mean()
+  assert float(waypoint_loss(forced, free.waypoints, 0.5)) == pytest.approx(
+    0.5 * float(reg), rel=1e-5
+  )
+
+
+def test_eq9_hand_value():
+  from focusnav.models.waypoint_predictor import WaypointPrediction
+
+  pred = WaypointPrediction(
+    waypoints=torch.tensor([[[1.0, 0.0], [0.0, 2.0]]]),
+    latents=torch.tensor([[[1.0, 1.0], [0.0, 0.0]]]),
+    target_latents=torch.tensor([[[0.0, 1.0], [0.0, 3.0]]]),
+  )
+  target = torch.tensor([[[0.0, 0.0], [0.0, 0.0]]])
+  # rec = 1 + 4, reg = 1 + 9, lambda 0.1 -> 6.0
+  assert float(waypoint_loss(pred, target, 0.1)) == pytest.approx(6.0)
+
+
+def test_latent_target_carries_a_stop_gradient(predictor):
+  net, memory, goal = predictor
+  q = torch.randn(2, 5, 2, requires_grad=True)
+  pred = net(memory, goal, teacher=q)
+  reg = (pred.latents - pred.target_latents).square().sum()
+  reg.backward()
+  # q_1 is only ever a target (no decoding step consumes it): no gradient reaches it,
+  # so L_reg cannot pull f_enc anywhere through its targets.
+  assert torch.equal(q.grad[:, 0], torch.zeros(2, 2))
+  assert q.grad[:, 1:].abs().amax() > 0  # the decoder inputs do get gradients
+
+
+# --- eq. 10: WGSCA ---------------------------------------------------------------
+
+
+def test_wgsca_attention_sits_at_the_waypoint():
+  torch.manual_seed(0)
+  cfg = StudentModelCfg()
+  net = StudentPolicy(cfg)
+  wgsca: WaypointGuidedCrossAttention = net.wgsca
+  centres = net.centres
+  waypoints = torch.tensor(
+    [[[0.2, 0.2], [1.4, -1.0], [2.6, 1.4], [-0.6, -1.8], [1.0, 1.0]]]
+  )
+  # BEV values carrying only position: zero features, so keys are PE(centre) alone.
+  tokens = torch.zeros(1, centres.shape[0], cfg.d_model)
+  latents = torch.zeros(1, 5, cfg.d_model)
+  _, weights = wgsca(latents, waypoints, tokens, centres)
+  assert weights.shape == (1, 5, 100)
+  torch.testing.assert_close(weights.sum(-1), torch.ones(1, 5))
+  dist = (centres[None, None] - waypoints[:, :, None]).norm(dim=-1)  # [1, 5, T]
+  near = (weights * (dist < 0.45)).sum(-1)
+  assert near.min() > 0.5, near
+  assert torch.equal(weights.argmax(-1), dist.argmin(-1))
+  # Anywhere in the grid, the most attended patch is the one under the waypoint.
+  anywhere = torch.rand(1, 200, 2) * 4.0 + torch.tensor([-1.0, -2.0])
+  _, weights = wgsca(torch.zeros(1, 200, cfg.d_model), anywhere, tokens, centres)
+  dist = (centres[None, None] - anywhere[:, :, None]).norm(dim=-1)
+  assert torch.equal(weights.argmax(-1), dist.argmin(-1))
+
+
+# --- eq. 11-14: SASG -----------------------------------------------------------------
+
+
+def test_gate_is_exactly_binary_in_training_and_gradients_reach_logits():
+  torch.manual_seed(0)
+  logits = torch.randn(256, 2, requires_grad=True)
+  g = gumbel_hard_gate(logits, tau=1.0)
+  assert set(g.unique().tolist()) == {0.0, 1.0}
+  assert ((g == 0) | (g == 1)).all()
+  (g * torch.arange(256.0)).sum().backward()
+  assert logits.grad.abs().sum() > 0
+  # The sample follows the logits: strongly open logits give g = 1.
+  assert gumbel_hard_gate(torch.tensor([[-20.0, 20.0]] * 64), 1.0).eq(1).all()
+
+
+def test_gate_is_deterministic_at_inference():
+  cfg = StudentModelCfg()
+  net = StudentPolicy(cfg).eval()
+  proprio = torch.randn(16, cfg.proprio_dim)
+  g1, logits = net.gate(proprio)
+  g2, _ = net.gate(proprio)
+  assert torch.equal(g1, g2)
+  assert torch.equal(g1, (logits.softmax(-1)[:, 1] > 0.5).float())
+
+
+def test_eq12_hybrid_embedding():
+  m = torch.arange(2 * 5 * 3, dtype=torch.float32).reshape(2, 5, 3)
+  g = torch.tensor([0.0, 1.0])
+  out = hybrid_map_embedding(m, g)
+  assert torch.equal(out[0], m[0, 0])  # g = 0 -> m_1 exactly
+  assert torch.equal(out[1], m[1].sum(0))
+
+
+def test_eq14_gate_loss_hand_value():
+  # p_1 = 0.8, p_0 = 0.2, S_m = 0.75 -> -(0.75 log 0.8 + 0.25 log 0.2)
+  logits = torch.tensor([[math.log(0.2), math.log(0.8)]])
+  expected = -(0.75 * math.log(0.8) + 0.25 * math.log(0.2))
+  assert float(gate_loss(logits, torch.tensor([0.75]))) == pytest.approx(expected)
+  # The label is eq. 13 itself: 15 deg tilt, no rotation -> S_m = 0.5.
+  tilt = math.radians(15.0)
+  gravity = torch.tensor([[math.sin(tilt), 0.0, -math.cos(tilt)]])
+  s_m = stability_metric(gravity, torch.zeros(1, 3))
+  assert float(s_m) == pytest.approx(0.5, abs=1e-4)
+
+
+# --- policy ----------------------------------------------------------------------
+
+
+def test_gru_reset_zeroes_only_done_envs():
+  net = StudentPolicy(StudentModelCfg(method="gallant")).eval()
+  inp = student_input(3, 64)
+  net.act(inp)
+  net.act(inp)
+  before = net.policy.state.clone()
+  assert (before.abs().sum(-1) > 0).all()
+  net.reset(torch.tensor([False, True, False]))
+  after = net.policy.state
+  assert torch.equal(after[1], torch.zeros_like(after[1]))
+  assert torch.equal(after[[0, 2]], before[[0, 2]])
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_a_few_steps_on_a_fixed_batch_drive_each_loss_down(method):
+  torch.manual_seed(0)
+  cfg = StudentModelCfg(method=method)
+  net = StudentPolicy(cfg)
+  inp = student_input(8, 256)
+  g = torch.Generator().manual_seed(3)
+  trav = (torch.rand(8, 40, 40, generator=g) > 0.5).float()
+  waypoints = torch.randn(8, cfg.num_waypoints, 2, generator=g)
+  stability = torch.rand(8, generator=g)
+  actions = torch.randn(8, cfg.num_actions, generator=g)
+  opt = torch.optim.Adam(net.parameters(), lr=3e-3)
+
+  def losses():
+    out = net(inp, teacher_waypoints=waypoints)
+    aux = net.auxiliary_losses(out, trav, waypoints, stability)
+    return aux, F.mse_loss(out.actions, actions)
+
+  with torch.no_grad():
+    first, bc0 = losses()
+  for _ in range(40):
+    aux, bc = losses()
+    opt.zero_grad()
+    (bc + aux.total).backward()
+    opt.step()
+  with torch.no_grad():
+    last, bc1 = losses()
+  assert float(bc1) < 0.5 * float(bc0)
+  assert float(last.traversability) < float(first.traversability)
+  if cfg.uses_waypoints:
+    assert float(last.waypoints) < 0.5 * float(first.waypoints)
+  else:
+    assert float(last.waypoints) == 0.0
+  if cfg.uses_gate:
+    assert float(last.gate) < float(first.gate)
+  else:
+    assert float(last.gate) == 0.0
