@@ -10,7 +10,7 @@ from mjlab.tasks.registry import load_env_cfg
 
 from focusnav.sensors.map_pattern import MapGridPatternCfg
 from focusnav.tasks.nav import ORACLE_FLAT, ORACLE_ROUGH
-from focusnav.tasks.nav.env_cfgs import GOAL, OBSTACLE_CONTACT
+from focusnav.tasks.nav.env_cfgs import GOAL, ILLEGAL_CONTACT, OBSTACLE_CONTACT
 from focusnav.tasks.nav.mdp import state_blow_up
 
 PATTERN = MapGridPatternCfg()
@@ -141,7 +141,7 @@ def test_obstacle_contact_flags_the_touching_env_only(known_env):
   ids = torch.arange(env.num_envs)
   obstacle.park(ids)
   env.step(zero_action(env))
-  assert sensor.data.found.tolist() == [False, False]
+  assert sensor.data.found.tolist() == [[False], [False]]
   # Env 0: a person-sized obstacle standing where the robot is (still).
   robot_xy = env.scene["robot"].data.root_link_pos_w[:1, :2].clone()
   obstacle.set_trajectory(
@@ -154,9 +154,26 @@ def test_obstacle_contact_flags_the_touching_env_only(known_env):
   )
   env.scene["robot"].write_root_link_pose_to_sim(pose, ids[1:])
   env.step(zero_action(env))
-  assert sensor.data.found.tolist() == [True, True]
+  assert sensor.data.found.tolist() == [[True], [True]]
   reward = env.reward_manager.get_term_cfg("obstacle_collision")
   assert reward.func(env, **reward.params).tolist() == [1.0, 1.0]
+
+
+def test_illegal_contact_when_the_pelvis_touches_the_ground(known_env):
+  env = known_env
+  env.reset()
+  env.scene["obstacle_0"].park(torch.arange(env.num_envs))
+  env.step(zero_action(env))
+  sensor = env.scene[ILLEGAL_CONTACT]
+  assert sensor.data.found.tolist() == [[False], [False]]
+  pose = env.scene["robot"].data.root_link_pose_w[1:].clone()
+  pose[:, 2] = env.scene.env_origins[1:, 2] + 0.05  # pelvis on the floor
+  env.scene["robot"].write_root_link_pose_to_sim(pose, torch.tensor([1]))
+  env.sim.forward()
+  sensor.update(0.0)
+  assert sensor.data.found.tolist() == [[False], [True]]
+  term = env.termination_manager.get_term_cfg("illegal_contact")
+  assert term.func(env, **term.params).tolist() == [False, True]
 
 
 def test_nan_in_one_env_resets_only_that_env(known_env):

@@ -18,15 +18,15 @@ from mjlab.managers.observation_manager import ObservationGroupCfg, ObservationT
 from mjlab.managers.reward_manager import RewardTermCfg
 from mjlab.managers.scene_entity_config import SceneEntityCfg
 from mjlab.managers.termination_manager import TerminationTermCfg
-from mjlab.sensor import ContactMatch, ContactSensorCfg, ObjRef
+from mjlab.sensor import ObjRef
 from mjlab.tasks.velocity import mdp as velocity_mdp
 from mjlab.tasks.velocity.config.g1.env_cfgs import unitree_g1_rough_env_cfg
 
 from focusnav.obstacles import make_moving_obstacle_cfgs
 from focusnav.robots import BASE_BODY
+from focusnav.sensors.group_contact import GroupContactSensorCfg
 from focusnav.sensors.map_pattern import MapGridPatternCfg
 from focusnav.sensors.map_sensor import MapRayCastSensorCfg
-from focusnav.sensors.obstacle_contact import ObstacleContactSensorCfg
 from focusnav.tasks.nav import mdp
 from focusnav.tasks.nav.mdp.curriculums import terrain_levels_nav
 from focusnav.terrains.geom_groups import OBSTACLE_GROUPS, TERRAIN_GROUP
@@ -87,19 +87,13 @@ def oracle_env_cfg(
   pattern = MapGridPatternCfg()
   sensors = [s for s in cfg.scene.sensors or () if s.name != "terrain_scan"]
   sensors.append(_map_sensor(pattern))
-  # One pass over the contact list instead of a MuJoCo sensor per obstacle entity.
-  sensors.append(ObstacleContactSensorCfg(name=OBSTACLE_CONTACT))
+  # One pass over the contact list each, instead of a MuJoCo contact sensor per
+  # obstacle entity and per body (see focusnav.sensors.group_contact).
+  sensors.append(GroupContactSensorCfg(name=OBSTACLE_CONTACT, groups=OBSTACLE_GROUPS))
   contact_names = [OBSTACLE_CONTACT]
   sensors.append(
-    ContactSensorCfg(
-      name=ILLEGAL_CONTACT,
-      primary=ContactMatch(
-        mode="body", pattern=r"^(pelvis|torso_link)$", entity="robot"
-      ),
-      secondary=ContactMatch(mode="body", pattern="terrain"),
-      fields=("found",),
-      reduce="none",
-      num_slots=1,
+    GroupContactSensorCfg(
+      name=ILLEGAL_CONTACT, body_pattern="pelvis|torso_link", groups=(TERRAIN_GROUP,)
     )
   )
   cfg.scene.sensors = tuple(sensors)
