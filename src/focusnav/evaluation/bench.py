@@ -77,6 +77,9 @@ def bench_env(cfg: EnvBenchConfig) -> dict:
     "device": device,
     "rounds": cfg.rounds,
     "steps_per_round": cfg.steps,
+    "window_ratios": [
+      round(a / b, 3) for a, b in zip(ours.rates, theirs.rates, strict=True)
+    ],
   }
   if cfg.json:
     Path(cfg.json).parent.mkdir(parents=True, exist_ok=True)

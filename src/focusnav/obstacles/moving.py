@@ -130,7 +130,11 @@ class MovingObstacle(Entity):
     super().update(dt)
     length = (self.end_w - self.start_w).norm(dim=-1).clamp(min=1e-6)
     self.phase += self.speed * dt / length
-    self._write_pose(self._all_ids)
+    # Every physics step: whole-tensor ops instead of gathers by env id.
+    frac = triangle_wave(self.phase).unsqueeze(-1)
+    self._pose[:, 0:2] = self.start_w + frac * (self.end_w - self.start_w)
+    self._pose[:, 2] = self.ground_z
+    self.write_mocap_pose_to_sim(self._pose, env_ids=self._all_ids)
 
   def _write_pose(self, env_ids) -> None:
     frac = triangle_wave(self.phase[env_ids]).unsqueeze(-1)
