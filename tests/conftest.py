@@ -53,11 +53,13 @@ class KnownSceneCfg(PillarForestTerrainCfg):
     return TerrainOutput(origin=np.array([cx, cy, 0.0]), geometries=out)
 
 
-def known_scene_cfg(num_envs: int = 2, num_obstacles: int = 1):
-  """Oracle env config on the known scene, robots at the spawn facing +x."""
-  from focusnav.tasks.nav.env_cfgs import oracle_env_cfg
+def known_scene_cfg(num_envs: int = 2, num_obstacles: int = 1, student: bool = False):
+  """Oracle (or student, exact sensors) env config on the known scene, robots at the
+  spawn facing +x."""
+  from focusnav.tasks.nav.env_cfgs import oracle_env_cfg, student_env_cfg
 
-  cfg = oracle_env_cfg("flat", num_obstacles=num_obstacles, play=True, num_rows=1)
+  make = student_env_cfg if student else oracle_env_cfg
+  cfg = make("flat", num_obstacles=num_obstacles, play=True, num_rows=1)
   gen = cfg.scene.terrain.terrain_generator
   gen.sub_terrains = {"known": KnownSceneCfg()}
   gen.num_cols = 1

@@ -8,6 +8,7 @@ config, so CLI flags are never overwritten.
 
 from __future__ import annotations
 
+import copy
 import math
 from typing import Literal
 
@@ -197,4 +198,96 @@ def scenario_env_cfg(
     terrain, num_obstacles=4 if dynamic else 0, play=True, num_rows=num_rows
   )
   cfg.scene.num_envs = num_envs
+  return cfg
+
+
+# --- student ------------------------------------------------------------------------
+
+LIDAR_SENSOR = "lidar"
+DEPTH_SENSOR = "depth"
+PROPRIO_TERMS = (
+  "base_ang_vel",
+  "projected_gravity",
+  "joint_pos",
+  "joint_vel",
+  "actions",
+)
+"""Terms of S_p, in order: what the G1's IMU and encoders give (no base velocity)."""
+
+
+def student_env_cfg(
+  terrain: Literal["rough", "flat", "unstructured"] = "rough",
+  num_obstacles: int = 4,
+  play: bool = False,
+  num_rows: int = 10,
+  noise: bool | None = None,
+  lidar_max_points: int = 1536,
+  lidar_voxel: float = 0.1,
+) -> ManagerBasedRlEnvCfg:
+  """The oracle's world and rewards seen through the student's sensors (paper §IV-A).
+
+  Observation groups:
+    student: dict of S_p terms (``PROPRIO_TERMS``), ``command`` c_t [B, 4] and
+      ``cloud`` P_LC [B, P, 5] (``CLOUD_CHANNELS``: x, y, z, valid, source).
+    teacher: the oracle's actor observations, unchanged (``maps`` as for the oracle).
+    ground_truth: ``traversability`` I_t [B, 40, 40] and ``stability`` S_m [B, 1].
+
+  Args:
+    terrain, num_obstacles, play, num_rows: As ``oracle_env_cfg``.
+    noise: Sensor noise and randomisation; default on for training, off for play.
+    lidar_max_points: LiDAR budget of P_LC after voxel downsampling.
+    lidar_voxel: Voxel side of the LiDAR downsampling [m].
+  """
+  from focusnav.models.config import BevGridCfg
+  from focusnav.sensors.noise import SensorNoiseCfg, exact
+  from focusnav.sensors.student_sensors import DepthCameraSensorCfg, LidarSensorCfg
+
+  cfg = oracle_env_cfg(
+    terrain, num_obstacles=num_obstacles, play=play, num_rows=num_rows
+  )
+  noisy = (not play) if noise is None else noise
+  dt = cfg.sim.mujoco.timestep * cfg.decimation
+  cfg.scene.sensors = (
+    *cfg.scene.sensors,
+    LidarSensorCfg(
+      name=LIDAR_SENSOR, policy_dt=dt, noise=SensorNoiseCfg() if noisy else exact()
+    ),
+    DepthCameraSensorCfg(
+      name=DEPTH_SENSOR,
+      policy_dt=dt,
+      noise=SensorNoiseCfg() if noisy else exact(),
+      seed=1,
+    ),
+  )
+
+  actor = cfg.observations.pop("actor")
+  cfg.observations["teacher"] = actor
+  student_terms = {name: copy.deepcopy(actor.terms[name]) for name in PROPRIO_TERMS}
+  student_terms["command"] = copy.deepcopy(actor.terms["command"])
+  student_terms["cloud"] = ObservationTermCfg(
+    func=mdp.fused_point_cloud,
+    params={
+      "lidar_name": LIDAR_SENSOR,
+      "depth_name": DEPTH_SENSOR,
+      "grid": BevGridCfg(),
+      "lidar_voxel": lidar_voxel,
+      "lidar_max_points": lidar_max_points,
+    },
+  )
+  cfg.observations["student"] = ObservationGroupCfg(
+    terms=student_terms,
+    concatenate_terms=False,
+    enable_corruption=actor.enable_corruption,
+  )
+  maps_params = cfg.observations["maps"].terms["maps"].params
+  cfg.observations["ground_truth"] = ObservationGroupCfg(
+    terms={
+      "traversability": ObservationTermCfg(
+        func=mdp.traversability_map, params=dict(maps_params)
+      ),
+      "stability": ObservationTermCfg(func=mdp.stability),
+    },
+    concatenate_terms=False,
+    enable_corruption=False,
+  )
   return cfg

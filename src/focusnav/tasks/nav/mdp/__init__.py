@@ -1,7 +1,12 @@
 """MDP terms of the navigation tasks."""
 
 from focusnav.tasks.nav.mdp.commands import GoalCommand, GoalCommandCfg
-from focusnav.tasks.nav.mdp.observations import privileged_maps
+from focusnav.tasks.nav.mdp.observations import (
+  fused_point_cloud,
+  privileged_maps,
+  stability,
+  traversability_map,
+)
 from focusnav.tasks.nav.mdp.rewards import (
   obstacle_collision,
   track_target_orientation,
@@ -14,7 +19,10 @@ __all__ = [
   "GoalCommandCfg",
   "goal_time_out",
   "obstacle_collision",
+  "fused_point_cloud",
   "privileged_maps",
+  "stability",
+  "traversability_map",
   "state_blow_up",
   "track_target_orientation",
   "track_target_position",

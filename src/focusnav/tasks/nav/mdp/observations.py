@@ -1,4 +1,5 @@
-"""Privileged observations: elevation map I_e and traversability map I_t (§III-B/C)."""
+"""Observations: the privileged maps I_e, I_t (§III-B/C), the student's fused point
+cloud (§IV-A) and the ground truth of the auxiliary losses."""
 
 from __future__ import annotations
 
@@ -7,6 +8,7 @@ from typing import TYPE_CHECKING
 import torch
 import torch.nn.functional as F
 
+from focusnav.models.config import BevGridCfg
 from focusnav.terrains.geom_groups import OBSTACLE_GROUPS
 
 if TYPE_CHECKING:
@@ -88,3 +90,69 @@ class privileged_maps:
       gap_radius_cells,
     )
     return torch.stack([ie, it], dim=1)
+
+
+# --- student and ground-truth terms ---------------------------------------------------
+
+CLOUD_CHANNELS = ("x", "y", "z", "valid", "source")
+"""Channels of the ``fused_point_cloud`` term."""
+
+
+def fused_point_cloud(
+  env: ManagerBasedRlEnv,
+  lidar_name: str,
+  depth_name: str,
+  grid: BevGridCfg,
+  lidar_voxel: float,
+  lidar_max_points: int,
+) -> torch.Tensor:
+  """P_LC (eq. 5, §IV-A.2) as [B, P, 5]: (x, y, z) in the yaw frame with z relative to
+  the base [m], valid (1/0) and source (0 LiDAR, 1 depth); P = lidar_max_points + H*W.
+  """
+  from focusnav.sensors.point_cloud import fuse_point_cloud
+  from focusnav.sensors.student_sensors import depth_points_w
+
+  lidar = env.scene[lidar_name].data
+  depth_w, depth_ok = depth_points_w(env.scene[depth_name].data)
+  robot = env.scene["robot"].data
+  quat = robot.root_link_quat_w
+  yaw = torch.atan2(
+    2 * (quat[:, 0] * quat[:, 3] + quat[:, 1] * quat[:, 2]),
+    1 - 2 * (quat[:, 2] ** 2 + quat[:, 3] ** 2),
+  )
+  cloud = fuse_point_cloud(
+    lidar.hit_pos_w,
+    lidar.valid,
+    depth_w,
+    depth_ok,
+    robot.root_link_pos_w,
+    yaw,
+    grid,
+    lidar_voxel,
+    lidar_max_points,
+  )
+  return torch.cat(
+    [
+      cloud.points,
+      cloud.mask.unsqueeze(-1).float(),
+      cloud.source.unsqueeze(-1).float(),
+    ],
+    dim=-1,
+  )
+
+
+class traversability_map(privileged_maps):
+  """[B, H, W] I_t alone, the target of L_t (eq. 7)."""
+
+  def __call__(self, env: ManagerBasedRlEnv, **params) -> torch.Tensor:
+    return super().__call__(env, **params)[:, 1]
+
+
+def stability(env: ManagerBasedRlEnv) -> torch.Tensor:
+  """[B, 1] S_m (eq. 13) of the current state, the label of L_g (eq. 14)."""
+  from focusnav.stability import stability_metric
+
+  data = env.scene["robot"].data
+  return stability_metric(data.projected_gravity_b, data.root_link_ang_vel_b).unsqueeze(
+    -1
+  )
