@@ -1,4 +1,4 @@
-"""``focusnav <verb>``: tasks, train, play, demo, export, bench.
+"""``focusnav <verb>``: tasks, train, play, demo, view-sensors, export, bench.
 
 ``train`` and ``play`` parse in two stages like mjlab's scripts: first the task id, then
 the task's typed config (``--env.scene.num-envs 4096``, ``--agent.max-iterations 10``).
@@ -28,7 +28,9 @@ verbs:
   demo                          small CPU run: train a few iterations, play 4 scenarios
   export --method M --checkpoint PATH
                                 ONNX of a student's inference step, checked in onnxruntime
+  view-sensors <task>           PNG of a student task's fused LiDAR + depth cloud
   bench env [--json PATH]       env-steps/s against mjlab's G1 rough task
+  bench sensors [--json PATH]   ray throughput vs mj_multiRay; student vs oracle env-steps/s
   bench policy [--json PATH]    student latency (torch, onnxruntime), params, throughput
 """
 
@@ -267,13 +269,14 @@ def demo_main(argv: list[str]) -> None:
 # --- bench -----------------------------------------------------------------
 
 
-_BENCH_USAGE = """usage: focusnav bench env|policy [--json PATH] [flags]
-  env     env-steps/s of the oracle task next to mjlab's G1 rough task
-  policy  student latency, parameters and batch throughput of the four variants"""
+_BENCH_USAGE = """usage: focusnav bench env|sensors|policy [--json PATH] [flags]
+  env      env-steps/s of the oracle task next to mjlab's G1 rough task
+  sensors  LiDAR + depth rays/s next to mj_multiRay; student vs oracle env-steps/s
+  policy   student latency, parameters and batch throughput of the four variants"""
 
 
 def bench_main(argv: list[str]) -> None:
-  if not argv or argv[0] not in ("env", "policy"):
+  if not argv or argv[0] not in ("env", "sensors", "policy"):
     print(_BENCH_USAGE)
     raise SystemExit(2)
   if argv[0] == "env":
@@ -283,6 +286,16 @@ def bench_main(argv: list[str]) -> None:
       EnvBenchConfig, args=argv[1:], prog="focusnav bench env", config=_tyro_flags()
     )
     result = bench_env(cfg)
+  elif argv[0] == "sensors":
+    from focusnav.evaluation.bench_sensors import SensorBenchConfig, bench_sensors
+
+    cfg = tyro.cli(
+      SensorBenchConfig,
+      args=argv[1:],
+      prog="focusnav bench sensors",
+      config=_tyro_flags(),
+    )
+    result = bench_sensors(cfg)
   else:
     from focusnav.evaluation.bench_policy import PolicyBenchConfig, bench_policy
 
@@ -294,6 +307,27 @@ def bench_main(argv: list[str]) -> None:
     )
     result = bench_policy(cfg)
   print(json.dumps(result, indent=2))
+
+
+# --- view-sensors ----------------------------------------------------------
+
+
+def view_sensors_main(argv: list[str]) -> None:
+  from focusnav.evaluation.sensor_view import ViewSensorsConfig, view_sensors
+
+  task, rest = _require_task(argv, "view-sensors")
+  cfg = tyro.cli(
+    ViewSensorsConfig,
+    args=rest,
+    prog=f"focusnav view-sensors {task}",
+    config=_tyro_flags(),
+  )
+  try:
+    path = view_sensors(task, cfg)
+  except ValueError as exc:
+    print(f"error: {exc}")
+    raise SystemExit(2) from exc
+  print(f"wrote {path}")
 
 
 # --- export ----------------------------------------------------------------
@@ -347,6 +381,8 @@ def main(argv: list[str] | None = None) -> None:
     play_main(rest)
   elif verb == "demo":
     demo_main(rest)
+  elif verb == "view-sensors":
+    view_sensors_main(rest)
   elif verb == "export":
     export_main(rest)
   elif verb == "bench":

@@ -1,0 +1,170 @@
+"""Sensor benchmark: (a) rays/s of the LiDAR + depth casting path next to
+``mujoco.mj_multiRay`` on the same scene, (b) student vs oracle env-steps/s, one run."""
+
+from __future__ import annotations
+
+import json
+import statistics
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+
+@dataclass
+class SensorBenchConfig:
+  """Ray throughput and student/oracle env-steps/s at ``num_envs``."""
+
+  num_envs: int = 16
+  cast_repeats: int = 5
+  """Timed casts of every LiDAR and depth ray of all envs."""
+  steps: int = 20
+  """Env steps per timing window."""
+  rounds: int = 5
+  """Alternating timing windows per task (median reported)."""
+  warmup: int = 5
+  device: str | None = None
+  json: str | None = None
+  """Write the result to this file."""
+
+
+def _cast_rate(env, repeats: int) -> tuple[float, int]:
+  """Rays/s of the full casting path (pose -> rays -> BVH cast -> ranges -> frames)."""
+  import mujoco_warp as mjwarp
+  import warp as wp
+
+  from focusnav.tasks.nav.env_cfgs import DEPTH_SENSOR, LIDAR_SENSOR
+
+  sim = env.sim
+  sensors = [env.scene[LIDAR_SENSOR], env.scene[DEPTH_SENSOR]]
+  rc = sim._sensor_context.render_context
+  rays = sum(s.num_rays for s in sensors) * env.num_envs
+
+  def cast():
+    for s in sensors:
+      s._pending[:] = True  # every env casts this time
+      s.prepare_rays()
+    with wp.ScopedDevice(sim.wp_device):
+      mjwarp.refit_bvh(sim.wp_model, sim.wp_data, rc)
+      for s in sensors:
+        s.raycast_kernel(rc=rc)
+    for s in sensors:
+      s.postprocess_rays()
+    wp.synchronize()
+
+  cast()
+  t = time.perf_counter()
+  for _ in range(repeats):
+    cast()
+  return rays * repeats / (time.perf_counter() - t), rays
+
+
+def _multiray_rate(env) -> float:
+  """The same rays, env by env, through ``mujoco.mj_multiRay`` (one core)."""
+  import mujoco
+  import numpy as np
+
+  from focusnav.tasks.nav.env_cfgs import DEPTH_SENSOR, LIDAR_SENSOR
+
+  m = env.sim.mj_model
+  d = mujoco.MjData(m)
+  total, elapsed = 0, 0.0
+  for name in (LIDAR_SENSOR, DEPTH_SENSOR):
+    sensor = env.scene[name]
+    groups = np.zeros(6, dtype=np.uint8)
+    groups[list(sensor.cfg.include_geom_groups)] = 1
+    body = sensor._body_id
+    origins = sensor._cached_world_origins.double().cpu().numpy()
+    dirs = sensor._cached_world_rays.double().cpu().numpy()
+    n = dirs.shape[1]
+    geomid = np.zeros(n, dtype=np.int32)
+    dist = np.zeros(n)
+    for i in range(env.num_envs):
+      d.qpos[:] = env.sim.data.qpos[i].cpu().numpy()
+      if m.nmocap:
+        d.mocap_pos[:] = env.sim.data.mocap_pos[i].cpu().numpy()
+        d.mocap_quat[:] = env.sim.data.mocap_quat[i].cpu().numpy()
+      mujoco.mj_forward(m, d)
+      vec = np.ascontiguousarray(dirs[i]).ravel()
+      t = time.perf_counter()
+      mujoco.mj_multiRay(
+        m,
+        d,
+        origins[i, 0],
+        vec,
+        groups,
+        1,
+        body,
+        geomid,
+        dist,
+        None,
+        n,
+        sensor.cfg.max_distance,
+      )
+      elapsed += time.perf_counter() - t
+      total += n
+  return total / elapsed
+
+
+class _Timed:
+  def __init__(self, task: str, cfg: SensorBenchConfig, device: str) -> None:
+    import torch
+    from mjlab.envs import ManagerBasedRlEnv
+    from mjlab.tasks.registry import load_env_cfg
+
+    env_cfg = load_env_cfg(task)
+    env_cfg.scene.num_envs = cfg.num_envs
+    self.env = ManagerBasedRlEnv(env_cfg, device=device)
+    self.env.reset()
+    self.action = torch.zeros(
+      cfg.num_envs, self.env.action_manager.total_action_dim, device=device
+    )
+    self.device = device
+    self.rates: list[float] = []
+    for _ in range(cfg.warmup):
+      self.env.step(self.action)
+
+  def window(self, steps: int) -> None:
+    import torch
+
+    t = time.perf_counter()
+    for _ in range(steps):
+      self.env.step(self.action)
+    if self.device.startswith("cuda"):
+      torch.cuda.synchronize()
+    self.rates.append(steps * self.env.num_envs / (time.perf_counter() - t))
+
+
+def bench_sensors(cfg: SensorBenchConfig) -> dict:
+  import mjlab.tasks  # noqa: F401
+
+  import focusnav.tasks  # noqa: F401
+  from focusnav.cli import default_device
+  from focusnav.tasks.nav import ORACLE_ROUGH, STUDENT_ROUGH
+
+  device = cfg.device or default_device()
+  student = _Timed(STUDENT_ROUGH, cfg, device)
+  oracle = _Timed(ORACLE_ROUGH, cfg, device)
+  rays_per_s, rays = _cast_rate(student.env, cfg.cast_repeats)
+  multiray = _multiray_rate(student.env)
+  for _ in range(cfg.rounds):
+    oracle.window(cfg.steps)
+    student.window(cfg.steps)
+  s_rate = statistics.median(student.rates)
+  o_rate = statistics.median(oracle.rates)
+  result = {
+    "rays_per_s": round(rays_per_s),
+    "mj_multiray_rays_per_s": round(multiray),
+    "rays_per_cast": rays,
+    "student_env_steps_per_s": round(s_rate, 1),
+    "oracle_env_steps_per_s": round(o_rate, 1),
+    "student_over_oracle": round(s_rate / o_rate, 3),
+    "num_envs": cfg.num_envs,
+    "device": device,
+    "window_ratios": [
+      round(a / b, 3) for a, b in zip(student.rates, oracle.rates, strict=True)
+    ],
+  }
+  if cfg.json:
+    Path(cfg.json).parent.mkdir(parents=True, exist_ok=True)
+    Path(cfg.json).write_text(json.dumps(result, indent=2))
+  return result
