@@ -163,7 +163,13 @@ def test_voxel_downsampling_equals_slow_reference():
     ref = slow_voxel_downsample(pts[b].double().numpy(), valid[b].numpy(), 0.1)
     assert len(got) == len(ref)
     np.testing.assert_allclose(np.array(got), np.array(ref), atol=2e-5)
-  # Over budget: the voxels nearest the origin are kept.
+  # Over budget: the voxels nearest the centre are kept.
+  centre = torch.tensor([[0.2, 0.1, 0.0]]).expand(3, 3)
+  near, near_mask = voxel_downsample(pts, valid, 0.1, 10, center=centre)
+  for b in range(3):
+    all_d = (out[b][mask[b]] - centre[b]).norm(dim=-1).sort().values[:10]
+    torch.testing.assert_close((near[b] - centre[b]).norm(dim=-1).sort().values, all_d)
+  assert near_mask.all()
   small, small_mask = voxel_downsample(pts, valid, 0.1, 10)
   assert small_mask.sum(-1).tolist() == [10, 10, 10]
   full_d = [out[b][mask[b]].norm(dim=-1).sort().values[:10] for b in range(3)]
@@ -183,7 +189,6 @@ def test_empty_inputs_give_an_empty_fully_masked_cloud():
     torch.zeros(2, 3),
     torch.zeros(2),
     grid,
-    0.1,
     64,
   )
   assert cloud.points.shape == (2, 64 + 50, 3)
@@ -210,13 +215,12 @@ def test_fusion_expresses_points_in_the_yaw_frame_and_crops():
     base,
     yaw,
     grid,
-    0.1,
     4,
   )
   assert cloud.mask.tolist() == [[True, True, False, False, True, False]]
   assert cloud.source.tolist() == [[LIDAR] * 4 + [DEPTH] * 2]
-  kept = cloud.points[0, :2].tolist()
-  assert sorted(kept) == sorted([[1.0, 0.0, -0.5], [0.0, -1.0, 0.0]]) or np.allclose(
-    sorted(kept), sorted([[1.0, 0.0, -0.5], [0.0, -1.0, 0.0]]), atol=1e-6
+  # LiDAR slots: nearest the base first (1.0 m, then 1.12 m).
+  torch.testing.assert_close(
+    cloud.points[0, :2], torch.tensor([[0.0, -1.0, 0.0], [1.0, 0.0, -0.5]])
   )
   torch.testing.assert_close(cloud.points[0, 4], torch.tensor([0.5, -0.02, -0.7]))

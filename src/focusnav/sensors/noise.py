@@ -71,12 +71,16 @@ def small_rotation(rotvec: torch.Tensor) -> torch.Tensor:
 def jitter_directions(
   dirs: torch.Tensor, std_deg: float, generator: torch.Generator | None = None
 ) -> torch.Tensor:
-  """Rotate each unit direction [..., 3] by a random small angle (sigma per axis)."""
+  """Tilt each unit direction [..., 3] by a random small angle, sigma per axis.
+
+  ``normalize(d + sigma n)`` with n ~ N(0, I): the components of sigma n across d tilt
+  it by sigma (to first order) about each perpendicular axis; the one along d is
+  removed by the normalisation. Three ops per ray instead of a rotation matrix.
+  """
   if std_deg == 0:
     return dirs
   noise = torch.randn(dirs.shape, generator=generator, device=dirs.device)
-  rotvec = math.radians(std_deg) * noise.to(dirs.dtype)
-  out = (small_rotation(rotvec) @ dirs.unsqueeze(-1)).squeeze(-1)
+  out = dirs + math.radians(std_deg) * noise.to(dirs.dtype)
   return out / out.norm(dim=-1, keepdim=True)
 
 

@@ -1,11 +1,12 @@
 """Cross-modal point cloud P_LC (paper §IV-A.2, eq. 5): LiDAR + depth, robot yaw frame.
 
-LiDAR returns and back-projected depth pixels go to the world frame through each
-sensor's (nominal) extrinsics, then into the robot's yaw-aligned frame (origin at the
-base, z relative to the base) and are cropped to the BEV bounds. The LiDAR part is
-voxel-downsampled there (one point per occupied voxel, its centroid; the voxels nearest
-the robot first when there are more than the budget); every valid depth pixel is kept.
-The result is a fixed-size padded tensor with a validity mask and a source tag.
+LiDAR returns are voxel-downsampled in the world frame once per LiDAR frame (one point
+per occupied voxel, its centroid); depth pixels are back-projected (eq. 5). Both reach
+the world frame through each sensor's (nominal) extrinsics, are expressed in the
+robot's yaw-aligned frame (origin at the base, z relative to the base) every step and
+cropped to the BEV bounds; the LiDAR part keeps the voxels nearest the robot when there
+are more than its budget, every valid depth pixel is kept. The result is a fixed-size
+padded tensor with a validity mask and a source tag.
 """
 
 from __future__ import annotations
@@ -49,16 +50,22 @@ def in_bounds(points: torch.Tensor, grid: BevGridCfg) -> torch.Tensor:
 
 
 def voxel_downsample(
-  points: torch.Tensor, valid: torch.Tensor, voxel: float, max_points: int
+  points: torch.Tensor,
+  valid: torch.Tensor,
+  voxel: float,
+  max_points: int,
+  center: torch.Tensor | None = None,
 ) -> tuple[torch.Tensor, torch.Tensor]:
-  """One point per occupied voxel (the centroid of its points).
+  """One point per occupied voxel (the centroid of its points), voxels aligned with
+  the axes of ``points``' frame.
 
   Args:
-    points: [B, N, 3] [m], within +-100 m of the origin.
+    points: [B, N, 3] [m], within +-200 m of the origin.
     valid: [B, N] bool.
     voxel: Voxel side [m].
     max_points: Output size M; if more voxels are occupied, those whose centroid is
-      nearest the origin are kept.
+      nearest ``center`` are kept.
+    center: [B, 3] reference of "nearest" (default the origin).
 
   Returns:
     centroids [B, M, 3] (0 where padded) and mask [B, M].
@@ -66,6 +73,8 @@ def voxel_downsample(
   b, n, _ = points.shape
   dev = points.device
   span = 1 << 12  # voxel coordinates offset into [0, 4096) per axis
+  if voxel * span / 2 < 200.0:
+    raise ValueError(f"voxel {voxel} m too small for a +-200 m key range")
   cell = torch.floor(torch.nan_to_num(points) / voxel).long() + span // 2
   inside = valid & ((cell >= 0) & (cell < span)).all(dim=-1)
   batch = torch.arange(b, device=dev).unsqueeze(-1).expand(b, n)
@@ -84,7 +93,8 @@ def voxel_downsample(
   centroid = sums / counts.unsqueeze(-1)
   vb = uniq // span**3
   # Nearest first within each batch: sort by (batch, distance).
-  dist = centroid.norm(dim=-1).double()
+  ref = centroid if center is None else centroid - center[vb]
+  dist = ref.norm(dim=-1).double()
   order = torch.argsort(vb.double() * 1e6 + dist)
   vb, centroid = vb[order], centroid[order]
   first = torch.searchsorted(vb, torch.arange(b, device=dev))
@@ -92,6 +102,25 @@ def voxel_downsample(
   keep = rank < max_points
   out[vb[keep], rank[keep]] = centroid[keep]
   mask[vb[keep], rank[keep]] = True
+  return out, mask
+
+
+def nearest_first(
+  points: torch.Tensor, valid: torch.Tensor, max_points: int
+) -> tuple[torch.Tensor, torch.Tensor]:
+  """Pack the valid points [B, N, 3] nearest the origin into [B, M, 3] and a mask."""
+  m = min(max_points, points.shape[1])
+  dist = torch.where(
+    valid, points.norm(dim=-1), torch.full_like(points[..., 0], torch.inf)
+  )
+  d, idx = torch.topk(dist, m, dim=1, largest=False)
+  out = torch.gather(points, 1, idx.unsqueeze(-1).expand(-1, -1, 3))
+  mask = torch.isfinite(d)
+  out = torch.where(mask.unsqueeze(-1), out, torch.zeros_like(out))
+  if m < max_points:
+    pad = max_points - m
+    out = torch.cat([out, out.new_zeros(out.shape[0], pad, 3)], dim=1)
+    mask = torch.cat([mask, mask.new_zeros(mask.shape[0], pad)], dim=1)
   return out, mask
 
 
@@ -103,30 +132,27 @@ def fuse_point_cloud(
   base_pos_w: torch.Tensor,
   base_yaw: torch.Tensor,
   grid: BevGridCfg,
-  lidar_voxel: float,
   lidar_max_points: int,
 ) -> PointCloud:
-  """P_LC = crop(yaw(V(LiDAR)) ∪ yaw(backprojected depth)) as a padded tensor.
+  """P_LC = crop(yaw(V(LiDAR) ∪ backprojected depth)) as a padded tensor.
 
   Args:
-    lidar_w: [B, N_l, 3] LiDAR returns, world frame [m].
+    lidar_w: [B, N_l, 3] voxel-downsampled LiDAR returns (``voxel_downsample``; the
+      LiDAR sensor does it once per frame), world frame [m].
     lidar_valid: [B, N_l] bool.
     depth_w: [B, N_d, 3] back-projected depth pixels, world frame [m].
     depth_valid: [B, N_d] bool.
     base_pos_w: [B, 3] base position, world frame [m].
     base_yaw: [B] base yaw [rad].
     grid: BEV bounds for the crop.
-    lidar_voxel: Voxel side of the LiDAR downsampling [m].
-    lidar_max_points: LiDAR budget M_l; P = M_l + N_d.
+    lidar_max_points: LiDAR budget M_l (nearest the base first); P = M_l + N_d.
 
   Returns:
     Points, mask and source tag, LiDAR first.
   """
   lidar_y = yaw_frame(lidar_w, base_pos_w, base_yaw)
   lidar_ok = lidar_valid & in_bounds(lidar_y, grid)
-  lidar_pts, lidar_mask = voxel_downsample(
-    lidar_y, lidar_ok, lidar_voxel, lidar_max_points
-  )
+  lidar_pts, lidar_mask = nearest_first(lidar_y, lidar_ok, lidar_max_points)
   depth_y = yaw_frame(depth_w, base_pos_w, base_yaw)
   depth_ok = depth_valid & in_bounds(depth_y, grid)
   depth_y = torch.where(depth_ok.unsqueeze(-1), depth_y, torch.zeros_like(depth_y))

@@ -35,6 +35,7 @@ from focusnav.sensors.noise import (
   small_rotation,
 )
 from focusnav.sensors.pinhole import PinholeCfg, intrinsics, ray_directions
+from focusnav.sensors.point_cloud import voxel_downsample
 from focusnav.terrains.geom_groups import OBSTACLE_GROUPS, TERRAIN_GROUP
 
 ROBOT_COLLISION_GROUP = 3
@@ -87,6 +88,11 @@ class LidarData:
   """[B, 3, 3] nominal sensor orientation at capture (columns: sensor axes in world)."""
   frame: torch.Tensor
   """[B] int64 index of the delivered frame (-1 before the first)."""
+  cloud_w: torch.Tensor
+  """[B, M, 3] the frame's returns voxel-downsampled (one centroid per voxel), world
+  frame [m]."""
+  cloud_valid: torch.Tensor
+  """[B, M] bool."""
 
 
 @dataclass
@@ -156,6 +162,7 @@ class _ScanningSensor(RayCastSensor):
     self._pending = torch.ones(n_env, dtype=torch.bool, device=device)
     self._due = torch.zeros(n_env, dtype=torch.bool, device=device)
     self._body_id = self._frame_infos[0][2]
+    self._idle_written = False
     self._resample_extrinsics(torch.arange(n_env, device=device))
 
   # -- schedule ------------------------------------------------------------------
@@ -204,8 +211,19 @@ class _ScanningSensor(RayCastSensor):
     if global_due:
       self._frames_cast += 1
     self._pending[:] = False
+    b, n = self._due.shape[0], self._num_rays
+    pnt = wp.to_torch(self._ray_pnt).view(b, n, 3)
+    vec = wp.to_torch(self._ray_vec).view(b, n, 3)
+    if not self._due.any():
+      if not self._idle_written:  # no env casts this step: idle rays, once
+        pnt.zero_()
+        pnt[..., 2] = _IDLE_Z
+        vec.zero_()
+        vec[..., 2] = 1.0
+        self._idle_written = True
+      return
+    self._idle_written = False
     body_pos, body_rot = self._body_pose()
-    b, n = body_pos.shape[0], self._num_rays
     # True mount (perturbed) for the cast, nominal mount for what is reported.
     true_rot = body_rot @ self._mount_rot @ self._rot_err  # [B, 3, 3]
     true_pos = (
@@ -221,12 +239,10 @@ class _ScanningSensor(RayCastSensor):
     origins = true_pos.unsqueeze(1).expand(b, n, 3)
     idle = ~self._due[:, None, None]
     up = dirs_w.new_tensor([0.0, 0.0, 1.0])
-    origins = torch.where(idle, up * _IDLE_Z, origins)
-    dirs_w = torch.where(idle, up, dirs_w)
-    wp.to_torch(self._ray_pnt).view(b, n, 3).copy_(origins)
-    wp.to_torch(self._ray_vec).view(b, n, 3).copy_(dirs_w)
-    self._cached_world_origins = origins
-    self._cached_world_rays = dirs_w
+    pnt.copy_(torch.where(idle, up * _IDLE_Z, origins))
+    vec.copy_(torch.where(idle, up, dirs_w))
+    self._cached_world_origins = pnt
+    self._cached_world_rays = vec
     self._cached_frame_pos = body_pos.unsqueeze(1)
     self._cached_frame_mat = body_rot.unsqueeze(1)
 
@@ -261,6 +277,13 @@ class LidarSensorCfg(_ScanningSensorCfg):
   min_range: float = 0.1
   max_distance: float = 40.0
   scan: Mid360PatternCfg = field(default_factory=Mid360PatternCfg)
+  voxel_size: float = 0.1
+  """Voxel side of the per-frame downsampling of the returns [m]."""
+  cloud_radius: float = 5.0
+  """Only returns within this horizontal distance of the sensor are downsampled [m]
+  (the BEV grid reaches 3.6 m from the base)."""
+  cloud_max_points: int = 4096
+  """Downsampled points kept per frame (nearest the sensor first)."""
   pattern: _PatternRays | None = None
 
   def __post_init__(self) -> None:
@@ -287,6 +310,10 @@ class LidarSensor(_ScanningSensor):
     self._hist_pos = torch.zeros(depth, n_env, 3, device=device)
     self._hist_rot = torch.eye(3, device=device).repeat(depth, n_env, 1, 1)
     self._hist_frame = torch.full((depth, n_env), -1, dtype=torch.long, device=device)
+    m = self.cfg.cloud_max_points
+    self._hist_cloud = torch.zeros(depth, n_env, m, 3, device=device)
+    self._hist_cloud_ok = torch.zeros(depth, n_env, m, dtype=torch.bool, device=device)
+    self._dir_cache: tuple[int, torch.Tensor] | None = None
 
   @property
   def pattern(self) -> Mid360Pattern:
@@ -294,9 +321,12 @@ class LidarSensor(_ScanningSensor):
 
   def _nominal_directions(self) -> torch.Tensor:
     frame = max(self._frames_cast - 1, 0)
-    return self._scan.directions(frame).to(self._pos_err.device)
+    if self._dir_cache is None or self._dir_cache[0] != frame:
+      self._dir_cache = (frame, self._scan.directions(frame).to(self._pos_err.device))
+    return self._dir_cache[1]
 
   def _clear_history(self, ids: torch.Tensor) -> None:
+    self._hist_cloud_ok[:, ids] = False
     self._hist_valid[:, ids] = False
     self._hist_dist[:, ids] = -1.0
     self._hist_frame[:, ids] = -1
@@ -310,14 +340,30 @@ class LidarSensor(_ScanningSensor):
       hits = self._nominal_pos.unsqueeze(1) + torch.einsum(
         "bij,bnj->bni", self._nominal_rot, rel
       )
+      near = (hits[..., :2] - self._nominal_pos[:, None, :2]).norm(dim=-1)
+      cloud, cloud_ok = voxel_downsample(
+        hits[due],
+        (valid & (near < self.cfg.cloud_radius))[due],
+        self.cfg.voxel_size,
+        self.cfg.cloud_max_points,
+        center=self._nominal_pos[due],
+      )
       # Shift the delay line of the envs that captured, write the new frame at 0.
-      for buf in (self._hist_hits, self._hist_valid, self._hist_dist):
+      for buf in (
+        self._hist_hits,
+        self._hist_valid,
+        self._hist_dist,
+        self._hist_cloud,
+        self._hist_cloud_ok,
+      ):
         buf[1:, due] = buf[:-1, due].clone()
       self._hist_pos[1:, due] = self._hist_pos[:-1, due].clone()
       self._hist_rot[1:, due] = self._hist_rot[:-1, due].clone()
       self._hist_frame[1:, due] = self._hist_frame[:-1, due].clone()
       self._hist_hits[0, due] = hits[due]
       self._hist_rot[0, due] = self._nominal_rot[due]
+      self._hist_cloud[0, due] = cloud
+      self._hist_cloud_ok[0, due] = cloud_ok
       self._hist_valid[0, due] = valid[due]
       self._hist_dist[0, due] = dist[due]
       self._hist_pos[0, due] = self._nominal_pos[due]
@@ -333,6 +379,8 @@ class LidarSensor(_ScanningSensor):
       sensor_pos_w=self._hist_pos[k],
       sensor_rot_w=self._hist_rot[k],
       frame=self._hist_frame[k],
+      cloud_w=self._hist_cloud[k],
+      cloud_valid=self._hist_cloud_ok[k],
     )
 
 

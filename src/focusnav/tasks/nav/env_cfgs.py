@@ -250,7 +250,10 @@ def student_env_cfg(
   cfg.scene.sensors = (
     *cfg.scene.sensors,
     LidarSensorCfg(
-      name=LIDAR_SENSOR, policy_dt=dt, noise=SensorNoiseCfg() if noisy else exact()
+      name=LIDAR_SENSOR,
+      policy_dt=dt,
+      noise=SensorNoiseCfg() if noisy else exact(),
+      voxel_size=lidar_voxel,
     ),
     DepthCameraSensorCfg(
       name=DEPTH_SENSOR,
@@ -270,7 +273,6 @@ def student_env_cfg(
       "lidar_name": LIDAR_SENSOR,
       "depth_name": DEPTH_SENSOR,
       "grid": BevGridCfg(),
-      "lidar_voxel": lidar_voxel,
       "lidar_max_points": lidar_max_points,
     },
   )

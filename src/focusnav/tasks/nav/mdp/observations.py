@@ -103,7 +103,6 @@ def fused_point_cloud(
   lidar_name: str,
   depth_name: str,
   grid: BevGridCfg,
-  lidar_voxel: float,
   lidar_max_points: int,
 ) -> torch.Tensor:
   """P_LC (eq. 5, §IV-A.2) as [B, P, 5]: (x, y, z) in the yaw frame with z relative to
@@ -121,14 +120,13 @@ def fused_point_cloud(
     1 - 2 * (quat[:, 2] ** 2 + quat[:, 3] ** 2),
   )
   cloud = fuse_point_cloud(
-    lidar.hit_pos_w,
-    lidar.valid,
+    lidar.cloud_w,
+    lidar.cloud_valid,
     depth_w,
     depth_ok,
     robot.root_link_pos_w,
     yaw,
     grid,
-    lidar_voxel,
     lidar_max_points,
   )
   return torch.cat(
