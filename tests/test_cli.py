@@ -132,3 +132,32 @@ def test_cli_play_missing_checkpoint_is_a_clear_error(tmp_path):
   out = focusnav("play", ORACLE_FLAT, "--checkpoint", str(tmp_path / "nope.pt"))
   assert out.returncode == 2
   assert "checkpoint not found" in out.stdout
+
+
+def test_view_sensors_writes_the_cloud_picture(tmp_path, capsys):
+  import matplotlib.image as mpimg
+
+  from focusnav.cli import main
+
+  out = tmp_path / "cloud.png"
+  main(
+    [
+      "view-sensors",
+      "FocusNav-Student-Rough-Unitree-G1-Play",
+      "--steps",
+      "2",
+      "--out",
+      str(out),
+    ]
+  )
+  image = mpimg.imread(out)
+  assert image.shape[0] > 400 and image.shape[1] > 800
+  # Red (LiDAR) and blue (depth) points are both drawn.
+  rgb = image[..., :3]
+  red = ((rgb[..., 0] > 0.7) & (rgb[..., 1] < 0.3) & (rgb[..., 2] < 0.3)).sum()
+  blue = ((rgb[..., 2] > 0.6) & (rgb[..., 0] < 0.3)).sum()
+  assert red > 500 and blue > 500
+  with pytest.raises(SystemExit) as exc:
+    main(["view-sensors", ORACLE_FLAT, "--out", str(tmp_path / "x.png")])
+  assert exc.value.code == 2
+  assert "no student sensors" in capsys.readouterr().out
