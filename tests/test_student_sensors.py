@@ -36,6 +36,21 @@ def sensor_env():
       noise=exact(),
       scan=Mid360PatternCfg(rays_per_frame=4000),
     ),
+    LidarSensorCfg(
+      name="lidar_late",
+      noise=SensorNoiseCfg(
+        range_std=0.0,
+        angle_std_deg=0.0,
+        dropout=0.0,
+        latency_frames=1,
+        extrinsic_pos_std=0.0,
+        extrinsic_rot_std_deg=0.0,
+      ),
+      scan=Mid360PatternCfg(rays_per_frame=2000),
+    ),
+    LidarSensorCfg(
+      name="lidar_twin", noise=exact(), scan=Mid360PatternCfg(rays_per_frame=2000)
+    ),
   )
   env = ManagerBasedRlEnv(cfg, device="cpu")
   env.reset()
@@ -318,3 +333,39 @@ def test_student_task_observation_groups():
   assert gt["stability"].shape == (2, 1) and (gt["stability"] <= 1).all()
   assert torch.isfinite(rew).all()
   env.close()
+
+
+def test_latency_delivers_the_previous_frame(sensor_env):
+  env = sensor_env
+  fresh(env)
+  late, twin = env.scene["lidar_late"], env.scene["lidar_twin"]
+  late.reset()
+  twin.reset()
+  env.sim.sense()
+  assert late.data.frame.tolist() == [-1, -1] and not late.data.valid.any()
+  history = {int(twin.data.frame[0]): twin.data.distances[0].clone()}
+  checked = 0
+  for _ in range(11):
+    env.step(zero_action(env))
+    now = int(twin.data.frame[0])
+    history[now] = twin.data.distances[0].clone()
+    delivered = int(late.data.frame[0])
+    assert delivered == now - 1  # one frame late, every step
+    assert torch.equal(late.data.distances[0], history[delivered])
+    checked += 1
+  assert checked == 11 and len(history) >= 3  # frames changed during the run
+
+
+def test_student_observation_drives_the_student_policy(sensor_env):
+  from focusnav.models import StudentInput, StudentModelCfg, StudentPolicy
+
+  env = sensor_env
+  fresh(env)
+  obs, *_ = env.step(zero_action(env))
+  inp = StudentInput.from_observation(obs["student"], PROPRIO_TERMS)
+  assert inp.mask.sum() > 1000 and set(inp.source.unique().tolist()) == {0, 1}
+  policy = StudentPolicy(StudentModelCfg(proprio_dim=inp.proprio.shape[-1])).eval()
+  with torch.no_grad():
+    out = policy(inp)
+  assert out.actions.shape == (2, env.action_manager.total_action_dim)
+  assert torch.isfinite(out.actions).all()

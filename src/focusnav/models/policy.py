@@ -52,6 +52,25 @@ class StudentInput:
   command: torch.Tensor
   """[B, 4] c_t = [p_x, p_y, e_yaw, t_remaining] (goal in the yaw frame [m], [rad], [s])."""
 
+  @classmethod
+  def from_observation(
+    cls, student: dict[str, torch.Tensor], proprio_terms: tuple[str, ...]
+  ) -> StudentInput:
+    """Split the student task's ``student`` observation group.
+
+    Args:
+      student: Term name -> tensor; ``cloud`` is [B, P, 5] (x, y, z, valid, source).
+      proprio_terms: The S_p terms in order (``focusnav.tasks.nav.env_cfgs.PROPRIO_TERMS``).
+    """
+    cloud = student["cloud"]
+    return cls(
+      points=cloud[..., :3],
+      mask=cloud[..., 3] > 0.5,
+      source=cloud[..., 4].round().long(),
+      proprio=torch.cat([student[k] for k in proprio_terms], dim=-1),
+      command=student["command"],
+    )
+
 
 @dataclass
 class StudentOutput:
