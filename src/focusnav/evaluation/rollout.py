@@ -94,12 +94,14 @@ def format_table(rows: dict[str, dict[str, dict[str, float]]]) -> str:
     "stability",
     "episodes",
   ]
-  lines = [" | ".join(f"{h:>14}" for h in head)]
+  first = max([len(head[0]), *(len(name) for name in rows)])
+  widths = [first] + [14] * (len(head) - 1)
+  lines = [" | ".join(f"{h:>{w}}" for h, w in zip(head, widths, strict=True))]
   for name, s in rows.items():
     cells = (
       [name]
       + [f"{s[k]['mean']:.2f}+-{s[k]['std']:.2f}" for k in METRIC_KEYS]
       + [str(s["success"]["n"])]
     )
-    lines.append(" | ".join(f"{c:>14}" for c in cells))
+    lines.append(" | ".join(f"{c:>{w}}" for c, w in zip(cells, widths, strict=True)))
   return "\n".join(lines)
