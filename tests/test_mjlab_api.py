@@ -44,3 +44,17 @@ def test_map_sensor_reads_hit_geom_ids(known_env):
   ids = sensor.geom_ids
   assert ids.shape == sensor.data.distances.shape
   assert ((ids >= 0) == (sensor.data.distances >= 0)).all()
+
+
+def test_private_names_of_the_mujoco_c_backend():
+  import mjlab.envs.manager_based_rl_env as rl_env
+
+  import focusnav.tasks  # noqa: F401  (installs the backend switch)
+  from focusnav.sim import BackendSimulation
+
+  # The env builds its Simulation from this module-level name.
+  assert rl_env.Simulation is BackendSimulation
+  source = inspect.getsource(rl_env.ManagerBasedRlEnv.__init__)
+  assert "self.sim = Simulation(" in source
+  for name in ("_mj_model", "_wp_model", "_wp_data", "_expanded_fields", "nan_guard"):
+    assert name in inspect.getsource(Simulation)

@@ -28,6 +28,7 @@ from focusnav.robots import BASE_BODY
 from focusnav.sensors.group_contact import GroupContactSensorCfg
 from focusnav.sensors.map_pattern import MapGridPatternCfg
 from focusnav.sensors.map_sensor import MapRayCastSensorCfg
+from focusnav.sim.mujoco_c import nav_sim_cfg
 from focusnav.tasks.nav import mdp
 from focusnav.tasks.nav.mdp.curriculums import terrain_levels_nav
 from focusnav.terrains.geom_groups import OBSTACLE_GROUPS, TERRAIN_GROUP
@@ -98,6 +99,7 @@ def oracle_env_cfg(
     )
   )
   cfg.scene.sensors = tuple(sensors)
+  cfg.sim = nav_sim_cfg(cfg.sim)  # adds --env.sim.backend warp|mujoco-c
   cfg.sim.nconmax = 80
   # Many more static geoms than mjlab's G1 world (pillars, stairs, gap rings):
   # sweep-and-prune beat the default all-pairs broadphase (74 -> 84 env-steps/s, CPU).

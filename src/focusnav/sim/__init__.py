@@ -1,0 +1,17 @@
+"""Physics backends under mjlab's ``Simulation``: MuJoCo Warp (mjlab's) and MuJoCo C."""
+
+from focusnav.sim.mujoco_c import (
+  BackendSimulation,
+  MujocoCSimulation,
+  NavSimulationCfg,
+  install,
+  nav_sim_cfg,
+)
+
+__all__ = [
+  "BackendSimulation",
+  "MujocoCSimulation",
+  "NavSimulationCfg",
+  "install",
+  "nav_sim_cfg",
+]

@@ -1,0 +1,116 @@
+"""The MuJoCo C backend against MuJoCo Warp: same state and actions, same physics."""
+
+import math
+
+import pytest
+import torch
+from conftest import known_scene_cfg
+from mjlab.envs import ManagerBasedRlEnv
+from mjlab.tasks.registry import load_env_cfg
+
+from focusnav.sim import MujocoCSimulation
+from focusnav.tasks.nav import ORACLE_FLAT, ORACLE_ROUGH, STUDENT_ROUGH
+from focusnav.tasks.nav.env_cfgs import MAP_SENSOR
+
+
+def zero_action(env):
+  return torch.zeros(env.num_envs, env.action_manager.total_action_dim)
+
+
+def make(backend: str, num_envs: int = 2):
+  cfg = known_scene_cfg(num_envs=num_envs, num_obstacles=1)
+  cfg.sim.backend = backend
+  return ManagerBasedRlEnv(cfg, device="cpu")
+
+
+@pytest.fixture(scope="module")
+def pair():
+  warp, c = make("warp"), make("mujoco-c")
+  yield warp, c
+  warp.close()
+  c.close()
+
+
+def same_start(warp, c):
+  for env in (warp, c):
+    env.reset()
+    env.scene["obstacle_0"].park(torch.arange(env.num_envs))
+  c.sim.data.qpos[:] = warp.sim.data.qpos
+  c.sim.data.qvel[:] = warp.sim.data.qvel
+  c.sim.forward()
+  warp.sim.forward()
+
+
+def test_backend_is_chosen_by_config(pair):
+  warp, c = pair
+  assert isinstance(c.sim, MujocoCSimulation)
+  assert not isinstance(warp.sim, MujocoCSimulation)
+  assert c.sim.num_threads >= 1
+
+
+def test_parity_joint_positions_contacts_and_rays(pair):
+  warp, c = pair
+  same_start(warp, c)
+  for _ in range(10):
+    warp.step(zero_action(warp))
+    c.step(zero_action(c))
+  jw = warp.scene["robot"].data.joint_pos
+  jc = c.scene["robot"].data.joint_pos
+  assert float((jw - jc).abs().max()) < 1e-3
+  feet_w = warp.scene["feet_ground_contact"].data.found
+  feet_c = c.scene["feet_ground_contact"].data.found
+  assert torch.equal(feet_w > 0, feet_c > 0) and (feet_w > 0).any()
+  rays_w = warp.scene[MAP_SENSOR].data.distances
+  rays_c = c.scene[MAP_SENSOR].data.distances
+  assert float((rays_w - rays_c).abs().max()) < 1e-3
+
+
+def test_nan_in_one_env_resets_only_that_env(pair):
+  _, c = pair
+  c.reset()
+  for _ in range(2):
+    c.step(zero_action(c))
+  before = c.episode_length_buf.clone()
+  c.sim.data.qvel[1, 0] = math.nan
+  _, _, terminated, _, _ = c.step(zero_action(c))
+  assert terminated.tolist() == [False, True]
+  assert c.episode_length_buf.tolist() == [int(before[0]) + 1, 0]
+  c.step(zero_action(c))
+  assert torch.isfinite(c.sim.data.qpos).all() and torch.isfinite(c.sim.data.qvel).all()
+
+
+def test_per_env_randomised_friction_reaches_each_env(pair):
+  _, c = pair
+  sim = c.sim
+  if "geom_friction" not in sim.expanded_fields:
+    sim.expand_model_fields(("geom_friction",))
+  friction = sim.model.geom_friction
+  foot = c.sim.mj_model.geom("robot/left_foot1_collision").id
+  friction[0, foot, 0] = 0.3
+  friction[1, foot, 0] = 1.7
+  rows = sim._expanded_model_rows()
+  idx, values = rows["geom_friction"]
+  flat = foot * 3
+  k = list(idx).index(flat)
+  assert values[:, k].tolist() == pytest.approx([0.3, 1.7])
+  c.step(zero_action(c))  # the worker writes env i's row before stepping env i
+  assert sim.num_threads == 2  # one env per worker here
+  got = [float(m.geom_friction[foot, 0]) for m in sim._models]
+  assert got == pytest.approx([0.3, 1.7])
+
+
+@pytest.mark.parametrize("task", [ORACLE_FLAT, ORACLE_ROUGH, STUDENT_ROUGH])
+def test_every_task_steps_on_the_c_backend(task):
+  cfg = load_env_cfg(task)
+  cfg.scene.num_envs = 2
+  cfg.scene.terrain.terrain_generator.num_rows = 1
+  cfg.scene.terrain.max_init_terrain_level = 0
+  cfg.sim.backend = "mujoco-c"
+  env = ManagerBasedRlEnv(cfg, device="cpu")
+  obs, _ = env.reset()
+  for _ in range(5):
+    obs, rew, *_ = env.step(zero_action(env))
+  flat = [v for v in obs.values() if isinstance(v, torch.Tensor)]
+  flat += [t for v in obs.values() if isinstance(v, dict) for t in v.values()]
+  assert all(torch.isfinite(t).all() for t in flat) and torch.isfinite(rew).all()
+  env.close()
