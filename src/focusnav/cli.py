@@ -31,6 +31,7 @@ verbs:
   view-sensors <task>           PNG of a student task's fused LiDAR + depth cloud
   bench env [--json PATH]       env-steps/s against mjlab's G1 rough task
   bench sensors [--json PATH]   ray throughput vs mj_multiRay; student vs oracle env-steps/s
+  bench backend [--json PATH]   env-steps/s with MuJoCo Warp and MuJoCo C, physics limit
   bench policy [--json PATH]    student latency (torch, onnxruntime), params, throughput
 """
 
@@ -249,6 +250,8 @@ class DemoConfig:
   out: str = "runs/demo"
   """Output root; each run writes ``<out>/<time>/``."""
   device: str | None = None
+  backend: str | None = None
+  """Physics backend (warp or mujoco-c); default mujoco-c on a CPU, warp on a GPU."""
   scenarios: tuple[str, ...] = field(
     default_factory=lambda: (
       "flat-static",
@@ -269,14 +272,15 @@ def demo_main(argv: list[str]) -> None:
 # --- bench -----------------------------------------------------------------
 
 
-_BENCH_USAGE = """usage: focusnav bench env|sensors|policy [--json PATH] [flags]
+_BENCH_USAGE = """usage: focusnav bench env|sensors|backend|policy [--json PATH] [flags]
   env      env-steps/s of the oracle task next to mjlab's G1 rough task
   sensors  LiDAR + depth rays/s next to mj_multiRay; student vs oracle env-steps/s
+  backend  oracle env-steps/s on MuJoCo Warp and MuJoCo C, and C physics alone
   policy   student latency, parameters and batch throughput of the four variants"""
 
 
 def bench_main(argv: list[str]) -> None:
-  if not argv or argv[0] not in ("env", "sensors", "policy"):
+  if not argv or argv[0] not in ("env", "sensors", "backend", "policy"):
     print(_BENCH_USAGE)
     raise SystemExit(2)
   if argv[0] == "env":
@@ -286,6 +290,16 @@ def bench_main(argv: list[str]) -> None:
       EnvBenchConfig, args=argv[1:], prog="focusnav bench env", config=_tyro_flags()
     )
     result = bench_env(cfg)
+  elif argv[0] == "backend":
+    from focusnav.evaluation.bench_backend import BackendBenchConfig, bench_backend
+
+    cfg = tyro.cli(
+      BackendBenchConfig,
+      args=argv[1:],
+      prog="focusnav bench backend",
+      config=_tyro_flags(),
+    )
+    result = bench_backend(cfg)
   elif argv[0] == "sensors":
     from focusnav.evaluation.bench_sensors import SensorBenchConfig, bench_sensors
 

@@ -32,7 +32,10 @@ def run_demo(cfg) -> Path:
   out.mkdir(parents=True, exist_ok=True)
   print(DISCLAIMER)
 
+  backend = cfg.backend or ("mujoco-c" if device == "cpu" else "warp")
+  print(f"[demo] physics backend: {backend} on {device}")
   env_cfg = load_env_cfg(ORACLE_ROUGH)
+  env_cfg.sim.backend = backend
   env_cfg.scene.num_envs = cfg.num_envs
   assert env_cfg.scene.terrain is not None and env_cfg.scene.terrain.terrain_generator
   env_cfg.scene.terrain.terrain_generator.num_rows = 2
@@ -50,6 +53,7 @@ def run_demo(cfg) -> Path:
   for i, name in enumerate(cfg.scenarios, start=1):
     print(f"[demo] 2/2 scenario {i}/{len(cfg.scenarios)}: {name}")
     sc_cfg = scenario_env_cfg(name, num_envs=1, num_rows=2)
+    sc_cfg.sim.backend = backend
     episodes, track, env = play(sc_cfg, train.agent, str(checkpoint), 1, device)
     base = env.unwrapped
     half = base.command_manager.get_term(GOAL).cfg.tile_half
