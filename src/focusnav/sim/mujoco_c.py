@@ -151,6 +151,8 @@ class MujocoCSimulation(Simulation):
     self._nacon = wp.to_torch(self._wp_data.nacon)
     self._naconmax = self._contact_geom.shape[0]
     self._templates: dict[str, torch.Tensor] = {}
+    self._rows_seen: dict[str, torch.Tensor] = {}
+    self._rows_cache: dict[str, tuple[np.ndarray, np.ndarray]] | None = None
 
   # -- sync ----------------------------------------------------------------------
 
@@ -231,11 +233,23 @@ class MujocoCSimulation(Simulation):
     """Model fields that domain randomisation expanded per env: for each, the flat
     indices that differ from the template model (across envs or from it) and their
     per-env values [N, K]."""
+    arrays = {
+      name: wp.to_torch(getattr(self._wp_model, name)) for name in self._expanded_fields
+    }
+    arrays = {k: v for k, v in arrays.items() if v.shape[0] == self.num_envs}
+    # Randomisation events write these at startup and resets: reuse the last rows
+    # while nothing changed.
+    if (
+      self._rows_cache is not None
+      and all(
+        k in self._rows_seen and torch.equal(v, self._rows_seen[k])
+        for k, v in arrays.items()
+      )
+      and set(arrays) == set(self._rows_seen)
+    ):
+      return self._rows_cache
     out = {}
-    for name in self._expanded_fields:
-      arr = wp.to_torch(getattr(self._wp_model, name))
-      if arr.shape[0] != self.num_envs:
-        continue
+    for name, arr in arrays.items():
       flat = arr.detach().reshape(self.num_envs, -1)
       template = self._templates.setdefault(
         name,
@@ -245,6 +259,8 @@ class MujocoCSimulation(Simulation):
       idx = torch.nonzero(differ).flatten()
       if idx.numel():
         out[name] = (idx.numpy(), flat[:, idx].double().numpy())
+    self._rows_seen = {k: v.clone() for k, v in arrays.items()}
+    self._rows_cache = out
     return out
 
   # -- physics -------------------------------------------------------------------
