@@ -63,6 +63,9 @@ def test_parity_joint_positions_contacts_and_rays(pair):
   rays_w = warp.scene[MAP_SENSOR].data.distances
   rays_c = c.scene[MAP_SENSOR].data.distances
   assert float((rays_w - rays_c).abs().max()) < 1e-3
+  maps_w = warp.observation_manager.compute()["maps"]
+  maps_c = c.observation_manager.compute()["maps"]
+  assert float((maps_w - maps_c).abs().max()) < 1e-3
 
 
 def test_nan_in_one_env_resets_only_that_env(pair):

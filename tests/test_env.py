@@ -233,3 +233,31 @@ def test_episode_metrics_of_a_finished_episode(known_env):
   assert 0.0 < ep["stability"] < 1.0  # a standing-then-falling robot wobbles
   assert 0.0 <= ep["traverse_rate"] <= 1.0
   assert ep["success"] == 0.0
+
+
+def test_cached_maps_agree_with_per_step_rays_on_the_rough_world():
+  """The same seeded run twice, maps from per-step rays and from the static cache."""
+  from focusnav.tasks.nav.env_cfgs import oracle_env_cfg
+
+  runs = {}
+  for source in ("rays", "cache"):
+    cfg = oracle_env_cfg(
+      "rough", num_obstacles=2, play=True, num_rows=1, map_source=source
+    )
+    cfg.scene.num_envs = 9
+    cfg.scene.terrain.max_init_terrain_level = 0
+    cfg.seed = 0
+    env = ManagerBasedRlEnv(cfg, device="cpu")
+    env.reset()
+    runs[source] = []
+    for _ in range(3):
+      runs[source].append(maps(env).clone())
+      env.step(zero_action(env))
+    env.close()
+  for a, b in zip(runs["rays"], runs["cache"], strict=True):
+    # Nearest samples of a 0.05 m grid: cells whose centre is within 3.5 cm of an
+    # edge (gap rims, pillar faces) or on bumpy ground may differ, nothing else.
+    close = ((a[:, 0] - b[:, 0]).abs() < 0.02).float()
+    same = (a[:, 1] == b[:, 1]).float()
+    assert close.mean() > 0.98 and close.mean((1, 2)).min() > 0.95
+    assert same.mean() > 0.98 and same.mean((1, 2)).min() > 0.97

@@ -68,6 +68,7 @@ def oracle_env_cfg(
   num_obstacles: int = 4,
   play: bool = False,
   num_rows: int = 10,
+  map_source: Literal["cache", "rays"] = "cache",
 ) -> ManagerBasedRlEnvCfg:
   """GuideOracle env config.
 
@@ -76,6 +77,9 @@ def oracle_env_cfg(
     num_obstacles: Moving obstacles per env (0 for a static world).
     play: Evaluation variant: no observation noise, no pushes, random levels.
     num_rows: Curriculum levels (rows of the terrain grid).
+    map_source: How the privileged maps see the static world: ``cache`` (a surface
+      grid cast once, sampled per step; moving obstacles added analytically) or
+      ``rays`` (one vertical ray per cell per step). See ``privileged_maps``.
   """
   cfg = unitree_g1_rough_env_cfg(play=False)
   gen = nav_terrain_cfg(terrain, num_rows=num_rows, curriculum=not play)
@@ -88,7 +92,16 @@ def oracle_env_cfg(
   cfg.scene.entities.update(obstacles)
   pattern = MapGridPatternCfg()
   sensors = [s for s in cfg.scene.sensors or () if s.name != "terrain_scan"]
-  sensors.append(_map_sensor(pattern))
+  # With the cache the map rays shrink to one: the sensor still puts terrain and
+  # obstacle geoms into the scene's BVH, which the cache build and the reachability
+  # rays cast against.
+  sensors.append(
+    _map_sensor(
+      pattern
+      if map_source == "rays"
+      else MapGridPatternCfg(x_range=(0.0, 0.1), y_range=(0.0, 0.1))
+    )
+  )
   # One pass over the contact list each, instead of a MuJoCo contact sensor per
   # obstacle entity and per body (see focusnav.sensors.group_contact).
   sensors.append(GroupContactSensorCfg(name=OBSTACLE_CONTACT, groups=OBSTACLE_GROUPS))
@@ -128,7 +141,13 @@ def oracle_env_cfg(
     terms={
       "maps": ObservationTermCfg(
         func=mdp.privileged_maps,
-        params={"sensor_name": MAP_SENSOR, "shape": shape},
+        params={
+          "sensor_name": MAP_SENSOR,
+          "shape": shape,
+          "source": map_source,
+          "pattern": pattern,
+          "obstacle_names": tuple(obstacles),
+        },
       )
     },
     concatenate_terms=True,

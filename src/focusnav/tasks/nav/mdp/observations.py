@@ -59,6 +59,13 @@ class privileged_maps:
   traversability (1 = traversable). Cell (i, j) is at x = x_min + (i + 0.5) res
   forward, y = y_min + (j + 0.5) res left (see ``MapGridPatternCfg``). Obstacles are
   the geoms in ``OBSTACLE_GROUPS`` (pillars and moving obstacles at their current pose).
+
+  ``source="cache"`` (default) samples the first static surface under each cell centre
+  from a ``StaticSurfaceCache`` and adds the moving obstacles (``obstacle_names``) at
+  their current pose: the disc or box footprint, topped at its height, wherever it is
+  above the ground. ``source="rays"`` casts one vertical ray per cell every step
+  (``sensor_name``, a ``MapRayCastSensor`` with the full pattern); the two agree
+  (``tests/test_env.py``), the cache is cheaper.
   """
 
   def __init__(self, cfg: ObservationTermCfg, env: ManagerBasedRlEnv) -> None:
@@ -66,6 +73,54 @@ class privileged_maps:
     self._is_obstacle = torch.isin(
       groups, torch.tensor(OBSTACLE_GROUPS, device=env.device)
     )
+    self._cache = None
+    self._centres = None
+
+  def _surface_from_rays(self, env, sensor_name, shape):
+    sensor = env.scene[sensor_name]
+    data = sensor.data
+    ids = sensor.geom_ids
+    top = torch.where(
+      ids >= 0, data.hit_pos_w[..., 2], torch.full_like(data.distances, torch.nan)
+    )
+    obstacle = (ids >= 0) & self._is_obstacle[ids.clamp(min=0)]
+    return top.view(-1, *shape), obstacle.view(-1, *shape), data.pos_w[:, 2]
+
+  def _surface_from_cache(self, env, pattern, obstacle_names, resolution):
+    from focusnav.sensors.static_map import StaticSurfaceCache
+
+    if self._cache is None:
+      self._cache = StaticSurfaceCache(env.sim, resolution)
+      self._centres = pattern.cell_centers(env.device)  # [H, W, 2] yaw frame
+    robot = env.scene["robot"].data
+    pos, quat = robot.root_link_pos_w, robot.root_link_quat_w
+    yaw = torch.atan2(
+      2 * (quat[:, 0] * quat[:, 3] + quat[:, 1] * quat[:, 2]),
+      1 - 2 * (quat[:, 2] ** 2 + quat[:, 3] ** 2),
+    )
+    c, s = yaw.cos()[:, None, None], yaw.sin()[:, None, None]
+    cx, cy = self._centres[..., 0], self._centres[..., 1]
+    xy = torch.stack(
+      [
+        pos[:, None, None, 0] + c * cx - s * cy,
+        pos[:, None, None, 1] + s * cx + c * cy,
+      ],
+      dim=-1,
+    )  # [B, H, W, 2] world
+    top, obstacle = self._cache.sample(xy)
+    for name in obstacle_names:
+      ob = env.scene[name]
+      size = ob.cfg.size
+      rel = xy - ob.pos_w[:, None, None, :2]
+      if ob.cfg.shape == "cylinder":
+        inside = rel.square().sum(-1) <= size[0] ** 2
+      else:  # axis-aligned box (the obstacles do not turn)
+        inside = (rel[..., 0].abs() <= size[0]) & (rel[..., 1].abs() <= size[1])
+      ob_top = (ob.pos_w[:, 2] + 2 * size[-1])[:, None, None]
+      above = inside & ((ob_top > top) | torch.isnan(top))
+      top = torch.where(above, ob_top.expand_as(top), top)
+      obstacle = obstacle | above
+    return top, obstacle, pos[:, 2]
 
   def __call__(
     self,
@@ -74,20 +129,21 @@ class privileged_maps:
     shape: tuple[int, int],
     gap_depth: float = 0.5,
     gap_radius_cells: int = 3,
+    source: str = "cache",
+    pattern=None,
+    obstacle_names: tuple[str, ...] = (),
+    resolution: float = 0.05,
   ) -> torch.Tensor:
-    sensor = env.scene[sensor_name]
-    data = sensor.data
-    ids = sensor.geom_ids
-    top = torch.where(
-      ids >= 0, data.hit_pos_w[..., 2], torch.full_like(data.distances, torch.nan)
-    )
-    obstacle = (ids >= 0) & self._is_obstacle[ids.clamp(min=0)]
+    if source == "rays":
+      top, obstacle, base_z = self._surface_from_rays(env, sensor_name, shape)
+    elif source == "cache":
+      top, obstacle, base_z = self._surface_from_cache(
+        env, pattern, obstacle_names, resolution
+      )
+    else:
+      raise ValueError(f"map source must be 'cache' or 'rays', got {source!r}")
     ie, it = elevation_and_traversability(
-      top.view(-1, *shape),
-      obstacle.view(-1, *shape),
-      data.pos_w[:, 2].view(-1, 1, 1),
-      gap_depth,
-      gap_radius_cells,
+      top, obstacle, base_z.view(-1, 1, 1), gap_depth, gap_radius_cells
     )
     return torch.stack([ie, it], dim=1)
 

@@ -1,0 +1,109 @@
+"""Top surface of the static world on a world-aligned grid, cast once, sampled per step.
+
+Terrain and pillars never move, so the first surface under any point is fixed. The
+cache casts one vertical ray per grid point through the scene's BVH at the first use
+(terrain and pillar groups only: robots and moving obstacles are not in it) and then
+answers "height and kind of the first surface under (x, y)" with a gather. The
+privileged maps sample it at their cell centres and add the moving obstacles at their
+current pose analytically (``focusnav.tasks.nav.mdp.observations``), which is what the
+per-step rays measured, at a fraction of the cost (height samples of the terrain are
+what legged-robot codes have long used for their height maps).
+
+Grid points sit on multiples of ``resolution`` in world x and y; a query takes the
+nearest grid point (at most resolution / sqrt(2) away).
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+
+from focusnav.sensors.raycast import BatchRaycaster
+from focusnav.terrains.geom_groups import PILLAR_GROUP, TERRAIN_GROUP
+
+
+class StaticSurfaceCache:
+  """Height [m] and obstacle flag of the first static surface on a world x-y grid.
+
+  Args:
+    sim: mjlab ``Simulation`` (its scene must have a ray-cast sensor whose groups cover
+      ``ground_groups`` and ``obstacle_groups``).
+    resolution: Grid spacing [m].
+    ground_groups: Geom groups that are ground.
+    obstacle_groups: Static geom groups that are obstacles.
+    rays_per_env: Rays per env per cast while building (all envs cast in parallel).
+  """
+
+  def __init__(
+    self,
+    sim,
+    resolution: float = 0.05,
+    ground_groups: tuple[int, ...] = (TERRAIN_GROUP,),
+    obstacle_groups: tuple[int, ...] = (PILLAR_GROUP,),
+    rays_per_env: int = 20_000,
+  ) -> None:
+    self.resolution = resolution
+    m = sim.mj_model
+    groups = torch.as_tensor(m.geom_group)
+    wanted = torch.isin(groups, torch.tensor((*ground_groups, *obstacle_groups)))
+    static = torch.as_tensor(m.body_weldid[m.geom_bodyid] == 0)
+    ids = torch.nonzero(wanted & static).flatten()
+    if ids.numel() == 0:
+      raise ValueError("static surface cache: the scene has no static terrain geoms")
+    pos = sim.data.geom_xpos[0, ids].cpu().double()
+    rbound = torch.as_tensor(m.geom_rbound[ids.numpy()], dtype=torch.float64)
+    lo = (pos[:, :2] - rbound[:, None]).amin(0)
+    hi = (pos[:, :2] + rbound[:, None]).amax(0)
+    self.z_top = float((pos[:, 2] + rbound).max()) + 1.0
+    z_low = float((pos[:, 2] - rbound).min()) - 1.0
+    self.origin = torch.floor(lo / resolution) * resolution  # [2] world x, y of [0, 0]
+    self.shape = tuple(int(v) + 1 for v in torch.ceil((hi - self.origin) / resolution))
+    device = sim.device
+    n_env = sim.num_envs
+    per_env = min(rays_per_env, math.ceil(self.shape[0] * self.shape[1] / n_env))
+    caster = BatchRaycaster(
+      sim, per_env, (*ground_groups, *obstacle_groups), self.z_top - z_low
+    )
+    is_obstacle = torch.isin(groups, torch.tensor(obstacle_groups)).to(device)
+    nx, ny = self.shape
+    flat = torch.arange(nx * ny, device=device)
+    top = torch.full((nx * ny,), math.nan, device=device)
+    obstacle = torch.zeros(nx * ny, dtype=torch.bool, device=device)
+    origin = self.origin.to(device, torch.float32)
+    step = n_env * per_env
+    for start in range(0, nx * ny, step):
+      idx = flat[start : start + step]
+      k = idx.numel()
+      pad = torch.cat([idx, idx.new_zeros(step - k)])
+      xy = origin + resolution * torch.stack([pad // ny, pad % ny], -1).float()
+      origins = torch.cat([xy, torch.full_like(xy[:, :1], self.z_top)], -1)
+      dirs = torch.zeros_like(origins)
+      dirs[:, 2] = -1.0
+      dist, geom = caster.cast(
+        origins.view(n_env, per_env, 3), dirs.view(n_env, per_env, 3)
+      )
+      dist, geom = dist.reshape(-1)[:k], geom.reshape(-1)[:k]
+      hit = dist >= 0
+      top[idx] = torch.where(hit, self.z_top - dist, torch.full_like(dist, math.nan))
+      obstacle[idx] = hit & is_obstacle[geom.clamp(min=0)]
+    self.top = top.view(nx, ny)
+    """[NX, NY] world z of the first static surface [m], NaN where nothing is below."""
+    self.obstacle = obstacle.view(nx, ny)
+    """[NX, NY] True where that surface is a static obstacle (pillar)."""
+
+  def sample(self, xy_w: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Nearest grid point under world points [..., 2]: (top z [...], obstacle [...]).
+
+    Outside the grid: NaN height (void), not an obstacle.
+    """
+    origin = self.origin.to(xy_w.device, xy_w.dtype)
+    ij = torch.round((xy_w - origin) / self.resolution).long()
+    nx, ny = self.shape
+    inside = (
+      (ij[..., 0] >= 0) & (ij[..., 0] < nx) & (ij[..., 1] >= 0) & (ij[..., 1] < ny)
+    )
+    i = ij[..., 0].clamp(0, nx - 1)
+    j = ij[..., 1].clamp(0, ny - 1)
+    top = torch.where(inside, self.top[i, j], torch.full_like(xy_w[..., 0], math.nan))
+    return top, inside & self.obstacle[i, j]
