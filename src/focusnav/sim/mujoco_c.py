@@ -107,6 +107,19 @@ def nav_sim_cfg(base: SimulationCfg, backend: Backend = "warp") -> NavSimulation
   return NavSimulationCfg(**fields, backend=backend)
 
 
+_MODEL_FIELDS = (
+  "geom_friction",
+  "body_ipos",
+  "body_mass",
+  "body_subtreemass",
+  "body_invweight0",
+  "dof_invweight0",
+  "actuator_acc0",
+)
+"""Model fields domain randomisation usually expands (views made up front; others on
+first use)."""
+
+
 class MujocoCSimulation(Simulation):
   """mjlab ``Simulation`` whose ``step`` and ``forward`` run MuJoCo C on all cores."""
 
@@ -140,6 +153,19 @@ class MujocoCSimulation(Simulation):
     self._moving_geoms = torch.as_tensor(self._moving_geoms_np)
     names = {*STATE_IN, *CONTROL_IN, *STATE_OUT}
     self._views = {name: wp.to_torch(getattr(self._wp_data, name)) for name in names}
+    # numpy views into each MjData / worker MjModel, made once (their memory is fixed).
+    self._dviews = {
+      name: [getattr(d, name) for d in self._datas]
+      for name in {*STATE_IN, *CONTROL_IN, *STATE_OUT}
+    }
+    self._mviews = [
+      {
+        name: getattr(mk, name).reshape(-1)
+        for name in _MODEL_FIELDS
+        if hasattr(mk, name)
+      }
+      for mk in self._models
+    ]
     self._written = {
       name: torch.full_like(self._views[name], math.nan) for name in STATE_IN
     }
@@ -168,14 +194,13 @@ class MujocoCSimulation(Simulation):
         continue
       src = view[ids].double().numpy()
       for row, i in enumerate(ids):
-        dst = getattr(self._datas[i], name)
+        dst = self._dviews[name][i]
         dst[:] = src[row].reshape(dst.shape)
     for name in CONTROL_IN:
       src = self._views[name].double().numpy()
       if src.size == 0:
         continue
-      for i, d in enumerate(self._datas):
-        dst = getattr(d, name)
+      for i, dst in enumerate(self._dviews[name]):
         dst[:] = src[i].reshape(dst.shape)
     t = self._time.double().numpy()
     for i, d in enumerate(self._datas):
@@ -189,11 +214,11 @@ class MujocoCSimulation(Simulation):
         continue
       if name.startswith("geom_"):
         ids, ids_np = self._moving_geoms, self._moving_geoms_np
-        rows = np.stack([getattr(d, name)[ids_np] for d in datas])
+        rows = np.stack([v[ids_np] for v in self._dviews[name]])
         shape = (len(datas), len(ids_np), *dst.shape[2:])
         dst[:, ids] = torch.from_numpy(rows).to(dst.dtype).view(shape)
         continue
-      rows = np.stack([getattr(d, name) for d in datas])
+      rows = np.stack(self._dviews[name])
       dst.copy_(torch.from_numpy(rows).to(dst.dtype).view(dst.shape))
     self._time.copy_(torch.tensor([d.time for d in datas], dtype=self._time.dtype))
     for name in STATE_IN:
@@ -280,7 +305,10 @@ class MujocoCSimulation(Simulation):
         if not finite[i]:
           continue  # keep the NaN state for nan_detection
         for name, (idx, values) in rows.items():
-          getattr(m, name).reshape(-1)[idx] = values[i]
+          views = self._mviews[k]
+          if name not in views:
+            views[name] = getattr(m, name).reshape(-1)
+          views[name][idx] = values[i]
         fn(m, self._datas[i])
 
     list(self._pool.map(work, range(self.num_threads)))
