@@ -29,6 +29,7 @@ lint: $(STAMP)
 bench: $(STAMP)
 	$(BIN)/focusnav bench env --json runs/bench/env.json
 	$(BIN)/focusnav bench sensors --json runs/bench/sensors.json
+	$(BIN)/focusnav bench backend --json runs/bench/backend.json
 	$(BIN)/focusnav bench policy --json runs/bench/policy.json
 
 clean:
