@@ -3,6 +3,7 @@ cloud (§IV-A) and the ground truth of the auxiliary losses."""
 
 from __future__ import annotations
 
+import weakref
 from typing import TYPE_CHECKING
 
 import torch
@@ -52,6 +53,20 @@ def elevation_and_traversability(
   return elevation.clamp(*elevation_clip), traversable.float()
 
 
+_SURFACE_CACHES: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def _surface_cache(sim, resolution: float):
+  """One ``StaticSurfaceCache`` per simulation, shared by every map term."""
+  from focusnav.sensors.static_map import StaticSurfaceCache
+
+  cache = _SURFACE_CACHES.get(sim)
+  if cache is None or cache.resolution != resolution:
+    cache = StaticSurfaceCache(sim, resolution)
+    _SURFACE_CACHES[sim] = cache
+  return cache
+
+
 class privileged_maps:
   """[B, 2, H, W] stacked (I_e, I_t), robot-centred and yaw-aligned.
 
@@ -87,10 +102,8 @@ class privileged_maps:
     return top.view(-1, *shape), obstacle.view(-1, *shape), data.pos_w[:, 2]
 
   def _surface_from_cache(self, env, pattern, obstacle_names, resolution):
-    from focusnav.sensors.static_map import StaticSurfaceCache
-
     if self._cache is None:
-      self._cache = StaticSurfaceCache(env.sim, resolution)
+      self._cache = _surface_cache(env.sim, resolution)
       self._centres = pattern.cell_centers(env.device)  # [H, W, 2] yaw frame
     robot = env.scene["robot"].data
     pos, quat = robot.root_link_pos_w, robot.root_link_quat_w
