@@ -161,3 +161,19 @@ def test_view_sensors_writes_the_cloud_picture(tmp_path, capsys):
     main(["view-sensors", ORACLE_FLAT, "--out", str(tmp_path / "x.png")])
   assert exc.value.code == 2
   assert "no student sensors" in capsys.readouterr().out
+
+
+def test_oracle_checkpoint_plays_in_the_student_world_on_the_c_backend(trained):
+  from focusnav.tasks.nav import STUDENT_ROUGH
+
+  _, run_dir = trained
+  env_cfg = load_env_cfg(STUDENT_ROUGH, play=True)
+  env_cfg.scene.num_envs = 2
+  env_cfg.scene.terrain.terrain_generator.num_rows = 1
+  env_cfg.sim.backend = "mujoco-c"
+  agent = load_rl_cfg(STUDENT_ROUGH)
+  episodes, _, env = play(env_cfg, agent, str(checkpoints_in(run_dir)[-1]), 2, "cpu")
+  cloud = env.unwrapped.observation_manager.compute()["student"]["cloud"]
+  env.close()
+  assert len(episodes) == 2 and all(0.0 < ep["stability"] <= 1.0 for ep in episodes)
+  assert cloud[..., 3].sum() > 100  # the student's sensors were live

@@ -3,7 +3,10 @@
 from mjlab.tasks.registry import list_tasks, register_mjlab_task
 
 from focusnav.tasks.nav.env_cfgs import oracle_env_cfg, student_env_cfg
-from focusnav.tasks.nav.rl_cfg import oracle_ppo_runner_cfg
+from focusnav.tasks.nav.rl_cfg import (
+  oracle_ppo_runner_cfg,
+  teacher_in_student_world_runner_cfg,
+)
 
 ORACLE_FLAT = "FocusNav-Oracle-Flat-Unitree-G1"
 ORACLE_ROUGH = "FocusNav-Oracle-Rough-Unitree-G1"
@@ -30,5 +33,5 @@ if STUDENT_ROUGH not in list_tasks():
       task_id=STUDENT_ROUGH + _suffix,
       env_cfg=student_env_cfg("rough", play=_play),
       play_env_cfg=student_env_cfg("rough", play=True),
-      rl_cfg=oracle_ppo_runner_cfg(),
+      rl_cfg=teacher_in_student_world_runner_cfg(),
     )

@@ -61,6 +61,15 @@ def oracle_ppo_runner_cfg() -> RslRlOnPolicyRunnerCfg:
   )
 
 
+def teacher_in_student_world_runner_cfg() -> RslRlOnPolicyRunnerCfg:
+  """The oracle's PPO config on the student task, where the oracle's actor group is
+  called ``teacher``: ``train`` / ``play`` run the teacher with the student's sensors
+  live (the observations a distillation collects)."""
+  cfg = oracle_ppo_runner_cfg()
+  cfg.obs_groups = {"actor": ("teacher", "maps"), "critic": ("critic", "maps")}
+  return cfg
+
+
 def cpu_smoke(
   cfg: RslRlOnPolicyRunnerCfg, iterations: int = 3
 ) -> RslRlOnPolicyRunnerCfg:
