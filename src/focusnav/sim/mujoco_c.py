@@ -169,6 +169,16 @@ class MujocoCSimulation(Simulation):
     self._written = {
       name: torch.full_like(self._views[name], math.nan) for name in STATE_IN
     }
+    # float64 staging buffers [N, ...] of the outputs (geom fields: moving geoms only);
+    # a skipped (non-finite) env keeps its last values there.
+    self._buf = {}
+    for name in STATE_OUT:
+      first = self._dviews[name][0]
+      if first.size == 0:
+        continue
+      if name.startswith("geom_"):
+        first = first[self._moving_geoms_np]
+      self._buf[name] = np.stack([first] * num_envs).astype(np.float64)
     self._time = wp.to_torch(self._wp_data.time)
     self._contact_geom = wp.to_torch(self._wp_data.contact.geom)
     self._contact_world = wp.to_torch(self._wp_data.contact.worldid)
@@ -206,21 +216,30 @@ class MujocoCSimulation(Simulation):
     for i, d in enumerate(self._datas):
       d.time = float(t[i])
 
-  def _copy_out(self, names: tuple[str, ...]) -> None:
-    datas = self._datas
+  def _gather(self, i: int, names: tuple[str, ...]) -> None:
+    """Env ``i``'s outputs into the float64 staging buffers (run by the workers, so
+    these small copies overlap the other workers' physics)."""
     for name in names:
+      buf = self._buf.get(name)
+      if buf is None:
+        continue
+      src = self._dviews[name][i]
+      buf[i] = src[self._moving_geoms_np] if name.startswith("geom_") else src
+
+  def _copy_out(self, names: tuple[str, ...]) -> None:
+    """Staging buffers -> MuJoCo Warp's arrays: one conversion per field."""
+    for name in names:
+      buf = self._buf.get(name)
+      if buf is None:
+        continue
       dst = self._views[name]
-      if dst.numel() == 0:
-        continue
       if name.startswith("geom_"):
-        ids, ids_np = self._moving_geoms, self._moving_geoms_np
-        rows = np.stack([v[ids_np] for v in self._dviews[name]])
-        shape = (len(datas), len(ids_np), *dst.shape[2:])
-        dst[:, ids] = torch.from_numpy(rows).to(dst.dtype).view(shape)
-        continue
-      rows = np.stack(self._dviews[name])
-      dst.copy_(torch.from_numpy(rows).to(dst.dtype).view(dst.shape))
-    self._time.copy_(torch.tensor([d.time for d in datas], dtype=self._time.dtype))
+        shape = (self.num_envs, len(self._moving_geoms_np), *dst.shape[2:])
+        dst[:, self._moving_geoms] = torch.from_numpy(buf).to(dst.dtype).view(shape)
+      else:
+        dst.copy_(torch.from_numpy(buf).to(dst.dtype).view(dst.shape))
+    times = np.fromiter((d.time for d in self._datas), float, self.num_envs)
+    self._time.copy_(torch.from_numpy(times))
     for name in STATE_IN:
       self._written[name].copy_(self._views[name])
     self._copy_contacts()
@@ -310,6 +329,7 @@ class MujocoCSimulation(Simulation):
             views[name] = getattr(m, name).reshape(-1)
           views[name][idx] = values[i]
         fn(m, self._datas[i])
+        self._gather(i, out)
 
     list(self._pool.map(work, range(self.num_threads)))
     self._copy_out(out)
