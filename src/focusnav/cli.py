@@ -279,47 +279,38 @@ _BENCH_USAGE = """usage: focusnav bench env|sensors|backend|policy [--json PATH]
   policy   student latency, parameters and batch throughput of the four variants"""
 
 
+_BENCHES = {
+  "env": ("focusnav.evaluation.bench", "EnvBenchConfig", "bench_env"),
+  "sensors": (
+    "focusnav.evaluation.bench_sensors",
+    "SensorBenchConfig",
+    "bench_sensors",
+  ),
+  "backend": (
+    "focusnav.evaluation.bench_backend",
+    "BackendBenchConfig",
+    "bench_backend",
+  ),
+  "policy": ("focusnav.evaluation.bench_policy", "PolicyBenchConfig", "bench_policy"),
+}
+"""Benchmark name -> (module, config class, function); imported only when run."""
+
+
 def bench_main(argv: list[str]) -> None:
-  if not argv or argv[0] not in ("env", "sensors", "backend", "policy"):
+  if not argv or argv[0] not in _BENCHES:
     print(_BENCH_USAGE)
     raise SystemExit(2)
-  if argv[0] == "env":
-    from focusnav.evaluation.bench import EnvBenchConfig, bench_env
+  import importlib
 
-    cfg = tyro.cli(
-      EnvBenchConfig, args=argv[1:], prog="focusnav bench env", config=_tyro_flags()
-    )
-    result = bench_env(cfg)
-  elif argv[0] == "backend":
-    from focusnav.evaluation.bench_backend import BackendBenchConfig, bench_backend
-
-    cfg = tyro.cli(
-      BackendBenchConfig,
-      args=argv[1:],
-      prog="focusnav bench backend",
-      config=_tyro_flags(),
-    )
-    result = bench_backend(cfg)
-  elif argv[0] == "sensors":
-    from focusnav.evaluation.bench_sensors import SensorBenchConfig, bench_sensors
-
-    cfg = tyro.cli(
-      SensorBenchConfig,
-      args=argv[1:],
-      prog="focusnav bench sensors",
-      config=_tyro_flags(),
-    )
-    result = bench_sensors(cfg)
-  else:
-    from focusnav.evaluation.bench_policy import PolicyBenchConfig, bench_policy
-
-    cfg = tyro.cli(
-      PolicyBenchConfig,
-      args=argv[1:],
-      prog="focusnav bench policy",
-      config=_tyro_flags(),
-    )
-    result = bench_policy(cfg)
+  module, cfg_name, fn_name = _BENCHES[argv[0]]
+  mod = importlib.import_module(module)
+  cfg = tyro.cli(
+    getattr(mod, cfg_name),
+    args=argv[1:],
+    prog=f"focusnav bench {argv[0]}",
+    config=_tyro_flags(),
+  )
+  result = getattr(mod, fn_name)(cfg)
   print(json.dumps(result, indent=2))
 
 

@@ -105,40 +105,12 @@ def _multiray_rate(env) -> float:
   return total / elapsed
 
 
-class _Timed:
-  def __init__(self, task: str, cfg: SensorBenchConfig, device: str) -> None:
-    import torch
-    from mjlab.envs import ManagerBasedRlEnv
-    from mjlab.tasks.registry import load_env_cfg
-
-    env_cfg = load_env_cfg(task)
-    env_cfg.scene.num_envs = cfg.num_envs
-    self.env = ManagerBasedRlEnv(env_cfg, device=device)
-    self.env.reset()
-    self.action = torch.zeros(
-      cfg.num_envs, self.env.action_manager.total_action_dim, device=device
-    )
-    self.device = device
-    self.rates: list[float] = []
-    for _ in range(cfg.warmup):
-      self.env.step(self.action)
-
-  def window(self, steps: int) -> None:
-    import torch
-
-    t = time.perf_counter()
-    for _ in range(steps):
-      self.env.step(self.action)
-    if self.device.startswith("cuda"):
-      torch.cuda.synchronize()
-    self.rates.append(steps * self.env.num_envs / (time.perf_counter() - t))
-
-
 def bench_sensors(cfg: SensorBenchConfig) -> dict:
   import mjlab.tasks  # noqa: F401
 
   import focusnav.tasks  # noqa: F401
   from focusnav.cli import default_device
+  from focusnav.evaluation.bench import _Timed
   from focusnav.tasks.nav import ORACLE_ROUGH, STUDENT_ROUGH
 
   device = cfg.device or default_device()

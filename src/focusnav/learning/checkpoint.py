@@ -49,17 +49,22 @@ def check_state_dict_fits(
       )
 
 
-def load_checkpoint(path: str | os.PathLike) -> dict:
-  """Load a runner checkpoint, with a clear error for a missing or foreign file."""
+def read_checkpoint_file(path: str | os.PathLike):
+  """``torch.load`` on the CPU, with a clear error for a missing or unreadable file."""
   path = Path(path)
   if not path.is_file():
     raise FileNotFoundError(f"checkpoint not found: {path}")
   try:
-    data = torch.load(path, map_location="cpu", weights_only=False)
+    return torch.load(path, map_location="cpu", weights_only=False)
   except Exception as exc:  # noqa: BLE001 - any unpickling failure means "not ours"
     raise CheckpointMismatchError(
       f"{path} is not a readable checkpoint ({exc})"
     ) from exc
+
+
+def load_checkpoint(path: str | os.PathLike) -> dict:
+  """Load a runner checkpoint, with a clear error for a missing or foreign file."""
+  data = read_checkpoint_file(path)
   if not isinstance(data, dict) or "actor_state_dict" not in data:
     raise CheckpointMismatchError(f"{path} is not a FocusNav/rsl_rl runner checkpoint")
   return data

@@ -6,12 +6,11 @@ import dataclasses
 import os
 from pathlib import Path
 
-import torch
-
 from focusnav.learning.checkpoint import (
   CheckpointMismatchError,
   atomic_torch_save,
   check_state_dict_fits,
+  read_checkpoint_file,
 )
 from focusnav.models.config import BevGridCfg, StudentModelCfg
 from focusnav.models.policy import StudentPolicy
@@ -62,14 +61,7 @@ def load_student(
     CheckpointMismatchError: Not a student checkpoint, or it does not fit ``cfg``.
   """
   path = Path(path)
-  if not path.is_file():
-    raise FileNotFoundError(f"checkpoint not found: {path}")
-  try:
-    data = torch.load(path, map_location="cpu", weights_only=False)
-  except Exception as exc:  # noqa: BLE001 - any unpickling failure means "not ours"
-    raise CheckpointMismatchError(
-      f"{path} is not a readable checkpoint ({exc})"
-    ) from exc
+  data = read_checkpoint_file(path)
   if not isinstance(data, dict) or data.get("format") != FORMAT:
     raise CheckpointMismatchError(f"{path} is not a FocusNav student checkpoint")
   stored = cfg_from_dict(data["model_cfg"])
