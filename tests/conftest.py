@@ -79,3 +79,32 @@ def known_env():
   env.reset()
   yield env
   env.close()
+
+
+def assert_nan_resets_only_that_env(env, warmup_steps: int = 2) -> dict:
+  """Inject a NaN into env 1's state: env 1 terminates and restarts, env 0 goes on.
+
+  Returns a copy of that step's log (termination counts) for further checks.
+  """
+  import math
+
+  import torch
+
+  action = torch.zeros(env.num_envs, env.action_manager.total_action_dim)
+  env.reset()
+  for _ in range(warmup_steps):
+    env.step(action)
+  before = env.episode_length_buf.clone()
+  env.sim.data.qvel[1, 0] = math.nan
+  _, _, terminated, _, extras = env.step(action)
+  log = dict(extras.get("log", {}))  # the env reuses extras on the next step
+  assert terminated.tolist() == [False, True]
+  assert env.episode_length_buf.tolist() == [int(before[0]) + 1, 0]
+  assert (
+    torch.isfinite(env.sim.data.qpos).all() and torch.isfinite(env.sim.data.qvel).all()
+  )
+  env.step(action)
+  assert (
+    torch.isfinite(env.sim.data.qpos).all() and torch.isfinite(env.sim.data.qvel).all()
+  )
+  return log

@@ -1,10 +1,8 @@
 """The MuJoCo C backend against MuJoCo Warp: same state and actions, same physics."""
 
-import math
-
 import pytest
 import torch
-from conftest import known_scene_cfg
+from conftest import assert_nan_resets_only_that_env, known_scene_cfg
 from mjlab.envs import ManagerBasedRlEnv
 from mjlab.tasks.registry import load_env_cfg
 
@@ -70,16 +68,7 @@ def test_parity_joint_positions_contacts_and_rays(pair):
 
 def test_nan_in_one_env_resets_only_that_env(pair):
   _, c = pair
-  c.reset()
-  for _ in range(2):
-    c.step(zero_action(c))
-  before = c.episode_length_buf.clone()
-  c.sim.data.qvel[1, 0] = math.nan
-  _, _, terminated, _, _ = c.step(zero_action(c))
-  assert terminated.tolist() == [False, True]
-  assert c.episode_length_buf.tolist() == [int(before[0]) + 1, 0]
-  c.step(zero_action(c))
-  assert torch.isfinite(c.sim.data.qpos).all() and torch.isfinite(c.sim.data.qvel).all()
+  assert_nan_resets_only_that_env(c)
 
 
 def test_per_env_randomised_friction_reaches_each_env(pair):

@@ -1,10 +1,14 @@
 """The oracle task on a tiny known scene: maps, reachability, obstacles, time, NaN."""
 
-import math
-
 import pytest
 import torch
-from conftest import PILLAR_HALF, PILLAR_TOP, PILLAR_XY, STEP_HEIGHT
+from conftest import (
+  PILLAR_HALF,
+  PILLAR_TOP,
+  PILLAR_XY,
+  STEP_HEIGHT,
+  assert_nan_resets_only_that_env,
+)
 from mjlab.envs import ManagerBasedRlEnv
 from mjlab.tasks.registry import load_env_cfg
 
@@ -178,20 +182,8 @@ def test_illegal_contact_when_the_pelvis_touches_the_ground(known_env):
 
 def test_nan_in_one_env_resets_only_that_env(known_env):
   env = known_env
-  env.reset()
-  for _ in range(3):
-    env.step(zero_action(env))
-  before = env.episode_length_buf.clone()
-  env.sim.data.qvel[1, 0] = math.nan
-  _, _, terminated, _, extras = env.step(zero_action(env))
-  assert terminated.tolist() == [False, True]
-  assert env.episode_length_buf.tolist() == [int(before[0]) + 1, 0]
-  assert extras["log"]["Episode_Termination/nan_detection"] > 0
-  assert (
-    torch.isfinite(env.sim.data.qpos).all() and torch.isfinite(env.sim.data.qvel).all()
-  )
-  env.step(zero_action(env))
-  assert torch.isfinite(env.sim.data.qvel).all()
+  log = assert_nan_resets_only_that_env(env, warmup_steps=3)
+  assert log["Episode_Termination/nan_detection"] > 0
   # A finite blow-up is a failure too (large enough values turn into NaN, caught above).
   env.sim.data.qvel[0, 0] = 5.0e3
   assert state_blow_up(env).tolist() == [True, False]

@@ -1,6 +1,8 @@
 """Simulated LiDAR and depth camera on the known scene: analytic geometry, mj_multiRay,
 moving obstacles, own geoms, update rates, mounts, the fused cloud and the student task."""
 
+from dataclasses import replace
+
 import mujoco
 import numpy as np
 import pytest
@@ -10,7 +12,7 @@ from mjlab.envs import ManagerBasedRlEnv
 from mjlab.tasks.registry import load_env_cfg
 
 from focusnav.sensors.lidar_pattern import Mid360PatternCfg
-from focusnav.sensors.noise import SensorNoiseCfg, exact
+from focusnav.sensors.noise import exact
 from focusnav.sensors.pinhole import OPTICAL_TO_LINK, ray_directions
 from focusnav.sensors.student_sensors import LidarSensorCfg
 from focusnav.tasks.nav.env_cfgs import DEPTH_SENSOR, LIDAR_SENSOR, PROPRIO_TERMS
@@ -38,14 +40,7 @@ def sensor_env():
     ),
     LidarSensorCfg(
       name="lidar_late",
-      noise=SensorNoiseCfg(
-        range_std=0.0,
-        angle_std_deg=0.0,
-        dropout=0.0,
-        latency_frames=1,
-        extrinsic_pos_std=0.0,
-        extrinsic_rot_std_deg=0.0,
-      ),
+      noise=replace(exact(), enabled=True, latency_frames=1),
       scan=Mid360PatternCfg(rays_per_frame=2000),
     ),
     LidarSensorCfg(
@@ -287,13 +282,7 @@ def test_full_dropout_gives_an_empty_masked_cloud():
   from conftest import known_scene_cfg
 
   cfg = known_scene_cfg(num_envs=1, num_obstacles=0, student=True)
-  lost = SensorNoiseCfg(
-    range_std=0.0,
-    angle_std_deg=0.0,
-    dropout=1.0,
-    extrinsic_pos_std=0.0,
-    extrinsic_rot_std_deg=0.0,
-  )
+  lost = replace(exact(), enabled=True, dropout=1.0)
   for s in cfg.scene.sensors:
     if s.name in (LIDAR_SENSOR, DEPTH_SENSOR):
       s.noise = lost
