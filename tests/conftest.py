@@ -53,13 +53,22 @@ class KnownSceneCfg(PillarForestTerrainCfg):
     return TerrainOutput(origin=np.array([cx, cy, 0.0]), geometries=out)
 
 
-def known_scene_cfg(num_envs: int = 2, num_obstacles: int = 1, student: bool = False):
+def known_scene_cfg(
+  num_envs: int = 2,
+  num_obstacles: int = 1,
+  student: bool = False,
+  map_source: str = "cache",
+):
   """Oracle (or student, exact sensors) env config on the known scene, robots at the
-  spawn facing +x."""
+  spawn facing +x; ``map_source="rays"`` adds the per-step map ray sensor."""
   from focusnav.tasks.nav.env_cfgs import oracle_env_cfg, student_env_cfg
 
-  make = student_env_cfg if student else oracle_env_cfg
-  cfg = make("flat", num_obstacles=num_obstacles, play=True, num_rows=1)
+  if student:
+    cfg = student_env_cfg("flat", num_obstacles=num_obstacles, play=True, num_rows=1)
+  else:
+    cfg = oracle_env_cfg(
+      "flat", num_obstacles=num_obstacles, play=True, num_rows=1, map_source=map_source
+    )
   gen = cfg.scene.terrain.terrain_generator
   gen.sub_terrains = {"known": KnownSceneCfg()}
   gen.num_cols = 1

@@ -16,7 +16,7 @@ def zero_action(env):
 
 
 def make(backend: str, num_envs: int = 2):
-  cfg = known_scene_cfg(num_envs=num_envs, num_obstacles=1)
+  cfg = known_scene_cfg(num_envs=num_envs, num_obstacles=1, map_source="rays")
   cfg.sim.backend = backend
   return ManagerBasedRlEnv(cfg, device="cpu")
 
@@ -106,3 +106,83 @@ def test_every_task_steps_on_the_c_backend(task):
   flat += [t for v in obs.values() if isinstance(v, dict) for t in v.values()]
   assert all(torch.isfinite(t).all() for t in flat) and torch.isfinite(rew).all()
   env.close()
+
+
+def test_reset_matches_mujoco_warp_reset_data(pair):
+  """``MujocoCSimulation.reset`` (torch) leaves the storage as MuJoCo Warp's
+  ``reset_data`` kernel does, for the reset env only."""
+  import mujoco_warp as mjwarp
+  import warp as wp
+
+  _, c = pair
+  c.reset()
+  c.scene["obstacle_0"].park(torch.arange(c.num_envs))
+  for _ in range(3):
+    c.step(zero_action(c))
+  sim = c.sim
+  names = [n for n in sim._views if sim._views[n].numel()]
+  before = {n: sim._views[n].clone() for n in names}
+  mask = wp.array([False, True], dtype=bool, device=sim.wp_device)
+  mjwarp.reset_data(sim._wp_model, sim._wp_data, reset=mask)
+  expected = {n: sim._views[n].clone() for n in names}
+  for n in names:
+    sim._views[n].copy_(before[n])
+  sim.reset(torch.tensor([1]))
+  for n in names:
+    got = sim._views[n]
+    assert torch.equal(got[0], before[n][0]), n  # env 0 untouched
+    assert torch.equal(got[1], expected[n][1]), n
+  assert float(sim._views["qpos"][1, 2]) == pytest.approx(float(sim.mj_model.qpos0[2]))
+  c.step(zero_action(c))  # the reset env's state is copied in and stepped
+  assert torch.isfinite(sim._views["qpos"]).all()
+
+
+def test_step_after_forward_is_mj_step(pair):
+  """The first sub-step after ``forward`` skips the position and velocity stages:
+  bit-identical to ``mj_step`` on the G1 with contacts."""
+  import mujoco
+  import numpy as np
+
+  from focusnav.sim.mujoco_c import _INTEGRATORS, _step_after_forward
+
+  _, c = pair
+  c.reset()
+  for _ in range(3):
+    c.step(zero_action(c))
+  m = c.sim._models[0]
+  a, b = mujoco.MjData(m), mujoco.MjData(m)
+  for d in (a, b):
+    mujoco.mj_copyData(d, m, c.sim._datas[0])
+    mujoco.mj_forward(m, d)
+  assert a.ncon > 0
+  rng = np.random.default_rng(0)
+  for _ in range(5):
+    a.ctrl[:] = b.ctrl[:] = rng.uniform(-0.3, 0.3, m.nu)
+    mujoco.mj_step(m, a)
+    _step_after_forward(m, b, _INTEGRATORS[int(m.opt.integrator)])
+    for field in ("qpos", "qvel", "qacc", "qacc_warmstart", "sensordata"):
+      assert np.array_equal(getattr(a, field), getattr(b, field)), field
+    mujoco.mj_forward(m, a)
+    mujoco.mj_forward(m, b)
+
+
+def test_field_block_gathers_and_scatters_every_env(pair):
+  import numpy as np
+
+  from focusnav.sim.mujoco_c import _FieldBlock
+
+  _, c = pair
+  datas = c.sim._datas
+  block = _FieldBlock(datas, ("qpos", "geom_xpos"), {"geom_xpos": np.array([0, 2])})
+  got = block.gather()
+  for i, d in enumerate(datas):
+    assert np.array_equal(got[i, block.slices["qpos"]], d.qpos)
+    assert np.array_equal(
+      got[i, block.slices["geom_xpos"]], d.geom_xpos[[0, 2]].reshape(-1)
+    )
+  values = got.copy()
+  values[1, block.slices["qpos"]] = 7.0
+  block.scatter(values[1:], np.array([1]))
+  assert (datas[1].qpos == 7.0).all() and not (datas[0].qpos == 7.0).any()
+  block.scatter(got)
+  assert np.array_equal(datas[1].qpos, got[1, block.slices["qpos"]])

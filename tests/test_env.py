@@ -16,6 +16,7 @@ from focusnav.sensors.map_pattern import MapGridPatternCfg
 from focusnav.tasks.nav import ORACLE_FLAT, ORACLE_ROUGH
 from focusnav.tasks.nav.env_cfgs import GOAL, ILLEGAL_CONTACT, OBSTACLE_CONTACT
 from focusnav.tasks.nav.mdp import state_blow_up
+from focusnav.terrains.geom_groups import PILLAR_GROUP, TERRAIN_GROUP
 
 PATTERN = MapGridPatternCfg()
 
@@ -40,7 +41,7 @@ def test_maps_see_known_step_and_pillar(known_env):
   env.scene["obstacle_0"].park(torch.arange(env.num_envs))
   env.step(zero_action(env))
   m = maps(env)[0]
-  base_z = float(env.scene["map_rays"].data.pos_w[0, 2])
+  base_z = float(env.scene["robot"].data.root_link_pos_w[0, 2])
   assert m.shape == (2, 40, 40)
   assert float(m[0][cell(0.45, 0.05)]) == pytest.approx(0.0 - base_z, abs=1e-3)
   assert float(m[0][cell(1.45, 0.05)]) == pytest.approx(STEP_HEIGHT - base_z, abs=1e-3)
@@ -253,3 +254,28 @@ def test_cached_maps_agree_with_per_step_rays_on_the_rough_world():
     same = (a[:, 1] == b[:, 1]).float()
     assert close.mean() > 0.98 and close.mean((1, 2)).min() > 0.95
     assert same.mean() > 0.98 and same.mean((1, 2)).min() > 0.97
+
+
+def test_cached_maps_need_no_per_step_rays(known_env):
+  """With the cache no map rays are cast per step (the scene's BVH keeps only the
+  foot-height scan's terrain group); the cache build and the reachability rays cast
+  through a BVH of their own, built for terrain and pillars."""
+  from focusnav.sensors import raycast
+
+  assert "map_rays" not in known_env.scene.sensors
+  groups, _, _ = raycast._OWN_CONTEXTS[known_env.sim]
+  assert {TERRAIN_GROUP, PILLAR_GROUP} <= groups
+  known_env.step(zero_action(known_env))
+  assert torch.isfinite(maps(known_env)).all()
+
+
+@pytest.mark.parametrize("radius", [0, 1, 3])
+def test_window_max_is_stride_one_max_pool(radius):
+  import torch.nn.functional as F
+
+  from focusnav.tasks.nav.mdp.observations import window_max
+
+  x = torch.randn(3, 40, 37)
+  x[0, 5, 5] = -1e3  # void / obstacle cells enter as -1e3
+  pooled = F.max_pool2d(x.unsqueeze(1), 2 * radius + 1, stride=1, padding=radius)
+  assert torch.equal(window_max(x, radius), pooled.squeeze(1))

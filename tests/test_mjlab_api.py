@@ -7,16 +7,30 @@ silently.
 import inspect
 
 import mujoco_warp
+import pytest
+from conftest import known_scene_cfg
 from mjlab.entity import Entity
 from mjlab.managers.command_manager import CommandTerm
 from mjlab.sim import Simulation
 
 
-def test_private_names_exist(known_env):
-  # focusnav.sensors.raycast reads the scene's BVH render context.
-  assert known_env.sim._sensor_context is not None
-  assert hasattr(known_env.sim._sensor_context, "render_context")
-  assert isinstance(known_env.sim, Simulation)
+@pytest.fixture(scope="module")
+def rays_env():
+  from mjlab.envs import ManagerBasedRlEnv
+
+  env = ManagerBasedRlEnv(known_scene_cfg(map_source="rays"), device="cpu")
+  env.reset()
+  yield env
+  env.close()
+
+
+def test_private_names_exist(rays_env):
+  # focusnav.sensors.raycast reads the scene's BVH render context and its sensors.
+  ctx = rays_env.sim._sensor_context
+  assert ctx is not None
+  assert hasattr(ctx, "render_context") and hasattr(ctx, "has_raycasts")
+  assert all(hasattr(s, "include_geom_groups") for s in ctx.raycast_sensors)
+  assert isinstance(rays_env.sim, Simulation)
   params = inspect.signature(mujoco_warp.rays).parameters
   for name in (
     "m",
@@ -38,8 +52,8 @@ def test_private_names_exist(known_env):
   assert "time_left" in inspect.getsource(CommandTerm.__init__)
 
 
-def test_map_sensor_reads_hit_geom_ids(known_env):
-  sensor = known_env.scene["map_rays"]
+def test_map_sensor_reads_hit_geom_ids(rays_env):
+  sensor = rays_env.scene["map_rays"]
   assert hasattr(sensor, "_ray_geomid")
   ids = sensor.geom_ids
   assert ids.shape == sensor.data.distances.shape

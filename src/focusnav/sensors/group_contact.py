@@ -22,6 +22,7 @@ import torch
 from mjlab.entity import Entity
 from mjlab.sensor import Sensor, SensorCfg
 
+from focusnav.sim.mujoco_c import sync_contacts
 from focusnav.terrains.geom_groups import OBSTACLE_GROUPS
 
 
@@ -84,6 +85,7 @@ class GroupContactSensor(Sensor[GroupContactData]):
     self._device = device
 
   def _compute_data(self) -> GroupContactData:
+    sync_contacts(self._data)  # the mujoco-c backend writes the list on demand
     contact = self._data.contact
     geom = contact.geom[:]  # [C, 2]; only the first nacon entries are live.
     live = torch.arange(geom.shape[0], device=self._device) < self._data.nacon[0]

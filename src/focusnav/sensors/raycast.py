@@ -6,12 +6,16 @@ scene's BVH, at the current poses of every body (moving obstacles included). It 
 for queries that a fixed mjlab ``RayCastSensor`` pattern cannot express, such as the
 reachability projection of a goal along the robot-goal line.
 
-Relies on mjlab's private ``Simulation._sensor_context`` (pinned in
-``tests/test_mjlab_api.py``); the scene must contain at least one ``RayCastSensor`` whose
-geom groups cover ``geom_groups`` (the BVH is built for the union of those groups).
+It casts through the scene's render context (BVH) when the scene's ray sensors cover
+its geom groups (mjlab's private ``Simulation._sensor_context``, pinned in
+``tests/test_mjlab_api.py``), and otherwise through a render context of its own, one per
+simulation, built for its groups. A scene needs no per-step ray sensor for it: the
+oracle task with cached maps has none, so ``sim.sense()`` costs nothing there.
 """
 
 from __future__ import annotations
+
+import weakref
 
 import mujoco
 import mujoco_warp as mjwarp
@@ -30,6 +34,51 @@ def geom_group_mask(groups: tuple[int, ...]):
       raise ValueError(f"geom group must be in [0, {mujoco.mjNGROUP}), got {g}")
     out[g] = -1.0
   return _vec6(*out)
+
+
+_OWN_CONTEXTS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+"""sim -> (geom groups, expanded model fields, RenderContext) built for casters."""
+
+
+def _scene_groups(ctx) -> set[int]:
+  groups: set[int] = set()
+  for sensor in ctx.raycast_sensors:
+    if sensor.include_geom_groups is None:
+      return set(range(mujoco.mjNGROUP))
+    groups.update(sensor.include_geom_groups)
+  return groups
+
+
+def render_context(sim, geom_groups: tuple[int, ...]):
+  """A mujoco_warp ``RenderContext`` whose BVH holds the geoms of ``geom_groups``: the
+  scene's if its ray sensors cover them, else one built here (rebuilt when domain
+  randomisation expanded more model fields since)."""
+  ctx = sim._sensor_context
+  if ctx is not None and ctx.has_raycasts and set(geom_groups) <= _scene_groups(ctx):
+    return ctx.render_context
+  expanded = frozenset(sim.expanded_fields)
+  known = _OWN_CONTEXTS.get(sim)
+  groups = set(geom_groups)
+  if known is not None and groups <= known[0] and known[1] == expanded:
+    return known[2]
+  if known is not None:
+    groups |= known[0]
+  mj_model = sim.mj_model
+  with wp.ScopedDevice(sim.wp_device):
+    rc = mjwarp.create_render_context(
+      mjm=mj_model,
+      nworld=sim.num_envs,
+      cam_res=None,
+      render_rgb=None,
+      render_depth=None,
+      use_textures=False,
+      use_shadows=False,
+      enabled_geom_groups=sorted(groups),
+      cam_active=[False] * mj_model.ncam,
+      use_precomputed_rays=False,
+    )
+  _OWN_CONTEXTS[sim] = (groups, expanded, rc)
+  return rc
 
 
 class BatchRaycaster:
@@ -57,6 +106,7 @@ class BatchRaycaster:
     self._normal = wp.zeros((n, num_rays), dtype=wp.vec3, device=dev)
     self._exclude = wp.array([-1] * num_rays, dtype=int, device=dev)
     self._groups = geom_group_mask(geom_groups)
+    self._geom_groups = tuple(geom_groups)
 
   def cast(
     self, origins_w: torch.Tensor, dirs_w: torch.Tensor
@@ -71,15 +121,13 @@ class BatchRaycaster:
       distances [B, N] (-1 where nothing within ``max_distance``) and the hit geom id
       [B, N] (-1 on a miss).
     """
-    ctx = self._sim._sensor_context
-    if ctx is None:
-      raise RuntimeError("BatchRaycaster needs a scene with a RayCastSensor.")
+    rc = render_context(self._sim, self._geom_groups)
     b = origins_w.shape[0]
     wp.to_torch(self._pnt).view(b, self.num_rays, 3).copy_(origins_w)
     wp.to_torch(self._vec).view(b, self.num_rays, 3).copy_(dirs_w)
     model, data = self._sim.wp_model, self._sim.wp_data
     with wp.ScopedDevice(self._sim.wp_device):
-      mjwarp.refit_bvh(model, data, ctx.render_context)
+      mjwarp.refit_bvh(model, data, rc)
       rays(
         m=model,
         d=data,
@@ -91,7 +139,7 @@ class BatchRaycaster:
         dist=self._dist,
         geomid=self._geomid,
         normal=self._normal,
-        rc=ctx.render_context,
+        rc=rc,
       )
     dist = wp.to_torch(self._dist).clone()
     geomid = wp.to_torch(self._geomid).clone()

@@ -6,6 +6,7 @@ from focusnav.sim.mujoco_c import (
   NavSimulationCfg,
   install,
   nav_sim_cfg,
+  sync_contacts,
 )
 
 __all__ = [
@@ -14,4 +15,5 @@ __all__ = [
   "NavSimulationCfg",
   "install",
   "nav_sim_cfg",
+  "sync_contacts",
 ]

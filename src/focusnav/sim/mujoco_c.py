@@ -31,8 +31,10 @@ Private mjlab names relied on (pinned in ``tests/test_mjlab_api.py``):
 from __future__ import annotations
 
 import copy
+import ctypes
 import math
 import os
+import weakref
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Literal
@@ -107,17 +109,71 @@ def nav_sim_cfg(base: SimulationCfg, backend: Backend = "warp") -> NavSimulation
   return NavSimulationCfg(**fields, backend=backend)
 
 
-_MODEL_FIELDS = (
-  "geom_friction",
-  "body_ipos",
-  "body_mass",
-  "body_subtreemass",
-  "body_invweight0",
-  "dof_invweight0",
-  "actuator_acc0",
-)
-"""Model fields domain randomisation usually expands (views made up front; others on
-first use)."""
+def _flat_float64_view(arrays: list[np.ndarray]) -> tuple[np.ndarray, int]:
+  """A flat float64 array over the address range the given (contiguous float64)
+  arrays span, and its base address. Index it only inside those arrays."""
+  for a in arrays:
+    if a.dtype != np.float64 or not a.flags.c_contiguous:
+      raise TypeError("mujoco-c backend: MuJoCo array is not contiguous float64")
+  base = min(a.ctypes.data for a in arrays)
+  if any((a.ctypes.data - base) % 8 for a in arrays):
+    raise RuntimeError("mujoco-c backend: MuJoCo arrays are not 8-byte aligned")
+  size = (max(a.ctypes.data + a.nbytes for a in arrays) - base) // 8
+  mem = np.ctypeslib.as_array(
+    ctypes.cast(base, ctypes.POINTER(ctypes.c_double)), shape=(size,)
+  )
+  return mem, base
+
+
+class _FieldBlock:
+  """Float64 fields of N ``MjData`` gathered and scattered in one numpy operation.
+
+  Every ``MjData`` of one model lays its arrays out the same way inside its own
+  buffer, and that memory stays put for the life of the object. A flat float64 view
+  over the address range spanned by the N buffers, indexed by each env's element
+  addresses ([N, K], computed once), turns the per-env Python loops of a copy into
+  one vectorised ``take`` / ``put``. Only the indexed elements (all inside live
+  ``MjData`` arrays) are ever read or written.
+  """
+
+  def __init__(
+    self,
+    datas: list[mujoco.MjData],
+    names: tuple[str, ...],
+    rows: dict[str, np.ndarray] | None = None,
+  ) -> None:
+    rows = rows or {}
+    self.names = tuple(n for n in names if getattr(datas[0], n).size)
+    """The non-empty fields, in column order."""
+    arrays = [[getattr(d, n) for n in self.names] for d in datas]
+    self._mem, base = _flat_float64_view([a for per_env in arrays for a in per_env])
+    self._keep = datas  # the buffers must outlive the view
+    self.slices: dict[str, slice] = {}
+    """Columns of each field in a gathered [N, K] block."""
+    self.shapes: dict[str, tuple[int, ...]] = {}
+    """Per-env shape of each field's columns (selected rows only for ``rows``)."""
+    cols, start = [], 0
+    for j, name in enumerate(self.names):
+      first = arrays[0][j]
+      elems = np.arange(first.size).reshape(first.shape)
+      if name in rows:
+        elems = elems[rows[name]]
+      self.shapes[name] = elems.shape
+      offsets = np.array([(per_env[j].ctypes.data - base) // 8 for per_env in arrays])
+      cols.append(offsets[:, None] + elems.reshape(1, -1))
+      self.slices[name] = slice(start, start + elems.size)
+      start += elems.size
+    self.index = np.concatenate(cols, axis=1)
+    """[N, K] element index of every env's columns in the flat view."""
+
+  def gather(self) -> np.ndarray:
+    """[N, K] float64 values of all envs."""
+    return self._mem[self.index]
+
+  def scatter(self, values: np.ndarray, envs: np.ndarray | None = None) -> None:
+    """Write [N, K] (or [len(envs), K]) float64 values into the ``MjData``s."""
+    index = self.index if envs is None else self.index[envs]
+    self._mem[index] = values
 
 
 class MujocoCSimulation(Simulation):
@@ -146,39 +202,34 @@ class MujocoCSimulation(Simulation):
       (int(a), int(b)) for a, b in zip(bounds[:-1], bounds[1:], strict=True)
     ]
     self._pool = ThreadPoolExecutor(self.num_threads, thread_name_prefix="mujoco-c")
+    self._integrate = _INTEGRATORS.get(int(m.opt.integrator))
     # Only geoms that can move need their poses copied back.
     static = m.body_weldid[m.geom_bodyid] == 0
     mocap = m.body_mocapid[m.geom_bodyid] >= 0
-    self._moving_geoms_np = np.flatnonzero(~static | mocap)
-    self._moving_geoms = torch.as_tensor(self._moving_geoms_np)
-    names = {*STATE_IN, *CONTROL_IN, *STATE_OUT}
-    self._views = {name: wp.to_torch(getattr(self._wp_data, name)) for name in names}
-    # numpy views into each MjData / worker MjModel, made once (their memory is fixed).
-    self._dviews = {
-      name: [getattr(d, name) for d in self._datas]
-      for name in {*STATE_IN, *CONTROL_IN, *STATE_OUT}
+    moving = np.flatnonzero(~static | mocap)
+    self._rows = {name: moving for name in STATE_OUT if name.startswith("geom_")}
+    self._rows_t = {name: torch.as_tensor(r) for name, r in self._rows.items()}
+    self._blocks = {
+      "state_in": _FieldBlock(self._datas, STATE_IN),
+      "control_in": _FieldBlock(self._datas, CONTROL_IN),
+      "substep_out": _FieldBlock(self._datas, SUBSTEP_OUT, self._rows),
+      "state_out": _FieldBlock(self._datas, STATE_OUT, self._rows),
     }
-    self._mviews = [
-      {
-        name: getattr(mk, name).reshape(-1)
-        for name in _MODEL_FIELDS
-        if hasattr(mk, name)
-      }
-      for mk in self._models
-    ]
-    self._written = {
-      name: torch.full_like(self._views[name], math.nan) for name in STATE_IN
+    names = {*STATE_IN, *CONTROL_IN, *STATE_OUT, *_RESET_ZERO, "eq_active"}
+    self._views = {
+      name: wp.to_torch(getattr(self._wp_data, name))
+      for name in names
+      if hasattr(self._wp_data, name)
     }
-    # float64 staging buffers [N, ...] of the outputs (geom fields: moving geoms only);
-    # a skipped (non-finite) env keeps its last values there.
-    self._buf = {}
-    for name in STATE_OUT:
-      first = self._dviews[name][0]
-      if first.size == 0:
-        continue
-      if name.startswith("geom_"):
-        first = first[self._moving_geoms_np]
-      self._buf[name] = np.stack([first] * num_envs).astype(np.float64)
+    self._row_plan: tuple | None = None
+    self._written = torch.full(
+      (num_envs, self._blocks["state_in"].index.shape[1]), math.nan, dtype=torch.float64
+    )
+    """[N, K] the STATE_IN values the last copy-out left in the storage."""
+    self._mocap_at_forward: torch.Tensor | None = None
+    self._fresh = np.zeros(num_envs, dtype=bool)
+    """[N] True where the env's MjData holds ``mj_forward`` of its current state."""
+    self._contacts_dirty = True
     self._time = wp.to_torch(self._wp_data.time)
     self._contact_geom = wp.to_torch(self._wp_data.contact.geom)
     self._contact_world = wp.to_torch(self._wp_data.contact.worldid)
@@ -186,66 +237,61 @@ class MujocoCSimulation(Simulation):
     self._contact_pos = wp.to_torch(self._wp_data.contact.pos)
     self._nacon = wp.to_torch(self._wp_data.nacon)
     self._naconmax = self._contact_geom.shape[0]
-    self._templates: dict[str, torch.Tensor] = {}
-    self._rows_seen: dict[str, torch.Tensor] = {}
+    self._model_arrays: dict[str, tuple[object, np.ndarray]] = {}
+    self._templates: dict[str, np.ndarray] = {}
+    self._rows_seen: dict[str, np.ndarray] = {}
     self._rows_cache: dict[str, tuple[np.ndarray, np.ndarray]] | None = None
+    self._rows_generation = 0
+    self._rows_at_forward = -1
+    _CONTACT_SOURCES[id(self._wp_data)] = self
 
   # -- sync ----------------------------------------------------------------------
 
-  def _copy_in(self) -> None:
-    for name in STATE_IN:
-      view = self._views[name]
-      if view.numel() == 0:
-        continue
-      changed = (view != self._written[name]).flatten(1).any(dim=1)
-      changed |= ~torch.isfinite(view).flatten(1).all(dim=1)
-      ids = torch.nonzero(changed).flatten().tolist()
-      if not ids:
-        continue
-      src = view[ids].double().numpy()
-      for row, i in enumerate(ids):
-        dst = self._dviews[name][i]
-        dst[:] = src[row].reshape(dst.shape)
-    for name in CONTROL_IN:
-      src = self._views[name].double().numpy()
-      if src.size == 0:
-        continue
-      for i, dst in enumerate(self._dviews[name]):
-        dst[:] = src[i].reshape(dst.shape)
-    t = self._time.double().numpy()
-    for i, d in enumerate(self._datas):
-      d.time = float(t[i])
+  def _torch_block(self, block: _FieldBlock) -> torch.Tensor:
+    """[N, K] float64: the block's fields of the storage side by side."""
+    return torch.cat(
+      [self._views[n].reshape(self.num_envs, -1) for n in block.names], dim=1
+    ).double()
 
-  def _gather(self, i: int, names: tuple[str, ...]) -> None:
-    """Env ``i``'s outputs into the float64 staging buffers (run by the workers, so
-    these small copies overlap the other workers' physics)."""
-    for name in names:
-      buf = self._buf.get(name)
-      if buf is None:
-        continue
-      src = self._dviews[name][i]
-      buf[i] = src[self._moving_geoms_np] if name.startswith("geom_") else src
+  def _copy_in(self) -> np.ndarray:
+    """Storage -> MjData: controls always, state where mjlab changed it. Returns the
+    [N] mask of envs whose state was copied in."""
+    state = self._torch_block(self._blocks["state_in"])
+    changed = (state != self._written).any(dim=1) | ~torch.isfinite(state).all(dim=1)
+    ids = torch.nonzero(changed).flatten()
+    if ids.numel():
+      self._blocks["state_in"].scatter(state[ids].numpy(), ids.numpy())
+    self._blocks["control_in"].scatter(
+      self._torch_block(self._blocks["control_in"]).numpy()
+    )
+    t = self._time.double().tolist()
+    for d, ti in zip(self._datas, t, strict=True):
+      d.time = ti
+    return changed.numpy()
 
-  def _copy_out(self, names: tuple[str, ...]) -> None:
-    """Staging buffers -> MuJoCo Warp's arrays: one conversion per field."""
-    for name in names:
-      buf = self._buf.get(name)
-      if buf is None:
-        continue
+  def _copy_out(self, block: _FieldBlock) -> None:
+    """MjData -> storage: one gather, one float32 conversion, one copy per field."""
+    values = torch.from_numpy(block.gather()).float()
+    for name in block.names:
       dst = self._views[name]
-      if name.startswith("geom_"):
-        shape = (self.num_envs, len(self._moving_geoms_np), *dst.shape[2:])
-        dst[:, self._moving_geoms] = torch.from_numpy(buf).to(dst.dtype).view(shape)
+      part = values[:, block.slices[name]]
+      if name in self._rows_t:
+        rows = self._rows_t[name]
+        dst[:, rows] = part.reshape(self.num_envs, len(rows), *dst.shape[2:])
       else:
-        dst.copy_(torch.from_numpy(buf).to(dst.dtype).view(dst.shape))
+        dst.copy_(part.reshape(dst.shape))
     times = np.fromiter((d.time for d in self._datas), float, self.num_envs)
     self._time.copy_(torch.from_numpy(times))
-    for name in STATE_IN:
-      self._written[name].copy_(self._views[name])
-    self._copy_contacts()
+    self._written = self._torch_block(self._blocks["state_in"])
+    self._contacts_dirty = True
 
-  def _copy_contacts(self) -> None:
-    """The contact list in MuJoCo Warp's layout: all envs' contacts, world ids."""
+  def sync_contacts(self) -> None:
+    """Write the contact list of all envs into MuJoCo Warp's layout (world ids
+    included), if physics ran since the last call. Readers call this first
+    (``focusnav.sim.sync_contacts``): the list is not copied on every substep."""
+    if not self._contacts_dirty:
+      return
+    self._contacts_dirty = False
     counts = [d.ncon for d in self._datas]
     total = sum(counts)
     if total > self._naconmax:
@@ -277,72 +323,163 @@ class MujocoCSimulation(Simulation):
     """Model fields that domain randomisation expanded per env: for each, the flat
     indices that differ from the template model (across envs or from it) and their
     per-env values [N, K]."""
-    arrays = {
-      name: wp.to_torch(getattr(self._wp_model, name)) for name in self._expanded_fields
-    }
-    arrays = {k: v for k, v in arrays.items() if v.shape[0] == self.num_envs}
+    arrays = {}
+    for name in self._expanded_fields:
+      arr = getattr(self._wp_model, name)
+      known = self._model_arrays.get(name)
+      if known is None or known[0] is not arr:  # expanding replaces the array
+        known = (arr, wp.to_torch(arr).numpy())
+        self._model_arrays[name] = known
+      if known[1].shape[0] == self.num_envs:
+        arrays[name] = known[1]
     # Randomisation events write these at startup and resets: reuse the last rows
     # while nothing changed.
     if (
       self._rows_cache is not None
-      and all(
-        k in self._rows_seen and torch.equal(v, self._rows_seen[k])
-        for k, v in arrays.items()
-      )
       and set(arrays) == set(self._rows_seen)
+      and all(np.array_equal(v, self._rows_seen[k]) for k, v in arrays.items())
     ):
       return self._rows_cache
     out = {}
     for name, arr in arrays.items():
-      flat = arr.detach().reshape(self.num_envs, -1)
+      flat = arr.reshape(self.num_envs, -1)
       template = self._templates.setdefault(
-        name,
-        torch.as_tensor(getattr(self._mj_model, name), dtype=flat.dtype).reshape(-1),
+        name, np.asarray(getattr(self._mj_model, name), dtype=flat.dtype).reshape(-1)
       )
-      differ = (flat != flat[:1]).any(dim=0) | (flat[0] != template)
-      idx = torch.nonzero(differ).flatten()
-      if idx.numel():
-        out[name] = (idx.numpy(), flat[:, idx].double().numpy())
-    self._rows_seen = {k: v.clone() for k, v in arrays.items()}
+      differ = (flat != flat[:1]).any(axis=0) | (flat[0] != template)
+      idx = np.flatnonzero(differ)
+      if idx.size:
+        out[name] = (idx, flat[:, idx].astype(np.float64))
+    self._rows_seen = {k: v.copy() for k, v in arrays.items()}
     self._rows_cache = out
+    self._rows_generation += 1
     return out
+
+  def _model_row_plan(self, rows):
+    """How workers write env i's randomised model fields into their ``MjModel``:
+    float64 fields as one indexed write into the model's memory ([N, K] values and,
+    per worker, the flat view and index), other dtypes field by field."""
+    if self._row_plan is not None and self._row_plan[0] == self._rows_generation:
+      return self._row_plan[1]
+    f64, rest = [], []
+    for n, (i, v) in rows.items():
+      is_f64 = getattr(self._mj_model, n).dtype == np.float64
+      (f64 if is_f64 else rest).append((n, i, v))
+    values = np.concatenate([v for _, _, v in f64], axis=1) if f64 else None
+    targets, others = [], []
+    for mk in self._models:
+      if f64:
+        mem, base = _flat_float64_view([getattr(mk, n) for n, _, _ in f64])
+        index = np.concatenate(
+          [(getattr(mk, n).ctypes.data - base) // 8 + i for n, i, _ in f64]
+        )
+        targets.append((mem, index))
+      else:
+        targets.append((None, None))
+      others.append([(getattr(mk, n).reshape(-1), i, v) for n, i, v in rest])
+    plan = (values, targets, others)
+    self._row_plan = (self._rows_generation, plan)
+    return plan
 
   # -- physics -------------------------------------------------------------------
 
-  def _run(self, fn, out: tuple[str, ...]) -> None:
-    self._copy_in()
+  def _run(self, forward: bool) -> None:
+    changed = self._copy_in()
     rows = self._expanded_model_rows()
     finite = (
       torch.isfinite(self._views["qpos"]).all(-1)
       & torch.isfinite(self._views["qvel"]).all(-1)
-    ).tolist()
+    ).numpy()
+    mocap = torch.cat(
+      [self._views["mocap_pos"].flatten(1), self._views["mocap_quat"].flatten(1)], 1
+    )
+    if forward:
+      skip = np.zeros(self.num_envs, dtype=bool)
+    else:
+      # Right after mj_forward of an unchanged state (same qpos, qvel, act, mocap,
+      # model), mj_step's position and velocity stages would recompute the same
+      # values: run the acceleration stage and the integrator only (bit-identical).
+      skip = self._fresh & ~changed
+      skip &= self._integrate is not None
+      skip &= self._rows_generation == self._rows_at_forward
+      if self._mocap_at_forward is not None and skip.any():
+        skip &= (mocap == self._mocap_at_forward).all(dim=1).numpy()
+      else:
+        skip[:] = False
+
+    values, targets, others = self._model_row_plan(rows)
 
     def work(k: int) -> None:
       m = self._models[k]
+      mem, index = targets[k]
       lo, hi = self._chunks[k]
       for i in range(lo, hi):
         if not finite[i]:
           continue  # keep the NaN state for nan_detection
-        for name, (idx, values) in rows.items():
-          views = self._mviews[k]
-          if name not in views:
-            views[name] = getattr(m, name).reshape(-1)
-          views[name][idx] = values[i]
-        fn(m, self._datas[i])
-        self._gather(i, out)
+        if index is not None:
+          mem[index] = values[i]  # env i's randomised float64 model fields
+        for view, idx, vals in others[k]:
+          view[idx] = vals[i]
+        d = self._datas[i]
+        if forward:
+          mujoco.mj_forward(m, d)
+        elif skip[i]:
+          _step_after_forward(m, d, self._integrate)
+        else:
+          mujoco.mj_step(m, d)
 
     list(self._pool.map(work, range(self.num_threads)))
-    self._copy_out(out)
-    for i, ok in enumerate(finite):
-      if not ok:
-        self._views["qvel"][i] = math.nan
+    self._copy_out(self._blocks["state_out" if forward else "substep_out"])
+    self._fresh = finite.copy() if forward else np.zeros_like(self._fresh)
+    if forward:
+      self._mocap_at_forward = mocap
+      self._rows_at_forward = self._rows_generation
+    nan = torch.from_numpy(~finite)
+    if nan.any():
+      self._views["qvel"][nan] = math.nan
 
   def step(self) -> None:
     with self.nan_guard.watch(self.data):
-      self._run(mujoco.mj_step, SUBSTEP_OUT)
+      self._run(forward=False)
 
   def forward(self) -> None:
-    self._run(mujoco.mj_forward, STATE_OUT)
+    self._run(forward=True)
+
+  def reset(self, env_ids: torch.Tensor | slice | None = None) -> None:
+    """MuJoCo Warp's ``reset_data`` for the selected envs, on the storage in torch
+    (state to ``qpos0`` and zeros, mocap to the model's body poses), plus
+    ``mj_resetData`` of their ``MjData``; the next step copies their state in."""
+    if env_ids is None:
+      env_ids = slice(None)
+    ids = torch.arange(self.num_envs)[env_ids]
+    if ids.numel() == 0:
+      return
+    v = self._views
+    qpos0 = wp.to_torch(self._wp_model.qpos0)
+    v["qpos"][ids] = qpos0[ids % qpos0.shape[0]].to(v["qpos"].dtype)
+    for name in _RESET_ZERO:
+      if name in v and v[name].numel():
+        v[name][ids] = 0
+    if "eq_active" in v and v["eq_active"].numel():
+      v["eq_active"][ids] = wp.to_torch(self._wp_model.eq_active0).to(
+        v["eq_active"].dtype
+      )
+    m = self._mj_model
+    bodies = np.flatnonzero(m.body_mocapid >= 0)
+    if bodies.size:
+      slots = torch.as_tensor(m.body_mocapid[bodies])
+      for field, model_field in (
+        ("mocap_pos", "body_pos"),
+        ("mocap_quat", "body_quat"),
+      ):
+        src = wp.to_torch(getattr(self._wp_model, model_field))
+        rows = src[ids % src.shape[0]][:, torch.as_tensor(bodies)]
+        v[field][ids[:, None], slots[None, :]] = rows.to(v[field].dtype)
+    for i in ids.tolist():
+      mujoco.mj_resetData(self._models[0], self._datas[i])
+      self._written[i] = math.nan  # copy its state in before the next step
+      self._fresh[i] = False
+    self._contacts_dirty = True
 
   def physics_only(self, nsubsteps: int) -> None:
     """``nsubsteps`` x ``mj_step`` + ``mj_forward`` per env, no copies (benchmark)."""
@@ -356,9 +493,61 @@ class MujocoCSimulation(Simulation):
         mujoco.mj_forward(m, self._datas[i])
 
     list(self._pool.map(work, range(self.num_threads)))
+    self._fresh[:] = False
+    self._contacts_dirty = True
 
   def close(self) -> None:
     self._pool.shutdown(wait=False)
+
+
+def _step_after_forward(m: mujoco.MjModel, d: mujoco.MjData, integrate) -> None:
+  """``mj_step`` for data that already holds ``mj_forward`` of its current state:
+  the same checks, the acceleration stage (actuation from the new controls,
+  constraint solve, acceleration sensors) and the integrator."""
+  mujoco.mj_checkPos(m, d)
+  mujoco.mj_checkVel(m, d)
+  mujoco.mj_forwardSkip(m, d, int(mujoco.mjtStage.mjSTAGE_VEL), 0)
+  mujoco.mj_checkAcc(m, d)
+  integrate(m, d)
+
+
+_INTEGRATORS = {
+  int(mujoco.mjtIntegrator.mjINT_EULER): mujoco.mj_Euler,
+  int(mujoco.mjtIntegrator.mjINT_IMPLICIT): mujoco.mj_implicit,
+  int(mujoco.mjtIntegrator.mjINT_IMPLICITFAST): mujoco.mj_implicit,
+}
+"""Integrators that ``mj_step`` calls after ``mj_forward`` (RK4 re-evaluates the
+dynamics, so RK4 models always take the full ``mj_step``)."""
+
+_RESET_ZERO = (
+  "qvel",
+  "qacc_warmstart",
+  "qfrc_applied",
+  "qacc",
+  "ctrl",
+  "act",
+  "act_dot",
+  "xfrc_applied",
+  "sensordata",
+  "userdata",
+  "time",
+  "energy",
+  "M",
+)
+"""Fields MuJoCo Warp's ``reset_data`` zeroes per world (and ``reset`` here too)."""
+
+_CONTACT_SOURCES: weakref.WeakValueDictionary = weakref.WeakValueDictionary()
+"""id of a MuJoCo Warp ``Data`` -> the ``MujocoCSimulation`` that fills it."""
+
+
+def sync_contacts(data) -> None:
+  """Make the contact list of ``data`` (mjlab's data bridge or MuJoCo Warp ``Data``)
+  current. On the mujoco-c backend the list is written only on demand; on the warp
+  backend this does nothing."""
+  struct = getattr(data, "_struct", data)
+  sim = _CONTACT_SOURCES.get(id(struct))
+  if sim is not None and sim._wp_data is struct:
+    sim.sync_contacts()
 
 
 class BackendSimulation(Simulation):

@@ -92,16 +92,10 @@ def oracle_env_cfg(
   cfg.scene.entities.update(obstacles)
   pattern = MapGridPatternCfg()
   sensors = [s for s in cfg.scene.sensors or () if s.name != "terrain_scan"]
-  # With the cache the map rays shrink to one: the sensor still puts terrain and
-  # obstacle geoms into the scene's BVH, which the cache build and the reachability
-  # rays cast against.
-  sensors.append(
-    _map_sensor(
-      pattern
-      if map_source == "rays"
-      else MapGridPatternCfg(x_range=(0.0, 0.1), y_range=(0.0, 0.1))
-    )
-  )
+  # With the cache no rays are cast per step (the cache build and the reachability
+  # rays use a BatchRaycaster, which brings its own BVH when no sensor has one).
+  if map_source == "rays":
+    sensors.append(_map_sensor(pattern))
   # One pass over the contact list each, instead of a MuJoCo contact sensor per
   # obstacle entity and per body (see focusnav.sensors.group_contact).
   sensors.append(GroupContactSensorCfg(name=OBSTACLE_CONTACT, groups=OBSTACLE_GROUPS))

@@ -3,6 +3,7 @@ cloud (§IV-A) and the ground truth of the auxiliary losses."""
 
 from __future__ import annotations
 
+import math
 import weakref
 from typing import TYPE_CHECKING
 
@@ -43,14 +44,28 @@ def elevation_and_traversability(
   """
   void = torch.isnan(top_z)
   ground = torch.where(void | obstacle, torch.full_like(top_z, -1e3), top_z)
-  k = 2 * gap_radius_cells + 1
-  local_max = F.max_pool2d(ground.unsqueeze(1), k, stride=1, padding=gap_radius_cells)
-  gap = ~void & ~obstacle & ((local_max.squeeze(1) - ground) > gap_depth)
+  local_max = window_max(ground, gap_radius_cells)
+  gap = ~void & ~obstacle & ((local_max - ground) > gap_depth)
   traversable = ~(void | obstacle | gap)
   elevation = torch.where(
     void, torch.full_like(top_z, elevation_clip[0]), top_z - base_z
   )
   return elevation.clamp(*elevation_clip), traversable.float()
+
+
+def window_max(x: torch.Tensor, radius: int) -> torch.Tensor:
+  """Max over the (2 radius + 1)^2 window around each cell of [B, H, W] (cells outside
+  the grid ignored): ``max_pool2d`` with stride 1, as two passes of shifted maxima
+  (an order of magnitude faster than ``max_pool2d`` on CPU for these sizes)."""
+  h, w = x.shape[-2:]
+  padded = F.pad(x, (radius, radius, radius, radius), value=-math.inf)
+  rows = padded[..., :h, :]
+  for k in range(1, 2 * radius + 1):
+    rows = torch.maximum(rows, padded[..., k : k + h, :])
+  out = rows[..., :w]
+  for k in range(1, 2 * radius + 1):
+    out = torch.maximum(out, rows[..., k : k + w])
+  return out
 
 
 _SURFACE_CACHES: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
