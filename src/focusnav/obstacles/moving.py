@@ -96,6 +96,10 @@ class MovingObstacle(Entity):
     """[B] z of the obstacle's bottom, world frame [m]."""
     self._pose = torch.zeros(n, 7, device=device)
     self._pose[:, 3] = 1.0
+    self._delta = torch.zeros(n, 2, device=device)
+    """[B, 2] end - start [m] (kept with the segment)."""
+    self._length = torch.full((n,), 1e-6, device=device)
+    """[B] segment length [m], at least 1e-6."""
     self._all_ids = torch.arange(n, device=device)
 
   def set_trajectory(
@@ -128,17 +132,17 @@ class MovingObstacle(Entity):
 
   def update(self, dt: float) -> None:
     super().update(dt)
-    length = (self.end_w - self.start_w).norm(dim=-1).clamp(min=1e-6)
-    self.phase += self.speed * dt / length
-    # Every physics step: whole-tensor ops instead of gathers by env id.
+    # Every physics step, all envs: a few whole-tensor ops, no gathers by env id.
+    self.phase += self.speed * dt / self._length
     frac = triangle_wave(self.phase).unsqueeze(-1)
-    self._pose[:, 0:2] = self.start_w + frac * (self.end_w - self.start_w)
-    self._pose[:, 2] = self.ground_z
+    torch.addcmul(self.start_w, frac, self._delta, out=self._pose[:, 0:2])
     self.write_mocap_pose_to_sim(self._pose, env_ids=self._all_ids)
 
   def _write_pose(self, env_ids) -> None:
+    self._delta[env_ids] = self.end_w[env_ids] - self.start_w[env_ids]
+    self._length[env_ids] = self._delta[env_ids].norm(dim=-1).clamp(min=1e-6)
     frac = triangle_wave(self.phase[env_ids]).unsqueeze(-1)
-    xy = self.start_w[env_ids] + frac * (self.end_w[env_ids] - self.start_w[env_ids])
+    xy = self.start_w[env_ids] + frac * self._delta[env_ids]
     self._pose[env_ids, 0:2] = xy
     self._pose[env_ids, 2] = self.ground_z[env_ids]
     self.write_mocap_pose_to_sim(self._pose[env_ids], env_ids=env_ids)

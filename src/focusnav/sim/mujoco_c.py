@@ -201,14 +201,16 @@ class MujocoCSimulation(Simulation):
     self._chunks = [
       (int(a), int(b)) for a, b in zip(bounds[:-1], bounds[1:], strict=True)
     ]
-    self._pool = ThreadPoolExecutor(self.num_threads, thread_name_prefix="mujoco-c")
+    # The calling thread runs chunk 0 itself; the pool runs the others.
+    self._pool = ThreadPoolExecutor(
+      max(1, self.num_threads - 1), thread_name_prefix="mujoco-c"
+    )
     self._integrate = _INTEGRATORS.get(int(m.opt.integrator))
     # Only geoms that can move need their poses copied back.
     static = m.body_weldid[m.geom_bodyid] == 0
     mocap = m.body_mocapid[m.geom_bodyid] >= 0
     moving = np.flatnonzero(~static | mocap)
     self._rows = {name: moving for name in STATE_OUT if name.startswith("geom_")}
-    self._rows_t = {name: torch.as_tensor(r) for name, r in self._rows.items()}
     self._blocks = {
       "state_in": _FieldBlock(self._datas, STATE_IN),
       "control_in": _FieldBlock(self._datas, CONTROL_IN),
@@ -222,15 +224,16 @@ class MujocoCSimulation(Simulation):
       if hasattr(self._wp_data, name)
     }
     self._row_plan: tuple | None = None
-    self._written = torch.full(
-      (num_envs, self._blocks["state_in"].index.shape[1]), math.nan, dtype=torch.float64
+    self._np = {name: view.numpy() for name, view in self._views.items()}
+    """numpy views of the same storage (cheaper than torch for these small copies)."""
+    self._written = np.full(
+      (num_envs, self._blocks["state_in"].index.shape[1]), math.nan
     )
     """[N, K] the STATE_IN values the last copy-out left in the storage."""
-    self._mocap_at_forward: torch.Tensor | None = None
+    self._mocap_at_forward: np.ndarray | None = None
     self._fresh = np.zeros(num_envs, dtype=bool)
     """[N] True where the env's MjData holds ``mj_forward`` of its current state."""
     self._contacts_dirty = True
-    self._time = wp.to_torch(self._wp_data.time)
     self._contact_geom = wp.to_torch(self._wp_data.contact.geom)
     self._contact_world = wp.to_torch(self._wp_data.contact.worldid)
     self._contact_dist = wp.to_torch(self._wp_data.contact.dist)
@@ -247,42 +250,40 @@ class MujocoCSimulation(Simulation):
 
   # -- sync ----------------------------------------------------------------------
 
-  def _torch_block(self, block: _FieldBlock) -> torch.Tensor:
+  def _storage_block(self, block: _FieldBlock) -> np.ndarray:
     """[N, K] float64: the block's fields of the storage side by side."""
-    return torch.cat(
-      [self._views[n].reshape(self.num_envs, -1) for n in block.names], dim=1
-    ).double()
+    return np.concatenate(
+      [self._np[n].reshape(self.num_envs, -1) for n in block.names],
+      axis=1,
+      dtype=np.float64,
+    )
 
   def _copy_in(self) -> np.ndarray:
     """Storage -> MjData: controls always, state where mjlab changed it. Returns the
     [N] mask of envs whose state was copied in."""
-    state = self._torch_block(self._blocks["state_in"])
-    changed = (state != self._written).any(dim=1) | ~torch.isfinite(state).all(dim=1)
-    ids = torch.nonzero(changed).flatten()
-    if ids.numel():
-      self._blocks["state_in"].scatter(state[ids].numpy(), ids.numpy())
-    self._blocks["control_in"].scatter(
-      self._torch_block(self._blocks["control_in"]).numpy()
-    )
-    t = self._time.double().tolist()
-    for d, ti in zip(self._datas, t, strict=True):
+    state = self._storage_block(self._blocks["state_in"])
+    changed = (state != self._written).any(axis=1) | ~np.isfinite(state).all(axis=1)
+    ids = np.flatnonzero(changed)
+    if ids.size:
+      self._blocks["state_in"].scatter(state[ids], ids)
+    self._blocks["control_in"].scatter(self._storage_block(self._blocks["control_in"]))
+    for d, ti in zip(self._datas, self._np["time"].tolist(), strict=True):
       d.time = ti
-    return changed.numpy()
+    return changed
 
   def _copy_out(self, block: _FieldBlock) -> None:
-    """MjData -> storage: one gather, one float32 conversion, one copy per field."""
-    values = torch.from_numpy(block.gather()).float()
+    """MjData -> storage: one gather, then one (float64 -> float32) copy per field."""
+    values = block.gather()
     for name in block.names:
-      dst = self._views[name]
+      dst = self._np[name]
       part = values[:, block.slices[name]]
-      if name in self._rows_t:
-        rows = self._rows_t[name]
+      if name in self._rows:
+        rows = self._rows[name]
         dst[:, rows] = part.reshape(self.num_envs, len(rows), *dst.shape[2:])
       else:
-        dst.copy_(part.reshape(dst.shape))
-    times = np.fromiter((d.time for d in self._datas), float, self.num_envs)
-    self._time.copy_(torch.from_numpy(times))
-    self._written = self._torch_block(self._blocks["state_in"])
+        dst[...] = part.reshape(dst.shape)
+    self._np["time"][:] = np.fromiter((d.time for d in self._datas), float)
+    self._written = self._storage_block(self._blocks["state_in"])
     self._contacts_dirty = True
 
   def sync_contacts(self) -> None:
@@ -386,12 +387,15 @@ class MujocoCSimulation(Simulation):
   def _run(self, forward: bool) -> None:
     changed = self._copy_in()
     rows = self._expanded_model_rows()
-    finite = (
-      torch.isfinite(self._views["qpos"]).all(-1)
-      & torch.isfinite(self._views["qvel"]).all(-1)
-    ).numpy()
-    mocap = torch.cat(
-      [self._views["mocap_pos"].flatten(1), self._views["mocap_quat"].flatten(1)], 1
+    finite = np.isfinite(self._np["qpos"]).all(-1) & np.isfinite(self._np["qvel"]).all(
+      -1
+    )
+    mocap = np.concatenate(
+      [
+        self._np["mocap_pos"].reshape(self.num_envs, -1),
+        self._np["mocap_quat"].reshape(self.num_envs, -1),
+      ],
+      axis=1,
     )
     if forward:
       skip = np.zeros(self.num_envs, dtype=bool)
@@ -403,7 +407,7 @@ class MujocoCSimulation(Simulation):
       skip &= self._integrate is not None
       skip &= self._rows_generation == self._rows_at_forward
       if self._mocap_at_forward is not None and skip.any():
-        skip &= (mocap == self._mocap_at_forward).all(dim=1).numpy()
+        skip &= (mocap == self._mocap_at_forward).all(axis=1)
       else:
         skip[:] = False
 
@@ -428,15 +432,21 @@ class MujocoCSimulation(Simulation):
         else:
           mujoco.mj_step(m, d)
 
-    list(self._pool.map(work, range(self.num_threads)))
+    self._parallel(work)
     self._copy_out(self._blocks["state_out" if forward else "substep_out"])
     self._fresh = finite.copy() if forward else np.zeros_like(self._fresh)
     if forward:
       self._mocap_at_forward = mocap
       self._rows_at_forward = self._rows_generation
-    nan = torch.from_numpy(~finite)
-    if nan.any():
-      self._views["qvel"][nan] = math.nan
+    if not finite.all():
+      self._np["qvel"][~finite] = math.nan
+
+  def _parallel(self, work) -> None:
+    """``work(k)`` for every chunk k: chunk 0 on this thread, the rest on the pool."""
+    futures = [self._pool.submit(work, k) for k in range(1, self.num_threads)]
+    work(0)
+    for f in futures:
+      f.result()
 
   def step(self) -> None:
     with self.nan_guard.watch(self.data):
@@ -492,7 +502,7 @@ class MujocoCSimulation(Simulation):
           mujoco.mj_step(m, self._datas[i])
         mujoco.mj_forward(m, self._datas[i])
 
-    list(self._pool.map(work, range(self.num_threads)))
+    self._parallel(work)
     self._fresh[:] = False
     self._contacts_dirty = True
 
