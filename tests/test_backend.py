@@ -71,24 +71,35 @@ def test_nan_in_one_env_resets_only_that_env(pair):
   assert_nan_resets_only_that_env(c)
 
 
-def test_per_env_randomised_friction_reaches_each_env(pair):
-  _, c = pair
-  sim = c.sim
-  if "geom_friction" not in sim.expanded_fields:
-    sim.expand_model_fields(("geom_friction",))
-  friction = sim.model.geom_friction
-  foot = c.sim.mj_model.geom("robot/left_foot1_collision").id
-  friction[0, foot, 0] = 0.3
-  friction[1, foot, 0] = 1.7
-  rows = sim._expanded_model_rows()
-  idx, values = rows["geom_friction"]
-  flat = foot * 3
-  k = list(idx).index(flat)
-  assert values[:, k].tolist() == pytest.approx([0.3, 1.7])
-  c.step(zero_action(c))  # the worker writes env i's row before stepping env i
-  assert sim.num_threads == 2  # one env per worker here
-  got = [float(m.geom_friction[foot, 0]) for m in sim._models]
-  assert got == pytest.approx([0.3, 1.7])
+def test_per_env_randomised_model_fields_match_warp(pair):
+  """A per-env model field (torso mass x3 in env 1 only) moves env 1 differently,
+  the same way on both backends: each env is stepped with its own model row,
+  whichever worker takes it."""
+  warp, c = pair
+  torso = c.sim.mj_model.body("robot/torso_link").id
+  for env in (warp, c):
+    if "body_mass" not in env.sim.expanded_fields:
+      env.sim.expand_model_fields(("body_mass",))
+    env.sim.model.body_mass[1, torso] = 3.0 * float(env.sim.mj_model.body_mass[torso])
+  same_start(warp, c)
+  for _ in range(10):
+    warp.step(zero_action(warp))
+    c.step(zero_action(c))
+  jw = warp.scene["robot"].data.joint_pos
+  jc = c.scene["robot"].data.joint_pos
+  assert float((jw - jc).abs().max()) < 1e-3
+  assert float((jc[0] - jc[1]).abs().max()) > 1e-2  # the heavy torso shows
+  rows = c.sim._expanded_model_rows()
+  idx, values = rows["body_mass"]
+  k = list(idx).index(torso)
+  assert values[:, k].tolist() == pytest.approx(
+    [
+      float(c.sim.mj_model.body_mass[torso]),
+      3.0 * float(c.sim.mj_model.body_mass[torso]),
+    ]
+  )
+  for env in (warp, c):
+    env.sim.model.body_mass[1, torso] = float(env.sim.mj_model.body_mass[torso])
 
 
 @pytest.mark.parametrize("task", [ORACLE_FLAT, ORACLE_ROUGH, STUDENT_ROUGH])

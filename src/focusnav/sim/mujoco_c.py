@@ -197,11 +197,12 @@ class MujocoCSimulation(Simulation):
     self.num_threads = max(1, min(threads, num_envs))
     self._models = [copy.deepcopy(m) for _ in range(self.num_threads)]
     self._datas = [mujoco.MjData(m) for _ in range(num_envs)]
-    bounds = np.linspace(0, num_envs, self.num_threads + 1).round().astype(int)
-    self._chunks = [
-      (int(a), int(b)) for a, b in zip(bounds[:-1], bounds[1:], strict=True)
-    ]
-    # The calling thread runs chunk 0 itself; the pool runs the others.
+    # Contiguous chunks of envs, about 32 per thread, handed out on demand: envs cost
+    # more or less with their contacts, and a static split idles one thread at each of
+    # the five syncs per env step.
+    size = max(1, math.ceil(num_envs / (32 * self.num_threads)))
+    self._chunks = [(a, min(a + size, num_envs)) for a in range(0, num_envs, size)]
+    # The calling thread works too; the pool runs the other workers.
     self._pool = ThreadPoolExecutor(
       max(1, self.num_threads - 1), thread_name_prefix="mujoco-c"
     )
@@ -413,10 +414,9 @@ class MujocoCSimulation(Simulation):
 
     values, targets, others = self._model_row_plan(rows)
 
-    def work(k: int) -> None:
+    def work(k: int, lo: int, hi: int) -> None:
       m = self._models[k]
       mem, index = targets[k]
-      lo, hi = self._chunks[k]
       for i in range(lo, hi):
         if not finite[i]:
           continue  # keep the NaN state for nan_detection
@@ -442,9 +442,17 @@ class MujocoCSimulation(Simulation):
       self._np["qvel"][~finite] = math.nan
 
   def _parallel(self, work) -> None:
-    """``work(k)`` for every chunk k: chunk 0 on this thread, the rest on the pool."""
-    futures = [self._pool.submit(work, k) for k in range(1, self.num_threads)]
-    work(0)
+    """``work(k, lo, hi)`` for every chunk [lo, hi) of envs, by ``num_threads``
+    workers (k: the worker, whose ``MjModel`` it uses): this thread and the pool's,
+    each taking the next chunk when done with one."""
+    chunks = iter(self._chunks)  # next() on it is atomic under the GIL
+
+    def worker(k: int) -> None:
+      for lo, hi in chunks:
+        work(k, lo, hi)
+
+    futures = [self._pool.submit(worker, k) for k in range(1, self.num_threads)]
+    worker(0)
     for f in futures:
       f.result()
 
@@ -494,9 +502,8 @@ class MujocoCSimulation(Simulation):
   def physics_only(self, nsubsteps: int) -> None:
     """``nsubsteps`` x ``mj_step`` + ``mj_forward`` per env, no copies (benchmark)."""
 
-    def work(k: int) -> None:
+    def work(k: int, lo: int, hi: int) -> None:
       m = self._models[k]
-      lo, hi = self._chunks[k]
       for i in range(lo, hi):
         for _ in range(nsubsteps):
           mujoco.mj_step(m, self._datas[i])
