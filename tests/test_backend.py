@@ -15,8 +15,8 @@ def zero_action(env):
   return torch.zeros(env.num_envs, env.action_manager.total_action_dim)
 
 
-def make(backend: str, num_envs: int = 2):
-  cfg = known_scene_cfg(num_envs=num_envs, num_obstacles=1, map_source="rays")
+def make(backend: str, num_envs: int = 2, map_source: str = "rays"):
+  cfg = known_scene_cfg(num_envs=num_envs, num_obstacles=1, map_source=map_source)
   cfg.sim.backend = backend
   return ManagerBasedRlEnv(cfg, device="cpu")
 
@@ -197,3 +197,43 @@ def test_field_block_gathers_and_scatters_every_env(pair):
   assert (datas[1].qpos == 7.0).all() and not (datas[0].qpos == 7.0).any()
   block.scatter(got)
   assert np.array_equal(datas[1].qpos, got[1, block.slices["qpos"]])
+
+
+def test_static_bvh_is_fit_once_and_rays_still_agree():
+  """With cached maps the scene's BVH holds terrain only (foot-height scan): the C
+  backend fits it once instead of every step, and the scan still matches warp."""
+  warp, c = make("warp", map_source="cache"), make("mujoco-c", map_source="cache")
+  rc = c.sim._sensor_context.render_context
+  assert c.sim._bvh_is_static(rc)
+  same_start(warp, c)
+  for _ in range(10):
+    warp.step(zero_action(warp))
+    c.step(zero_action(c))
+  assert c.sim._bvh_fit is rc
+  scan_w = warp.scene["foot_height_scan"].data.distances
+  scan_c = c.scene["foot_height_scan"].data.distances
+  assert (scan_w > 0).all()
+  assert float((scan_w - scan_c).abs().max()) < 1e-3
+  warp.close()
+  c.close()
+
+
+def test_poses_after_the_last_substep_match_warp(pair):
+  """Terminations and rewards run between mjlab's last sub-step and forward() and
+  read poses (root pose = xpos / xquat): stale by one sub-step on both backends."""
+  warp, c = pair
+  for env in (warp, c):
+    env.step(zero_action(env))  # the C backend learns the sub-steps per env step
+  same_start(warp, c)
+  for env in (warp, c):
+    for _ in range(env.cfg.decimation):
+      env.sim.step()
+  for name in ("body_link_pos_w", "body_link_quat_w", "root_link_vel_w"):
+    a = getattr(warp.scene["robot"].data, name)
+    b = getattr(c.scene["robot"].data, name)
+    assert float((a - b).abs().max()) < 1e-3, name
+  rw = warp.scene["robot"].data.root_link_pos_w
+  rc = c.scene["robot"].data.root_link_pos_w
+  q = c.sim.data.qpos[:, :3]
+  assert float((rw - rc).abs().max()) < 1e-4
+  assert float((rc - q).abs().max()) > 1e-6  # one sub-step behind the state

@@ -70,5 +70,13 @@ def test_private_names_of_the_mujoco_c_backend():
   assert rl_env.Simulation is BackendSimulation
   source = inspect.getsource(rl_env.ManagerBasedRlEnv.__init__)
   assert "self.sim = Simulation(" in source
-  for name in ("_mj_model", "_wp_model", "_wp_data", "_expanded_fields", "nan_guard"):
+  for name in (
+    "_mj_model",
+    "_wp_model",
+    "_wp_data",
+    "_expanded_fields",
+    "nan_guard",
+    "_sense_kernel",
+    "_sensor_context",
+  ):
     assert name in inspect.getsource(Simulation)

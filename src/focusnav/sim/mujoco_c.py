@@ -68,8 +68,9 @@ SUBSTEP_OUT = (
   "qfrc_actuator",
   "sensordata",
 )
-"""Copied out after each ``step``: what actuators and sensors read between substeps
-(mjlab calls ``forward`` before computing observations, which copies ``STATE_OUT``)."""
+"""Copied out after each ``step`` inside mjlab's decimation loop: what actuators and
+sensors read between sub-steps. The last sub-step of the loop and ``forward`` copy all
+of ``STATE_OUT``."""
 
 STATE_OUT = (
   *SUBSTEP_OUT,
@@ -225,6 +226,11 @@ class MujocoCSimulation(Simulation):
       if hasattr(self._wp_data, name)
     }
     self._row_plan: tuple | None = None
+    self._static_bvh: tuple | None = None
+    self._loop_steps = 0
+    """step() calls between the last two forward() calls (0: not seen yet)."""
+    self._steps_since_forward = 0
+    self._bvh_fit = None
     self._np = {name: view.numpy() for name, view in self._views.items()}
     """numpy views of the same storage (cheaper than torch for these small copies)."""
     self._written = np.full(
@@ -387,7 +393,13 @@ class MujocoCSimulation(Simulation):
 
   def _run(self, forward: bool) -> None:
     changed = self._copy_in()
-    rows = self._expanded_model_rows()
+    # Model fields are re-read at forward() and at the first sub-step after it: mjlab
+    # writes them in events and resets, which run between the decimation loop and
+    # forward(); a write inside the loop takes effect at the next env step.
+    if forward or self._rows_cache is None or self._fresh.any():
+      rows = self._expanded_model_rows()
+    else:
+      rows = self._rows_cache
     finite = np.isfinite(self._np["qpos"]).all(-1) & np.isfinite(self._np["qvel"]).all(
       -1
     )
@@ -433,13 +445,48 @@ class MujocoCSimulation(Simulation):
           mujoco.mj_step(m, d)
 
     self._parallel(work)
-    self._copy_out(self._blocks["state_out" if forward else "substep_out"])
+    # After the last sub-step of mjlab's decimation loop, terminations and rewards
+    # read poses too (stale by one sub-step, as on MuJoCo Warp): copy everything then.
+    # Earlier sub-steps copy what actuators and sensors read between sub-steps.
+    if not forward:
+      self._steps_since_forward += 1
+    full = (
+      forward or self._loop_steps == 0 or self._steps_since_forward >= self._loop_steps
+    )
+    self._copy_out(self._blocks["state_out" if full else "substep_out"])
     self._fresh = finite.copy() if forward else np.zeros_like(self._fresh)
     if forward:
       self._mocap_at_forward = mocap
       self._rows_at_forward = self._rows_generation
     if not finite.all():
       self._np["qvel"][~finite] = math.nan
+
+  def _sense_kernel(self) -> None:
+    """mjlab's sensing kernels, minus the BVH refit once the BVH has been fit if it
+    holds static geoms only (world-welded, not mocap, no randomised geometry): the
+    foot-height scan of the oracle task sees the terrain alone, so the per-step refit
+    would rewrite the same bounds for every geom of every env."""
+    ctx = self._sensor_context
+    assert ctx is not None
+    rc = ctx.render_context
+    if ctx.has_cameras or not self._bvh_is_static(rc) or self._bvh_fit is not rc:
+      super()._sense_kernel()
+      self._bvh_fit = rc
+      return
+    for sensor in ctx.raycast_sensors:
+      sensor.raycast_kernel(rc=rc)
+
+  def _bvh_is_static(self, rc) -> bool:
+    if self._static_bvh is None or self._static_bvh[0] is not rc:
+      m = self._mj_model
+      ids = rc.enabled_geom_ids.numpy()
+      body = m.geom_bodyid[ids]
+      static = bool(
+        ((m.body_weldid[body] == 0) & (m.body_mocapid[body] < 0)).all() and not m.nflex
+      )
+      self._static_bvh = (rc, static)
+    moved = {f for f in self.expanded_fields if f.startswith(_GEOMETRY_FIELDS)}
+    return self._static_bvh[1] and not moved
 
   def _parallel(self, work) -> None:
     """``work(k, lo, hi)`` for every chunk [lo, hi) of envs, by ``num_threads``
@@ -461,6 +508,9 @@ class MujocoCSimulation(Simulation):
       self._run(forward=False)
 
   def forward(self) -> None:
+    if self._steps_since_forward:
+      self._loop_steps = self._steps_since_forward  # sub-steps per env step, learnt
+    self._steps_since_forward = 0
     self._run(forward=True)
 
   def reset(self, env_ids: torch.Tensor | slice | None = None) -> None:
@@ -535,6 +585,19 @@ _INTEGRATORS = {
 }
 """Integrators that ``mj_step`` calls after ``mj_forward`` (RK4 re-evaluates the
 dynamics, so RK4 models always take the full ``mj_step``)."""
+
+_GEOMETRY_FIELDS = (
+  "geom_pos",
+  "geom_quat",
+  "geom_size",
+  "geom_aabb",
+  "geom_rbound",
+  "body_pos",
+  "body_quat",
+  "hfield_",
+  "mesh_",
+)
+"""Model fields whose per-env randomisation moves or resizes static geoms."""
 
 _RESET_ZERO = (
   "qvel",

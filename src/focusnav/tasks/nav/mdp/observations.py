@@ -136,19 +136,54 @@ class privileged_maps:
       dim=-1,
     )  # [B, H, W, 2] world
     top, obstacle = self._cache.sample(xy)
-    for name in obstacle_names:
+    if obstacle_names:
+      top, obstacle = self._draw_obstacles(
+        env, obstacle_names, pattern, xy, top, obstacle, pos, c, s
+      )
+    return top, obstacle, pos[:, 2]
+
+  def _draw_obstacles(self, env, names, pattern, xy, top, obstacle, pos, c, s):
+    """Each moving obstacle's footprint, topped at its height, where it is above the
+    surface. Only a window of cells around the obstacle is tested (the footprint
+    fits in it), gathered from and scattered back to [B, H * W + 1] buffers whose
+    last column takes the window cells outside the map."""
+    b, h, w = top.shape
+    res = pattern.resolution
+    pad_f = torch.full((b, 1), math.nan, dtype=top.dtype, device=top.device)
+    pad_b = torch.zeros((b, 1), dtype=torch.bool, device=top.device)
+    top_f = torch.cat([top.reshape(b, -1), pad_f], dim=1)
+    obs_f = torch.cat([obstacle.reshape(b, -1), pad_b], dim=1)
+    xy_f = xy.reshape(b, -1, 2)
+    c, s = c.view(b, 1), s.view(b, 1)
+    for name in names:
       ob = env.scene[name]
       size = ob.cfg.size
-      rel = xy - ob.pos_w[:, None, None, :2]
-      if ob.cfg.shape == "cylinder":
+      cylinder = ob.cfg.shape == "cylinder"
+      k = math.ceil((size[0] if cylinder else math.hypot(size[0], size[1])) / res) + 1
+      offsets = torch.arange(-k, k + 1, device=top.device)
+      di, dj = torch.meshgrid(offsets, offsets, indexing="ij")
+      d = ob.pos_w[:, None, :2] - pos[:, None, :2]  # [B, 1, 2] world
+      u = c * d[..., 0] + s * d[..., 1]  # obstacle centre, yaw frame [m]
+      v = -s * d[..., 0] + c * d[..., 1]
+      i = torch.floor((u - pattern.x_range[0]) / res).long() + di.reshape(1, -1)
+      j = torch.floor((v - pattern.y_range[0]) / res).long() + dj.reshape(1, -1)
+      valid = (i >= 0) & (i < h) & (j >= 0) & (j < w)
+      flat = torch.where(valid, i * w + j, torch.full_like(i, h * w))  # [B, M]
+      cell = torch.gather(
+        xy_f, 1, flat.clamp(max=h * w - 1)[..., None].expand(-1, -1, 2)
+      )
+      rel = cell - ob.pos_w[:, None, :2]
+      if cylinder:
         inside = rel.square().sum(-1) <= size[0] ** 2
       else:  # axis-aligned box (the obstacles do not turn)
         inside = (rel[..., 0].abs() <= size[0]) & (rel[..., 1].abs() <= size[1])
-      ob_top = (ob.pos_w[:, 2] + 2 * size[-1])[:, None, None]
-      above = inside & ((ob_top > top) | torch.isnan(top))
-      top = torch.where(above, ob_top.expand_as(top), top)
-      obstacle = obstacle | above
-    return top, obstacle, pos[:, 2]
+      inside &= valid
+      ob_top = (ob.pos_w[:, 2] + 2 * size[-1])[:, None]
+      sub = torch.gather(top_f, 1, flat)
+      above = inside & ((ob_top > sub) | torch.isnan(sub))
+      top_f.scatter_(1, flat, torch.where(above, ob_top.expand_as(sub), sub))
+      obs_f.scatter_(1, flat, torch.gather(obs_f, 1, flat) | above)
+    return top_f[:, :-1].view(b, h, w), obs_f[:, :-1].view(b, h, w)
 
   def __call__(
     self,
