@@ -100,6 +100,9 @@ def test_per_env_randomised_model_fields_match_warp(pair):
   )
   for env in (warp, c):
     env.sim.model.body_mass[1, torso] = float(env.sim.mj_model.body_mass[torso])
+  c.step(zero_action(c))  # no longer randomised: every worker model is restored
+  original = float(c.sim.mj_model.body_mass[torso])
+  assert [float(m.body_mass[torso]) for m in c.sim._models] == [original] * 2
 
 
 @pytest.mark.parametrize("task", [ORACLE_FLAT, ORACLE_ROUGH, STUDENT_ROUGH])

@@ -358,6 +358,13 @@ class MujocoCSimulation(Simulation):
       idx = np.flatnonzero(differ)
       if idx.size:
         out[name] = (idx, flat[:, idx].astype(np.float64))
+    # Entries no longer randomised go back to the compiled model's values.
+    for name, (idx, _) in (self._rows_cache or {}).items():
+      stale = np.setdiff1d(idx, out[name][0] if name in out else ())
+      if stale.size:
+        original = getattr(self._mj_model, name).reshape(-1)[stale]
+        for mk in self._models:
+          getattr(mk, name).reshape(-1)[stale] = original
     self._rows_seen = {k: v.copy() for k, v in arrays.items()}
     self._rows_cache = out
     self._rows_generation += 1
