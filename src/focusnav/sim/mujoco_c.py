@@ -176,6 +176,15 @@ class _FieldBlock:
     index = self.index if envs is None else self.index[envs]
     self._mem[index] = values
 
+  def take(self, i: int, out: np.ndarray) -> None:
+    """Env ``i``'s values into ``out`` [K] (run by the worker that just stepped it,
+    while its data is in cache)."""
+    np.take(self._mem, self.index[i], out=out)
+
+  def put(self, i: int, values: np.ndarray) -> None:
+    """Env ``i``'s values [K] into its ``MjData``."""
+    self._mem[self.index[i]] = values
+
 
 class MujocoCSimulation(Simulation):
   """mjlab ``Simulation`` whose ``step`` and ``forward`` run MuJoCo C on all cores."""
@@ -232,6 +241,11 @@ class MujocoCSimulation(Simulation):
     self._steps_since_forward = 0
     self._bvh_fit = None
     self._np = {name: view.numpy() for name, view in self._views.items()}
+    self._staged = {
+      name: np.zeros(block.index.shape) for name, block in self._blocks.items()
+    }
+    """[N, K] float64 per block: outputs the workers take from each env after it."""
+    self._time_written = np.full(num_envs, math.nan, dtype=np.float32)
     """numpy views of the same storage (cheaper than torch for these small copies)."""
     self._written = np.full(
       (num_envs, self._blocks["state_in"].index.shape[1]), math.nan
@@ -273,14 +287,16 @@ class MujocoCSimulation(Simulation):
     ids = np.flatnonzero(changed)
     if ids.size:
       self._blocks["state_in"].scatter(state[ids], ids)
-    self._blocks["control_in"].scatter(self._storage_block(self._blocks["control_in"]))
-    for d, ti in zip(self._datas, self._np["time"].tolist(), strict=True):
-      d.time = ti
+    time = self._np["time"]
+    for i in np.flatnonzero(time != self._time_written).tolist():
+      self._datas[i].time = float(time[i])
     return changed
 
-  def _copy_out(self, block: _FieldBlock) -> None:
-    """MjData -> storage: one gather, then one (float64 -> float32) copy per field."""
-    values = block.gather()
+  def _copy_out(self, block: _FieldBlock, values: np.ndarray | None = None) -> None:
+    """MjData -> storage: the block's [N, K] values (gathered by the workers, or here
+    if not given), then one (float64 -> float32) copy per field."""
+    if values is None:
+      values = block.gather()
     for name in block.names:
       dst = self._np[name]
       part = values[:, block.slices[name]]
@@ -290,6 +306,7 @@ class MujocoCSimulation(Simulation):
       else:
         dst[...] = part.reshape(dst.shape)
     self._np["time"][:] = np.fromiter((d.time for d in self._datas), float)
+    self._time_written = self._np["time"].copy()
     self._written = self._storage_block(self._blocks["state_in"])
     self._contacts_dirty = True
 
@@ -432,26 +449,8 @@ class MujocoCSimulation(Simulation):
         skip[:] = False
 
     values, targets, others = self._model_row_plan(rows)
-
-    def work(k: int, lo: int, hi: int) -> None:
-      m = self._models[k]
-      mem, index = targets[k]
-      for i in range(lo, hi):
-        if not finite[i]:
-          continue  # keep the NaN state for nan_detection
-        if index is not None:
-          mem[index] = values[i]  # env i's randomised float64 model fields
-        for view, idx, vals in others[k]:
-          view[idx] = vals[i]
-        d = self._datas[i]
-        if forward:
-          mujoco.mj_forward(m, d)
-        elif skip[i]:
-          _step_after_forward(m, d, self._integrate)
-        else:
-          mujoco.mj_step(m, d)
-
-    self._parallel(work)
+    control = self._storage_block(self._blocks["control_in"])
+    control_in = self._blocks["control_in"]
     # After the last sub-step of mjlab's decimation loop, terminations and rewards
     # read poses too (stale by one sub-step, as on MuJoCo Warp): copy everything then.
     # Earlier sub-steps copy what actuators and sensors read between sub-steps.
@@ -460,7 +459,30 @@ class MujocoCSimulation(Simulation):
     full = (
       forward or self._loop_steps == 0 or self._steps_since_forward >= self._loop_steps
     )
-    self._copy_out(self._blocks["state_out" if full else "substep_out"])
+    name = "state_out" if full else "substep_out"
+    out, staged = self._blocks[name], self._staged[name]
+
+    def work(k: int, lo: int, hi: int) -> None:
+      m = self._models[k]
+      mem, index = targets[k]
+      for i in range(lo, hi):
+        if finite[i]:  # a NaN env keeps its state for nan_detection
+          if index is not None:
+            mem[index] = values[i]  # env i's randomised float64 model fields
+          for view, idx, vals in others[k]:
+            view[idx] = vals[i]
+          d = self._datas[i]
+          control_in.put(i, control[i])
+          if forward:
+            mujoco.mj_forward(m, d)
+          elif skip[i]:
+            _step_after_forward(m, d, self._integrate)
+          else:
+            mujoco.mj_step(m, d)
+        out.take(i, staged[i])
+
+    self._parallel(work)
+    self._copy_out(out, staged)
     self._fresh = finite.copy() if forward else np.zeros_like(self._fresh)
     if forward:
       self._mocap_at_forward = mocap
