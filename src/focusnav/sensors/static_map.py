@@ -91,6 +91,7 @@ class StaticSurfaceCache:
     """[NX, NY] world z of the first static surface [m], NaN where nothing is below."""
     self.obstacle = obstacle.view(nx, ny)
     """[NX, NY] True where that surface is a static obstacle (pillar)."""
+    self._flat: tuple[torch.Tensor, torch.Tensor] | None = None
 
   def sample(self, xy_w: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     """Nearest grid point under world points [..., 2]: (top z [...], obstacle [...]).
@@ -100,10 +101,13 @@ class StaticSurfaceCache:
     origin = self.origin.to(xy_w.device, xy_w.dtype)
     ij = torch.round((xy_w - origin) / self.resolution).long()
     nx, ny = self.shape
-    inside = (
-      (ij[..., 0] >= 0) & (ij[..., 0] < nx) & (ij[..., 1] >= 0) & (ij[..., 1] < ny)
-    )
-    i = ij[..., 0].clamp(0, nx - 1)
-    j = ij[..., 1].clamp(0, ny - 1)
-    top = torch.where(inside, self.top[i, j], torch.full_like(xy_w[..., 0], math.nan))
-    return top, inside & self.obstacle[i, j]
+    i, j = ij[..., 0], ij[..., 1]
+    inside = (i >= 0) & (i < nx) & (j >= 0) & (j < ny)
+    # Flat index into the grid plus one void cell (NaN, not an obstacle) for outside.
+    flat = torch.where(inside, i * ny + j, torch.full_like(i, nx * ny))
+    if self._flat is None:
+      self._flat = (
+        torch.cat([self.top.reshape(-1), self.top.new_full((1,), math.nan)]),
+        torch.cat([self.obstacle.reshape(-1), self.obstacle.new_zeros(1)]),
+      )
+    return self._flat[0][flat], self._flat[1][flat]

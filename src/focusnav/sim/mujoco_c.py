@@ -212,6 +212,7 @@ class MujocoCSimulation(Simulation):
     # the five syncs per env step.
     size = max(1, math.ceil(num_envs / (32 * self.num_threads)))
     self._chunks = [(a, min(a + size, num_envs)) for a in range(0, num_envs, size)]
+    self._reverse = False
     # The calling thread works too; the pool runs the other workers.
     self._pool = ThreadPoolExecutor(
       max(1, self.num_threads - 1), thread_name_prefix="mujoco-c"
@@ -317,8 +318,8 @@ class MujocoCSimulation(Simulation):
     if not self._contacts_dirty:
       return
     self._contacts_dirty = False
-    counts = [d.ncon for d in self._datas]
-    total = sum(counts)
+    counts = np.fromiter((d.ncon for d in self._datas), np.int64, self.num_envs)
+    total = int(counts.sum())
     if total > self._naconmax:
       raise RuntimeError(
         f"mujoco-c backend: {total} contacts exceed the contact buffer "
@@ -327,22 +328,21 @@ class MujocoCSimulation(Simulation):
     self._nacon[0] = total
     if total == 0:
       return
-    live = [
-      (i, d.contact)
-      for i, (d, n) in enumerate(zip(self._datas, counts, strict=True))
-      if n
-    ]
-    self._contact_geom[:total] = torch.from_numpy(
-      np.concatenate([c.geom for _, c in live])
-    )
-    world = np.concatenate([np.full(len(c.geom), i, dtype=np.int32) for i, c in live])
+    geom = np.empty((total, 2), np.int32)
+    dist = np.empty(total)
+    pos = np.empty((total, 3))
+    start = 0
+    for i in np.flatnonzero(counts).tolist():
+      c, end = self._datas[i].contact, start + int(counts[i])
+      geom[start:end] = c.geom
+      dist[start:end] = c.dist
+      pos[start:end] = c.pos
+      start = end
+    self._contact_geom[:total] = torch.from_numpy(geom)
+    world = np.repeat(np.arange(self.num_envs, dtype=np.int32), counts)
     self._contact_world[:total] = torch.from_numpy(world)
-    self._contact_dist[:total] = torch.from_numpy(
-      np.concatenate([c.dist for _, c in live])
-    )
-    self._contact_pos[:total] = torch.from_numpy(
-      np.concatenate([c.pos for _, c in live])
-    )
+    self._contact_dist[:total] = torch.from_numpy(dist)
+    self._contact_pos[:total] = torch.from_numpy(pos)
 
   def _expanded_model_rows(self) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     """Model fields that domain randomisation expanded per env: for each, the flat
@@ -520,8 +520,10 @@ class MujocoCSimulation(Simulation):
   def _parallel(self, work) -> None:
     """``work(k, lo, hi)`` for every chunk [lo, hi) of envs, by ``num_threads``
     workers (k: the worker, whose ``MjModel`` it uses): this thread and the pool's,
-    each taking the next chunk when done with one."""
-    chunks = iter(self._chunks)  # next() on it is atomic under the GIL
+    each taking the next chunk when done with one. The order alternates between
+    calls, so that the envs stepped last (still in cache) are stepped first."""
+    self._reverse = not self._reverse
+    chunks = iter(self._chunks[::-1] if self._reverse else self._chunks)  # atomic next
 
     def worker(k: int) -> None:
       for lo, hi in chunks:
