@@ -99,12 +99,14 @@ class StaticSurfaceCache:
     Outside the grid: NaN height (void), not an obstacle.
     """
     origin = self.origin.to(xy_w.device, xy_w.dtype)
-    ij = torch.round((xy_w - origin) / self.resolution).long()
     nx, ny = self.shape
+    # In place, and in int32 while the grid allows: these tensors are large.
+    index = torch.int32 if nx * ny < 2**31 - 1 else torch.int64
+    ij = (xy_w - origin).div_(self.resolution).round_().to(index)
     i, j = ij[..., 0], ij[..., 1]
     inside = (i >= 0) & (i < nx) & (j >= 0) & (j < ny)
     # Flat index into the grid plus one void cell (NaN, not an obstacle) for outside.
-    flat = torch.where(inside, i * ny + j, torch.full_like(i, nx * ny))
+    flat = torch.where(inside, i * ny + j, nx * ny)
     if self._flat is None:
       self._flat = (
         torch.cat([self.top.reshape(-1), self.top.new_full((1,), math.nan)]),
