@@ -240,3 +240,30 @@ def test_poses_after_the_last_substep_match_warp(pair):
   q = c.sim.data.qpos[:, :3]
   assert float((rw - rc).abs().max()) < 1e-4
   assert float((rc - q).abs().max()) > 1e-6  # one sub-step behind the state
+
+
+def test_backend_benchmark_writes_every_key(tmp_path):
+  """A tiny run of ``focusnav bench backend`` (2 envs, one window): all JSON keys,
+  positive rates, ratios consistent with them."""
+  import json
+
+  from focusnav.evaluation.bench_backend import BackendBenchConfig, bench_backend
+
+  path = tmp_path / "backend.json"
+  cfg = BackendBenchConfig(num_envs=(2,), steps=(1,), rounds=1, json=str(path))
+  result = bench_backend(cfg, progress=lambda _: None)
+  row = json.loads(path.read_text())["2"]
+  assert row == result["2"]
+  for key in (
+    "warp_env_steps_per_s",
+    "c_env_steps_per_s",
+    "c_physics_only_env_steps_per_s",
+    "c_physics_lockstep_env_steps_per_s",
+  ):
+    assert row[key] > 0, key
+  assert row["speedup"] == pytest.approx(
+    row["c_env_steps_per_s"] / row["warp_env_steps_per_s"], rel=0.02
+  )
+  assert row["fraction_of_physics_limit"] == pytest.approx(
+    row["c_env_steps_per_s"] / row["c_physics_only_env_steps_per_s"], rel=0.02
+  )

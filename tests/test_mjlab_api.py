@@ -80,3 +80,10 @@ def test_private_names_of_the_mujoco_c_backend():
     "_sensor_context",
   ):
     assert name in inspect.getsource(Simulation)
+  # The C backend reads which geoms the scene BVH holds, and reset_data's fields.
+  from mujoco_warp._src.types import RenderContext
+
+  assert "enabled_geom_ids" in RenderContext.__annotations__
+  reset_source = inspect.getsource(mujoco_warp.reset_data)
+  for name in ("qpos0", "qacc_warmstart", "sensordata", "mocap_pos", "xfrc_applied"):
+    assert name in reset_source

@@ -1,5 +1,11 @@
 """Backend benchmark: the oracle task on MuJoCo Warp and on MuJoCo C, and MuJoCo C
-physics alone (4 x mj_step + mj_forward per env step, same threads), one run (JSON)."""
+physics alone (4 x mj_step + mj_forward per env step, same threads), one run (JSON).
+
+Physics alone is timed twice: per env back to back (``c_physics_only_...``, the limit
+the targets refer to) and in lockstep, every env per sub-step, as an env steps
+(``c_physics_lockstep_...``; the data of 100+ envs does not stay in cache between
+sub-steps). Timing windows of the backends alternate, so drift of the machine's speed
+hits all of them alike."""
 
 from __future__ import annotations
 
@@ -17,7 +23,7 @@ class BackendBenchConfig:
   num_envs: tuple[int, ...] = (16, 256)
   steps: tuple[int, ...] = field(default_factory=lambda: (20, 4))
   """Env steps per timing window, per env count."""
-  rounds: int = 3
+  rounds: int = 5
   """Timing windows per backend (median reported)."""
   num_threads: int = 0
   """Worker threads of the mujoco-c backend (0 = all cores)."""
@@ -60,12 +66,16 @@ def bench_backend(cfg: BackendBenchConfig, progress=print) -> dict:
     warp, wa = _env(ORACLE_ROUGH, n, "warp", cfg.num_threads)
     c, ca = _env(ORACLE_ROUGH, n, "mujoco-c", cfg.num_threads)
     decimation = c.cfg.decimation
-    rates: dict[str, list[float]] = {"warp": [], "c": [], "physics": []}
+    rates: dict[str, list[float]] = {"warp": [], "c": [], "physics": [], "lock": []}
+    sim = c.sim
     for _ in range(cfg.rounds):
       rates["warp"].append(_rate(lambda: warp.step(wa), n, k))  # noqa: B023
       rates["c"].append(_rate(lambda: c.step(ca), n, 4 * k))  # noqa: B023
       rates["physics"].append(
-        _rate(lambda: c.sim.physics_only(decimation), n, 4 * k)  # noqa: B023
+        _rate(lambda: sim.physics_only(decimation), n, 4 * k)  # noqa: B023
+      )
+      rates["lock"].append(
+        _rate(lambda: sim.physics_only(decimation, lockstep=True), n, 4 * k)  # noqa: B023
       )
     med = {key: statistics.median(v) for key, v in rates.items()}
     result[str(n)] = {
@@ -74,6 +84,9 @@ def bench_backend(cfg: BackendBenchConfig, progress=print) -> dict:
       "c_physics_only_env_steps_per_s": round(med["physics"], 1),
       "speedup": round(med["c"] / med["warp"], 2),
       "fraction_of_physics_limit": round(med["c"] / med["physics"], 3),
+      # Extra: physics alone in the order an env steps (all envs per sub-step).
+      "c_physics_lockstep_env_steps_per_s": round(med["lock"], 1),
+      "fraction_of_lockstep_limit": round(med["c"] / med["lock"], 3),
       "threads": c.sim.num_threads,
     }
     warp.close()

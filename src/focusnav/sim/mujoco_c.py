@@ -3,10 +3,31 @@
 On a machine without a GPU, mjlab steps physics through MuJoCo Warp's CPU path, which
 runs on one core. ``MujocoCSimulation`` keeps mjlab's ``Simulation`` (its MuJoCo Warp
 model and data stay the storage that entities, sensors and ray casting read through
-their cached torch views) and replaces ``step`` and ``forward``: the state is copied
-into one ``mujoco.MjData`` per env, ``mj_step`` / ``mj_forward`` run on a persistent
-thread pool over contiguous chunks of envs (MuJoCo releases the GIL), and every field
-mjlab reads is copied back (float64 -> float32, ``xmat`` [..., 9] -> [..., 3, 3]).
+their cached torch views) and replaces ``step``, ``forward`` and ``reset``:
+
+- One ``mujoco.MjData`` per env. ``mj_step`` / ``mj_forward`` run on a persistent
+  thread pool (MuJoCo releases the GIL) plus the calling thread, each worker taking
+  the next small contiguous chunk of envs when done with one (envs cost more or less
+  with their contacts).
+- Copies are vectorised: every ``MjData`` of a model lays its arrays out alike in
+  memory that never moves, so a flat view over their address range and a precomputed
+  [N, K] element index gather or scatter a set of fields of all envs in one numpy
+  operation (``_FieldBlock``). Workers put an env's controls just before stepping it
+  and take its outputs just after, while its data is in cache; the state is copied in
+  only for the envs whose storage mjlab changed (resets, events).
+- Copied back (float64 -> float32, ``xmat`` [..., 9] -> [..., 3, 3]): after each
+  sub-step what actuators and sensors read between sub-steps (``SUBSTEP_OUT``); after
+  the last sub-step of mjlab's decimation loop (the count is learnt from the calls
+  between ``forward``s) and after ``forward``, every field mjlab reads
+  (``STATE_OUT``), so terminations and rewards see poses one sub-step stale exactly
+  as on MuJoCo Warp.
+- The first sub-step after ``forward`` of an env whose state, mocap and model did
+  not change since skips MuJoCo's position and velocity stages
+  (``mj_forwardSkip`` + the integrator): bit-identical to ``mj_step``, tested.
+- The contact list is written into MuJoCo Warp's layout on demand
+  (``sync_contacts``, called by ``GroupContactSensor``), not on every sub-step.
+- A scene BVH that holds static geoms only (the oracle's foot-height scan sees the
+  terrain alone) is fit once rather than refit every step.
 
 How it plugs into mjlab: ``install()`` swaps the ``Simulation`` name that
 ``mjlab.envs.manager_based_rl_env`` imported for ``BackendSimulation``, whose
@@ -15,17 +36,20 @@ mjlab's own ``Simulation`` otherwise. No mjlab file is changed.
 
 Supports: the FocusNav tasks as configured (moving mocap obstacles, ray sensors,
 mjlab contact sensors via ``sensordata``, the contact-list sensor via the copied
-contact list), per-env randomised model fields (each worker thread owns an ``MjModel``
-copy and writes an env's randomised fields into it before stepping that env), resets
-(MuJoCo Warp's reset kernel writes the storage, the next copy-in picks it up), and
-NaN: MuJoCo C's auto-reset is disabled, so a diverging env keeps its NaN state and
-mjlab's ``nan_detection`` terminates and resets that env only.
+contact list), per-env randomised model fields (each worker owns an ``MjModel`` copy
+and writes an env's randomised fields into it, in one indexed write, before stepping
+that env; they are re-read at ``forward`` and at the first sub-step after it, since
+mjlab's events and resets write them between the decimation loop and ``forward``),
+resets (MuJoCo Warp's ``reset_data`` done in torch on the storage, tested equal, plus
+``mj_resetData``), and NaN: MuJoCo C's auto-reset is disabled, so a diverging env
+keeps its NaN state and mjlab's ``nan_detection`` terminates and resets that env only.
 
 Refuses (with a message): a non-CPU device, mesh-variant scenes (per-world geometry).
 
-Private mjlab names relied on (pinned in ``tests/test_mjlab_api.py``):
+Private mjlab / MuJoCo Warp names relied on (pinned in ``tests/test_mjlab_api.py``):
 ``mjlab.envs.manager_based_rl_env.Simulation``, ``Simulation._mj_model``,
-``Simulation._wp_model`` / ``_wp_data``, ``Simulation.nan_guard``.
+``Simulation._wp_model`` / ``_wp_data``, ``Simulation.nan_guard``,
+``Simulation._sensor_context`` / ``_sense_kernel``, ``RenderContext.enabled_geom_ids``.
 """
 
 from __future__ import annotations
@@ -580,17 +604,33 @@ class MujocoCSimulation(Simulation):
       self._fresh[i] = False
     self._contacts_dirty = True
 
-  def physics_only(self, nsubsteps: int) -> None:
-    """``nsubsteps`` x ``mj_step`` + ``mj_forward`` per env, no copies (benchmark)."""
+  def physics_only(self, nsubsteps: int, lockstep: bool = False) -> None:
+    """``nsubsteps`` x ``mj_step`` + ``mj_forward`` per env, no copies (benchmark).
 
-    def work(k: int, lo: int, hi: int) -> None:
+    Per env back to back by default (its data stays in cache); ``lockstep=True`` runs
+    each sub-step for all envs before the next, the order an env must use since mjlab
+    runs its managers between sub-steps."""
+
+    def per_env(k: int, lo: int, hi: int) -> None:
       m = self._models[k]
       for i in range(lo, hi):
         for _ in range(nsubsteps):
           mujoco.mj_step(m, self._datas[i])
         mujoco.mj_forward(m, self._datas[i])
 
-    self._parallel(work)
+    def one(fn):
+      def work(k: int, lo: int, hi: int) -> None:
+        for i in range(lo, hi):
+          fn(self._models[k], self._datas[i])
+
+      return work
+
+    if lockstep:
+      for _ in range(nsubsteps):
+        self._parallel(one(mujoco.mj_step))
+      self._parallel(one(mujoco.mj_forward))
+    else:
+      self._parallel(per_env)
     self._fresh[:] = False
     self._contacts_dirty = True
 
