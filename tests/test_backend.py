@@ -151,36 +151,52 @@ def test_reset_matches_mujoco_warp_reset_data(pair):
   assert torch.isfinite(sim._views["qpos"]).all()
 
 
-def test_step_after_forward_is_mj_step(pair):
-  """The first sub-step after ``forward`` skips the position and velocity stages:
-  bit-identical to ``mj_step`` on the G1 with contacts."""
+def test_an_env_state_swapped_into_a_used_data_steps_bitwise(pair):
+  """One data per worker: an env's integration state set into a data that just
+  stepped another env steps exactly as in a data of its own (G1, with contacts)."""
   import mujoco
   import numpy as np
 
-  from focusnav.sim.mujoco_c import _INTEGRATORS, _step_after_forward
+  from focusnav.sim.mujoco_c import _STATE_SPEC
 
   _, c = pair
   c.reset()
   for _ in range(3):
     c.step(zero_action(c))
-  m = c.sim._models[0]
-  a, b = mujoco.MjData(m), mujoco.MjData(m)
-  for d in (a, b):
-    mujoco.mj_copyData(d, m, c.sim._datas[0])
-    mujoco.mj_forward(m, d)
-  assert a.ncon > 0
+  sim = c.sim
+  m = sim._models[0]
+  own, shared = mujoco.MjData(m), mujoco.MjData(m)
+  mujoco.mj_setState(m, own, sim._state[0], _STATE_SPEC)
+  mujoco.mj_setState(m, shared, sim._state[1], _STATE_SPEC)
+  mujoco.mj_step(m, shared)  # the other env leaves its traces in the data
+  mujoco.mj_setState(m, shared, sim._state[0], _STATE_SPEC)
   rng = np.random.default_rng(0)
   for _ in range(5):
-    a.ctrl[:] = b.ctrl[:] = rng.uniform(-0.3, 0.3, m.nu)
-    mujoco.mj_step(m, a)
-    _step_after_forward(m, b, _INTEGRATORS[int(m.opt.integrator)])
-    for field in ("qpos", "qvel", "qacc", "qacc_warmstart", "sensordata"):
-      assert np.array_equal(getattr(a, field), getattr(b, field)), field
-    mujoco.mj_forward(m, a)
-    mujoco.mj_forward(m, b)
+    own.ctrl[:] = shared.ctrl[:] = rng.uniform(-0.3, 0.3, m.nu)
+    mujoco.mj_step(m, own)
+    mujoco.mj_step(m, shared)
+  assert own.ncon > 0
+  for field in ("qpos", "qvel", "qacc", "qacc_warmstart", "sensordata", "xpos"):
+    assert np.array_equal(getattr(own, field), getattr(shared, field)), field
 
 
-def test_field_block_gathers_and_scatters_every_env(pair):
+def test_state_layout_maps_storage_fields(pair):
+  """The state-vector columns of each storage field hold that field (as checked by
+  ``_StateLayout`` on construction), and the storage sees the state after a step."""
+  import numpy as np
+
+  _, c = pair
+  c.step(zero_action(c))
+  sim = c.sim
+  lay = sim._layout
+  for name in ("qpos", "qvel", "ctrl", "mocap_pos", "mocap_quat"):
+    got = sim._state[:, lay.slices[name]].astype(np.float32)
+    want = sim._np[name].reshape(c.num_envs, -1)
+    assert np.allclose(got, want, atol=1e-6), name
+  assert np.allclose(sim._state[:, lay.time], sim._np["time"], atol=1e-5)
+
+
+def test_field_block_gathers_every_data(pair):
   import numpy as np
 
   from focusnav.sim.mujoco_c import _FieldBlock
@@ -189,17 +205,14 @@ def test_field_block_gathers_and_scatters_every_env(pair):
   datas = c.sim._datas
   block = _FieldBlock(datas, ("qpos", "geom_xpos"), {"geom_xpos": np.array([0, 2])})
   got = block.gather()
-  for i, d in enumerate(datas):
-    assert np.array_equal(got[i, block.slices["qpos"]], d.qpos)
+  for k, d in enumerate(datas):
+    assert np.array_equal(got[k, block.slices["qpos"]], d.qpos)
     assert np.array_equal(
-      got[i, block.slices["geom_xpos"]], d.geom_xpos[[0, 2]].reshape(-1)
+      got[k, block.slices["geom_xpos"]], d.geom_xpos[[0, 2]].reshape(-1)
     )
-  values = got.copy()
-  values[1, block.slices["qpos"]] = 7.0
-  block.scatter(values[1:], np.array([1]))
-  assert (datas[1].qpos == 7.0).all() and not (datas[0].qpos == 7.0).any()
-  block.scatter(got)
-  assert np.array_equal(datas[1].qpos, got[1, block.slices["qpos"]])
+    row = np.empty(got.shape[1])
+    block.take(k, row)
+    assert np.array_equal(row, got[k])
 
 
 def test_static_bvh_is_fit_once_and_rays_still_agree():

@@ -5,25 +5,28 @@ runs on one core. ``MujocoCSimulation`` keeps mjlab's ``Simulation`` (its MuJoCo
 model and data stay the storage that entities, sensors and ray casting read through
 their cached torch views) and replaces ``step``, ``forward`` and ``reset``:
 
-- One ``mujoco.MjData`` per env. ``mj_step`` / ``mj_forward`` run on a persistent
-  thread pool (MuJoCo releases the GIL) plus the calling thread, each worker taking
-  the next small contiguous chunk of envs when done with one (envs cost more or less
-  with their contacts).
-- Copies are vectorised: every ``MjData`` of a model lays its arrays out alike in
-  memory that never moves, so a flat view over their address range and a precomputed
-  [N, K] element index gather or scatter a set of fields of all envs in one numpy
-  operation (``_FieldBlock``). Workers put an env's controls just before stepping it
-  and take its outputs just after, while its data is in cache; the state is copied in
-  only for the envs whose storage mjlab changed (resets, events).
-- Copied back (float64 -> float32, ``xmat`` [..., 9] -> [..., 3, 3]): after each
-  sub-step what actuators and sensors read between sub-steps (``SUBSTEP_OUT``); after
-  the last sub-step of mjlab's decimation loop (the count is learnt from the calls
-  between ``forward``s) and after ``forward``, every field mjlab reads
-  (``STATE_OUT``), so terminations and rewards see poses one sub-step stale exactly
-  as on MuJoCo Warp.
-- The first sub-step after ``forward`` of an env whose state, mocap and model did
-  not change since skips MuJoCo's position and velocity stages
-  (``mj_forwardSkip`` + the integrator): bit-identical to ``mj_step``, tested.
+- One ``MjModel`` and one ``MjData`` per worker thread, not per env: each env's
+  integration state (``mjSTATE_INTEGRATION``: time, qpos, qvel, act, warm start,
+  controls, applied forces, mocap, ...) lives in a row of one [N, S] float64 array and
+  is set into the worker's data before the env is stepped and read back after
+  (``mj_setState`` / ``mj_getState``). MuJoCo defines that state as what makes
+  ``mj_step`` reproducible bitwise, so this is exact (tested); and since mjlab runs
+  its managers between sub-steps, every env is stepped once per sub-step: one data
+  per env would be evicted from cache between its sub-steps, which made each
+  ``mj_step`` about twice as slow as on a data in cache.
+- ``mj_step`` / ``mj_forward`` run on a persistent thread pool (MuJoCo releases the
+  GIL) plus the calling thread, each worker taking the next small contiguous chunk of
+  envs when done with one (envs cost more or less with their contacts).
+- Storage -> state: controls and mocap every call, the state only for the envs
+  whose storage mjlab changed (resets, events), in vectorised numpy.
+- Copied back (float64 -> float32, ``xmat`` [..., 9] -> [..., 3, 3]): a worker takes
+  an env's outputs from its data right after stepping it, in one ``take`` over
+  precomputed addresses (``_FieldBlock``). After each sub-step: what actuators and
+  sensors read between sub-steps (``SUBSTEP_OUT``); after the last sub-step of
+  mjlab's decimation loop (the count is learnt from the calls between ``forward``s)
+  and after ``forward``: every field mjlab reads (``STATE_OUT``) and the env's
+  contacts, so terminations and rewards see poses one sub-step stale exactly as on
+  MuJoCo Warp.
 - The contact list is written into MuJoCo Warp's layout on demand
   (``sync_contacts``, called by ``GroupContactSensor``), not on every sub-step.
 - A scene BVH that holds static geoms only (the oracle's foot-height scan sees the
@@ -40,8 +43,8 @@ contact list), per-env randomised model fields (each worker owns an ``MjModel`` 
 and writes an env's randomised fields into it, in one indexed write, before stepping
 that env; they are re-read at ``forward`` and at the first sub-step after it, since
 mjlab's events and resets write them between the decimation loop and ``forward``),
-resets (MuJoCo Warp's ``reset_data`` done in torch on the storage, tested equal, plus
-``mj_resetData``), and NaN: MuJoCo C's auto-reset is disabled, so a diverging env
+resets (MuJoCo Warp's ``reset_data`` done in torch on the storage, tested equal; the
+env's state restarts from a reset ``MjData``'s), and NaN: MuJoCo C's auto-reset is disabled, so a diverging env
 keeps its NaN state and mjlab's ``nan_detection`` terminates and resets that env only.
 
 Refuses (with a message): a non-CPU device, mesh-variant scenes (per-world geometry).
@@ -151,14 +154,15 @@ def _flat_float64_view(arrays: list[np.ndarray]) -> tuple[np.ndarray, int]:
 
 
 class _FieldBlock:
-  """Float64 fields of N ``MjData`` gathered and scattered in one numpy operation.
+  """A set of float64 fields of some ``MjData`` (the workers'), read in one numpy
+  operation each.
 
   Every ``MjData`` of one model lays its arrays out the same way inside its own
   buffer, and that memory stays put for the life of the object. A flat float64 view
-  over the address range spanned by the N buffers, indexed by each env's element
-  addresses ([N, K], computed once), turns the per-env Python loops of a copy into
-  one vectorised ``take`` / ``put``. Only the indexed elements (all inside live
-  ``MjData`` arrays) are ever read or written.
+  over the address range the buffers span, indexed by each data's element addresses
+  ([D, K], computed once), reads a dozen or two fields in one ``take`` instead of one
+  copy per field. Only the indexed elements (all inside live ``MjData`` arrays) are
+  ever read.
   """
 
   def __init__(
@@ -174,9 +178,9 @@ class _FieldBlock:
     self._mem, base = _flat_float64_view([a for per_env in arrays for a in per_env])
     self._keep = datas  # the buffers must outlive the view
     self.slices: dict[str, slice] = {}
-    """Columns of each field in a gathered [N, K] block."""
+    """Columns of each field in a gathered [D, K] block."""
     self.shapes: dict[str, tuple[int, ...]] = {}
-    """Per-env shape of each field's columns (selected rows only for ``rows``)."""
+    """Per-data shape of each field's columns (selected rows only for ``rows``)."""
     cols, start = [], 0
     for j, name in enumerate(self.names):
       first = arrays[0][j]
@@ -189,25 +193,16 @@ class _FieldBlock:
       self.slices[name] = slice(start, start + elems.size)
       start += elems.size
     self.index = np.concatenate(cols, axis=1)
-    """[N, K] element index of every env's columns in the flat view."""
+    """[D, K] element index of every data's columns in the flat view."""
 
   def gather(self) -> np.ndarray:
-    """[N, K] float64 values of all envs."""
+    """[D, K] float64 values of every data."""
     return self._mem[self.index]
 
-  def scatter(self, values: np.ndarray, envs: np.ndarray | None = None) -> None:
-    """Write [N, K] (or [len(envs), K]) float64 values into the ``MjData``s."""
-    index = self.index if envs is None else self.index[envs]
-    self._mem[index] = values
-
-  def take(self, i: int, out: np.ndarray) -> None:
-    """Env ``i``'s values into ``out`` [K] (run by the worker that just stepped it,
-    while its data is in cache)."""
-    np.take(self._mem, self.index[i], out=out)
-
-  def put(self, i: int, values: np.ndarray) -> None:
-    """Env ``i``'s values [K] into its ``MjData``."""
-    self._mem[self.index[i]] = values
+  def take(self, k: int, out: np.ndarray) -> None:
+    """Data ``k``'s values into ``out`` [K] (run by worker k right after stepping an
+    env in it)."""
+    np.take(self._mem, self.index[k], out=out)
 
 
 class MujocoCSimulation(Simulation):
@@ -229,56 +224,58 @@ class MujocoCSimulation(Simulation):
     m.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_AUTORESET)
     threads = getattr(cfg, "num_threads", 0) or os.cpu_count() or 1
     self.num_threads = max(1, min(threads, num_envs))
+    # One MjModel and one MjData per worker; each env's integration state is swapped
+    # in and out of the worker's data (see the module docstring).
     self._models = [copy.deepcopy(m) for _ in range(self.num_threads)]
-    self._datas = [mujoco.MjData(m) for _ in range(num_envs)]
+    self._datas = [mujoco.MjData(mk) for mk in self._models]
+    self._layout = _StateLayout(m)
+    scratch = mujoco.MjData(m)
+    mujoco.mj_resetData(m, scratch)
+    self._reset_state = self._layout.get(m, scratch)
+    """[S] the integration state of a freshly reset MjData."""
+    self._state = np.tile(self._reset_state, (num_envs, 1))
+    """[N, S] float64 integration state of every env (mjSTATE_INTEGRATION)."""
     # Contiguous chunks of envs, about 32 per thread, handed out on demand: envs cost
     # more or less with their contacts, and a static split idles one thread at each of
     # the five syncs per env step.
     size = max(1, math.ceil(num_envs / (32 * self.num_threads)))
     self._chunks = [(a, min(a + size, num_envs)) for a in range(0, num_envs, size)]
-    self._reverse = False
     # The calling thread works too; the pool runs the other workers.
     self._pool = ThreadPoolExecutor(
       max(1, self.num_threads - 1), thread_name_prefix="mujoco-c"
     )
-    self._integrate = _INTEGRATORS.get(int(m.opt.integrator))
     # Only geoms that can move need their poses copied back.
     static = m.body_weldid[m.geom_bodyid] == 0
     mocap = m.body_mocapid[m.geom_bodyid] >= 0
     moving = np.flatnonzero(~static | mocap)
     self._rows = {name: moving for name in STATE_OUT if name.startswith("geom_")}
     self._blocks = {
-      "state_in": _FieldBlock(self._datas, STATE_IN),
-      "control_in": _FieldBlock(self._datas, CONTROL_IN),
       "substep_out": _FieldBlock(self._datas, SUBSTEP_OUT, self._rows),
       "state_out": _FieldBlock(self._datas, STATE_OUT, self._rows),
     }
+    self._staged = {
+      name: np.zeros((num_envs, block.index.shape[1]))
+      for name, block in self._blocks.items()
+    }
+    """[N, K] float64 per output block: what the workers took from each env."""
     names = {*STATE_IN, *CONTROL_IN, *STATE_OUT, *_RESET_ZERO, "eq_active"}
     self._views = {
       name: wp.to_torch(getattr(self._wp_data, name))
       for name in names
       if hasattr(self._wp_data, name)
     }
-    self._row_plan: tuple | None = None
-    self._static_bvh: tuple | None = None
+    self._np = {name: view.numpy() for name, view in self._views.items()}
+    """numpy views of the same storage (cheaper than torch for these small copies)."""
+    self._state_cols = self._layout.columns(STATE_IN)
+    self._control_cols = self._layout.columns(CONTROL_IN)
+    self._written = np.full((num_envs, self._state_cols.size), math.nan)
+    """[N, K] the STATE_IN values the last copy-out left in the storage."""
+    self._time_written = np.full(num_envs, math.nan, dtype=np.float32)
     self._loop_steps = 0
     """step() calls between the last two forward() calls (0: not seen yet)."""
     self._steps_since_forward = 0
-    self._bvh_fit = None
-    self._np = {name: view.numpy() for name, view in self._views.items()}
-    self._staged = {
-      name: np.zeros(block.index.shape) for name, block in self._blocks.items()
-    }
-    """[N, K] float64 per block: outputs the workers take from each env after it."""
-    self._time_written = np.full(num_envs, math.nan, dtype=np.float32)
-    """numpy views of the same storage (cheaper than torch for these small copies)."""
-    self._written = np.full(
-      (num_envs, self._blocks["state_in"].index.shape[1]), math.nan
-    )
-    """[N, K] the STATE_IN values the last copy-out left in the storage."""
-    self._mocap_at_forward: np.ndarray | None = None
-    self._fresh = np.zeros(num_envs, dtype=bool)
-    """[N] True where the env's MjData holds ``mj_forward`` of its current state."""
+    self._contacts: list[tuple[np.ndarray, ...] | None] = [None] * num_envs
+    """Per env (geom [C, 2], dist [C], pos [C, 3]) of its last full copy-out."""
     self._contacts_dirty = True
     self._contact_geom = wp.to_torch(self._wp_data.contact.geom)
     self._contact_world = wp.to_torch(self._wp_data.contact.worldid)
@@ -291,37 +288,40 @@ class MujocoCSimulation(Simulation):
     self._rows_seen: dict[str, np.ndarray] = {}
     self._rows_cache: dict[str, tuple[np.ndarray, np.ndarray]] | None = None
     self._rows_generation = 0
-    self._rows_at_forward = -1
+    self._check_rows = True
+    self._row_plan: tuple | None = None
+    self._static_bvh: tuple | None = None
+    self._bvh_fit = None
     _CONTACT_SOURCES[id(self._wp_data)] = self
 
   # -- sync ----------------------------------------------------------------------
 
-  def _storage_block(self, block: _FieldBlock) -> np.ndarray:
-    """[N, K] float64: the block's fields of the storage side by side."""
+  def _storage_block(self, names: tuple[str, ...]) -> np.ndarray:
+    """[N, K] float64: the (non-empty) fields of the storage side by side."""
     return np.concatenate(
-      [self._np[n].reshape(self.num_envs, -1) for n in block.names],
+      [self._np[n].reshape(self.num_envs, -1) for n in names if self._np[n].size],
       axis=1,
       dtype=np.float64,
     )
 
   def _copy_in(self) -> np.ndarray:
-    """Storage -> MjData: controls always, state where mjlab changed it. Returns the
-    [N] mask of envs whose state was copied in."""
-    state = self._storage_block(self._blocks["state_in"])
+    """Storage -> the envs' integration states: controls and mocap always, the state
+    where mjlab changed it (resets, events), time where it differs. Returns the [N]
+    mask of envs whose state was copied in."""
+    state = self._storage_block(STATE_IN)
     changed = (state != self._written).any(axis=1) | ~np.isfinite(state).all(axis=1)
     ids = np.flatnonzero(changed)
     if ids.size:
-      self._blocks["state_in"].scatter(state[ids], ids)
+      self._state[np.ix_(ids, self._state_cols)] = state[ids]
+    self._state[:, self._control_cols] = self._storage_block(CONTROL_IN)
     time = self._np["time"]
-    for i in np.flatnonzero(time != self._time_written).tolist():
-      self._datas[i].time = float(time[i])
+    moved = np.flatnonzero(time != self._time_written)
+    if moved.size:
+      self._state[moved, self._layout.time] = time[moved]
     return changed
 
-  def _copy_out(self, block: _FieldBlock, values: np.ndarray | None = None) -> None:
-    """MjData -> storage: the block's [N, K] values (gathered by the workers, or here
-    if not given), then one (float64 -> float32) copy per field."""
-    if values is None:
-      values = block.gather()
+  def _copy_out(self, block: _FieldBlock, values: np.ndarray) -> None:
+    """Taken outputs [N, K] -> storage: one (float64 -> float32) copy per field."""
     for name in block.names:
       dst = self._np[name]
       part = values[:, block.slices[name]]
@@ -330,19 +330,19 @@ class MujocoCSimulation(Simulation):
         dst[:, rows] = part.reshape(self.num_envs, len(rows), *dst.shape[2:])
       else:
         dst[...] = part.reshape(dst.shape)
-    self._np["time"][:] = np.fromiter((d.time for d in self._datas), float)
+    self._np["time"][:] = self._state[:, self._layout.time]
     self._time_written = self._np["time"].copy()
-    self._written = self._storage_block(self._blocks["state_in"])
-    self._contacts_dirty = True
+    self._written = self._storage_block(STATE_IN)
 
   def sync_contacts(self) -> None:
     """Write the contact list of all envs into MuJoCo Warp's layout (world ids
-    included), if physics ran since the last call. Readers call this first
-    (``focusnav.sim.sync_contacts``): the list is not copied on every substep."""
+    included), as left by the last full copy-out (the last sub-step of mjlab's loop,
+    or ``forward``). Readers call this first (``focusnav.sim.sync_contacts``)."""
     if not self._contacts_dirty:
       return
     self._contacts_dirty = False
-    counts = np.fromiter((d.ncon for d in self._datas), np.int64, self.num_envs)
+    live = [(i, c) for i, c in enumerate(self._contacts) if c is not None]
+    counts = np.array([len(c[1]) for _, c in live], dtype=np.int64)
     total = int(counts.sum())
     if total > self._naconmax:
       raise RuntimeError(
@@ -352,21 +352,17 @@ class MujocoCSimulation(Simulation):
     self._nacon[0] = total
     if total == 0:
       return
-    geom = np.empty((total, 2), np.int32)
-    dist = np.empty(total)
-    pos = np.empty((total, 3))
-    start = 0
-    for i in np.flatnonzero(counts).tolist():
-      c, end = self._datas[i].contact, start + int(counts[i])
-      geom[start:end] = c.geom
-      dist[start:end] = c.dist
-      pos[start:end] = c.pos
-      start = end
-    self._contact_geom[:total] = torch.from_numpy(geom)
-    world = np.repeat(np.arange(self.num_envs, dtype=np.int32), counts)
+    self._contact_geom[:total] = torch.from_numpy(
+      np.concatenate([c[0] for _, c in live])
+    )
+    world = np.repeat(np.array([i for i, _ in live], dtype=np.int32), counts)
     self._contact_world[:total] = torch.from_numpy(world)
-    self._contact_dist[:total] = torch.from_numpy(dist)
-    self._contact_pos[:total] = torch.from_numpy(pos)
+    self._contact_dist[:total] = torch.from_numpy(
+      np.concatenate([c[1] for _, c in live])
+    )
+    self._contact_pos[:total] = torch.from_numpy(
+      np.concatenate([c[2] for _, c in live])
+    )
 
   def _expanded_model_rows(self) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     """Model fields that domain randomisation expanded per env: for each, the flat
@@ -440,41 +436,19 @@ class MujocoCSimulation(Simulation):
   # -- physics -------------------------------------------------------------------
 
   def _run(self, forward: bool) -> None:
-    changed = self._copy_in()
+    self._copy_in()
     # Model fields are re-read at forward() and at the first sub-step after it: mjlab
     # writes them in events and resets, which run between the decimation loop and
     # forward(); a write inside the loop takes effect at the next env step.
-    if forward or self._rows_cache is None or self._fresh.any():
+    if forward or self._check_rows or self._rows_cache is None:
       rows = self._expanded_model_rows()
     else:
       rows = self._rows_cache
+    self._check_rows = forward
     finite = np.isfinite(self._np["qpos"]).all(-1) & np.isfinite(self._np["qvel"]).all(
       -1
     )
-    mocap = np.concatenate(
-      [
-        self._np["mocap_pos"].reshape(self.num_envs, -1),
-        self._np["mocap_quat"].reshape(self.num_envs, -1),
-      ],
-      axis=1,
-    )
-    if forward:
-      skip = np.zeros(self.num_envs, dtype=bool)
-    else:
-      # Right after mj_forward of an unchanged state (same qpos, qvel, act, mocap,
-      # model), mj_step's position and velocity stages would recompute the same
-      # values: run the acceleration stage and the integrator only (bit-identical).
-      skip = self._fresh & ~changed
-      skip &= self._integrate is not None
-      skip &= self._rows_generation == self._rows_at_forward
-      if self._mocap_at_forward is not None and skip.any():
-        skip &= (mocap == self._mocap_at_forward).all(axis=1)
-      else:
-        skip[:] = False
-
     values, targets, others = self._model_row_plan(rows)
-    control = self._storage_block(self._blocks["control_in"])
-    control_in = self._blocks["control_in"]
     # After the last sub-step of mjlab's decimation loop, terminations and rewards
     # read poses too (stale by one sub-step, as on MuJoCo Warp): copy everything then.
     # Earlier sub-steps copy what actuators and sensors read between sub-steps.
@@ -483,36 +457,40 @@ class MujocoCSimulation(Simulation):
     full = (
       forward or self._loop_steps == 0 or self._steps_since_forward >= self._loop_steps
     )
-    name = "state_out" if full else "substep_out"
-    out, staged = self._blocks[name], self._staged[name]
+    out = self._blocks["state_out" if full else "substep_out"]
+    staged = self._staged["state_out" if full else "substep_out"]
+    state, contacts = self._state, self._contacts
 
     def work(k: int, lo: int, hi: int) -> None:
-      m = self._models[k]
+      m, d = self._models[k], self._datas[k]
       mem, index = targets[k]
       for i in range(lo, hi):
-        if finite[i]:  # a NaN env keeps its state for nan_detection
-          if index is not None:
-            mem[index] = values[i]  # env i's randomised float64 model fields
-          for view, idx, vals in others[k]:
-            view[idx] = vals[i]
-          d = self._datas[i]
-          control_in.put(i, control[i])
-          if forward:
-            mujoco.mj_forward(m, d)
-          elif skip[i]:
-            _step_after_forward(m, d, self._integrate)
+        if not finite[i]:  # NaN out; mjlab's nan_detection resets the env
+          staged[i] = math.nan
+          contacts[i] = None
+          continue
+        if index is not None:
+          mem[index] = values[i]  # env i's randomised float64 model fields
+        for view, idx, vals in others[k]:
+          view[idx] = vals[i]
+        mujoco.mj_setState(m, d, state[i], _STATE_SPEC)
+        if forward:
+          mujoco.mj_forward(m, d)
+        else:
+          mujoco.mj_step(m, d)
+          mujoco.mj_getState(m, d, state[i], _STATE_SPEC)
+        out.take(k, staged[i])
+        if full:
+          if d.ncon:
+            c = d.contact
+            contacts[i] = (c.geom.copy(), c.dist.copy(), c.pos.copy())
           else:
-            mujoco.mj_step(m, d)
-        out.take(i, staged[i])
+            contacts[i] = None
 
     self._parallel(work)
     self._copy_out(out, staged)
-    self._fresh = finite.copy() if forward else np.zeros_like(self._fresh)
-    if forward:
-      self._mocap_at_forward = mocap
-      self._rows_at_forward = self._rows_generation
-    if not finite.all():
-      self._np["qvel"][~finite] = math.nan
+    if full:
+      self._contacts_dirty = True
 
   def _sense_kernel(self) -> None:
     """mjlab's sensing kernels, minus the BVH refit once the BVH has been fit if it
@@ -543,11 +521,9 @@ class MujocoCSimulation(Simulation):
 
   def _parallel(self, work) -> None:
     """``work(k, lo, hi)`` for every chunk [lo, hi) of envs, by ``num_threads``
-    workers (k: the worker, whose ``MjModel`` it uses): this thread and the pool's,
-    each taking the next chunk when done with one. The order alternates between
-    calls, so that the envs stepped last (still in cache) are stepped first."""
-    self._reverse = not self._reverse
-    chunks = iter(self._chunks[::-1] if self._reverse else self._chunks)  # atomic next
+    workers (k: the worker, whose ``MjModel`` and ``MjData`` it uses): this thread and
+    the pool's, each taking the next chunk when done with one."""
+    chunks = iter(self._chunks)  # next() on it is atomic under the GIL
 
     def worker(k: int) -> None:
       for lo, hi in chunks:
@@ -570,8 +546,8 @@ class MujocoCSimulation(Simulation):
 
   def reset(self, env_ids: torch.Tensor | slice | None = None) -> None:
     """MuJoCo Warp's ``reset_data`` for the selected envs, on the storage in torch
-    (state to ``qpos0`` and zeros, mocap to the model's body poses), plus
-    ``mj_resetData`` of their ``MjData``; the next step copies their state in."""
+    (state to ``qpos0`` and zeros, mocap to the model's body poses); their integration
+    state restarts from a reset ``MjData``'s and the next step copies the storage in."""
     if env_ids is None:
       env_ids = slice(None)
     ids = torch.arange(self.num_envs)[env_ids]
@@ -598,64 +574,118 @@ class MujocoCSimulation(Simulation):
         src = wp.to_torch(getattr(self._wp_model, model_field))
         rows = src[ids % src.shape[0]][:, torch.as_tensor(bodies)]
         v[field][ids[:, None], slots[None, :]] = rows.to(v[field].dtype)
-    for i in ids.tolist():
-      mujoco.mj_resetData(self._models[0], self._datas[i])
-      self._written[i] = math.nan  # copy its state in before the next step
-      self._fresh[i] = False
+    envs = ids.numpy()
+    self._state[envs] = self._reset_state
+    self._written[envs] = math.nan  # copy its state in before the next step
+    self._time_written[envs] = math.nan
+    for i in envs.tolist():
+      self._contacts[i] = None
     self._contacts_dirty = True
 
   def physics_only(self, nsubsteps: int, lockstep: bool = False) -> None:
-    """``nsubsteps`` x ``mj_step`` + ``mj_forward`` per env, no copies (benchmark).
-
-    Per env back to back by default (its data stays in cache); ``lockstep=True`` runs
-    each sub-step for all envs before the next, the order an env must use since mjlab
-    runs its managers between sub-steps."""
+    """``nsubsteps`` x ``mj_step`` + ``mj_forward`` per env, no copies to mjlab's
+    storage (benchmark). Per env back to back by default; ``lockstep=True`` runs each
+    sub-step for all envs before the next, the order an env steps in since mjlab runs
+    its managers between sub-steps."""
+    state = self._state
 
     def per_env(k: int, lo: int, hi: int) -> None:
-      m = self._models[k]
+      m, d = self._models[k], self._datas[k]
       for i in range(lo, hi):
+        mujoco.mj_setState(m, d, state[i], _STATE_SPEC)
         for _ in range(nsubsteps):
-          mujoco.mj_step(m, self._datas[i])
-        mujoco.mj_forward(m, self._datas[i])
+          mujoco.mj_step(m, d)
+        mujoco.mj_forward(m, d)
+        mujoco.mj_getState(m, d, state[i], _STATE_SPEC)
 
-    def one(fn):
+    def one(fn, keep: bool):
       def work(k: int, lo: int, hi: int) -> None:
+        m, d = self._models[k], self._datas[k]
         for i in range(lo, hi):
-          fn(self._models[k], self._datas[i])
+          mujoco.mj_setState(m, d, state[i], _STATE_SPEC)
+          fn(m, d)
+          if keep:
+            mujoco.mj_getState(m, d, state[i], _STATE_SPEC)
 
       return work
 
     if lockstep:
       for _ in range(nsubsteps):
-        self._parallel(one(mujoco.mj_step))
-      self._parallel(one(mujoco.mj_forward))
+        self._parallel(one(mujoco.mj_step, keep=True))
+      self._parallel(one(mujoco.mj_forward, keep=False))
     else:
       self._parallel(per_env)
-    self._fresh[:] = False
-    self._contacts_dirty = True
 
   def close(self) -> None:
     self._pool.shutdown(wait=False)
 
 
-def _step_after_forward(m: mujoco.MjModel, d: mujoco.MjData, integrate) -> None:
-  """``mj_step`` for data that already holds ``mj_forward`` of its current state:
-  the same checks, the acceleration stage (actuation from the new controls,
-  constraint solve, acceleration sensors) and the integrator."""
-  mujoco.mj_checkPos(m, d)
-  mujoco.mj_checkVel(m, d)
-  mujoco.mj_forwardSkip(m, d, int(mujoco.mjtStage.mjSTAGE_VEL), 0)
-  mujoco.mj_checkAcc(m, d)
-  integrate(m, d)
+_STATE_SPEC = int(mujoco.mjtState.mjSTATE_INTEGRATION)
+"""What one env's physics is, for MuJoCo: ``mj_step`` from a data set to this state
+is bitwise the same whatever the data held before (tested)."""
 
-
-_INTEGRATORS = {
-  int(mujoco.mjtIntegrator.mjINT_EULER): mujoco.mj_Euler,
-  int(mujoco.mjtIntegrator.mjINT_IMPLICIT): mujoco.mj_implicit,
-  int(mujoco.mjtIntegrator.mjINT_IMPLICITFAST): mujoco.mj_implicit,
+_STATE_FIELDS = {
+  "mjSTATE_TIME": "time",
+  "mjSTATE_QPOS": "qpos",
+  "mjSTATE_QVEL": "qvel",
+  "mjSTATE_ACT": "act",
+  "mjSTATE_WARMSTART": "qacc_warmstart",
+  "mjSTATE_CTRL": "ctrl",
+  "mjSTATE_QFRC_APPLIED": "qfrc_applied",
+  "mjSTATE_XFRC_APPLIED": "xfrc_applied",
+  "mjSTATE_EQ_ACTIVE": "eq_active",
+  "mjSTATE_MOCAP_POS": "mocap_pos",
+  "mjSTATE_MOCAP_QUAT": "mocap_quat",
+  "mjSTATE_USERDATA": "userdata",
 }
-"""Integrators that ``mj_step`` calls after ``mj_forward`` (RK4 re-evaluates the
-dynamics, so RK4 models always take the full ``mj_step``)."""
+"""mjtState components -> the MjData field they hold (others: no storage field)."""
+
+
+class _StateLayout:
+  """Where each MjData field sits in the mjSTATE_INTEGRATION vector: its components
+  in bit order, each ``mj_stateSize`` long. Checked against ``mj_getState`` on
+  construction, so a MuJoCo that orders them otherwise fails loudly."""
+
+  def __init__(self, m: mujoco.MjModel) -> None:
+    self.size = mujoco.mj_stateSize(m, _STATE_SPEC)
+    self.slices: dict[str, slice] = {}
+    start = 0
+    for bit in range(int(mujoco.mjtState.mjNSTATE)):
+      component = 1 << bit
+      if not _STATE_SPEC & component:
+        continue
+      n = mujoco.mj_stateSize(m, component)
+      field = _STATE_FIELDS.get(mujoco.mjtState(component).name)
+      if field is not None:
+        self.slices[field] = slice(start, start + n)
+      start += n
+    if start != self.size:
+      raise RuntimeError("mujoco-c backend: unexpected mjSTATE_INTEGRATION layout")
+    self.time = self.slices["time"].start
+    d = mujoco.MjData(m)
+    for field in self.slices:
+      if field not in ("time", "eq_active"):
+        a = getattr(d, field)
+        a[...] = np.arange(1, a.size + 1).reshape(a.shape) + 0.5
+    d.time = 0.25
+    got = np.empty(self.size)
+    mujoco.mj_getState(m, d, got, _STATE_SPEC)
+    for field, sl in self.slices.items():
+      want = np.asarray(getattr(d, field), dtype=np.float64).reshape(-1)
+      if not np.array_equal(got[sl], want):
+        raise RuntimeError(f"mujoco-c backend: {field} is not where expected in state")
+
+  def get(self, m: mujoco.MjModel, d: mujoco.MjData) -> np.ndarray:
+    out = np.empty(self.size)
+    mujoco.mj_getState(m, d, out, _STATE_SPEC)
+    return out
+
+  def columns(self, names: tuple[str, ...]) -> np.ndarray:
+    """State-vector columns of ``names`` (empty fields skipped), side by side."""
+    return np.concatenate(
+      [np.arange(self.slices[n].start, self.slices[n].stop) for n in names]
+    )
+
 
 _GEOMETRY_FIELDS = (
   "geom_pos",
