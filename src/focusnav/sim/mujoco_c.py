@@ -175,7 +175,8 @@ class _FieldBlock:
     self.names = tuple(n for n in names if getattr(datas[0], n).size)
     """The non-empty fields, in column order."""
     arrays = [[getattr(d, n) for n in self.names] for d in datas]
-    self._mem, base = _flat_float64_view([a for per_env in arrays for a in per_env])
+    self.memory, base = _flat_float64_view([a for per_env in arrays for a in per_env])
+    """Flat float64 view over the datas' buffers (index it with ``index`` only)."""
     self._keep = datas  # the buffers must outlive the view
     self.slices: dict[str, slice] = {}
     """Columns of each field in a gathered [D, K] block."""
@@ -197,12 +198,12 @@ class _FieldBlock:
 
   def gather(self) -> np.ndarray:
     """[D, K] float64 values of every data."""
-    return self._mem[self.index]
+    return self.memory[self.index]
 
   def take(self, k: int, out: np.ndarray) -> None:
     """Data ``k``'s values into ``out`` [K] (run by worker k right after stepping an
     env in it)."""
-    np.take(self._mem, self.index[k], out=out)
+    self.memory.take(self.index[k], out=out)
 
 
 class MujocoCSimulation(Simulation):
@@ -461,9 +462,14 @@ class MujocoCSimulation(Simulation):
     staged = self._staged["state_out" if full else "substep_out"]
     state, contacts = self._state, self._contacts
 
+    set_state, get_state = mujoco.mj_setState, mujoco.mj_getState
+    physics = mujoco.mj_forward if forward else mujoco.mj_step
+
     def work(k: int, lo: int, hi: int) -> None:
       m, d = self._models[k], self._datas[k]
       mem, index = targets[k]
+      extra = others[k]
+      take, take_index = out.memory.take, out.index[k]
       for i in range(lo, hi):
         if not finite[i]:  # NaN out; mjlab's nan_detection resets the env
           staged[i] = math.nan
@@ -471,15 +477,14 @@ class MujocoCSimulation(Simulation):
           continue
         if index is not None:
           mem[index] = values[i]  # env i's randomised float64 model fields
-        for view, idx, vals in others[k]:
+        for view, idx, vals in extra:
           view[idx] = vals[i]
-        mujoco.mj_setState(m, d, state[i], _STATE_SPEC)
-        if forward:
-          mujoco.mj_forward(m, d)
-        else:
-          mujoco.mj_step(m, d)
-          mujoco.mj_getState(m, d, state[i], _STATE_SPEC)
-        out.take(k, staged[i])
+        row = state[i]
+        set_state(m, d, row, _STATE_SPEC)
+        physics(m, d)
+        if not forward:
+          get_state(m, d, row, _STATE_SPEC)
+        take(take_index, out=staged[i])
         if full:
           if d.ncon:
             c = d.contact
