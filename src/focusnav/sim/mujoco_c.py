@@ -268,7 +268,8 @@ class MujocoCSimulation(Simulation):
     self._np = {name: view.numpy() for name, view in self._views.items()}
     """numpy views of the same storage (cheaper than torch for these small copies)."""
     self._state_cols = self._layout.columns(STATE_IN)
-    self._control_cols = self._layout.columns(CONTROL_IN)
+    self._control_written: dict[str, np.ndarray] = {}
+    """CONTROL_IN values last copied into the states (skipped while equal)."""
     self._written = np.full((num_envs, self._state_cols.size), math.nan)
     """[N, K] the STATE_IN values the last copy-out left in the storage."""
     self._time_written = np.full(num_envs, math.nan, dtype=np.float32)
@@ -306,15 +307,20 @@ class MujocoCSimulation(Simulation):
     )
 
   def _copy_in(self) -> np.ndarray:
-    """Storage -> the envs' integration states: controls and mocap always, the state
-    where mjlab changed it (resets, events), time where it differs. Returns the [N]
-    mask of envs whose state was copied in."""
+    """Storage -> the envs' integration states: controls, mocap and applied forces
+    where they changed since the last copy, the state for the envs whose storage
+    mjlab changed (resets, events), time where it differs. Returns the [N] mask of
+    envs whose state was copied in."""
     state = self._storage_block(STATE_IN)
     changed = (state != self._written).any(axis=1) | ~np.isfinite(state).all(axis=1)
     ids = np.flatnonzero(changed)
     if ids.size:
       self._state[np.ix_(ids, self._state_cols)] = state[ids]
-    self._state[:, self._control_cols] = self._storage_block(CONTROL_IN)
+    for name in CONTROL_IN:  # rarely-changing inputs (forces, mocap quat) skip fast
+      src, last = self._np[name], self._control_written.get(name)
+      if src.size and (last is None or not np.array_equal(src, last)):
+        self._state[:, self._layout.slices[name]] = src.reshape(self.num_envs, -1)
+        self._control_written[name] = src.copy()
     time = self._np["time"]
     moved = np.flatnonzero(time != self._time_written)
     if moved.size:
@@ -581,6 +587,7 @@ class MujocoCSimulation(Simulation):
         v[field][ids[:, None], slots[None, :]] = rows.to(v[field].dtype)
     envs = ids.numpy()
     self._state[envs] = self._reset_state
+    self._control_written.clear()  # the reset rows need the controls again
     self._written[envs] = math.nan  # copy its state in before the next step
     self._time_written[envs] = math.nan
     for i in envs.tolist():

@@ -143,18 +143,17 @@ class privileged_maps:
     return top, obstacle, pos[:, 2]
 
   def _draw_obstacles(self, env, names, pattern, xy, top, obstacle, pos, c, s):
-    """Each moving obstacle's footprint, topped at its height, where it is above the
-    surface. Only a window of cells around the obstacle is tested (the footprint
-    fits in it), gathered from and scattered back to [B, H * W + 1] buffers whose
+    """The moving obstacles' footprints, topped at their heights, where above the
+    surface: a cell's height becomes the highest of its surface (void = none) and the
+    tops of the obstacles covering it, and it is an obstacle if any of those tops is
+    above its surface. Only a window of cells around each obstacle is tested (the
+    footprint fits in it), all obstacles at once, on [B, H * W + 1] buffers whose
     last column takes the window cells outside the map."""
     b, h, w = top.shape
     res = pattern.resolution
-    pad_f = torch.full((b, 1), math.nan, dtype=top.dtype, device=top.device)
-    pad_b = torch.zeros((b, 1), dtype=torch.bool, device=top.device)
-    top_f = torch.cat([top.reshape(b, -1), pad_f], dim=1)
-    obs_f = torch.cat([obstacle.reshape(b, -1), pad_b], dim=1)
-    xy_f = xy.reshape(b, -1, 2)
     c, s = c.view(b, 1), s.view(b, 1)
+    flats, tops, insides = [], [], []
+    xy_f = xy.reshape(b, -1, 2)
     for name in names:
       ob = env.scene[name]
       size = ob.cfg.size
@@ -177,13 +176,26 @@ class privileged_maps:
         inside = rel.square().sum(-1) <= size[0] ** 2
       else:  # axis-aligned box (the obstacles do not turn)
         inside = (rel[..., 0].abs() <= size[0]) & (rel[..., 1].abs() <= size[1])
-      inside &= valid
-      ob_top = (ob.pos_w[:, 2] + 2 * size[-1])[:, None]
-      sub = torch.gather(top_f, 1, flat)
-      above = inside & ((ob_top > sub) | torch.isnan(sub))
-      top_f.scatter_(1, flat, torch.where(above, ob_top.expand_as(sub), sub))
-      obs_f.scatter_(1, flat, torch.gather(obs_f, 1, flat) | above)
-    return top_f[:, :-1].view(b, h, w), obs_f[:, :-1].view(b, h, w)
+      flats.append(flat)
+      insides.append(inside & valid)
+      tops.append((ob.pos_w[:, 2] + 2 * size[-1])[:, None].expand_as(flat))
+    flat, inside, ob_top = (
+      torch.cat(flats, 1),
+      torch.cat(insides, 1),
+      torch.cat(tops, 1),
+    )
+    top_f = torch.cat([top.reshape(b, -1), top.new_full((b, 1), math.nan)], dim=1)
+    obs_f = torch.cat([obstacle.reshape(b, -1), obstacle.new_zeros(b, 1)], dim=1)
+    sub = torch.gather(top_f, 1, flat)  # the surface under each window cell
+    above = inside & ((ob_top > sub) | torch.isnan(sub))
+    # Highest obstacle top per cell (-inf where none is above), then over the surface.
+    best = torch.full_like(top_f, -math.inf)
+    best.scatter_reduce_(1, flat, torch.where(above, ob_top, -math.inf), "amax")
+    top_f = torch.where(best > -math.inf, best, top_f)
+    hit = torch.zeros_like(obs_f, dtype=torch.uint8)
+    hit.scatter_reduce_(1, flat, above.to(torch.uint8), "amax")
+    obs_f = obs_f | hit.bool()
+    return top_f[:, :-1].reshape(b, h, w), obs_f[:, :-1].reshape(b, h, w)
 
   def __call__(
     self,
