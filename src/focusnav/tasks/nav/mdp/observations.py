@@ -105,6 +105,7 @@ class privileged_maps:
     )
     self._cache = None
     self._centres = None
+    self._shapes = None
 
   def _surface_from_rays(self, env, sensor_name, shape):
     sensor = env.scene[sensor_name]
@@ -147,55 +148,59 @@ class privileged_maps:
     surface: a cell's height becomes the highest of its surface (void = none) and the
     tops of the obstacles covering it, and it is an obstacle if any of those tops is
     above its surface. Only a window of cells around each obstacle is tested (the
-    footprint fits in it), all obstacles at once, on [B, H * W + 1] buffers whose
-    last column takes the window cells outside the map."""
+    footprint fits in it), all obstacles at once; ``top`` and ``obstacle`` [B, H, W]
+    are updated in place and returned."""
     b, h, w = top.shape
     res = pattern.resolution
-    c, s = c.view(b, 1), s.view(b, 1)
-    flats, tops, insides = [], [], []
-    xy_f = xy.reshape(b, -1, 2)
-    for name in names:
-      ob = env.scene[name]
-      size = ob.cfg.size
-      cylinder = ob.cfg.shape == "cylinder"
-      k = math.ceil((size[0] if cylinder else math.hypot(size[0], size[1])) / res) + 1
-      offsets = torch.arange(-k, k + 1, device=top.device)
+    dev = top.device
+    obs = [env.scene[name] for name in names]
+    if self._shapes is None:  # per obstacle: cylinder?, half extents x, y, height
+      cyl, half, reach = [], [], 0.0
+      for o in obs:
+        size = o.cfg.size
+        cyl.append(o.cfg.shape == "cylinder")
+        half.append((size[0], size[0]) if cyl[-1] else (size[0], size[1]))
+        reach = max(reach, size[0] if cyl[-1] else math.hypot(size[0], size[1]))
+      k = math.ceil(reach / res) + 1
+      offsets = torch.arange(-k, k + 1, device=dev)
       di, dj = torch.meshgrid(offsets, offsets, indexing="ij")
-      d = ob.pos_w[:, None, :2] - pos[:, None, :2]  # [B, 1, 2] world
-      u = c * d[..., 0] + s * d[..., 1]  # obstacle centre, yaw frame [m]
-      v = -s * d[..., 0] + c * d[..., 1]
-      i = torch.floor((u - pattern.x_range[0]) / res).long() + di.reshape(1, -1)
-      j = torch.floor((v - pattern.y_range[0]) / res).long() + dj.reshape(1, -1)
-      valid = (i >= 0) & (i < h) & (j >= 0) & (j < w)
-      flat = torch.where(valid, i * w + j, torch.full_like(i, h * w))  # [B, M]
-      cell = torch.gather(
-        xy_f, 1, flat.clamp(max=h * w - 1)[..., None].expand(-1, -1, 2)
+      self._shapes = (
+        torch.tensor(cyl, device=dev)[None, :, None],  # [1, O, 1]
+        torch.tensor(half, device=dev)[None, :, None, :],  # [1, O, 1, 2]
+        torch.tensor([2 * o.cfg.size[-1] for o in obs], device=dev)[None, :],
+        di.reshape(1, 1, -1),  # [1, 1, M]
+        dj.reshape(1, 1, -1),
       )
-      rel = cell - ob.pos_w[:, None, :2]
-      if cylinder:
-        inside = rel.square().sum(-1) <= size[0] ** 2
-      else:  # axis-aligned box (the obstacles do not turn)
-        inside = (rel[..., 0].abs() <= size[0]) & (rel[..., 1].abs() <= size[1])
-      flats.append(flat)
-      insides.append(inside & valid)
-      tops.append((ob.pos_w[:, 2] + 2 * size[-1])[:, None].expand_as(flat))
-    flat, inside, ob_top = (
-      torch.cat(flats, 1),
-      torch.cat(insides, 1),
-      torch.cat(tops, 1),
-    )
-    top_f = torch.cat([top.reshape(b, -1), top.new_full((b, 1), math.nan)], dim=1)
-    obs_f = torch.cat([obstacle.reshape(b, -1), obstacle.new_zeros(b, 1)], dim=1)
-    sub = torch.gather(top_f, 1, flat)  # the surface under each window cell
-    above = inside & ((ob_top > sub) | torch.isnan(sub))
-    # Highest obstacle top per cell (-inf where none is above), then over the surface.
-    best = torch.full_like(top_f, -math.inf)
-    best.scatter_reduce_(1, flat, torch.where(above, ob_top, -math.inf), "amax")
-    top_f = torch.where(best > -math.inf, best, top_f)
-    hit = torch.zeros_like(obs_f, dtype=torch.uint8)
-    hit.scatter_reduce_(1, flat, above.to(torch.uint8), "amax")
-    obs_f = obs_f | hit.bool()
-    return top_f[:, :-1].reshape(b, h, w), obs_f[:, :-1].reshape(b, h, w)
+    cyl, half, height, di, dj = self._shapes
+    ob_pos = torch.stack([o.pos_w for o in obs], dim=1)  # [B, O, 3] world
+    d = ob_pos[..., :2] - pos[:, None, :2]
+    c, s = c.view(b, 1), s.view(b, 1)
+    u = c * d[..., 0] + s * d[..., 1]  # [B, O] obstacle centres, yaw frame [m]
+    v = -s * d[..., 0] + c * d[..., 1]
+    i = torch.floor((u - pattern.x_range[0]) / res).long()[..., None] + di
+    j = torch.floor((v - pattern.y_range[0]) / res).long()[..., None] + dj
+    valid = (i >= 0) & (i < h) & (j >= 0) & (j < w)  # [B, O, M]
+    flat = (i * w + j).clamp(0, h * w - 1)
+    cell = torch.gather(
+      xy.reshape(b, -1, 2), 1, flat.reshape(b, -1, 1).expand(-1, -1, 2)
+    ).view(*valid.shape, 2)
+    rel = cell - ob_pos[:, :, None, :2]  # [B, O, M, 2]
+    disc = rel.square().sum(-1) <= half[..., 0] ** 2
+    box = (rel.abs() <= half).all(-1)  # axis-aligned (the obstacles do not turn)
+    keep = torch.where(cyl, disc, box) & valid
+    # The covered cells, as indices into the flattened [B * H * W] maps.
+    g = (torch.arange(b, device=dev).view(b, 1, 1) * (h * w) + flat)[keep]
+    ob_top = (ob_pos[..., 2] + height)[..., None].expand(keep.shape)[keep]
+    top_1, obstacle_1 = top.reshape(-1), obstacle.reshape(-1)  # views (contiguous)
+    sub = top_1[g]  # the surface under each covered cell
+    above = (ob_top > sub) | torch.isnan(sub)
+    # Highest of surface and covering tops per cell (void counts as -inf, then back).
+    cand = torch.where(above, ob_top, torch.nan_to_num(sub, nan=-math.inf))
+    top_1.scatter_reduce_(0, g, cand, "amax", include_self=False)
+    now = top_1[g]
+    top_1[g] = torch.where(now == -math.inf, math.nan, now)
+    obstacle_1[g[above]] = True
+    return top, obstacle
 
   def __call__(
     self,
