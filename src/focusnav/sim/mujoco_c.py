@@ -236,10 +236,10 @@ class MujocoCSimulation(Simulation):
     """[S] the integration state of a freshly reset MjData."""
     self._state = np.tile(self._reset_state, (num_envs, 1))
     """[N, S] float64 integration state of every env (mjSTATE_INTEGRATION)."""
-    # Contiguous chunks of envs, about 32 per thread, handed out on demand: envs cost
+    # Contiguous chunks of envs, about 64 per thread, handed out on demand: envs cost
     # more or less with their contacts, and a static split idles one thread at each of
     # the five syncs per env step.
-    size = max(1, math.ceil(num_envs / (32 * self.num_threads)))
+    size = max(1, math.ceil(num_envs / (64 * self.num_threads)))
     self._chunks = [(a, min(a + size, num_envs)) for a in range(0, num_envs, size)]
     # The calling thread works too; the pool runs the other workers.
     self._pool = ThreadPoolExecutor(
