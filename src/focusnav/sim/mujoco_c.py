@@ -75,12 +75,12 @@ from mjlab.sim.sim import Simulation, SimulationCfg
 Backend = Literal["warp", "mujoco-c"]
 
 STATE_IN = ("qpos", "qvel", "act", "qacc_warmstart")
-"""State that mjlab writes only at resets and events: copied in for the envs whose
-values differ from what the last copy-out wrote (the rest keep MuJoCo C's float64
-state)."""
+"""State that mjlab writes only at resets and events: copied into the integration
+state of the envs whose storage differs from what the last copy-out wrote (the rest
+keep their float64 state)."""
 
 CONTROL_IN = ("ctrl", "mocap_pos", "mocap_quat", "xfrc_applied", "qfrc_applied")
-"""Inputs mjlab may write every substep: always copied in."""
+"""Inputs mjlab may write every sub-step: copied in whenever they changed."""
 
 
 SUBSTEP_OUT = (
