@@ -191,7 +191,7 @@ class privileged_maps:
     # The covered cells, as indices into the flattened [B * H * W] maps.
     g = (torch.arange(b, device=dev).view(b, 1, 1) * (h * w) + flat)[keep]
     ob_top = (ob_pos[..., 2] + height)[..., None].expand(keep.shape)[keep]
-    top_1, obstacle_1 = top.reshape(-1), obstacle.reshape(-1)  # views (contiguous)
+    top_1, obstacle_1 = top.view(-1), obstacle.view(-1)  # in place on the maps
     sub = top_1[g]  # the surface under each covered cell
     above = (ob_top > sub) | torch.isnan(sub)
     # Highest of surface and covering tops per cell (void counts as -inf, then back).
