@@ -279,3 +279,64 @@ def test_window_max_is_stride_one_max_pool(radius):
   x[0, 5, 5] = -1e3  # void / obstacle cells enter as -1e3
   pooled = F.max_pool2d(x.unsqueeze(1), 2 * radius + 1, stride=1, padding=radius)
   assert torch.equal(window_max(x, radius), pooled.squeeze(1))
+
+
+def test_overlapping_obstacles_draw_the_highest_top():
+  """Two moving obstacles over the same cells (one over a void cell): the windowed
+  drawing equals drawing them one after the other over the whole map."""
+  import math
+  from types import SimpleNamespace
+
+  from focusnav.tasks.nav.mdp.observations import privileged_maps
+
+  pattern = MapGridPatternCfg()
+  h, w = pattern.shape
+  centres = pattern.cell_centers()
+  pos = torch.tensor([[0.3, -0.2, 0.8]])
+  yaw = 0.4
+  c, s = torch.full((1, 1, 1), math.cos(yaw)), torch.full((1, 1, 1), math.sin(yaw))
+  xy = torch.stack(
+    [
+      pos[:, None, None, 0] + c * centres[..., 0] - s * centres[..., 1],
+      pos[:, None, None, 1] + s * centres[..., 0] + c * centres[..., 1],
+    ],
+    dim=-1,
+  )
+  top = torch.full((1, h, w), 0.1)
+  top[0, 20, 20] = math.nan  # a void cell under both
+  top[0, 21, 20] = 0.7  # ground higher than the box top
+  obstacle = torch.zeros(1, h, w, dtype=torch.bool)
+
+  def ob(shape, size, at):
+    cfg = SimpleNamespace(shape=shape, size=size)
+    return SimpleNamespace(cfg=cfg, pos_w=torch.tensor([at]))
+
+  cx, cy = (float(v) for v in xy[0, 20, 20])
+  scene = {
+    "a": ob("cylinder", (0.25, 0.85), (cx + 0.05, cy, 0.0)),  # top 1.7
+    "b": ob("box", (0.35, 0.25, 0.3), (cx - 0.1, cy + 0.05, 0.0)),  # top 0.6
+  }
+  ref_top, ref_obs = top.clone(), obstacle.clone()
+  for o in scene.values():  # sequential, whole map
+    rel = xy - o.pos_w[:, None, None, :2]
+    if o.cfg.shape == "cylinder":
+      inside = rel.square().sum(-1) <= o.cfg.size[0] ** 2
+    else:
+      inside = (rel[..., 0].abs() <= o.cfg.size[0]) & (
+        rel[..., 1].abs() <= o.cfg.size[1]
+      )
+    o_top = o.pos_w[0, 2] + 2 * o.cfg.size[-1]
+    above = inside & ((o_top > ref_top) | torch.isnan(ref_top))
+    ref_top = torch.where(above, o_top, ref_top)
+    ref_obs |= above
+  term = privileged_maps.__new__(privileged_maps)
+  term._shapes = None
+  env = SimpleNamespace(scene=scene)
+  got_top, got_obs = term._draw_obstacles(
+    env, ("a", "b"), pattern, xy, top.clone(), obstacle.clone(), pos, c, s
+  )
+  assert torch.equal(got_obs, ref_obs) and int(ref_obs.sum()) > 20
+  assert torch.equal(
+    torch.nan_to_num(got_top, nan=-9), torch.nan_to_num(ref_top, nan=-9)
+  )
+  assert float(got_top[0, 20, 20]) == pytest.approx(1.7)  # void -> highest top
