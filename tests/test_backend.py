@@ -39,6 +39,14 @@ def same_start(warp, c):
   warp.sim.forward()
 
 
+def step_both(warp, c, steps: int = 10):
+  """Zero actions on both backends; their robots' joint positions after."""
+  for _ in range(steps):
+    warp.step(zero_action(warp))
+    c.step(zero_action(c))
+  return warp.scene["robot"].data.joint_pos, c.scene["robot"].data.joint_pos
+
+
 def test_backend_is_chosen_by_config(pair):
   warp, c = pair
   assert isinstance(c.sim, MujocoCSimulation)
@@ -49,11 +57,7 @@ def test_backend_is_chosen_by_config(pair):
 def test_parity_joint_positions_contacts_and_rays(pair):
   warp, c = pair
   same_start(warp, c)
-  for _ in range(10):
-    warp.step(zero_action(warp))
-    c.step(zero_action(c))
-  jw = warp.scene["robot"].data.joint_pos
-  jc = c.scene["robot"].data.joint_pos
+  jw, jc = step_both(warp, c)
   assert float((jw - jc).abs().max()) < 1e-3
   feet_w = warp.scene["feet_ground_contact"].data.found
   feet_c = c.scene["feet_ground_contact"].data.found
@@ -82,11 +86,7 @@ def test_per_env_randomised_model_fields_match_warp(pair):
       env.sim.expand_model_fields(("body_mass",))
     env.sim.model.body_mass[1, torso] = 3.0 * float(env.sim.mj_model.body_mass[torso])
   same_start(warp, c)
-  for _ in range(10):
-    warp.step(zero_action(warp))
-    c.step(zero_action(c))
-  jw = warp.scene["robot"].data.joint_pos
-  jc = c.scene["robot"].data.joint_pos
+  jw, jc = step_both(warp, c)
   assert float((jw - jc).abs().max()) < 1e-3
   assert float((jc[0] - jc[1]).abs().max()) > 1e-2  # the heavy torso shows
   rows = c.sim._expanded_model_rows()
@@ -196,7 +196,7 @@ def test_state_layout_maps_storage_fields(pair):
   assert np.allclose(sim._state[:, lay.time], sim._np["time"], atol=1e-5)
 
 
-def test_field_block_gathers_every_data(pair):
+def test_field_block_takes_every_data(pair):
   import numpy as np
 
   from focusnav.sim.mujoco_c import _FieldBlock
@@ -204,15 +204,13 @@ def test_field_block_gathers_every_data(pair):
   _, c = pair
   datas = c.sim._datas
   block = _FieldBlock(datas, ("qpos", "geom_xpos"), {"geom_xpos": np.array([0, 2])})
-  got = block.gather()
   for k, d in enumerate(datas):
-    assert np.array_equal(got[k, block.slices["qpos"]], d.qpos)
-    assert np.array_equal(
-      got[k, block.slices["geom_xpos"]], d.geom_xpos[[0, 2]].reshape(-1)
-    )
-    row = np.empty(got.shape[1])
+    row = np.empty(block.index.shape[1])
     block.take(k, row)
-    assert np.array_equal(row, got[k])
+    assert np.array_equal(row[block.slices["qpos"]], d.qpos)
+    assert np.array_equal(
+      row[block.slices["geom_xpos"]], d.geom_xpos[[0, 2]].reshape(-1)
+    )
 
 
 def test_static_bvh_is_fit_once_and_rays_still_agree():
@@ -222,9 +220,7 @@ def test_static_bvh_is_fit_once_and_rays_still_agree():
   rc = c.sim._sensor_context.render_context
   assert c.sim._bvh_is_static(rc)
   same_start(warp, c)
-  for _ in range(10):
-    warp.step(zero_action(warp))
-    c.step(zero_action(c))
+  step_both(warp, c)
   assert c.sim._bvh_fit is rc
   scan_w = warp.scene["foot_height_scan"].data.distances
   scan_c = c.scene["foot_height_scan"].data.distances

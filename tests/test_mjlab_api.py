@@ -29,7 +29,7 @@ def test_private_names_exist(rays_env):
   ctx = rays_env.sim._sensor_context
   assert ctx is not None
   assert hasattr(ctx, "render_context") and hasattr(ctx, "has_raycasts")
-  assert all(hasattr(s, "include_geom_groups") for s in ctx.raycast_sensors)
+  assert ctx._raycast_geom_groups() == {0, 1, 4}  # foot scan + map rays
   assert isinstance(rays_env.sim, Simulation)
   params = inspect.signature(mujoco_warp.rays).parameters
   for name in (

@@ -7,8 +7,9 @@ for queries that a fixed mjlab ``RayCastSensor`` pattern cannot express, such as
 reachability projection of a goal along the robot-goal line.
 
 It casts through the scene's render context (BVH) when the scene's ray sensors cover
-its geom groups (mjlab's private ``Simulation._sensor_context``, pinned in
-``tests/test_mjlab_api.py``), and otherwise through a render context of its own, one per
+its geom groups (mjlab's private ``Simulation._sensor_context`` and
+``SensorContext._raycast_geom_groups``, pinned in ``tests/test_mjlab_api.py``), and
+otherwise through a render context of its own, one per
 simulation, built for its groups. A scene needs no per-step ray sensor for it: the
 oracle task with cached maps has none, so ``sim.sense()`` costs nothing there.
 """
@@ -40,21 +41,13 @@ _OWN_CONTEXTS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 """sim -> (geom groups, expanded model fields, RenderContext) built for casters."""
 
 
-def _scene_groups(ctx) -> set[int]:
-  groups: set[int] = set()
-  for sensor in ctx.raycast_sensors:
-    if sensor.include_geom_groups is None:
-      return set(range(mujoco.mjNGROUP))
-    groups.update(sensor.include_geom_groups)
-  return groups
-
-
 def render_context(sim, geom_groups: tuple[int, ...]):
   """A mujoco_warp ``RenderContext`` whose BVH holds the geoms of ``geom_groups``: the
   scene's if its ray sensors cover them, else one built here (rebuilt when domain
   randomisation expanded more model fields since)."""
   ctx = sim._sensor_context
-  if ctx is not None and ctx.has_raycasts and set(geom_groups) <= _scene_groups(ctx):
+  scene = ctx._raycast_geom_groups() if ctx is not None and ctx.has_raycasts else set()
+  if ctx is not None and set(geom_groups) <= scene:
     return ctx.render_context
   expanded = frozenset(sim.expanded_fields)
   known = _OWN_CONTEXTS.get(sim)

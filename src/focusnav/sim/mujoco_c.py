@@ -179,7 +179,7 @@ class _FieldBlock:
     """Flat float64 view over the datas' buffers (index it with ``index`` only)."""
     self._keep = datas  # the buffers must outlive the view
     self.slices: dict[str, slice] = {}
-    """Columns of each field in a gathered [D, K] block."""
+    """Columns of each field in a taken [K] row."""
     self.shapes: dict[str, tuple[int, ...]] = {}
     """Per-data shape of each field's columns (selected rows only for ``rows``)."""
     cols, start = [], 0
@@ -195,10 +195,6 @@ class _FieldBlock:
       start += elems.size
     self.index = np.concatenate(cols, axis=1)
     """[D, K] element index of every data's columns in the flat view."""
-
-  def gather(self) -> np.ndarray:
-    """[D, K] float64 values of every data."""
-    return self.memory[self.index]
 
   def take(self, k: int, out: np.ndarray) -> None:
     """Data ``k``'s values into ``out`` [K] (run by worker k right after stepping an
@@ -289,7 +285,6 @@ class MujocoCSimulation(Simulation):
     self._templates: dict[str, np.ndarray] = {}
     self._rows_seen: dict[str, np.ndarray] = {}
     self._rows_cache: dict[str, tuple[np.ndarray, np.ndarray]] | None = None
-    self._rows_generation = 0
     self._check_rows = True
     self._row_plan: tuple | None = None
     self._static_bvh: tuple | None = None
@@ -306,11 +301,10 @@ class MujocoCSimulation(Simulation):
       dtype=np.float64,
     )
 
-  def _copy_in(self) -> np.ndarray:
+  def _copy_in(self) -> None:
     """Storage -> the envs' integration states: controls, mocap and applied forces
     where they changed since the last copy, the state for the envs whose storage
-    mjlab changed (resets, events), time where it differs. Returns the [N] mask of
-    envs whose state was copied in."""
+    mjlab changed (resets, events), time where it differs."""
     state = self._storage_block(STATE_IN)
     changed = (state != self._written).any(axis=1) | ~np.isfinite(state).all(axis=1)
     ids = np.flatnonzero(changed)
@@ -325,7 +319,6 @@ class MujocoCSimulation(Simulation):
     moved = np.flatnonzero(time != self._time_written)
     if moved.size:
       self._state[moved, self._layout.time] = time[moved]
-    return changed
 
   def _copy_out(self, block: _FieldBlock, values: np.ndarray) -> None:
     """Taken outputs [N, K] -> storage: one (float64 -> float32) copy per field."""
@@ -411,14 +404,13 @@ class MujocoCSimulation(Simulation):
           getattr(mk, name).reshape(-1)[stale] = original
     self._rows_seen = {k: v.copy() for k, v in arrays.items()}
     self._rows_cache = out
-    self._rows_generation += 1
     return out
 
   def _model_row_plan(self, rows):
     """How workers write env i's randomised model fields into their ``MjModel``:
     float64 fields as one indexed write into the model's memory ([N, K] values and,
     per worker, the flat view and index), other dtypes field by field."""
-    if self._row_plan is not None and self._row_plan[0] == self._rows_generation:
+    if self._row_plan is not None and self._row_plan[0] is rows:
       return self._row_plan[1]
     f64, rest = [], []
     for n, (i, v) in rows.items():
@@ -437,7 +429,7 @@ class MujocoCSimulation(Simulation):
         targets.append((None, None))
       others.append([(getattr(mk, n).reshape(-1), i, v) for n, i, v in rest])
     plan = (values, targets, others)
-    self._row_plan = (self._rows_generation, plan)
+    self._row_plan = (rows, plan)
     return plan
 
   # -- physics -------------------------------------------------------------------

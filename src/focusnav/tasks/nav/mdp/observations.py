@@ -194,11 +194,11 @@ class privileged_maps:
     top_1, obstacle_1 = top.view(-1), obstacle.view(-1)  # in place on the maps
     sub = top_1[g]  # the surface under each covered cell
     above = (ob_top > sub) | torch.isnan(sub)
-    # Highest of surface and covering tops per cell (void counts as -inf, then back).
-    cand = torch.where(above, ob_top, torch.nan_to_num(sub, nan=-math.inf))
-    top_1.scatter_reduce_(0, g, cand, "amax", include_self=False)
-    now = top_1[g]
-    top_1[g] = torch.where(now == -math.inf, math.nan, now)
+    # Highest of surface and covering tops per cell. A void cell (NaN) is above for
+    # every obstacle covering it, so every candidate is finite.
+    top_1.scatter_reduce_(
+      0, g, torch.where(above, ob_top, sub), "amax", include_self=False
+    )
     obstacle_1[g[above]] = True
     return top, obstacle
 
