@@ -10,7 +10,7 @@ import pytest
 from mjlab.terrains.terrain_generator import TerrainGeometry, TerrainOutput
 
 import focusnav.tasks  # noqa: F401
-from focusnav.terrains.geom_groups import PILLAR_GROUP
+from focusnav.geom_groups import PILLAR_GROUP
 from focusnav.terrains.sub_terrains import PILLAR_BODY, PillarForestTerrainCfg
 
 STEP_X = 1.0

@@ -89,7 +89,7 @@ def test_per_env_randomised_model_fields_match_warp(pair):
   jw, jc = step_both(warp, c)
   assert float((jw - jc).abs().max()) < 1e-3
   assert float((jc[0] - jc[1]).abs().max()) > 1e-2  # the heavy torso shows
-  rows = c.sim._expanded_model_rows()
+  rows = c.sim._randomised.refresh(c.sim._wp_model, c.sim._expanded_fields)
   idx, values = rows["body_mass"]
   k = list(idx).index(torso)
   assert values[:, k].tolist() == pytest.approx(
@@ -157,7 +157,7 @@ def test_an_env_state_swapped_into_a_used_data_steps_bitwise(pair):
   import mujoco
   import numpy as np
 
-  from focusnav.sim.mujoco_c import _STATE_SPEC
+  from focusnav.sim.mujoco_c.state import STATE_SPEC as _STATE_SPEC
 
   _, c = pair
   c.reset()
@@ -199,7 +199,7 @@ def test_state_layout_maps_storage_fields(pair):
 def test_field_block_takes_every_data(pair):
   import numpy as np
 
-  from focusnav.sim.mujoco_c import _FieldBlock
+  from focusnav.sim.mujoco_c.fields import FieldBlock as _FieldBlock
 
   _, c = pair
   datas = c.sim._datas
@@ -256,7 +256,7 @@ def test_backend_benchmark_writes_every_key(tmp_path):
   positive rates, ratios consistent with them."""
   import json
 
-  from focusnav.evaluation.bench_backend import BackendBenchConfig, bench_backend
+  from focusnav.bench.backend import BackendBenchConfig, bench_backend
 
   path = tmp_path / "backend.json"
   cfg = BackendBenchConfig(num_envs=(2,), steps=(1,), rounds=1, json=str(path))

@@ -8,13 +8,12 @@ import pytest
 import torch
 from mjlab.tasks.registry import load_env_cfg, load_rl_cfg
 
-from focusnav.cli import TrainConfig, play, run_train
-from focusnav.learning.checkpoint import (
-  CheckpointMismatchError,
-  atomic_torch_save,
-  checkpoints_in,
-)
+from focusnav.cloud_layout import VALID
+from focusnav.io import CheckpointMismatchError, atomic_torch_save
+from focusnav.learning.checkpoint import checkpoints_in
 from focusnav.tasks.nav import ORACLE_FLAT, ORACLE_ROUGH
+from focusnav.workflows.play import play
+from focusnav.workflows.train import TrainConfig, run_train
 
 
 def small_cfg(tmp_path: Path, iterations: int = 2) -> TrainConfig:
@@ -68,7 +67,7 @@ def test_play_loads_checkpoint_and_reports_metrics(trained):
   env_cfg.scene.num_envs = 2
   env_cfg.scene.terrain.terrain_generator.num_rows = 1
   episodes, track, env = play(
-    env_cfg, cfg.agent, str(checkpoints_in(run_dir)[-1]), 2, "cpu"
+    ORACLE_FLAT, env_cfg, cfg.agent, str(checkpoints_in(run_dir)[-1]), 2, "cpu"
   )
   env.close()
   assert len(episodes) == 2
@@ -97,10 +96,10 @@ def test_checkpoint_of_other_shape_names_the_tensor(trained, tmp_path):
   env_cfg.scene.num_envs = 1
   env_cfg.scene.terrain.terrain_generator.num_rows = 1
   with pytest.raises(CheckpointMismatchError, match=key.replace(".", r"\.")):
-    play(env_cfg, cfg.agent, str(bad), 1, "cpu")
+    play(ORACLE_FLAT, env_cfg, cfg.agent, str(bad), 1, "cpu")
   (tmp_path / "junk.pt").write_text("not a checkpoint")
   with pytest.raises(CheckpointMismatchError, match="not a readable checkpoint"):
-    play(env_cfg, cfg.agent, str(tmp_path / "junk.pt"), 1, "cpu")
+    play(ORACLE_FLAT, env_cfg, cfg.agent, str(tmp_path / "junk.pt"), 1, "cpu")
 
 
 def focusnav(*args: str) -> subprocess.CompletedProcess:
@@ -172,8 +171,10 @@ def test_oracle_checkpoint_plays_in_the_student_world_on_the_c_backend(trained):
   env_cfg.scene.terrain.terrain_generator.num_rows = 1
   env_cfg.sim.backend = "mujoco-c"
   agent = load_rl_cfg(STUDENT_ROUGH)
-  episodes, _, env = play(env_cfg, agent, str(checkpoints_in(run_dir)[-1]), 2, "cpu")
+  episodes, _, env = play(
+    STUDENT_ROUGH, env_cfg, agent, str(checkpoints_in(run_dir)[-1]), 2, "cpu"
+  )
   cloud = env.unwrapped.observation_manager.compute()["student"]["cloud"]
   env.close()
   assert len(episodes) == 2 and all(0.0 < ep["stability"] <= 1.0 for ep in episodes)
-  assert cloud[..., 3].sum() > 100  # the student's sensors were live
+  assert cloud[..., VALID].sum() > 100  # the student's sensors were live

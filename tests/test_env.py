@@ -12,13 +12,13 @@ from conftest import (
 from mjlab.envs import ManagerBasedRlEnv
 from mjlab.tasks.registry import load_env_cfg
 
-from focusnav.sensors.map_pattern import MapGridPatternCfg
+from focusnav.geom_groups import PILLAR_GROUP, TERRAIN_GROUP
+from focusnav.grid import BevGridCfg
 from focusnav.tasks.nav import ORACLE_FLAT, ORACLE_ROUGH
 from focusnav.tasks.nav.env_cfgs import GOAL, ILLEGAL_CONTACT, OBSTACLE_CONTACT
 from focusnav.tasks.nav.mdp import state_blow_up
-from focusnav.terrains.geom_groups import PILLAR_GROUP, TERRAIN_GROUP
 
-PATTERN = MapGridPatternCfg()
+GRID = BevGridCfg()
 
 
 def zero_action(env):
@@ -27,8 +27,8 @@ def zero_action(env):
 
 def cell(x: float, y: float) -> tuple[int, int]:
   """Map indices of the cell containing yaw-frame point (x, y)."""
-  r = PATTERN.resolution
-  return int((x - PATTERN.x_range[0]) // r), int((y - PATTERN.y_range[0]) // r)
+  r = GRID.xy_resolution
+  return int((x - GRID.x_range[0]) // r), int((y - GRID.y_range[0]) // r)
 
 
 def maps(env):
@@ -289,9 +289,9 @@ def test_overlapping_obstacles_draw_the_highest_top():
 
   from focusnav.tasks.nav.mdp.observations import privileged_maps
 
-  pattern = MapGridPatternCfg()
-  h, w = pattern.shape
-  centres = pattern.cell_centers()
+  grid = BevGridCfg()
+  h, w = grid.map_shape
+  centres = grid.cell_centers()
   pos = torch.tensor([[0.3, -0.2, 0.8]])
   yaw = 0.4
   c, s = torch.full((1, 1, 1), math.cos(yaw)), torch.full((1, 1, 1), math.sin(yaw))
@@ -333,7 +333,7 @@ def test_overlapping_obstacles_draw_the_highest_top():
   term._shapes = None
   env = SimpleNamespace(scene=scene)
   got_top, got_obs = term._draw_obstacles(
-    env, ("a", "b"), pattern, xy, top.clone(), obstacle.clone(), pos, c, s
+    env, ("a", "b"), grid, xy, top.clone(), obstacle.clone(), pos, c, s
   )
   assert torch.equal(got_obs, ref_obs) and int(ref_obs.sum()) > 20
   assert torch.equal(

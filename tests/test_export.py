@@ -12,7 +12,7 @@ from focusnav.deploy.onnx_export import (
   example_inputs,
   export_onnx,
 )
-from focusnav.learning.checkpoint import CheckpointMismatchError
+from focusnav.io import CheckpointMismatchError
 from focusnav.models import METHODS, StudentModelCfg, StudentPolicy
 from focusnav.models.checkpoint import load_student, save_student
 

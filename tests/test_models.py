@@ -54,11 +54,13 @@ def student_input(b: int, p: int = 512, seed: int = 0, cfg=None) -> StudentInput
   )
 
 
-def test_bev_grid_matches_privileged_map_grid():
-  pattern = MapGridPatternCfg()
-  assert GRID.x_range == pattern.x_range and GRID.y_range == pattern.y_range
-  assert GRID.xy_resolution == pattern.resolution
-  assert GRID.shape == (8, 40, 40)
+def test_one_grid_shapes_the_maps_the_rays_and_the_bev():
+  assert GRID.shape == (8, 40, 40) and GRID.map_shape == (40, 40)
+  offsets, dirs = MapGridPatternCfg(grid=GRID).generate_rays(None, "cpu")
+  centres = GRID.cell_centers()
+  assert torch.equal(offsets[:, :2], centres.reshape(-1, 2))
+  assert torch.equal(centres[0, 0], torch.tensor([-0.95, -1.95]))
+  assert (dirs == torch.tensor([0.0, 0.0, -1.0])).all()
   assert StudentModelCfg().bev_shape == (20, 20)
   assert StudentModelCfg().patch_grid == (10, 10)
 

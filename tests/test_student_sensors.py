@@ -11,12 +11,12 @@ from conftest import PILLAR_HALF, PILLAR_TOP, PILLAR_XY, STEP_HEIGHT, STEP_X
 from mjlab.envs import ManagerBasedRlEnv
 from mjlab.tasks.registry import load_env_cfg
 
+from focusnav.geom_groups import OBSTACLE_GROUPS, TERRAIN_GROUP
 from focusnav.sensors.lidar_pattern import Mid360PatternCfg
 from focusnav.sensors.noise import exact
 from focusnav.sensors.pinhole import OPTICAL_TO_LINK, ray_directions
 from focusnav.sensors.student_sensors import LidarSensorCfg
 from focusnav.tasks.nav.env_cfgs import DEPTH_SENSOR, LIDAR_SENSOR, PROPRIO_TERMS
-from focusnav.terrains.geom_groups import OBSTACLE_GROUPS, TERRAIN_GROUP
 
 TILE_HALF = 5.0
 
@@ -36,15 +36,15 @@ def sensor_env():
       name="lidar_self",
       self_occlusion=True,
       noise=exact(),
-      scan=Mid360PatternCfg(rays_per_frame=4000),
+      pattern=Mid360PatternCfg(rays_per_frame=4000),
     ),
     LidarSensorCfg(
       name="lidar_late",
       noise=replace(exact(), enabled=True, latency_frames=1),
-      scan=Mid360PatternCfg(rays_per_frame=2000),
+      pattern=Mid360PatternCfg(rays_per_frame=2000),
     ),
     LidarSensorCfg(
-      name="lidar_twin", noise=exact(), scan=Mid360PatternCfg(rays_per_frame=2000)
+      name="lidar_twin", noise=exact(), pattern=Mid360PatternCfg(rays_per_frame=2000)
     ),
   )
   env = ManagerBasedRlEnv(cfg, device="cpu")
@@ -170,7 +170,7 @@ def test_depth_equals_analytic_geometry_and_mj_multiray(sensor_env):
   env = sensor_env
   fresh(env)
   data = env.scene[DEPTH_SENSOR].data
-  cam = env.scene[DEPTH_SENSOR].cfg.camera
+  cam = env.scene[DEPTH_SENSOR].cfg.pattern
   dirs_link, scale = ray_directions(cam)
   rot = data.cam_rot_w[0]
   dirs = (dirs_link @ rot.T).double().numpy()

@@ -11,7 +11,7 @@ from mjlab.terrains import (
 )
 from mjlab.terrains.terrain_generator import TerrainGenerator, TerrainGeneratorCfg
 
-from focusnav.terrains.geom_groups import PILLAR_GROUP
+from focusnav.geom_groups import PILLAR_GROUP
 from focusnav.terrains.presets import (
   STAIR_HEIGHT_RANGE,
   TILE_SIZE,

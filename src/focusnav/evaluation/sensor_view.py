@@ -2,25 +2,9 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from datetime import datetime
 from pathlib import Path
 
 import numpy as np
-
-
-@dataclass
-class ViewSensorsConfig:
-  """Render the fused LiDAR + depth cloud of a student task after a few steps."""
-
-  steps: int = 10
-  """Zero-action env steps before the picture (sensor frames fill in)."""
-  env_index: int = 0
-  num_envs: int = 1
-  seed: int = 0
-  out: str | None = None
-  """PNG path; default runs/sensors/<task>-<time>.png."""
-  device: str | None = None
 
 
 def _box_edges(lo, hi):
@@ -44,7 +28,7 @@ def plot_cloud(points, mask, source, grid, path: Path, title: str) -> Path:
   matplotlib.use("Agg")
   import matplotlib.pyplot as plt
 
-  from focusnav.sensors.point_cloud import DEPTH, LIDAR
+  from focusnav.cloud_layout import DEPTH, LIDAR
 
   pts = points[mask]
   src = source[mask]
@@ -96,43 +80,3 @@ def plot_cloud(points, mask, source, grid, path: Path, title: str) -> Path:
   fig.savefig(path, dpi=110)
   plt.close(fig)
   return path
-
-
-def view_sensors(task: str, cfg: ViewSensorsConfig) -> Path:
-  """Build ``task`` with ``cfg.num_envs`` envs, step, and draw env ``env_index``'s cloud."""
-  import torch
-  from mjlab.envs import ManagerBasedRlEnv
-  from mjlab.tasks.registry import load_env_cfg
-
-  import focusnav.tasks  # noqa: F401
-  from focusnav.cli import default_device
-
-  env_cfg = load_env_cfg(task, play=True)
-  if "student" not in env_cfg.observations:
-    raise ValueError(f"{task} has no student sensors; use a FocusNav-Student-* task")
-  env_cfg.scene.num_envs = cfg.num_envs
-  env_cfg.seed = cfg.seed
-  env = ManagerBasedRlEnv(env_cfg, device=cfg.device or default_device())
-  try:
-    obs, _ = env.reset()
-    action = torch.zeros(
-      env.num_envs, env.action_manager.total_action_dim, device=env.device
-    )
-    for i in range(cfg.steps):
-      obs, *_ = env.step(action)
-      print(f"\r[view-sensors] step {i + 1}/{cfg.steps}", end="", flush=True)
-    print()
-    cloud = obs["student"]["cloud"][cfg.env_index].cpu().numpy()
-    grid = env_cfg.observations["student"].terms["cloud"].params["grid"]
-  finally:
-    env.close()
-  stamp = datetime.now().strftime("%Y-%m-%d_%H-%M-%S")
-  path = Path(cfg.out) if cfg.out else Path("runs/sensors") / f"{task}-{stamp}.png"
-  return plot_cloud(
-    cloud[:, :3],
-    cloud[:, 3] > 0.5,
-    cloud[:, 4].astype(int),
-    grid,
-    path,
-    f"{task}: fused LiDAR + depth cloud after {cfg.steps} steps (env {cfg.env_index})",
-  )

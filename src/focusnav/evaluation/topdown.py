@@ -11,8 +11,8 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
+from focusnav.geom_groups import PILLAR_GROUP, TERRAIN_GROUP  # noqa: E402
 from focusnav.sensors.raycast import BatchRaycaster  # noqa: E402
-from focusnav.terrains.geom_groups import PILLAR_GROUP, TERRAIN_GROUP  # noqa: E402
 
 
 def tile_heightmap(

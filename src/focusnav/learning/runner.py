@@ -2,27 +2,50 @@
 
 from __future__ import annotations
 
+import io
+from pathlib import Path
+
 from mjlab.rl import MjlabOnPolicyRunner
 
-from focusnav.learning.checkpoint import (
-  atomic_torch_save,
-  check_state_dict_fits,
-  load_checkpoint,
-)
+from focusnav.io import atomic_path, check_state_dict_fits
+from focusnav.learning.checkpoint import load_checkpoint
 
 
 class OracleRunner(MjlabOnPolicyRunner):
-  """Saves checkpoints atomically; refuses checkpoints that do not fit the task."""
+  """mjlab's runner whose checkpoints are written atomically and that refuses a
+  checkpoint that does not fit the task, naming the tensor."""
 
   def save(self, path: str, infos=None) -> None:
-    env_state = {"common_step_counter": self.env.unwrapped.common_step_counter}
-    saved = self.alg.save()
-    saved["iter"] = self.current_learning_iteration
-    saved["infos"] = {**(infos or {}), "env_state": env_state}
-    atomic_torch_save(saved, path)
+    """mjlab's ``save`` into a temporary file renamed over ``path``; the model upload
+    (``upload_model``) then sends the renamed file."""
+    upload = self.cfg.get("upload_model", False)
+    self.cfg["upload_model"] = False
+    try:
+      with atomic_path(path) as tmp:
+        super().save(str(tmp), infos)
+    finally:
+      self.cfg["upload_model"] = upload
+    if upload:
+      self.logger.save_model(path, self.current_learning_iteration)
 
   def load(self, path: str, load_cfg=None, strict: bool = True, map_location=None):
-    data = load_checkpoint(path)
+    """mjlab's ``load`` from the file's bytes, read once. If it fails, the checkpoint
+    is examined for the reason (missing file, foreign file, a tensor of another
+    shape) and that is raised instead."""
+    path = Path(path)
+    if not path.is_file():
+      raise FileNotFoundError(f"checkpoint not found: {path}")
+    raw = path.read_bytes()
+    try:
+      return super().load(io.BytesIO(raw), load_cfg, strict, map_location)
+    except Exception:
+      self._explain_mismatch(path, raw)
+      raise
+
+  def _explain_mismatch(self, path: Path, raw: bytes) -> None:
+    """Raise ``CheckpointMismatchError`` if ``raw`` (the bytes of ``path``) is not a
+    checkpoint of this runner's shapes; return if it is."""
+    data = load_checkpoint(path, raw)
     check_state_dict_fits(
       self.alg.actor.state_dict(), data["actor_state_dict"], "actor"
     )
@@ -30,4 +53,3 @@ class OracleRunner(MjlabOnPolicyRunner):
       check_state_dict_fits(
         self.alg.critic.state_dict(), data["critic_state_dict"], "critic"
       )
-    return super().load(path, load_cfg, strict, map_location)

@@ -1,5 +1,6 @@
 """Student networks of FocusNav (paper §IV) and the baselines; pure torch."""
 
+from focusnav.grid import BevGridCfg
 from focusnav.models.attention import (
   MetricPositionEmbedding,
   ProprioceptionGuidedCrossAttention,
@@ -12,7 +13,7 @@ from focusnav.models.bev_encoder import (
   traversability_loss,
   voxel_indices,
 )
-from focusnav.models.config import METHODS, BevGridCfg, StudentModelCfg
+from focusnav.models.config import METHODS, StudentModelCfg
 from focusnav.models.gating import (
   StabilityAwareGate,
   gate_loss,

@@ -11,7 +11,8 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from focusnav.models.config import BevGridCfg, StudentModelCfg
+from focusnav.grid import BevGridCfg
+from focusnav.models.config import StudentModelCfg
 
 VFE_INPUTS = 7
 """Per-point VFE features: xyz, offset to the voxel centroid, source tag."""

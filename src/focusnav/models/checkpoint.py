@@ -6,13 +6,14 @@ import dataclasses
 import os
 from pathlib import Path
 
-from focusnav.learning.checkpoint import (
+from focusnav.grid import BevGridCfg
+from focusnav.io import (
   CheckpointMismatchError,
   atomic_torch_save,
   check_state_dict_fits,
   read_checkpoint_file,
 )
-from focusnav.models.config import BevGridCfg, StudentModelCfg
+from focusnav.models.config import StudentModelCfg
 from focusnav.models.policy import StudentPolicy
 
 FORMAT = "focusnav-student-v1"

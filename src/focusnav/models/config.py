@@ -6,44 +6,10 @@ import math
 from dataclasses import dataclass, field
 from typing import Literal
 
+from focusnav.grid import BevGridCfg
+
 Method = Literal["focusnav", "wgsca_only", "pgca", "gallant"]
 METHODS: tuple[str, ...] = ("focusnav", "wgsca_only", "pgca", "gallant")
-
-
-@dataclass
-class BevGridCfg:
-  """Voxel grid of the BEV encoder in the robot's yaw-aligned frame (DESIGN.md).
-
-  x/y extent and cell size equal the privileged maps', so the traversability decoder
-  predicts on the map's grid; z is relative to the base.
-  """
-
-  x_range: tuple[float, float] = (-1.0, 3.0)
-  """Forward extent [m]; the grid's H axis."""
-  y_range: tuple[float, float] = (-2.0, 2.0)
-  """Leftward extent [m]; the grid's W axis."""
-  z_range: tuple[float, float] = (-1.0, 1.0)
-  """Height relative to the base [m]; the grid's D axis."""
-  xy_resolution: float = 0.1
-  """Voxel side in x and y [m]."""
-  z_resolution: float = 0.25
-  """Voxel height [m]."""
-
-  @property
-  def shape(self) -> tuple[int, int, int]:
-    """(D, H, W) = (z bins, x bins, y bins)."""
-    return (
-      _bins(self.z_range, self.z_resolution),
-      _bins(self.x_range, self.xy_resolution),
-      _bins(self.y_range, self.xy_resolution),
-    )
-
-
-def _bins(extent: tuple[float, float], resolution: float) -> int:
-  n = (extent[1] - extent[0]) / resolution
-  if n < 1 or abs(n - round(n)) > 1e-6:
-    raise ValueError(f"extent {extent} is not a whole number of {resolution} m cells")
-  return round(n)
 
 
 @dataclass
@@ -64,6 +30,7 @@ class StudentModelCfg:
   """Size of c_t = [p_x, p_y, e_yaw, t_remaining]; g_n is its first two entries."""
   num_actions: int = 29
   grid: BevGridCfg = field(default_factory=BevGridCfg)
+  """The BEV voxel grid; a student trained in a task takes the task's ``grid``."""
   vfe_channels: int = 8
   """Channels of the voxel feature encoding."""
   conv3d_channels: int = 16

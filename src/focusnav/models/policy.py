@@ -20,6 +20,7 @@ from dataclasses import dataclass
 import torch
 from torch import nn
 
+from focusnav.cloud_layout import unpack_cloud
 from focusnav.models.attention import (
   MetricPositionEmbedding,
   ProprioceptionGuidedCrossAttention,
@@ -59,14 +60,14 @@ class StudentInput:
     """Split the student task's ``student`` observation group.
 
     Args:
-      student: Term name -> tensor; ``cloud`` is [B, P, 5] (x, y, z, valid, source).
+      student: Term name -> tensor; ``cloud`` is [B, P, 5] (``focusnav.cloud_layout``).
       proprio_terms: The S_p terms in order (``focusnav.tasks.nav.env_cfgs.PROPRIO_TERMS``).
     """
-    cloud = student["cloud"]
+    points, mask, source = unpack_cloud(student["cloud"])
     return cls(
-      points=cloud[..., :3],
-      mask=cloud[..., 3] > 0.5,
-      source=cloud[..., 4].round().long(),
+      points=points,
+      mask=mask,
+      source=source,
       proprio=torch.cat([student[k] for k in proprio_terms], dim=-1),
       command=student["command"],
     )

@@ -16,7 +16,7 @@ import mujoco
 import torch
 from mjlab.entity import Entity, EntityCfg
 
-from focusnav.terrains.geom_groups import MOVING_OBSTACLE_GROUP
+from focusnav.geom_groups import MOVING_OBSTACLE_GROUP
 
 PARK_Z = -20.0
 """Height [m] at which inactive obstacles are parked, far below every terrain."""

@@ -22,8 +22,8 @@ import torch
 from mjlab.entity import Entity
 from mjlab.sensor import Sensor, SensorCfg
 
-from focusnav.sim.mujoco_c import sync_contacts
-from focusnav.terrains.geom_groups import OBSTACLE_GROUPS
+from focusnav.geom_groups import OBSTACLE_GROUPS
+from focusnav.sim.mujoco_c.contacts import sync_contacts
 
 
 @dataclass

@@ -27,7 +27,11 @@ _PLASTIC = 1.324717957244746
 
 @dataclass
 class Mid360PatternCfg:
-  """MID-360 pattern parameters (DESIGN.md defaults)."""
+  """MID-360 pattern parameters (defaults: ``docs/sensors.md``).
+
+  Also an mjlab ray pattern (``generate_rays``): it sizes the sensor's buffers with
+  frame 0; the sensor sets each frame's directions when it casts.
+  """
 
   rays_per_frame: int = 20_000
   """N: 200k points/s at 10 Hz."""
@@ -35,6 +39,12 @@ class Mid360PatternCfg:
   pattern_file: str | None = None
   """Recorded (azimuth, elevation) pairs [rad], .npy [M, 2] or text with two columns;
   None for the procedural pattern."""
+
+  def generate_rays(self, mj_model, device: str) -> tuple[torch.Tensor, torch.Tensor]:
+    """(local offsets [N, 3] (zeros), local directions [N, 3]) of frame 0."""
+    del mj_model
+    d = Mid360Pattern(self).directions(0).to(device)
+    return torch.zeros_like(d), d
 
 
 class PatternFileError(ValueError):

@@ -18,7 +18,8 @@ OPTICAL_TO_LINK = torch.tensor([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0
 
 @dataclass
 class PinholeCfg:
-  """D435i depth stream (DESIGN.md defaults)."""
+  """D435i depth stream (defaults: ``docs/sensors.md``); also an mjlab ray pattern
+  (``generate_rays``: one ray per pixel, camera link frame)."""
 
   width: int = 64
   height: int = 40
@@ -34,6 +35,12 @@ class PinholeCfg:
       raise ValueError(f"resolution must be positive, got {self.width}x{self.height}")
     if not (0 < self.fov_h_deg < 180 and 0 < self.fov_v_deg < 180):
       raise ValueError("field of view must be in (0, 180) degrees")
+
+  def generate_rays(self, mj_model, device: str) -> tuple[torch.Tensor, torch.Tensor]:
+    """(local offsets [H*W, 3] (zeros), local directions [H*W, 3])."""
+    del mj_model
+    d = ray_directions(self)[0].to(device)
+    return torch.zeros_like(d), d
 
 
 def intrinsics(cfg: PinholeCfg) -> torch.Tensor:

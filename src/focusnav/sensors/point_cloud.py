@@ -15,10 +15,8 @@ from dataclasses import dataclass
 
 import torch
 
-from focusnav.models.config import BevGridCfg
-
-LIDAR = 0
-DEPTH = 1
+from focusnav.cloud_layout import DEPTH, LIDAR, pack_cloud
+from focusnav.grid import BevGridCfg
 
 
 @dataclass
@@ -28,7 +26,11 @@ class PointCloud:
   mask: torch.Tensor
   """[B, P] bool, True for real points."""
   source: torch.Tensor
-  """[B, P] int64: 0 = LiDAR, 1 = depth camera."""
+  """[B, P] int64: ``LIDAR`` or ``DEPTH`` (``focusnav.cloud_layout``)."""
+
+  def packed(self) -> torch.Tensor:
+    """The observation layout [B, P, 5] (``focusnav.cloud_layout``)."""
+    return pack_cloud(self.points, self.mask, self.source)
 
 
 def yaw_frame(
@@ -40,13 +42,6 @@ def yaw_frame(
   x = c * d[..., 0] + s * d[..., 1]
   y = -s * d[..., 0] + c * d[..., 1]
   return torch.stack([x, y, d[..., 2]], dim=-1)
-
-
-def in_bounds(points: torch.Tensor, grid: BevGridCfg) -> torch.Tensor:
-  """[B, N] bool: inside the BEV grid's x, y and z extent."""
-  lo = points.new_tensor([grid.x_range[0], grid.y_range[0], grid.z_range[0]])
-  hi = points.new_tensor([grid.x_range[1], grid.y_range[1], grid.z_range[1]])
-  return ((points >= lo) & (points < hi)).all(dim=-1)
 
 
 def voxel_downsample(
@@ -151,10 +146,10 @@ def fuse_point_cloud(
     Points, mask and source tag, LiDAR first.
   """
   lidar_y = yaw_frame(lidar_w, base_pos_w, base_yaw)
-  lidar_ok = lidar_valid & in_bounds(lidar_y, grid)
+  lidar_ok = lidar_valid & grid.in_bounds(lidar_y)
   lidar_pts, lidar_mask = nearest_first(lidar_y, lidar_ok, lidar_max_points)
   depth_y = yaw_frame(depth_w, base_pos_w, base_yaw)
-  depth_ok = depth_valid & in_bounds(depth_y, grid)
+  depth_ok = depth_valid & grid.in_bounds(depth_y)
   depth_y = torch.where(depth_ok.unsqueeze(-1), depth_y, torch.zeros_like(depth_y))
   points = torch.cat([lidar_pts, depth_y], dim=1)
   mask = torch.cat([lidar_mask, depth_ok], dim=1)

@@ -19,8 +19,8 @@ import math
 
 import torch
 
+from focusnav.geom_groups import PILLAR_GROUP, TERRAIN_GROUP
 from focusnav.sensors.raycast import BatchRaycaster
-from focusnav.terrains.geom_groups import PILLAR_GROUP, TERRAIN_GROUP
 
 
 class StaticSurfaceCache:

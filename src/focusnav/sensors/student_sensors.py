@@ -10,7 +10,12 @@ Rates are decoupled from the policy: a sensor casts only on its own frames (10 H
 LiDAR, 30 Hz depth by default, on the policy clock ``policy_dt``) and holds its last
 frame in between; on other steps its rays start far above the world pointing up, which
 the BVH rejects at the root. A reset env casts on its next step so it never sees the
-world from where it was before.
+world from where it was before. Delivered frames go through one ``DelayLine`` per
+sensor (latency and holding).
+
+The configs are plain data: the LiDAR's ``pattern`` is a ``Mid360PatternCfg`` and the
+camera's a ``PinholeCfg``; the runtime pattern and ray tables are built at
+``initialize``.
 
 Each frame is cast through a per-env perturbed mount along jittered directions; the
 delivered data pair the noisy ranges with the nominal directions and the nominal mount
@@ -26,7 +31,10 @@ import torch
 import warp as wp
 from mjlab.sensor import ObjRef, RayCastSensor, RayCastSensorCfg
 
+from focusnav.geom_groups import OBSTACLE_GROUPS, ROBOT_COLLISION_GROUP, TERRAIN_GROUP
+from focusnav.grid import BevGridCfg
 from focusnav.robots.g1 import D435_MOUNT, MID360_MOUNT, TORSO_BODY
+from focusnav.sensors.delay_line import DelayLine, FrameField
 from focusnav.sensors.lidar_pattern import Mid360Pattern, Mid360PatternCfg
 from focusnav.sensors.noise import (
   SensorNoiseCfg,
@@ -36,10 +44,6 @@ from focusnav.sensors.noise import (
 )
 from focusnav.sensors.pinhole import PinholeCfg, intrinsics, ray_directions
 from focusnav.sensors.point_cloud import voxel_downsample
-from focusnav.terrains.geom_groups import OBSTACLE_GROUPS, TERRAIN_GROUP
-
-ROBOT_COLLISION_GROUP = 3
-"""mjlab's G1 collision geoms (hit only with ``self_occlusion``)."""
 
 _IDLE_Z = 1.0e6
 """Idle rays start this high and point up: outside every bounding box."""
@@ -60,18 +64,6 @@ def urdf_rpy_matrix(rpy: tuple[float, float, float]) -> torch.Tensor:
   ry = torch.tensor([[cp, 0, sp], [0, 1, 0], [-sp, 0, cp]], dtype=torch.float32)
   rz = torch.tensor([[cy, -sy, 0], [sy, cy, 0], [0, 0, 1]], dtype=torch.float32)
   return rz @ ry @ rx
-
-
-@dataclass
-class _PatternRays:
-  """``generate_rays`` for mjlab: sizes the buffers; directions are set per frame."""
-
-  directions: torch.Tensor
-
-  def generate_rays(self, mj_model, device: str) -> tuple[torch.Tensor, torch.Tensor]:
-    del mj_model
-    d = self.directions.to(device)
-    return torch.zeros_like(d), d
 
 
 @dataclass
@@ -184,7 +176,7 @@ class _ScanningSensor(RayCastSensor):
     )
     self._pending[ids] = True
     self._resample_extrinsics(ids)
-    self._clear_history(ids)
+    self._frames.clear(ids)
 
   def _resample_extrinsics(self, ids: torch.Tensor) -> None:
     n = self.cfg.noise
@@ -260,8 +252,9 @@ class _ScanningSensor(RayCastSensor):
 
   _min_range: float = 0.0
 
-  def _clear_history(self, ids: torch.Tensor) -> None:
-    raise NotImplementedError
+  def _frame_index(self) -> int:
+    """Index of the frame being cast."""
+    return max(self._frames_cast - 1, 0)
 
   def _compute_data(self):
     raise NotImplementedError
@@ -276,20 +269,21 @@ class LidarSensorCfg(_ScanningSensorCfg):
   rate_hz: float = 10.0
   min_range: float = 0.1
   max_distance: float = 40.0
-  scan: Mid360PatternCfg = field(default_factory=Mid360PatternCfg)
+  pattern: Mid360PatternCfg = field(default_factory=Mid360PatternCfg)
+  """The scan pattern (procedural or a recorded file)."""
   voxel_size: float = 0.1
   """Voxel side of the per-frame downsampling of the returns [m]."""
-  cloud_radius: float = 5.0
-  """Only returns within this horizontal distance of the sensor are downsampled [m]
-  (the BEV grid reaches 3.6 m from the base)."""
   cloud_max_points: int = 4096
   """Downsampled points kept per frame (nearest the sensor first)."""
-  pattern: _PatternRays | None = None
+  grid: BevGridCfg = field(default_factory=BevGridCfg)
+  """The grid the cloud is cropped to (in a task, the env's ``grid``): only returns
+  within its reach of the sensor (plus 1 m for the sensor's offset from the base as
+  the torso moves) are downsampled."""
 
-  def __post_init__(self) -> None:
-    super().__post_init__()
-    self._scan = Mid360Pattern(self.scan)
-    self.pattern = _PatternRays(self._scan.directions(0))
+  @property
+  def cloud_radius(self) -> float:
+    """Horizontal distance from the sensor within which returns are kept [m]."""
+    return self.grid.reach + 1.0
 
   def build(self) -> LidarSensor:
     return LidarSensor(self)
@@ -301,18 +295,24 @@ class LidarSensor(_ScanningSensor):
   def initialize(self, mj_model, model, data, device: str) -> None:
     super().initialize(mj_model, model, data, device)
     self._min_range = self.cfg.min_range
-    self._scan = self.cfg._scan
-    n_env, n = data.nworld, self._num_rays
-    depth = self.cfg.noise.latency_frames + 1
-    self._hist_hits = torch.zeros(depth, n_env, n, 3, device=device)
-    self._hist_valid = torch.zeros(depth, n_env, n, dtype=torch.bool, device=device)
-    self._hist_dist = torch.full((depth, n_env, n), -1.0, device=device)
-    self._hist_pos = torch.zeros(depth, n_env, 3, device=device)
-    self._hist_rot = torch.eye(3, device=device).repeat(depth, n_env, 1, 1)
-    self._hist_frame = torch.full((depth, n_env), -1, dtype=torch.long, device=device)
-    m = self.cfg.cloud_max_points
-    self._hist_cloud = torch.zeros(depth, n_env, m, 3, device=device)
-    self._hist_cloud_ok = torch.zeros(depth, n_env, m, dtype=torch.bool, device=device)
+    self._scan = Mid360Pattern(self.cfg.pattern)
+    n, m = self._num_rays, self.cfg.cloud_max_points
+    eye = torch.eye(3)
+    self._frames = DelayLine(
+      self.cfg.noise.latency_frames,
+      data.nworld,
+      {
+        "hits": FrameField((n, 3)),
+        "valid": FrameField((n,), torch.bool, False),
+        "dist": FrameField((n,), fill=-1.0),
+        "pos": FrameField((3,)),
+        "rot": FrameField((3, 3), fill=eye),
+        "frame": FrameField((), torch.long, -1),
+        "cloud": FrameField((m, 3)),
+        "cloud_ok": FrameField((m,), torch.bool, False),
+      },
+      device,
+    )
     self._dir_cache: tuple[int, torch.Tensor] | None = None
 
   @property
@@ -320,16 +320,10 @@ class LidarSensor(_ScanningSensor):
     return self._scan
 
   def _nominal_directions(self) -> torch.Tensor:
-    frame = max(self._frames_cast - 1, 0)
+    frame = self._frame_index()
     if self._dir_cache is None or self._dir_cache[0] != frame:
       self._dir_cache = (frame, self._scan.directions(frame).to(self._pos_err.device))
     return self._dir_cache[1]
-
-  def _clear_history(self, ids: torch.Tensor) -> None:
-    self._hist_cloud_ok[:, ids] = False
-    self._hist_valid[:, ids] = False
-    self._hist_dist[:, ids] = -1.0
-    self._hist_frame[:, ids] = -1
 
   def postprocess_rays(self) -> None:
     due = self._due
@@ -348,39 +342,30 @@ class LidarSensor(_ScanningSensor):
         self.cfg.cloud_max_points,
         center=self._nominal_pos[due],
       )
-      # Shift the delay line of the envs that captured, write the new frame at 0.
-      for buf in (
-        self._hist_hits,
-        self._hist_valid,
-        self._hist_dist,
-        self._hist_cloud,
-        self._hist_cloud_ok,
-      ):
-        buf[1:, due] = buf[:-1, due].clone()
-      self._hist_pos[1:, due] = self._hist_pos[:-1, due].clone()
-      self._hist_rot[1:, due] = self._hist_rot[:-1, due].clone()
-      self._hist_frame[1:, due] = self._hist_frame[:-1, due].clone()
-      self._hist_hits[0, due] = hits[due]
-      self._hist_rot[0, due] = self._nominal_rot[due]
-      self._hist_cloud[0, due] = cloud
-      self._hist_cloud_ok[0, due] = cloud_ok
-      self._hist_valid[0, due] = valid[due]
-      self._hist_dist[0, due] = dist[due]
-      self._hist_pos[0, due] = self._nominal_pos[due]
-      self._hist_frame[0, due] = max(self._frames_cast - 1, 0)
+      self._frames.push(
+        due,
+        hits=hits[due],
+        valid=valid[due],
+        dist=dist[due],
+        pos=self._nominal_pos[due],
+        rot=self._nominal_rot[due],
+        frame=torch.full_like(dist[due, 0], self._frame_index(), dtype=torch.long),
+        cloud=cloud,
+        cloud_ok=cloud_ok,
+      )
     self._invalidate_cache()
 
   def _compute_data(self) -> LidarData:
-    k = self.cfg.noise.latency_frames
+    f = self._frames.read()
     return LidarData(
-      hit_pos_w=self._hist_hits[k],
-      valid=self._hist_valid[k],
-      distances=self._hist_dist[k],
-      sensor_pos_w=self._hist_pos[k],
-      sensor_rot_w=self._hist_rot[k],
-      frame=self._hist_frame[k],
-      cloud_w=self._hist_cloud[k],
-      cloud_valid=self._hist_cloud_ok[k],
+      hit_pos_w=f["hits"],
+      valid=f["valid"],
+      distances=f["dist"],
+      sensor_pos_w=f["pos"],
+      sensor_rot_w=f["rot"],
+      frame=f["frame"],
+      cloud_w=f["cloud"],
+      cloud_valid=f["cloud_ok"],
     )
 
 
@@ -391,15 +376,13 @@ class DepthCameraSensorCfg(_ScanningSensorCfg):
   name: str = "depth"
   mount: tuple[tuple[float, float, float], tuple[float, float, float]] = D435_MOUNT
   rate_hz: float = 30.0
-  camera: PinholeCfg = field(default_factory=PinholeCfg)
-  pattern: _PatternRays | None = None
+  pattern: PinholeCfg = field(default_factory=PinholeCfg)
+  """The camera: resolution, field of view and valid depth range."""
 
   def __post_init__(self) -> None:
     super().__post_init__()
     # Cast a little beyond the valid range so that too-far returns read invalid.
-    self.max_distance = max(self.max_distance, 2 * self.camera.max_range)
-    dirs, _ = ray_directions(self.camera)
-    self.pattern = _PatternRays(dirs)
+    self.max_distance = max(self.max_distance, 2 * self.pattern.max_range)
 
   def build(self) -> DepthCameraSensor:
     return DepthCameraSensor(self)
@@ -410,29 +393,30 @@ class DepthCameraSensor(_ScanningSensor):
 
   def initialize(self, mj_model, model, data, device: str) -> None:
     super().initialize(mj_model, model, data, device)
-    cam = self.cfg.camera
+    cam = self.cfg.pattern
     dirs, scale = ray_directions(cam)
     self._dirs = dirs.to(device)
     self._scale = scale.to(device)
     self._k = intrinsics(cam).to(device)
-    n_env = data.nworld
-    depth = self.cfg.noise.latency_frames + 1
-    self._hist_depth = torch.zeros(depth, n_env, cam.height, cam.width, device=device)
-    self._hist_pos = torch.zeros(depth, n_env, 3, device=device)
-    self._hist_rot = torch.eye(3, device=device).repeat(depth, n_env, 1, 1)
-    self._hist_frame = torch.full((depth, n_env), -1, dtype=torch.long, device=device)
+    self._frames = DelayLine(
+      self.cfg.noise.latency_frames,
+      data.nworld,
+      {
+        "depth": FrameField((cam.height, cam.width)),
+        "pos": FrameField((3,)),
+        "rot": FrameField((3, 3), fill=torch.eye(3)),
+        "frame": FrameField((), torch.long, -1),
+      },
+      device,
+    )
 
   def _nominal_directions(self) -> torch.Tensor:
     return self._dirs
 
-  def _clear_history(self, ids: torch.Tensor) -> None:
-    self._hist_depth[:, ids] = 0.0
-    self._hist_frame[:, ids] = -1
-
   def postprocess_rays(self) -> None:
     due = self._due
     if due.any():
-      cam = self.cfg.camera
+      cam = self.cfg.pattern
       dist = self.measured_ranges()
       depth = torch.where(dist >= 0, dist * self._scale, torch.zeros_like(dist))
       depth = torch.where(
@@ -440,24 +424,23 @@ class DepthCameraSensor(_ScanningSensor):
         depth,
         torch.zeros_like(depth),
       ).view(-1, cam.height, cam.width)
-      self._hist_depth[1:, due] = self._hist_depth[:-1, due].clone()
-      self._hist_pos[1:, due] = self._hist_pos[:-1, due].clone()
-      self._hist_rot[1:, due] = self._hist_rot[:-1, due].clone()
-      self._hist_frame[1:, due] = self._hist_frame[:-1, due].clone()
-      self._hist_depth[0, due] = depth[due]
-      self._hist_pos[0, due] = self._nominal_pos[due]
-      self._hist_rot[0, due] = self._nominal_rot[due]
-      self._hist_frame[0, due] = max(self._frames_cast - 1, 0)
+      self._frames.push(
+        due,
+        depth=depth[due],
+        pos=self._nominal_pos[due],
+        rot=self._nominal_rot[due],
+        frame=torch.full_like(dist[due, 0], self._frame_index(), dtype=torch.long),
+      )
     self._invalidate_cache()
 
   def _compute_data(self) -> DepthData:
-    k = self.cfg.noise.latency_frames
+    f = self._frames.read()
     return DepthData(
-      depth=self._hist_depth[k],
+      depth=f["depth"],
       intrinsics=self._k,
-      cam_pos_w=self._hist_pos[k],
-      cam_rot_w=self._hist_rot[k],
-      frame=self._hist_frame[k],
+      cam_pos_w=f["pos"],
+      cam_rot_w=f["rot"],
+      frame=f["frame"],
     )
 
 

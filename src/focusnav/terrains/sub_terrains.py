@@ -18,7 +18,7 @@ from mjlab.terrains.terrain_generator import (
   TerrainOutput,
 )
 
-from focusnav.terrains.geom_groups import PILLAR_GROUP
+from focusnav.geom_groups import PILLAR_GROUP
 
 _GROUND_RGBA = (0.55, 0.55, 0.55, 1.0)
 _PILLAR_RGBA = (0.35, 0.55, 0.30, 1.0)

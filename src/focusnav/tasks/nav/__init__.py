@@ -2,6 +2,7 @@
 
 from mjlab.tasks.registry import list_tasks, register_mjlab_task
 
+from focusnav.learning.runner import OracleRunner
 from focusnav.tasks.nav.env_cfgs import oracle_env_cfg, student_env_cfg
 from focusnav.tasks.nav.rl_cfg import (
   oracle_ppo_runner_cfg,
@@ -25,6 +26,7 @@ for _task_id, _kw in TASKS.items():
         env_cfg=oracle_env_cfg(**_kw, play=_play),
         play_env_cfg=oracle_env_cfg(**_kw, play=True),
         rl_cfg=oracle_ppo_runner_cfg(),
+        runner_cls=OracleRunner,
       )
 
 if STUDENT_ROUGH not in list_tasks():
@@ -34,4 +36,5 @@ if STUDENT_ROUGH not in list_tasks():
       env_cfg=student_env_cfg("rough", play=_play),
       play_env_cfg=student_env_cfg("rough", play=True),
       rl_cfg=teacher_in_student_world_runner_cfg(),
+      runner_cls=OracleRunner,
     )

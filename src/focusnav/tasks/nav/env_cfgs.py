@@ -9,7 +9,9 @@ config, so CLI flags are never overwritten.
 from __future__ import annotations
 
 import copy
+import dataclasses
 import math
+from dataclasses import dataclass, field
 from typing import Literal
 
 from mjlab.envs import ManagerBasedRlEnvCfg
@@ -23,21 +25,55 @@ from mjlab.sensor import ObjRef
 from mjlab.tasks.velocity import mdp as velocity_mdp
 from mjlab.tasks.velocity.config.g1.env_cfgs import unitree_g1_rough_env_cfg
 
+from focusnav.geom_groups import OBSTACLE_GROUPS, TERRAIN_GROUP
+from focusnav.grid import BevGridCfg
 from focusnav.obstacles import make_moving_obstacle_cfgs
 from focusnav.robots import BASE_BODY
 from focusnav.sensors.group_contact import GroupContactSensorCfg
 from focusnav.sensors.map_pattern import MapGridPatternCfg
 from focusnav.sensors.map_sensor import MapRayCastSensorCfg
-from focusnav.sim.mujoco_c import nav_sim_cfg
+from focusnav.sim.config import nav_sim_cfg
 from focusnav.tasks.nav import mdp
 from focusnav.tasks.nav.mdp.curriculums import terrain_levels_nav
-from focusnav.terrains.geom_groups import OBSTACLE_GROUPS, TERRAIN_GROUP
 from focusnav.terrains.presets import SCENARIOS, TILE_SIZE, nav_terrain_cfg
 
 GOAL = "goal"
 MAP_SENSOR = "map_rays"
 OBSTACLE_CONTACT = "obstacle_contact"
 ILLEGAL_CONTACT = "illegal_contact"
+
+
+@dataclass(kw_only=True)
+class NavEnvCfg(ManagerBasedRlEnvCfg):
+  """mjlab's env config plus the one grid of the navigation tasks.
+
+  The privileged maps, the point-cloud crop and (through the student's model config)
+  the BEV all read ``grid``; ``--env.grid.x-range '(-1, 5)'`` changes all of them. On
+  construction the grid is bound into the configs that need it at build time (the
+  map ray pattern, the LiDAR's downsampling radius), so they can never disagree.
+  """
+
+  grid: BevGridCfg = field(default_factory=BevGridCfg)
+  """Robot-centred, yaw-aligned grid of the maps, the cloud crop and the BEV."""
+
+  def __post_init__(self) -> None:
+    self.bind_grid()
+
+  def bind_grid(self) -> None:
+    """Point every grid-using sensor config at ``grid`` (call after adding sensors)."""
+    for sensor in self.scene.sensors or ():
+      pattern = getattr(sensor, "pattern", None)
+      if isinstance(pattern, MapGridPatternCfg):
+        pattern.grid = self.grid
+      if hasattr(sensor, "grid"):
+        sensor.grid = self.grid
+
+
+def _nav_env_cfg(base: ManagerBasedRlEnvCfg, grid: BevGridCfg) -> NavEnvCfg:
+  """``NavEnvCfg`` with every field of ``base``."""
+  values = {f.name: getattr(base, f.name) for f in dataclasses.fields(base) if f.init}
+  return NavEnvCfg(**values, grid=grid)
+
 
 _VELOCITY_ONLY_REWARDS = (
   "track_linear_velocity",
@@ -51,7 +87,8 @@ _VELOCITY_ONLY_REWARDS = (
 )
 
 
-def _map_sensor(pattern: MapGridPatternCfg) -> MapRayCastSensorCfg:
+def _map_sensor(grid: BevGridCfg) -> MapRayCastSensorCfg:
+  pattern = MapGridPatternCfg(grid=grid)
   return MapRayCastSensorCfg(
     name=MAP_SENSOR,
     frame=ObjRef(type="body", name=BASE_BODY, entity="robot"),
@@ -69,7 +106,8 @@ def oracle_env_cfg(
   play: bool = False,
   num_rows: int = 10,
   map_source: Literal["cache", "rays"] = "cache",
-) -> ManagerBasedRlEnvCfg:
+  grid: BevGridCfg | None = None,
+) -> NavEnvCfg:
   """GuideOracle env config.
 
   Args:
@@ -80,7 +118,9 @@ def oracle_env_cfg(
     map_source: How the privileged maps see the static world: ``cache`` (a surface
       grid cast once, sampled per step; moving obstacles added analytically) or
       ``rays`` (one vertical ray per cell per step). See ``privileged_maps``.
+    grid: The grid of the maps and the student's view (default ``BevGridCfg()``).
   """
+  grid = grid if grid is not None else BevGridCfg()
   cfg = unitree_g1_rough_env_cfg(play=False)
   gen = nav_terrain_cfg(terrain, num_rows=num_rows, curriculum=not play)
   assert cfg.scene.terrain is not None
@@ -90,12 +130,11 @@ def oracle_env_cfg(
   # Scene: robot, moving obstacles, map rays, collision sensors.
   obstacles = make_moving_obstacle_cfgs(num_obstacles)
   cfg.scene.entities.update(obstacles)
-  pattern = MapGridPatternCfg()
   sensors = [s for s in cfg.scene.sensors or () if s.name != "terrain_scan"]
   # With the cache no rays are cast per step (the cache build and the reachability
   # rays use a BatchRaycaster, which brings its own BVH when no sensor has one).
   if map_source == "rays":
-    sensors.append(_map_sensor(pattern))
+    sensors.append(_map_sensor(grid))
   # One pass over the contact list each, instead of a MuJoCo contact sensor per
   # obstacle entity and per body (see focusnav.sensors.group_contact).
   sensors.append(GroupContactSensorCfg(name=OBSTACLE_CONTACT, groups=OBSTACLE_GROUPS))
@@ -123,7 +162,6 @@ def oracle_env_cfg(
   }
 
   # Observations: proprioception + c_t (1D) and the two maps (2D, [B, 2, H, W]).
-  shape = pattern.shape
   for group in ("actor", "critic"):
     terms = cfg.observations[group].terms
     terms.pop("height_scan", None)
@@ -137,9 +175,7 @@ def oracle_env_cfg(
         func=mdp.privileged_maps,
         params={
           "sensor_name": MAP_SENSOR,
-          "shape": shape,
           "source": map_source,
-          "pattern": pattern,
           "obstacle_names": tuple(obstacles),
         },
       )
@@ -199,12 +235,10 @@ def oracle_env_cfg(
     cfg.observations["actor"].enable_corruption = False
     cfg.events.pop("push_robot", None)
     cfg.curriculum = {}
-  return cfg
+  return _nav_env_cfg(cfg, grid)
 
 
-def scenario_env_cfg(
-  name: str, num_envs: int = 1, num_rows: int = 5
-) -> ManagerBasedRlEnvCfg:
+def scenario_env_cfg(name: str, num_envs: int = 1, num_rows: int = 5) -> NavEnvCfg:
   """Evaluation config of one of the four scenarios in ``SCENARIOS``."""
   if name not in SCENARIOS:
     raise ValueError(f"unknown scenario {name!r}; valid: {', '.join(SCENARIOS)}")
@@ -238,27 +272,28 @@ def student_env_cfg(
   noise: bool | None = None,
   lidar_max_points: int = 1536,
   lidar_voxel: float = 0.1,
-) -> ManagerBasedRlEnvCfg:
+  grid: BevGridCfg | None = None,
+) -> NavEnvCfg:
   """The oracle's world and rewards seen through the student's sensors (paper §IV-A).
 
   Observation groups:
     student: dict of S_p terms (``PROPRIO_TERMS``), ``command`` c_t [B, 4] and
       ``cloud`` P_LC [B, P, 5] (``CLOUD_CHANNELS``: x, y, z, valid, source).
     teacher: the oracle's actor observations, unchanged (``maps`` as for the oracle).
-    ground_truth: ``traversability`` I_t [B, 40, 40] and ``stability`` S_m [B, 1].
+    ground_truth: ``traversability`` I_t [B, H, W] and ``stability`` S_m [B, 1].
 
   Args:
     terrain, num_obstacles, play, num_rows: As ``oracle_env_cfg``.
     noise: Sensor noise and randomisation; default on for training, off for play.
     lidar_max_points: LiDAR budget of P_LC after voxel downsampling.
     lidar_voxel: Voxel side of the LiDAR downsampling [m].
+    grid: As ``oracle_env_cfg``; the cloud is cropped to it.
   """
-  from focusnav.models.config import BevGridCfg
   from focusnav.sensors.noise import SensorNoiseCfg, exact
   from focusnav.sensors.student_sensors import DepthCameraSensorCfg, LidarSensorCfg
 
   cfg = oracle_env_cfg(
-    terrain, num_obstacles=num_obstacles, play=play, num_rows=num_rows
+    terrain, num_obstacles=num_obstacles, play=play, num_rows=num_rows, grid=grid
   )
   noisy = (not play) if noise is None else noise
   dt = cfg.sim.mujoco.timestep * cfg.decimation
@@ -287,7 +322,6 @@ def student_env_cfg(
     params={
       "lidar_name": LIDAR_SENSOR,
       "depth_name": DEPTH_SENSOR,
-      "grid": BevGridCfg(),
       "lidar_max_points": lidar_max_points,
     },
   )
@@ -307,4 +341,5 @@ def student_env_cfg(
     concatenate_terms=False,
     enable_corruption=False,
   )
+  cfg.bind_grid()
   return cfg

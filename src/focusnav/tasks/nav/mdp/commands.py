@@ -16,6 +16,7 @@ import torch
 from mjlab.managers.command_manager import CommandTerm, CommandTermCfg
 from mjlab.utils.lab_api.math import quat_apply_inverse, yaw_quat
 
+from focusnav.geom_groups import PILLAR_GROUP, TERRAIN_GROUP
 from focusnav.obstacles.trajectories import sample_segments
 from focusnav.sensors.raycast import BatchRaycaster
 from focusnav.stability import stability_metric
@@ -24,7 +25,6 @@ from focusnav.tasks.nav.mdp.reachability import (
   non_traversable_along_line,
   project_goal_index,
 )
-from focusnav.terrains.geom_groups import PILLAR_GROUP, TERRAIN_GROUP
 
 if TYPE_CHECKING:
   from mjlab.entity import Entity

@@ -10,8 +10,7 @@ from typing import TYPE_CHECKING
 import torch
 import torch.nn.functional as F
 
-from focusnav.models.config import BevGridCfg
-from focusnav.terrains.geom_groups import OBSTACLE_GROUPS
+from focusnav.geom_groups import OBSTACLE_GROUPS
 
 if TYPE_CHECKING:
   from mjlab.envs import ManagerBasedRlEnv
@@ -82,20 +81,58 @@ def _surface_cache(sim, resolution: float):
   return cache
 
 
+def _base_yaw(quat: torch.Tensor) -> torch.Tensor:
+  """[B] yaw [rad] of base orientations [B, 4] (w, x, y, z)."""
+  return torch.atan2(
+    2 * (quat[:, 0] * quat[:, 3] + quat[:, 1] * quat[:, 2]),
+    1 - 2 * (quat[:, 2] ** 2 + quat[:, 3] ** 2),
+  )
+
+
+class _MapMemo:
+  """The last maps computed on a simulation and the state they were computed from.
+
+  The maps are a function of the robot's root pose and the moving obstacles' positions
+  (the static world is fixed), so a second map term on the same state, such as the
+  student task's ``ground_truth`` traversability next to the teacher's ``maps``,
+  reuses the first's result instead of computing it again.
+  """
+
+  def __init__(self) -> None:
+    self.key: tuple | None = None
+    self.state: list[torch.Tensor] = []
+    self.maps: torch.Tensor | None = None
+
+  def get(self, key: tuple, state: list[torch.Tensor]) -> torch.Tensor | None:
+    if self.key != key or len(state) != len(self.state):
+      return None
+    if all(torch.equal(a, b) for a, b in zip(state, self.state, strict=True)):
+      return self.maps
+    return None
+
+  def put(self, key: tuple, state: list[torch.Tensor], maps: torch.Tensor) -> None:
+    self.key, self.state, self.maps = key, [t.clone() for t in state], maps
+
+
+_MAP_MEMOS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
 class privileged_maps:
-  """[B, 2, H, W] stacked (I_e, I_t), robot-centred and yaw-aligned.
+  """[B, 2, H, W] stacked (I_e, I_t), robot-centred and yaw-aligned, on the env's grid
+  (``env.cfg.grid``, ``focusnav.grid``).
 
   Channel 0 is the elevation relative to the pelvis [m]; channel 1 the
   traversability (1 = traversable). Cell (i, j) is at x = x_min + (i + 0.5) res
-  forward, y = y_min + (j + 0.5) res left (see ``MapGridPatternCfg``). Obstacles are
-  the geoms in ``OBSTACLE_GROUPS`` (pillars and moving obstacles at their current pose).
+  forward, y = y_min + (j + 0.5) res left. Obstacles are the geoms in
+  ``OBSTACLE_GROUPS`` (pillars and moving obstacles at their current pose).
 
   ``source="cache"`` (default) samples the first static surface under each cell centre
   from a ``StaticSurfaceCache`` and adds the moving obstacles (``obstacle_names``) at
   their current pose: the disc or box footprint, topped at its height, wherever it is
   above the ground. ``source="rays"`` casts one vertical ray per cell every step
-  (``sensor_name``, a ``MapRayCastSensor`` with the full pattern); the two agree
-  (``tests/test_env.py``), the cache is cheaper.
+  (``sensor_name``, a ``MapRayCastSensor`` with the grid's pattern); the two agree
+  (``tests/test_env.py``), the cache is cheaper. With the cache, every map term of a
+  simulation shares one computation per state (``_MapMemo``).
   """
 
   def __init__(self, cfg: ObservationTermCfg, env: ManagerBasedRlEnv) -> None:
@@ -117,16 +154,13 @@ class privileged_maps:
     obstacle = (ids >= 0) & self._is_obstacle[ids.clamp(min=0)]
     return top.view(-1, *shape), obstacle.view(-1, *shape), data.pos_w[:, 2]
 
-  def _surface_from_cache(self, env, pattern, obstacle_names, resolution):
+  def _surface_from_cache(self, env, grid, obstacle_names, resolution):
     if self._cache is None:
       self._cache = _surface_cache(env.sim, resolution)
-      self._centres = pattern.cell_centers(env.device)  # [H, W, 2] yaw frame
+      self._centres = grid.cell_centers(env.device)  # [H, W, 2] yaw frame
     robot = env.scene["robot"].data
-    pos, quat = robot.root_link_pos_w, robot.root_link_quat_w
-    yaw = torch.atan2(
-      2 * (quat[:, 0] * quat[:, 3] + quat[:, 1] * quat[:, 2]),
-      1 - 2 * (quat[:, 2] ** 2 + quat[:, 3] ** 2),
-    )
+    pos = robot.root_link_pos_w
+    yaw = _base_yaw(robot.root_link_quat_w)
     c, s = yaw.cos()[:, None, None], yaw.sin()[:, None, None]
     cx, cy = self._centres[..., 0], self._centres[..., 1]
     xy = torch.stack(
@@ -139,11 +173,11 @@ class privileged_maps:
     top, obstacle = self._cache.sample(xy)
     if obstacle_names:
       top, obstacle = self._draw_obstacles(
-        env, obstacle_names, pattern, xy, top, obstacle, pos, c, s
+        env, obstacle_names, grid, xy, top, obstacle, pos, c, s
       )
     return top, obstacle, pos[:, 2]
 
-  def _draw_obstacles(self, env, names, pattern, xy, top, obstacle, pos, c, s):
+  def _draw_obstacles(self, env, names, grid, xy, top, obstacle, pos, c, s):
     """The moving obstacles' footprints, topped at their heights, where above the
     surface: a cell's height becomes the highest of its surface (void = none) and the
     tops of the obstacles covering it, and it is an obstacle if any of those tops is
@@ -151,7 +185,7 @@ class privileged_maps:
     footprint fits in it), all obstacles at once; ``top`` and ``obstacle`` [B, H, W]
     are updated in place and returned."""
     b, h, w = top.shape
-    res = pattern.resolution
+    res = grid.xy_resolution
     dev = top.device
     obs = [env.scene[name] for name in names]
     if self._shapes is None:  # per obstacle: cylinder?, half extents x, y, height
@@ -177,8 +211,8 @@ class privileged_maps:
     c, s = c.view(b, 1), s.view(b, 1)
     u = c * d[..., 0] + s * d[..., 1]  # [B, O] obstacle centres, yaw frame [m]
     v = -s * d[..., 0] + c * d[..., 1]
-    i = torch.floor((u - pattern.x_range[0]) / res).long()[..., None] + di
-    j = torch.floor((v - pattern.y_range[0]) / res).long()[..., None] + dj
+    i = torch.floor((u - grid.x_range[0]) / res).long()[..., None] + di
+    j = torch.floor((v - grid.y_range[0]) / res).long()[..., None] + dj
     valid = (i >= 0) & (i < h) & (j >= 0) & (j < w)  # [B, O, M]
     flat = (i * w + j).clamp(0, h * w - 1)
     cell = torch.gather(
@@ -205,23 +239,35 @@ class privileged_maps:
   def __call__(
     self,
     env: ManagerBasedRlEnv,
-    sensor_name: str,
-    shape: tuple[int, int],
+    sensor_name: str = "",
     gap_depth: float = 0.5,
     gap_radius_cells: int = 3,
     source: str = "cache",
-    pattern=None,
     obstacle_names: tuple[str, ...] = (),
     resolution: float = 0.05,
   ) -> torch.Tensor:
+    grid = env.cfg.grid
     if source == "rays":
-      top, obstacle, base_z = self._surface_from_rays(env, sensor_name, shape)
-    elif source == "cache":
-      top, obstacle, base_z = self._surface_from_cache(
-        env, pattern, obstacle_names, resolution
-      )
-    else:
+      top, obstacle, base_z = self._surface_from_rays(env, sensor_name, grid.map_shape)
+      return self._maps(top, obstacle, base_z, gap_depth, gap_radius_cells)
+    if source != "cache":
       raise ValueError(f"map source must be 'cache' or 'rays', got {source!r}")
+    robot = env.scene["robot"].data
+    state = [robot.root_link_pos_w, robot.root_link_quat_w]
+    state += [env.scene[name].pos_w for name in obstacle_names]
+    key = (gap_depth, gap_radius_cells, tuple(obstacle_names), resolution)
+    memo = _MAP_MEMOS.setdefault(env.sim, _MapMemo())
+    maps = memo.get(key, state)
+    if maps is None:
+      top, obstacle, base_z = self._surface_from_cache(
+        env, grid, obstacle_names, resolution
+      )
+      maps = self._maps(top, obstacle, base_z, gap_depth, gap_radius_cells)
+      memo.put(key, state, maps)
+    return maps
+
+  @staticmethod
+  def _maps(top, obstacle, base_z, gap_depth, gap_radius_cells) -> torch.Tensor:
     ie, it = elevation_and_traversability(
       top, obstacle, base_z.view(-1, 1, 1), gap_depth, gap_radius_cells
     )
@@ -230,19 +276,16 @@ class privileged_maps:
 
 # --- student and ground-truth terms ---------------------------------------------------
 
-CLOUD_CHANNELS = ("x", "y", "z", "valid", "source")
-"""Channels of the ``fused_point_cloud`` term."""
-
 
 def fused_point_cloud(
   env: ManagerBasedRlEnv,
   lidar_name: str,
   depth_name: str,
-  grid: BevGridCfg,
   lidar_max_points: int,
 ) -> torch.Tensor:
-  """P_LC (eq. 5, §IV-A.2) as [B, P, 5]: (x, y, z) in the yaw frame with z relative to
-  the base [m], valid (1/0) and source (0 LiDAR, 1 depth); P = lidar_max_points + H*W.
+  """P_LC (eq. 5, §IV-A.2) as [B, P, 5] in the ``focusnav.cloud_layout`` channels:
+  (x, y, z) in the yaw frame with z relative to the base [m], valid, source; cropped
+  to the env's grid; P = lidar_max_points + depth pixels.
   """
   from focusnav.sensors.point_cloud import fuse_point_cloud
   from focusnav.sensors.student_sensors import depth_points_w
@@ -250,29 +293,17 @@ def fused_point_cloud(
   lidar = env.scene[lidar_name].data
   depth_w, depth_ok = depth_points_w(env.scene[depth_name].data)
   robot = env.scene["robot"].data
-  quat = robot.root_link_quat_w
-  yaw = torch.atan2(
-    2 * (quat[:, 0] * quat[:, 3] + quat[:, 1] * quat[:, 2]),
-    1 - 2 * (quat[:, 2] ** 2 + quat[:, 3] ** 2),
-  )
   cloud = fuse_point_cloud(
     lidar.cloud_w,
     lidar.cloud_valid,
     depth_w,
     depth_ok,
     robot.root_link_pos_w,
-    yaw,
-    grid,
+    _base_yaw(robot.root_link_quat_w),
+    env.cfg.grid,
     lidar_max_points,
   )
-  return torch.cat(
-    [
-      cloud.points,
-      cloud.mask.unsqueeze(-1).float(),
-      cloud.source.unsqueeze(-1).float(),
-    ],
-    dim=-1,
-  )
+  return cloud.packed()
 
 
 class traversability_map(privileged_maps):

@@ -13,6 +13,8 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+from focusnav.bench.common import finish
+
 
 @dataclass
 class PolicyBenchConfig:
@@ -85,8 +87,6 @@ def _bench_one(method: str, cfg: PolicyBenchConfig, tmp: Path) -> dict:
 
 def bench_policy(cfg: PolicyBenchConfig, progress=print) -> dict:
   """``{method: {params, torch_ms, onnx_ms, batch4096_samples_per_s}}`` plus context."""
-  import json
-
   import onnxruntime
   import torch
 
@@ -102,8 +102,4 @@ def bench_policy(cfg: PolicyBenchConfig, progress=print) -> dict:
   result["num_points"] = cfg.num_points
   result["torch"] = torch.__version__
   result["onnxruntime"] = onnxruntime.__version__
-  if cfg.json:
-    path = Path(cfg.json)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(result, indent=2))
-  return result
+  return finish(result, cfg.json)

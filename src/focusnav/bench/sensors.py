@@ -3,11 +3,10 @@
 
 from __future__ import annotations
 
-import json
-import statistics
 import time
 from dataclasses import dataclass
-from pathlib import Path
+
+from focusnav.bench.common import TimedEnv, finish, window_ratios
 
 
 @dataclass
@@ -106,37 +105,28 @@ def _multiray_rate(env) -> float:
 
 
 def bench_sensors(cfg: SensorBenchConfig) -> dict:
-  import mjlab.tasks  # noqa: F401
-
-  import focusnav.tasks  # noqa: F401
-  from focusnav.cli import default_device
-  from focusnav.evaluation.bench import _Timed
   from focusnav.tasks.nav import ORACLE_ROUGH, STUDENT_ROUGH
+  from focusnav.workflows.common import default_device
 
   device = cfg.device or default_device()
-  student = _Timed(STUDENT_ROUGH, cfg, device)
-  oracle = _Timed(ORACLE_ROUGH, cfg, device)
+  student = TimedEnv(STUDENT_ROUGH, cfg.num_envs, device, cfg.warmup)
+  oracle = TimedEnv(ORACLE_ROUGH, cfg.num_envs, device, cfg.warmup)
   rays_per_s, rays = _cast_rate(student.env, cfg.cast_repeats)
   multiray = _multiray_rate(student.env)
   for _ in range(cfg.rounds):
     oracle.window(cfg.steps)
     student.window(cfg.steps)
-  s_rate = statistics.median(student.rates)
-  o_rate = statistics.median(oracle.rates)
   result = {
     "rays_per_s": round(rays_per_s),
     "mj_multiray_rays_per_s": round(multiray),
     "rays_per_cast": rays,
-    "student_env_steps_per_s": round(s_rate, 1),
-    "oracle_env_steps_per_s": round(o_rate, 1),
-    "student_over_oracle": round(s_rate / o_rate, 3),
+    "student_env_steps_per_s": round(student.median, 1),
+    "oracle_env_steps_per_s": round(oracle.median, 1),
+    "student_over_oracle": round(student.median / oracle.median, 3),
     "num_envs": cfg.num_envs,
     "device": device,
-    "window_ratios": [
-      round(a / b, 3) for a, b in zip(student.rates, oracle.rates, strict=True)
-    ],
+    "window_ratios": window_ratios(student.rates, oracle.rates),
   }
-  if cfg.json:
-    Path(cfg.json).parent.mkdir(parents=True, exist_ok=True)
-    Path(cfg.json).write_text(json.dumps(result, indent=2))
-  return result
+  student.close()
+  oracle.close()
+  return finish(result, cfg.json)

@@ -9,11 +9,10 @@ hits all of them alike."""
 
 from __future__ import annotations
 
-import json
 import statistics
-import time
 from dataclasses import dataclass, field
-from pathlib import Path
+
+from focusnav.bench.common import TimedEnv, finish, rate
 
 
 @dataclass
@@ -31,31 +30,47 @@ class BackendBenchConfig:
   """Write the result to this file."""
 
 
-def _env(task: str, num_envs: int, backend: str, threads: int):
-  import torch
-  from mjlab.envs import ManagerBasedRlEnv
-  from mjlab.tasks.registry import load_env_cfg
+def physics_only(sim, nsubsteps: int, lockstep: bool = False) -> None:
+  """``nsubsteps`` x ``mj_step`` + ``mj_forward`` per env of a ``MujocoCSimulation``
+  on its workers, with no copies to mjlab's storage. Per env back to back by default;
+  ``lockstep=True`` runs each sub-step for all envs before the next, the order an env
+  steps in since mjlab runs its managers between sub-steps."""
+  import mujoco
 
-  cfg = load_env_cfg(task)
-  cfg.scene.num_envs = num_envs
-  cfg.sim.backend = backend
-  cfg.sim.num_threads = threads
-  env = ManagerBasedRlEnv(cfg, device="cpu")
-  env.reset()
-  action = torch.zeros(num_envs, env.action_manager.total_action_dim)
-  env.step(action)
-  return env, action
+  from focusnav.sim.mujoco_c.state import STATE_SPEC
 
+  state = sim.integration_state
+  set_state, get_state = mujoco.mj_setState, mujoco.mj_getState
 
-def _rate(fn, num_envs: int, steps: int) -> float:
-  t = time.perf_counter()
-  for _ in range(steps):
-    fn()
-  return steps * num_envs / (time.perf_counter() - t)
+  def per_env(k: int, lo: int, hi: int) -> None:
+    m, d = sim.worker(k)
+    for i in range(lo, hi):
+      set_state(m, d, state[i], STATE_SPEC)
+      for _ in range(nsubsteps):
+        mujoco.mj_step(m, d)
+      mujoco.mj_forward(m, d)
+      get_state(m, d, state[i], STATE_SPEC)
+
+  def one(fn, keep: bool):
+    def work(k: int, lo: int, hi: int) -> None:
+      m, d = sim.worker(k)
+      for i in range(lo, hi):
+        set_state(m, d, state[i], STATE_SPEC)
+        fn(m, d)
+        if keep:
+          get_state(m, d, state[i], STATE_SPEC)
+
+    return work
+
+  if lockstep:
+    for _ in range(nsubsteps):
+      sim.parallel(one(mujoco.mj_step, keep=True))
+    sim.parallel(one(mujoco.mj_forward, keep=False))
+  else:
+    sim.parallel(per_env)
 
 
 def bench_backend(cfg: BackendBenchConfig, progress=print) -> dict:
-  import focusnav.tasks  # noqa: F401
   from focusnav.tasks.nav import ORACLE_ROUGH
 
   result: dict = {"task": ORACLE_ROUGH, "device": "cpu"}
@@ -63,21 +78,22 @@ def bench_backend(cfg: BackendBenchConfig, progress=print) -> dict:
   for n in cfg.num_envs:
     k = steps.get(n, 4)
     progress(f"[bench backend] {n} envs ...")
-    warp, wa = _env(ORACLE_ROUGH, n, "warp", cfg.num_threads)
-    c, ca = _env(ORACLE_ROUGH, n, "mujoco-c", cfg.num_threads)
-    decimation = c.cfg.decimation
-    rates: dict[str, list[float]] = {"warp": [], "c": [], "physics": [], "lock": []}
-    sim = c.sim
+    warp = TimedEnv(ORACLE_ROUGH, n, "cpu", warmup=1, backend="warp")
+    c = TimedEnv(
+      ORACLE_ROUGH, n, "cpu", warmup=1, backend="mujoco-c", num_threads=cfg.num_threads
+    )
+    decimation = c.env.cfg.decimation
+    sim = c.env.sim
+    rates: dict[str, list[float]] = {"physics": [], "lock": []}
     for _ in range(cfg.rounds):
-      rates["warp"].append(_rate(lambda: warp.step(wa), n, k))  # noqa: B023
-      rates["c"].append(_rate(lambda: c.step(ca), n, 4 * k))  # noqa: B023
-      rates["physics"].append(
-        _rate(lambda: sim.physics_only(decimation), n, 4 * k)  # noqa: B023
-      )
+      warp.window(k)
+      c.window(4 * k)
+      rates["physics"].append(rate(lambda: physics_only(sim, decimation), n, 4 * k))  # noqa: B023
       rates["lock"].append(
-        _rate(lambda: sim.physics_only(decimation, lockstep=True), n, 4 * k)  # noqa: B023
+        rate(lambda: physics_only(sim, decimation, lockstep=True), n, 4 * k)  # noqa: B023
       )
     med = {key: statistics.median(v) for key, v in rates.items()}
+    med["warp"], med["c"] = warp.median, c.median
     result[str(n)] = {
       "warp_env_steps_per_s": round(med["warp"], 1),
       "c_env_steps_per_s": round(med["c"], 1),
@@ -87,11 +103,8 @@ def bench_backend(cfg: BackendBenchConfig, progress=print) -> dict:
       # Extra: physics alone in the order an env steps (all envs per sub-step).
       "c_physics_lockstep_env_steps_per_s": round(med["lock"], 1),
       "fraction_of_lockstep_limit": round(med["c"] / med["lock"], 3),
-      "threads": c.sim.num_threads,
+      "threads": sim.num_threads,
     }
     warp.close()
     c.close()
-  if cfg.json:
-    Path(cfg.json).parent.mkdir(parents=True, exist_ok=True)
-    Path(cfg.json).write_text(json.dumps(result, indent=2))
-  return result
+  return finish(result, cfg.json)

@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
-import json
 import time
+from dataclasses import dataclass, field
 from datetime import datetime
 from pathlib import Path
+
+from focusnav.io import write_json
+from focusnav.workflows.common import default_device
 
 DISCLAIMER = (
   "NOTE: this is a few PPO iterations on a CPU with a handful of envs. It checks the\n"
@@ -15,16 +18,44 @@ DISCLAIMER = (
 )
 
 
-def run_demo(cfg) -> Path:
-  """Train briefly on the rough world, then play one episode in each scenario."""
+@dataclass
+class DemoConfig:
+  """Small CPU demo: train the oracle briefly, then play one episode per scenario."""
+
+  num_envs: int = 4
+  """Training envs."""
+  iterations: int = 3
+  """PPO iterations (a few CPU iterations do not make a walking policy)."""
+  out: str = "runs/demo"
+  """Output root; each run writes ``<out>/<time>/``."""
+  device: str | None = None
+  backend: str | None = None
+  """Physics backend (warp or mujoco-c); default mujoco-c on a CPU, warp on a GPU."""
+  scenarios: tuple[str, ...] = field(
+    default_factory=lambda: (
+      "flat-static",
+      "flat-dynamic",
+      "unstructured-static",
+      "unstructured-dynamic",
+    )
+  )
+
+
+def run_demo(cfg: DemoConfig) -> Path:
+  """Train briefly on the rough world, then play one episode in each scenario.
+
+  Returns the run directory: one top-down PNG per scenario, ``metrics.json`` and the
+  training run under ``train/``.
+  """
   from mjlab.tasks.registry import load_env_cfg, load_rl_cfg
 
-  from focusnav.cli import TrainConfig, default_device, play, run_train
   from focusnav.evaluation.rollout import format_table, summarize
   from focusnav.evaluation.topdown import plot_topdown, tile_heightmap
   from focusnav.learning.checkpoint import checkpoints_in
   from focusnav.tasks.nav import ORACLE_ROUGH
   from focusnav.tasks.nav.env_cfgs import GOAL, scenario_env_cfg
+  from focusnav.workflows.play import play
+  from focusnav.workflows.train import TrainConfig, run_train
 
   t0 = time.time()
   device = cfg.device or default_device()
@@ -54,7 +85,9 @@ def run_demo(cfg) -> Path:
     print(f"[demo] 2/2 scenario {i}/{len(cfg.scenarios)}: {name}")
     sc_cfg = scenario_env_cfg(name, num_envs=1, num_rows=2)
     sc_cfg.sim.backend = backend
-    episodes, track, env = play(sc_cfg, train.agent, str(checkpoint), 1, device)
+    episodes, track, env = play(
+      ORACLE_ROUGH, sc_cfg, train.agent, str(checkpoint), 1, device
+    )
     base = env.unwrapped
     half = base.command_manager.get_term(GOAL).cfg.tile_half
     heights, pillars, extent = tile_heightmap(base, 0, half)
@@ -79,7 +112,7 @@ def run_demo(cfg) -> Path:
     "figures": figures,
     "wall_time_s": round(time.time() - t0, 1),
   }
-  (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
+  write_json(metrics, out / "metrics.json")
   print(format_table(rows))
   print(DISCLAIMER)
   print(f"[demo] wrote {out} ({metrics['wall_time_s']} s)")

@@ -1,0 +1,31 @@
+"""``focusnav bench``: measured figures as JSON, each against a baseline run in the
+same process (ratios, not absolute times). Benchmarks are not tests: they time, and
+report; ``docs/benchmarks.md`` says what each column means."""
+
+BENCHES: dict[str, tuple[str, str, str, str]] = {
+  "env": (
+    "focusnav.bench.env",
+    "EnvBenchConfig",
+    "bench_env",
+    "env-steps/s of the oracle task next to mjlab's G1 rough task",
+  ),
+  "sensors": (
+    "focusnav.bench.sensors",
+    "SensorBenchConfig",
+    "bench_sensors",
+    "LiDAR + depth rays/s next to mj_multiRay; student vs oracle env-steps/s",
+  ),
+  "backend": (
+    "focusnav.bench.backend",
+    "BackendBenchConfig",
+    "bench_backend",
+    "oracle env-steps/s on MuJoCo Warp and MuJoCo C, and C physics alone",
+  ),
+  "policy": (
+    "focusnav.bench.policy",
+    "PolicyBenchConfig",
+    "bench_policy",
+    "student latency, parameters and batch throughput of the four variants",
+  ),
+}
+"""Name -> (module, config class, function, what it measures); imported when run."""

@@ -1,0 +1,51 @@
+"""Configs are plain data, and the one grid reaches everything that uses it."""
+
+import dataclasses
+
+import pytest
+import torch
+import yaml
+from mjlab.tasks.registry import load_env_cfg
+
+from focusnav.io import plain_data, write_yaml
+from focusnav.tasks.nav import STUDENT_ROUGH
+from focusnav.tasks.nav.env_cfgs import LIDAR_SENSOR
+
+
+def test_plain_data_refuses_a_runtime_object_naming_the_field():
+  @dataclasses.dataclass
+  class Holder:
+    table: object
+
+  with pytest.raises(TypeError, match=r"cfg\.table: Tensor"):
+    plain_data(Holder(torch.zeros(3)))
+  assert plain_data({"a": (1, 2.5, None), "f": len, "s": slice(None)}) == {
+    "a": [1, 2.5, None],
+    "f": "builtins.len",
+    "s": "slice(None, None, None)",
+  }
+
+
+def test_student_task_config_writes_plain_yaml(tmp_path):
+  cfg = load_env_cfg(STUDENT_ROUGH)
+  text = write_yaml(cfg, tmp_path / "env.yaml").read_text()
+  assert "!!" not in text and len(text.encode()) < 100_000
+  data = yaml.safe_load(text)
+  assert data["grid"]["x_range"] == [-1.0, 3.0]
+  lidar = next(s for s in data["scene"]["sensors"] if s["name"] == LIDAR_SENSOR)
+  assert lidar["pattern"]["rays_per_frame"] == 20_000
+
+
+def test_a_grid_flag_reaches_the_maps_the_crop_and_the_lidar():
+  from focusnav.cli import _parse_task_config
+  from focusnav.workflows.train import TrainConfig
+
+  _, cfg = _parse_task_config(
+    [STUDENT_ROUGH, "--env.grid.x-range", "(-1, 5)"], "train", TrainConfig, play=False
+  )
+  grid = cfg.env.grid
+  assert grid.x_range == (-1.0, 5.0) and grid.map_shape == (60, 40)
+  lidar = next(s for s in cfg.env.scene.sensors if s.name == LIDAR_SENSOR)
+  assert lidar.grid is grid
+  assert lidar.cloud_radius == pytest.approx(grid.reach + 1.0)
+  assert grid.reach == pytest.approx((5**2 + 2**2) ** 0.5)
