@@ -6,7 +6,7 @@ STAMP := $(VENV)/.installed
 # CPU default. On a CUDA machine: make install TORCH_SPEC="torch torchvision"
 TORCH_SPEC ?= torch==2.13.0 torchvision==0.28.0
 
-.PHONY: install demo test lint bench clean
+.PHONY: install demo test test-fast lint bench clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -22,9 +22,12 @@ demo: $(STAMP)
 test: $(STAMP)
 	$(BIN)/python -m pytest tests
 
+test-fast: $(STAMP)
+	$(BIN)/python -m pytest tests -m "not slow"
+
 lint: $(STAMP)
-	$(BIN)/ruff check src tests benchmarks
-	$(BIN)/ruff format --check src tests benchmarks
+	$(BIN)/ruff check src tests
+	$(BIN)/ruff format --check src tests
 
 bench: $(STAMP)
 	$(BIN)/focusnav bench env --json runs/bench/env.json

@@ -4,11 +4,11 @@ import pytest
 import torch
 from conftest import assert_nan_resets_only_that_env, known_scene_cfg
 from mjlab.envs import ManagerBasedRlEnv
-from mjlab.tasks.registry import load_env_cfg
 
 from focusnav.sim import MujocoCSimulation
-from focusnav.tasks.nav import ORACLE_FLAT, ORACLE_ROUGH, STUDENT_ROUGH
 from focusnav.tasks.nav.env_cfgs import MAP_SENSOR
+
+pytestmark = pytest.mark.slow  # builds simulated worlds
 
 
 def zero_action(env):
@@ -103,23 +103,6 @@ def test_per_env_randomised_model_fields_match_warp(pair):
   c.step(zero_action(c))  # no longer randomised: every worker model is restored
   original = float(c.sim.mj_model.body_mass[torso])
   assert [float(m.body_mass[torso]) for m in c.sim._models] == [original] * 2
-
-
-@pytest.mark.parametrize("task", [ORACLE_FLAT, ORACLE_ROUGH, STUDENT_ROUGH])
-def test_every_task_steps_on_the_c_backend(task):
-  cfg = load_env_cfg(task)
-  cfg.scene.num_envs = 2
-  cfg.scene.terrain.terrain_generator.num_rows = 1
-  cfg.scene.terrain.max_init_terrain_level = 0
-  cfg.sim.backend = "mujoco-c"
-  env = ManagerBasedRlEnv(cfg, device="cpu")
-  obs, _ = env.reset()
-  for _ in range(5):
-    obs, rew, *_ = env.step(zero_action(env))
-  flat = [v for v in obs.values() if isinstance(v, torch.Tensor)]
-  flat += [t for v in obs.values() if isinstance(v, dict) for t in v.values()]
-  assert all(torch.isfinite(t).all() for t in flat) and torch.isfinite(rew).all()
-  env.close()
 
 
 def test_reset_matches_mujoco_warp_reset_data(pair):

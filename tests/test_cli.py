@@ -15,6 +15,8 @@ from focusnav.tasks.nav import ORACLE_FLAT, ORACLE_ROUGH
 from focusnav.workflows.play import play
 from focusnav.workflows.train import TrainConfig, run_train
 
+pytestmark = pytest.mark.slow  # builds simulated worlds and starts subprocesses
+
 
 def small_cfg(tmp_path: Path, iterations: int = 2) -> TrainConfig:
   env = load_env_cfg(ORACLE_FLAT)
@@ -82,6 +84,29 @@ def test_play_loads_checkpoint_and_reports_metrics(trained):
   assert abs(track.robot_xy[0] - track.start_xy).max() < 1e-4
   for xy in track.obstacles_xy.values():
     assert abs(xy[-1] - xy[0]).max() > 0.05
+
+
+def test_runner_reads_a_checkpoint_once(trained, monkeypatch):
+  from pathlib import Path as _Path
+
+  from focusnav.workflows.common import build_env, build_runner
+
+  cfg, run_dir = trained
+  env_cfg = load_env_cfg(ORACLE_FLAT, play=True)
+  env_cfg.scene.num_envs = 1
+  env_cfg.scene.terrain.terrain_generator.num_rows = 1
+  env = build_env(env_cfg, "cpu")
+  try:
+    runner = build_runner(ORACLE_FLAT, env, cfg.agent, None, "cpu")
+    reads, loads = [], []
+    read_bytes, load = _Path.read_bytes, torch.load
+    monkeypatch.setattr(_Path, "read_bytes", lambda p: reads.append(p) or read_bytes(p))
+    monkeypatch.setattr(torch, "load", lambda *a, **k: loads.append(1) or load(*a, **k))
+    runner.load(str(checkpoints_in(run_dir)[-1]))
+  finally:
+    env.close()
+  assert len(reads) == 1 and len(loads) == 1
+  assert runner.current_learning_iteration == 1
 
 
 def test_checkpoint_of_other_shape_names_the_tensor(trained, tmp_path):

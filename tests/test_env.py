@@ -10,13 +10,13 @@ from conftest import (
   assert_nan_resets_only_that_env,
 )
 from mjlab.envs import ManagerBasedRlEnv
-from mjlab.tasks.registry import load_env_cfg
 
 from focusnav.geom_groups import PILLAR_GROUP, TERRAIN_GROUP
 from focusnav.grid import BevGridCfg
-from focusnav.tasks.nav import ORACLE_FLAT, ORACLE_ROUGH
 from focusnav.tasks.nav.env_cfgs import GOAL, ILLEGAL_CONTACT, OBSTACLE_CONTACT
 from focusnav.tasks.nav.mdp import state_blow_up
+
+pytestmark = pytest.mark.slow  # builds simulated worlds
 
 GRID = BevGridCfg()
 
@@ -189,24 +189,6 @@ def test_nan_in_one_env_resets_only_that_env(known_env):
   env.sim.data.qvel[0, 0] = 5.0e3
   assert state_blow_up(env).tolist() == [True, False]
   assert env.termination_manager.get_term_cfg("state_blow_up").time_out is False
-
-
-@pytest.mark.parametrize("task", [ORACLE_FLAT, ORACLE_ROUGH])
-@pytest.mark.parametrize("play", [False, True])
-def test_registered_tasks_step_without_nan(task, play):
-  cfg = load_env_cfg(task, play=play)
-  cfg.scene.num_envs = 2
-  cfg.scene.terrain.terrain_generator.num_rows = 1
-  cfg.scene.terrain.max_init_terrain_level = 0
-  env = ManagerBasedRlEnv(cfg, device="cpu")
-  obs, _ = env.reset()
-  assert obs["maps"].shape == (2, 2, 40, 40)
-  assert obs["actor"].shape[-1] == env.observation_manager.group_obs_dim["actor"][0]
-  for _ in range(5):
-    obs, rew, *_ = env.step(zero_action(env))
-    assert all(torch.isfinite(v).all() for v in obs.values())
-    assert torch.isfinite(rew).all()
-  env.close()
 
 
 def test_episode_metrics_of_a_finished_episode(known_env):

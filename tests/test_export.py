@@ -17,6 +17,7 @@ from focusnav.models import METHODS, StudentModelCfg, StudentPolicy
 from focusnav.models.checkpoint import load_student, save_student
 
 
+@pytest.mark.slow  # runs the ONNX exporter (about 10 s per variant)
 @pytest.mark.parametrize("method", METHODS)
 def test_onnx_matches_torch_and_survives_an_empty_cloud(method, tmp_path):
   torch.manual_seed(0)
@@ -63,6 +64,7 @@ def test_checkpoint_of_another_variant_or_size_is_refused(tmp_path):
     load_student(tmp_path / "missing.pt")
 
 
+@pytest.mark.slow  # runs the ONNX exporter
 def test_export_cli(tmp_path, capsys):
   path = tmp_path / "wgsca.pt"
   policy = StudentPolicy(StudentModelCfg(method="wgsca_only"))

@@ -15,6 +15,8 @@ from conftest import PILLAR_TOP, PILLAR_XY, known_scene_cfg
 from focusnav.geom_groups import OBSTACLE_GROUPS, PILLAR_GROUP, TERRAIN_GROUP
 from focusnav.sensors.raycast import BatchRaycaster
 
+pytestmark = pytest.mark.slow  # builds simulated worlds
+
 
 @pytest.fixture(scope="module")
 def rays_env():

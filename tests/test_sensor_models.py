@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import torch
 
-from focusnav.models.config import BevGridCfg
+from focusnav.grid import BevGridCfg
 from focusnav.sensors import Mid360Pattern
 from focusnav.sensors.lidar_pattern import Mid360PatternCfg, PatternFileError
 from focusnav.sensors.noise import SensorNoiseCfg, jitter_directions, noisy_ranges
@@ -224,3 +224,31 @@ def test_fusion_expresses_points_in_the_yaw_frame_and_crops():
     cloud.points[0, :2], torch.tensor([[0.0, -1.0, 0.0], [1.0, 0.0, -0.5]])
   )
   torch.testing.assert_close(cloud.points[0, 4], torch.tensor([0.5, -0.02, -0.7]))
+
+
+def test_delay_line_delivers_latency_frames_late_and_holds():
+  from focusnav.sensors.delay_line import DelayLine, FrameField
+
+  line = DelayLine(
+    1,
+    3,
+    {"x": FrameField((2,)), "rot": FrameField((2, 2), fill=torch.eye(2))},
+    "cpu",
+  )
+  assert torch.equal(line.read()["rot"], torch.eye(2).expand(3, 2, 2))
+  due = torch.tensor([True, False, True])
+  for value in (1.0, 2.0):
+    line.push(due, x=torch.full((2, 2), value), rot=torch.zeros(2, 2, 2))
+  x = line.read()["x"]
+  assert x[:, 0].tolist() == [1.0, 0.0, 1.0]  # one frame late; env 1 never captured
+  line.push(
+    torch.tensor([False, False, True]),
+    x=torch.full((1, 2), 3.0),
+    rot=torch.zeros(1, 2, 2),
+  )
+  assert line.read()["x"][:, 0].tolist() == [1.0, 0.0, 2.0]  # env 0 holds its frame
+  line.clear(torch.tensor([2]))
+  assert line.read()["x"][2].tolist() == [0.0, 0.0]
+  assert torch.equal(line.read()["rot"][2], torch.eye(2))
+  with pytest.raises(KeyError, match="fields"):
+    line.push(due, x=torch.zeros(2, 2))

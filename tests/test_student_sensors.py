@@ -11,12 +11,15 @@ from conftest import PILLAR_HALF, PILLAR_TOP, PILLAR_XY, STEP_HEIGHT, STEP_X
 from mjlab.envs import ManagerBasedRlEnv
 from mjlab.tasks.registry import load_env_cfg
 
+from focusnav.cloud_layout import VALID
 from focusnav.geom_groups import OBSTACLE_GROUPS, TERRAIN_GROUP
 from focusnav.sensors.lidar_pattern import Mid360PatternCfg
 from focusnav.sensors.noise import exact
 from focusnav.sensors.pinhole import OPTICAL_TO_LINK, ray_directions
 from focusnav.sensors.student_sensors import LidarSensorCfg
 from focusnav.tasks.nav.env_cfgs import DEPTH_SENSOR, LIDAR_SENSOR, PROPRIO_TERMS
+
+pytestmark = pytest.mark.slow  # builds simulated worlds
 
 TILE_HALF = 5.0
 
@@ -291,12 +294,14 @@ def test_full_dropout_gives_an_empty_masked_cloud():
   obs, *_ = env.step(zero_action(env))
   cloud = obs["student"]["cloud"]
   assert cloud.shape[1] == 1536 + 64 * 40
-  assert float(cloud[..., 3].sum()) == 0.0
+  assert float(cloud[..., VALID].sum()) == 0.0
   assert torch.isfinite(cloud).all()
   env.close()
 
 
-def test_student_task_observation_groups():
+def test_student_task_observation_groups(monkeypatch):
+  from focusnav.tasks.nav.mdp.observations import privileged_maps
+
   cfg = load_env_cfg("FocusNav-Student-Rough-Unitree-G1")
   cfg.scene.num_envs = 2
   cfg.scene.terrain.terrain_generator.num_rows = 1
@@ -310,7 +315,7 @@ def test_student_task_observation_groups():
   sp = sum(student[k].shape[-1] for k in PROPRIO_TERMS)
   assert sp == 93 and student["command"].shape == (2, 4)
   assert student["cloud"].shape == (2, 1536 + 64 * 40, 5)
-  assert student["cloud"][..., 3].sum() > 100
+  assert student["cloud"][..., VALID].sum() > 100
   assert obs["teacher"].shape == (
     2,
     env.observation_manager.group_obs_dim["teacher"][0],
@@ -321,6 +326,18 @@ def test_student_task_observation_groups():
   torch.testing.assert_close(gt["traversability"], obs["maps"][:, 1])
   assert gt["stability"].shape == (2, 1) and (gt["stability"] <= 1).all()
   assert torch.isfinite(rew).all()
+  # The teacher's maps and the ground-truth I_t share one computation per state.
+  calls = []
+  surface = privileged_maps._surface_from_cache
+  monkeypatch.setattr(
+    privileged_maps,
+    "_surface_from_cache",
+    lambda self, *a: calls.append(1) or surface(self, *a),
+  )
+  env.step(zero_action(env))
+  assert calls == [1]
+  env.observation_manager.compute()
+  assert calls == [1]  # same state: nothing recomputed
   env.close()
 
 

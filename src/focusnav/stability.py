@@ -10,9 +10,9 @@ import math
 import torch
 
 K1_DEFAULT = 1.0 / math.radians(15.0) ** 2
-"""k1 such that S_m = 0.5 at 15 deg tilt and no wobble (DESIGN.md)."""
+"""k1 such that S_m = 0.5 at 15 deg tilt and no wobble (``docs/design.md``)."""
 K2_DEFAULT = 1.0
-"""k2 such that S_m = 0.5 at 1 rad/s roll/pitch rate and no tilt (DESIGN.md)."""
+"""k2 such that S_m = 0.5 at 1 rad/s roll/pitch rate and no tilt (``docs/design.md``)."""
 
 
 def roll_pitch_from_gravity(projected_gravity_b: torch.Tensor) -> torch.Tensor:

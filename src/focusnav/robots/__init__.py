@@ -1,4 +1,4 @@
-"""Unitree G1 from mjlab's asset zoo, and the sensor mounts of DESIGN.md."""
+"""Unitree G1 from mjlab's asset zoo, and the sensor mounts (``docs/sensors.md``)."""
 
 from focusnav.robots.g1 import BASE_BODY, D435_MOUNT, MID360_MOUNT, TORSO_BODY, g1_cfg
 

@@ -1,9 +1,8 @@
 """Contact between a robot's bodies and a set of geom groups, read from the contact list.
 
 MuJoCo contact sensors scan every contact once per sensor, and the world needed one per
-obstacle entity, one for the pillars and one per fall-detecting body (measured on CPU
-at 16 envs: five such sensors cost 9 % of the env step). This sensor adds nothing to the
-model: after each step it looks at the contact list once and flags the worlds where a
+obstacle entity, one for the pillars and one per fall-detecting body, a noticeable
+share of the CPU step (``docs/benchmarks.md``). This sensor adds nothing to the model: after each step it looks at the contact list once and flags the worlds where a
 geom of the chosen bodies touches a geom of the chosen groups (obstacle groups: pillars
 and moving obstacles; the terrain group: ground contact).
 

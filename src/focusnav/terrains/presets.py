@@ -19,7 +19,7 @@ from focusnav.terrains.sub_terrains import (
 )
 
 TILE_SIZE = 10.0
-"""Side of one env tile [m]: goals up to 6 m away stay inside (DESIGN.md)."""
+"""Side of one env tile [m]: goals up to 6 m away stay inside (``docs/design.md``)."""
 
 STAIR_HEIGHT_RANGE = (0.02, 0.20)
 """Step rise over the curriculum [m]; 0.16 m is reached at 78 % of the levels."""
@@ -28,9 +28,9 @@ STAIR_HEIGHT_RANGE = (0.02, 0.20)
 def rough_ground() -> HfRandomUniformTerrainCfg:
   """Random rough ground, 1-6 cm bumps.
 
-  A heightfield rather than a grid of boxes: one geom per tile instead of ~400 keeps
-  MuJoCo Warp's CPU collision pass fast (measured 55 -> 83 env-steps/s at 16 envs);
-  the price is slower map rays on these tiles only.
+  A heightfield rather than a grid of boxes: one geom per tile instead of hundreds
+  keeps MuJoCo Warp's CPU collision pass fast (``docs/benchmarks.md``); the price is
+  slower map rays on these tiles only.
   """
   return HfRandomUniformTerrainCfg(
     noise_range=(0.01, 0.06), noise_step=0.01, border_width=0.25

@@ -2,7 +2,8 @@
 
 Each config plugs into mjlab's ``TerrainGeneratorCfg.sub_terrains`` like mjlab's own
 box terrains. Geometry is built from boxes and convex meshes (not heightfields) because
-ray casting against heightfields is ~70x slower than against primitives (DESIGN.md).
+ray casting against heightfields is far slower than against primitives
+(``docs/sensors.md``).
 All coordinates are in the sub-terrain's local frame, corner at (0, 0), ground at z=0.
 """
 

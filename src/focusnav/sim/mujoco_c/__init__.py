@@ -13,7 +13,7 @@ their cached torch views) and replaces ``step``, ``forward`` and ``reset``:
   ``mj_step`` reproducible bitwise, so this is exact (tested); and since mjlab runs
   its managers between sub-steps, every env is stepped once per sub-step: one data
   per env would be evicted from cache between its sub-steps, which made each
-  ``mj_step`` about twice as slow as on a data in cache.
+  ``mj_step`` much slower than on a data in cache (``docs/backends.md``).
 - ``mj_step`` / ``mj_forward`` run on a persistent thread pool (MuJoCo releases the
   GIL) plus the calling thread, each worker taking the next small contiguous chunk of
   envs when done with one (envs cost more or less with their contacts).

@@ -148,7 +148,7 @@ def oracle_env_cfg(
   cfg.sim = nav_sim_cfg(cfg.sim)  # adds --env.sim.backend warp|mujoco-c
   cfg.sim.nconmax = 80
   # Many more static geoms than mjlab's G1 world (pillars, stairs, gap rings):
-  # sweep-and-prune beat the default all-pairs broadphase (74 -> 84 env-steps/s, CPU).
+  # sweep-and-prune beat the default all-pairs broadphase on CPU (docs/benchmarks.md).
   cfg.sim.mujoco.broadphase = "sap_segmented"
   cfg.sim.njmax = 1500
 

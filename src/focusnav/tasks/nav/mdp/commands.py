@@ -3,7 +3,7 @@
 At episode start a goal is sampled in the robot's yaw frame, kept inside the env tile,
 projected onto traversable ground along the robot-goal line (reachability layer), and
 given a time budget T_max. The term also (re)samples the moving obstacles' trajectories,
-some across the robot-goal line, and accumulates the episode metrics of DESIGN.md.
+some across the robot-goal line, and accumulates the episode metrics of ``docs/design.md``.
 """
 
 from __future__ import annotations

@@ -55,7 +55,7 @@ def elevation_and_traversability(
 def window_max(x: torch.Tensor, radius: int) -> torch.Tensor:
   """Max over the (2 radius + 1)^2 window around each cell of [B, H, W] (cells outside
   the grid ignored): ``max_pool2d`` with stride 1, as two passes of shifted maxima
-  (an order of magnitude faster than ``max_pool2d`` on CPU for these sizes)."""
+  (faster than ``max_pool2d`` on CPU for these sizes)."""
   h, w = x.shape[-2:]
   padded = F.pad(x, (radius, radius, radius, radius), value=-math.inf)
   rows = padded[..., :h, :]

@@ -1,0 +1,37 @@
+"""Every registered task builds and steps on each physics backend."""
+
+import pytest
+import torch
+from mjlab.envs import ManagerBasedRlEnv
+from mjlab.tasks.registry import load_env_cfg
+
+from focusnav.tasks.nav import ORACLE_FLAT, ORACLE_ROUGH, STUDENT_ROUGH
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("backend", ["warp", "mujoco-c"])
+@pytest.mark.parametrize("play", [False, True])
+@pytest.mark.parametrize("task", [ORACLE_FLAT, ORACLE_ROUGH, STUDENT_ROUGH])
+def test_every_task_steps_without_nan(task, play, backend):
+  cfg = load_env_cfg(task, play=play)
+  cfg.scene.num_envs = 2
+  cfg.scene.terrain.terrain_generator.num_rows = 1
+  cfg.scene.terrain.max_init_terrain_level = 0
+  cfg.sim.backend = backend
+  env = ManagerBasedRlEnv(cfg, device="cpu")
+  try:
+    obs, _ = env.reset()
+    h, w = cfg.grid.map_shape
+    assert obs["maps"].shape == (2, 2, h, w)
+    for _ in range(5):
+      obs, rew, *_ = env.step(
+        torch.zeros(env.num_envs, env.action_manager.total_action_dim)
+      )
+      flat = [v for v in obs.values() if isinstance(v, torch.Tensor)]
+      flat += [t for v in obs.values() if isinstance(v, dict) for t in v.values()]
+      assert all(torch.isfinite(t).all() for t in flat) and torch.isfinite(rew).all()
+    for group, dims in env.observation_manager.group_obs_dim.items():
+      if isinstance(obs[group], torch.Tensor):
+        assert obs[group].shape[1:] == torch.Size(dims)
+  finally:
+    env.close()
