@@ -1,8 +1,14 @@
-"""Sensor code: the only place that talks to MuJoCo Warp directly.
+"""What the robot senses, in two layers.
 
-``Mid360Pattern`` (LiDAR scan pattern), the pinhole depth model, noise and point-cloud
-fusion are pure torch/numpy; ``student_sensors`` holds the simulated LiDAR and depth
-camera, ``map_sensor`` the privileged map rays, ``group_contact`` contact checks.
+Pure torch/numpy, usable without a simulator (and by a robot's runtime):
+``lidar_pattern`` (the MID-360 scan pattern), ``pinhole`` (the D435i model),
+``noise``, ``point_cloud`` (fusion into P_LC), ``delay_line`` (latency and holding),
+``map_pattern`` (the privileged map rays).
+
+On the simulation (MuJoCo Warp ray casting through mjlab): ``student_sensors`` (the
+simulated LiDAR and depth camera), ``map_sensor`` (per-step map rays), ``raycast``
+(batched ray queries), ``static_map`` (the static surface cache), ``group_contact``
+(contact checks from the contact list).
 """
 
 from focusnav.sensors.lidar_pattern import Mid360Pattern, Mid360PatternCfg
