@@ -49,3 +49,21 @@ def test_a_grid_flag_reaches_the_maps_the_crop_and_the_lidar():
   assert lidar.grid is grid
   assert lidar.cloud_radius == pytest.approx(grid.reach + 1.0)
   assert grid.reach == pytest.approx((5**2 + 2**2) ** 0.5)
+
+
+def test_atomic_writes_leave_no_temporary_file_and_the_usual_mode(tmp_path):
+  import os
+
+  from focusnav.io import atomic_path, write_json
+
+  path = write_json({"a": 1}, tmp_path / "out" / "r.json")
+  assert path.read_text() == '{\n  "a": 1\n}\n'
+  mask = os.umask(0)
+  os.umask(mask)
+  assert (path.stat().st_mode & 0o777) == 0o666 & ~mask
+  with pytest.raises(RuntimeError):
+    with atomic_path(tmp_path / "out" / "r.json") as tmp:
+      tmp.write_text("half")
+      raise RuntimeError("crash while writing")
+  assert path.read_text() == '{\n  "a": 1\n}\n'  # the old file stays whole
+  assert sorted(p.name for p in (tmp_path / "out").iterdir()) == ["r.json"]
