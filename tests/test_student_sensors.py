@@ -380,3 +380,47 @@ def test_student_observation_drives_the_student_policy(sensor_env):
     out = policy(inp)
   assert out.actions.shape == (2, env.action_manager.total_action_dim)
   assert torch.isfinite(out.actions).all()
+
+
+def test_ground_truth_waypoints_feed_the_waypoint_loss(sensor_env):
+  """``ground_truth/waypoints`` of the student task: on the known scene, the path to a
+  goal behind the pillar goes around it, and the labels train L_p of a student."""
+  from focusnav.models import StudentInput, StudentModelCfg, StudentPolicy
+  from focusnav.planning.waypoints import cell_of
+  from focusnav.tasks.nav.env_cfgs import GOAL
+
+  env = sensor_env
+  fresh(env)
+  term = env.command_manager.get_term(GOAL)
+  origin = env.scene.env_origins[:, :2]
+  ids = torch.arange(env.num_envs)
+  term.set_goal(ids, origin + torch.tensor([PILLAR_XY[0] + 0.8, PILLAR_XY[1]]))
+  obs = env.observation_manager.compute()
+  q = obs["ground_truth"]["waypoints"]
+  assert q.shape == (env.num_envs, 5, 2)
+  grid = env.cfg.grid
+  it = obs["ground_truth"]["traversability"]
+  cells = cell_of(q, grid)
+  rows = torch.arange(env.num_envs)[:, None]
+  assert bool(
+    (it[rows, cells[..., 0], cells[..., 1]] > 0.5).all()
+  )  # never on the pillar
+  # q_1 nearest the robot, spaced along the path towards the goal.
+  assert bool((q.norm(dim=-1).diff(dim=1) > 0).all())
+
+  cfg = StudentModelCfg(method="focusnav", grid=grid)
+  policy = StudentPolicy(cfg)
+  inp = StudentInput.from_observation(obs["student"], PROPRIO_TERMS)
+  gt = obs["ground_truth"]
+  optim = torch.optim.Adam(policy.parameters(), lr=3e-3)
+  losses = []
+  for _ in range(15):
+    out = policy(inp, teacher_waypoints=gt["waypoints"])
+    aux = policy.auxiliary_losses(
+      out, gt["traversability"], gt["waypoints"], gt["stability"][:, 0]
+    )
+    optim.zero_grad()
+    aux.total.backward()
+    optim.step()
+    losses.append(float(aux.waypoints.detach()))
+  assert losses[-1] < 0.5 * losses[0]

@@ -9,8 +9,10 @@ import numpy as np
 import torch
 
 from focusnav.tasks.nav.env_cfgs import GOAL
+from focusnav.tasks.nav.mdp.commands import METRIC_KEYS
 
-METRIC_KEYS = ("success", "traverse_rate", "collision_frequency", "stability")
+PERCENT = ("success", "success_collision_free", "traverse_rate")
+"""Metrics reported in %."""
 
 
 @dataclass
@@ -72,7 +74,7 @@ def summarize(episodes: list[dict[str, float]]) -> dict[str, dict[str, float]]:
   out: dict[str, dict[str, float]] = {}
   for key in METRIC_KEYS:
     vals = np.array([e[key] for e in episodes], dtype=float)
-    scale = 100.0 if key in ("success", "traverse_rate") else 1.0
+    scale = 100.0 if key in PERCENT else 1.0
     if len(vals) == 0:
       out[key] = {"mean": float("nan"), "std": float("nan"), "n": 0}
     else:
@@ -89,6 +91,7 @@ def format_table(rows: dict[str, dict[str, dict[str, float]]]) -> str:
   head = [
     "scenario",
     "success %",
+    "collision-free %",
     "traverse %",
     "collision %/s",
     "stability",

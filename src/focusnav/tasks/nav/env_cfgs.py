@@ -273,6 +273,8 @@ def student_env_cfg(
   lidar_max_points: int = 1536,
   lidar_voxel: float = 0.1,
   grid: BevGridCfg | None = None,
+  num_waypoints: int = 5,
+  waypoint_clearance: float = 0.25,
 ) -> NavEnvCfg:
   """The oracle's world and rewards seen through the student's sensors (paper §IV-A).
 
@@ -280,7 +282,9 @@ def student_env_cfg(
     student: dict of S_p terms (``PROPRIO_TERMS``), ``command`` c_t [B, 4] and
       ``cloud`` P_LC [B, P, 5] (``CLOUD_CHANNELS``: x, y, z, valid, source).
     teacher: the oracle's actor observations, unchanged (``maps`` as for the oracle).
-    ground_truth: ``traversability`` I_t [B, H, W] and ``stability`` S_m [B, 1].
+    ground_truth: ``traversability`` I_t [B, H, W], ``waypoints`` q_1..q_N [B, N, 2]
+      (yaw frame, q_1 nearest the robot; ``focusnav.planning``) and ``stability``
+      S_m [B, 1]: the labels of L_t, L_p and L_g, never fed to the student.
 
   Args:
     terrain, num_obstacles, play, num_rows: As ``oracle_env_cfg``.
@@ -288,6 +292,8 @@ def student_env_cfg(
     lidar_max_points: LiDAR budget of P_LC after voxel downsampling.
     lidar_voxel: Voxel side of the LiDAR downsampling [m].
     grid: As ``oracle_env_cfg``; the cloud is cropped to it.
+    num_waypoints: N of the ground-truth waypoints (the student's N).
+    waypoint_clearance: The robot's footprint radius for the waypoint planner [m].
   """
   from focusnav.sensors.noise import SensorNoiseCfg, exact
   from focusnav.sensors.student_sensors import DepthCameraSensorCfg, LidarSensorCfg
@@ -335,6 +341,15 @@ def student_env_cfg(
     terms={
       "traversability": ObservationTermCfg(
         func=mdp.traversability_map, params=dict(maps_params)
+      ),
+      "waypoints": ObservationTermCfg(
+        func=mdp.ground_truth_waypoints,
+        params={
+          **maps_params,
+          "command_name": GOAL,
+          "num_waypoints": num_waypoints,
+          "clearance": waypoint_clearance,
+        },
       ),
       "stability": ObservationTermCfg(func=mdp.stability),
     },

@@ -3,6 +3,7 @@
 from focusnav.tasks.nav.mdp.commands import GoalCommand, GoalCommandCfg
 from focusnav.tasks.nav.mdp.observations import (
   fused_point_cloud,
+  ground_truth_waypoints,
   privileged_maps,
   stability,
   traversability_map,
@@ -20,6 +21,7 @@ __all__ = [
   "goal_time_out",
   "obstacle_collision",
   "fused_point_cloud",
+  "ground_truth_waypoints",
   "privileged_maps",
   "stability",
   "traversability_map",

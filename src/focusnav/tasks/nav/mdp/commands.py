@@ -32,6 +32,15 @@ if TYPE_CHECKING:
 
 _NEVER = (1.0e9, 1.0e9)
 
+METRIC_KEYS = (
+  "success",
+  "success_collision_free",
+  "traverse_rate",
+  "collision_frequency",
+  "stability",
+)
+"""Episode metrics (paper §V-A); see ``GoalCommand._finish_episodes``."""
+
 
 def root_pose_from_qpos(asset: Entity) -> torch.Tensor:
   """[B, 7] root pose (pos, quat wxyz) read from qpos, valid right after a reset write."""
@@ -89,6 +98,9 @@ class GoalCommandCfg(CommandTermCfg):
   """Probability that an obstacle's segment crosses the robot-goal line."""
   collision_sensor_names: tuple[str, ...] = ()
   """Contact sensors (robot vs obstacles) counted for the collision metric."""
+  metric_cell: float = 0.1
+  """Cell side of the tile grid on which the traverse rate's geodesic distances are
+  planned [m]."""
   stability_k: tuple[float, float] | None = None
   """(k1, k2) of eq. 13; None uses the defaults of ``focusnav.stability``."""
   record_episodes: bool = False
@@ -132,7 +144,15 @@ class GoalCommand(CommandTerm):
     self._colliding = torch.zeros(n, dtype=torch.bool, device=dev)
     self.last_distance = torch.ones(n, device=dev)
     """[B] distance to the goal at the last observed step [m]."""
-    for key in ("success", "traverse_rate", "collision_frequency", "stability"):
+    self.last_xy = torch.zeros(n, 2, device=dev)
+    """[B, 2] robot position at the last observed step, world frame [m]."""
+    self.geodesic0 = torch.ones(n, device=dev)
+    """[B] geodesic distance from the start to the goal on the static world [m]
+    (``distance0`` where no path exists)."""
+    self._field: torch.Tensor | None = None
+    """[B, M, M] geodesic distance to this episode's goal over the env's tile [m]."""
+    self._metric_grid = None
+    for key in METRIC_KEYS:
       self.metrics[key] = torch.zeros(n, device=dev)
     self.episode_log: list[dict[str, float]] = []
     """Finished episodes (success, traverse_rate, collision_frequency, stability, ...)."""
@@ -203,6 +223,8 @@ class GoalCommand(CommandTerm):
     self.t_max[env_ids] = d0 / speed + cfg.time_slack
     self.time_left[env_ids] = self.t_max[env_ids]
     self.last_distance[env_ids] = d0
+    self.last_xy[env_ids] = start[:, :2]
+    self._plan_tile(env_ids)
     self._resample_obstacles(env_ids, start, goal_xy, center)
 
   def _distance_to_tile_edge(
@@ -267,6 +289,91 @@ class GoalCommand(CommandTerm):
     obstacle = hit & (group == PILLAR_GROUP)
     return ground_z, obstacle
 
+  def set_goal(self, env_ids: torch.Tensor, goal_xy: torch.Tensor) -> None:
+    """Put the goal of envs ``env_ids`` at world ``goal_xy`` [K, 2] (scripted episodes,
+    evaluation): the time budget and the distances of the metrics follow it."""
+    start = self.start_w[env_ids]
+    self.goal_w[env_ids, :2] = goal_xy
+    d0 = (goal_xy - start[:, :2]).norm(dim=-1).clamp(min=1e-3)
+    self.distance0[env_ids] = d0
+    self.last_distance[env_ids] = d0
+    self._plan_tile(env_ids)
+    self._update_command(None)
+
+  def _tile_cells(self) -> tuple[torch.Tensor, int]:
+    """[M, M, 2] cell centres of the metric grid relative to a tile's centre, and M."""
+    if self._metric_grid is None:
+      cell = self.cfg.metric_cell
+      m = int(round(2 * self.cfg.tile_half / cell))
+      c = (torch.arange(m, device=self.device) + 0.5) * cell - self.cfg.tile_half
+      gx, gy = torch.meshgrid(c, c, indexing="ij")
+      self._metric_grid = (torch.stack([gx, gy], dim=-1), m)
+    return self._metric_grid
+
+  def _plan_tile(self, env_ids: torch.Tensor) -> None:
+    """Geodesic distance to the goal over each env's tile and ``geodesic0``.
+
+    Planned on the static world (terrain, pillars, gaps and void, sampled from the
+    static surface cache, dilated by the robot's ``clearance``); moving obstacles are
+    transient and left out. This is the "planned travel distance" of the traverse rate.
+    """
+    from focusnav.planning import dilate, geodesic_distance
+    from focusnav.tasks.nav.mdp.observations import (
+      _surface_cache,
+      elevation_and_traversability,
+    )
+
+    cfg = self.cfg
+    offsets, m = self._tile_cells()
+    if self._field is None:
+      self._field = torch.full((self.num_envs, m, m), math.inf, device=self.device)
+    centre = self._env.scene.env_origins[env_ids, :2]
+    xy = centre[:, None, None, :] + offsets  # [K, M, M, 2] world
+    top, obstacle = _surface_cache(self._env.sim, 0.05).sample(xy)
+    _, traversable = elevation_and_traversability(
+      top,
+      obstacle,
+      torch.zeros(len(env_ids), 1, 1, device=self.device),
+      cfg.gap_depth,
+      max(1, round(cfg.gap_radius / cfg.metric_cell)),
+    )
+    blocked = dilate(traversable < 0.5, cfg.clearance / cfg.metric_cell)
+    goal = self._tile_cell(env_ids, self.goal_w[env_ids, :2])
+    rows = torch.arange(len(env_ids), device=self.device)
+    blocked[rows, goal[:, 0], goal[:, 1]] = False
+    self._field[env_ids] = geodesic_distance(blocked, goal, cfg.metric_cell)
+    geo0 = self._geodesic_to_goal(env_ids, self.start_w[env_ids, :2])
+    self.geodesic0[env_ids] = torch.where(
+      torch.isfinite(geo0), geo0, self.distance0[env_ids]
+    ).clamp(min=1e-3)
+
+  def _tile_cell(self, env_ids: torch.Tensor, xy_w: torch.Tensor) -> torch.Tensor:
+    """[K, 2] long (row, col) of world points [K, 2] on their env's metric grid."""
+    _, m = self._tile_cells()
+    rel = xy_w - self._env.scene.env_origins[env_ids, :2] + self.cfg.tile_half
+    return (rel / self.cfg.metric_cell).floor().long().clamp(0, m - 1)
+
+  def _geodesic_to_goal(
+    self, env_ids: torch.Tensor, xy_w: torch.Tensor
+  ) -> torch.Tensor:
+    """[K] geodesic distance from world points [K, 2] to their env's goal [m]: the
+    smallest (distance of a nearby cell + straight line to its centre) over the cells
+    within the robot's clearance of the point (which itself may be blocked); the
+    straight-line distance where no cell nearby reaches the goal."""
+    assert self._field is not None
+    offsets, m = self._tile_cells()
+    cell = self._tile_cell(env_ids, xy_w)
+    r = math.ceil(self.cfg.clearance / self.cfg.metric_cell) + 1
+    d = torch.arange(-r, r + 1, device=self.device)
+    di, dj = torch.meshgrid(d, d, indexing="ij")
+    ii = (cell[:, 0, None] + di.reshape(1, -1)).clamp(0, m - 1)  # [K, W]
+    jj = (cell[:, 1, None] + dj.reshape(1, -1)).clamp(0, m - 1)
+    field = self._field[env_ids[:, None], ii, jj]
+    centres = offsets[ii, jj] + self._env.scene.env_origins[env_ids, None, :2]
+    total = (field + (centres - xy_w[:, None, :]).norm(dim=-1)).min(dim=-1).values
+    straight = (self.goal_w[env_ids, :2] - xy_w).norm(dim=-1)
+    return torch.where(torch.isfinite(total), total, straight)
+
   def _resample_obstacles(self, env_ids, start, goal_xy, center) -> None:
     for name in self.cfg.obstacle_names:
       obstacle = self._env.scene[name]
@@ -294,6 +401,9 @@ class GoalCommand(CommandTerm):
     data = self.robot.data
     dist = (self.goal_w[:, :2] - data.root_link_pos_w[:, :2]).norm(dim=-1)
     self.last_distance = torch.where(mask, dist, self.last_distance)
+    self.last_xy = torch.where(
+      mask.unsqueeze(-1), data.root_link_pos_w[:, :2], self.last_xy
+    )
     self.reached |= mask & (dist < self.cfg.success_radius)
     k = self.cfg.stability_k or ()
     s_m = stability_metric(data.projected_gravity_b, data.root_link_ang_vel_b, *k)
@@ -318,7 +428,8 @@ class GoalCommand(CommandTerm):
   def _finish_episodes(self, ids: torch.Tensor) -> None:
     failed = self._env.termination_manager.terminated[ids]
     success = self.reached[ids] & ~failed
-    progress = (1.0 - self.last_distance[ids] / self.distance0[ids]).clamp(0.0, 1.0)
+    remaining = self._geodesic_to_goal(ids, self.last_xy[ids])
+    progress = (1.0 - remaining / self.geodesic0[ids]).clamp(0.0, 1.0)
     traverse = torch.where(success, torch.ones_like(progress), progress)
     # mjlab resets a finished env before commands update, so the command never sees the
     # terminal step's state; the step itself still counts towards the duration.
@@ -327,6 +438,7 @@ class GoalCommand(CommandTerm):
     stability = self._stability_sum[ids] / self._steps[ids].clamp(min=1)
     values = {
       "success": success.float(),
+      "success_collision_free": (success & (self._collision_events[ids] == 0)).float(),
       "traverse_rate": traverse,
       "collision_frequency": collision,
       "stability": stability,
@@ -336,9 +448,16 @@ class GoalCommand(CommandTerm):
     if not self.cfg.record_episodes:
       return
     rows = torch.stack(
-      [*values.values(), duration, self.distance0[ids], failed.float()], dim=-1
+      [
+        *values.values(),
+        duration,
+        self.distance0[ids],
+        self.geodesic0[ids],
+        failed.float(),
+      ],
+      dim=-1,
     ).tolist()
-    keys = [*values, "duration_s", "distance0_m", "failed"]
+    keys = [*values, "duration_s", "distance0_m", "geodesic0_m", "failed"]
     for row in rows:
       self.episode_log.append(dict(zip(keys, row, strict=True)))
     del self.episode_log[: -self.cfg.episode_log_size]

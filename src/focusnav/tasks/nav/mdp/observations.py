@@ -313,6 +313,32 @@ class traversability_map(privileged_maps):
     return super().__call__(env, **params)[:, 1]
 
 
+class ground_truth_waypoints(privileged_maps):
+  """[B, N, 2] the ground-truth waypoints q_1..q_N of eq. 9, yaw frame [m]: the
+  shortest path on I_t (the robot's clearance added, moving obstacles at their
+  current pose) from the robot towards the goal of c_t, resampled at equal arc length
+  over the first ``horizon`` metres (default the grid's forward reach), q_1 nearest
+  the robot (``focusnav.planning.plan_waypoints``)."""
+
+  def __call__(
+    self,
+    env: ManagerBasedRlEnv,
+    command_name: str,
+    num_waypoints: int = 5,
+    clearance: float = 0.25,
+    horizon: float | None = None,
+    **params,
+  ) -> torch.Tensor:
+    from focusnav.planning import plan_waypoints
+
+    traversable = super().__call__(env, **params)[:, 1] > 0.5
+    goal = env.command_manager.get_command(command_name)[:, :2]
+    plan = plan_waypoints(
+      traversable, goal, env.cfg.grid, num_waypoints, horizon, clearance
+    )
+    return plan.waypoints
+
+
 def stability(env: ManagerBasedRlEnv) -> torch.Tensor:
   """[B, 1] S_m (eq. 13) of the current state, the label of L_g (eq. 14)."""
   from focusnav.stability import stability_metric

@@ -1,0 +1,95 @@
+"""Geodesic distance on an 8-connected occupancy grid, batched (exact Dijkstra
+distances, computed by parallel relaxation to the fixed point).
+
+The graph: one node per free cell; an orthogonal step costs ``cell_size``, a diagonal
+step ``√2 · cell_size`` and is allowed only when both orthogonal cells it passes are
+free (no corner cutting). Blocked cells have no edges. Every edge is symmetric, so the
+distance from a cell to the goal equals the distance from the goal to the cell.
+
+Relaxing every cell from its eight neighbours at once (Bellman-Ford on the grid)
+reaches the fixed point d(v) = min_u d(u) + w(u, v) after at most as many rounds as
+the longest shortest path has cells; with positive weights that fixed point is exactly
+the shortest-path distance Dijkstra computes. All envs relax together; the loop runs
+until no distance changes in any env.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+import torch.nn.functional as F
+
+OFFSETS = (
+  (-1, 0),
+  (1, 0),
+  (0, -1),
+  (0, 1),
+  (-1, -1),
+  (-1, 1),
+  (1, -1),
+  (1, 1),
+)
+"""(di, dj) of the eight moves: four orthogonal, then four diagonal."""
+
+
+def _shifted(x: torch.Tensor, di: int, dj: int, fill) -> torch.Tensor:
+  """y[..., i, j] = x[..., i + di, j + dj] (``fill`` outside the grid)."""
+  h, w = x.shape[-2:]
+  padded = F.pad(x, (1, 1, 1, 1), value=fill)
+  return padded[..., 1 + di : 1 + di + h, 1 + dj : 1 + dj + w]
+
+
+def neighbour_costs(blocked: torch.Tensor, cell_size: float) -> torch.Tensor:
+  """[8, B, H, W] cost of the move from cell (i, j) to its neighbour (i + di, j + dj)
+  of ``OFFSETS`` (inf where the move is not an edge of the graph)."""
+  free = ~blocked
+  costs = []
+  for di, dj in OFFSETS:
+    ok = free & _shifted(free, di, dj, False)
+    if di and dj:  # a diagonal passes both orthogonal cells: no corner cutting
+      ok = ok & _shifted(free, di, 0, False) & _shifted(free, 0, dj, False)
+    step = cell_size * (math.sqrt(2.0) if di and dj else 1.0)
+    costs.append(torch.where(ok, step, math.inf))
+  return torch.stack(costs).to(torch.float32)
+
+
+def geodesic_distance(
+  blocked: torch.Tensor,
+  goal: torch.Tensor,
+  cell_size: float,
+  max_rounds: int | None = None,
+) -> torch.Tensor:
+  """Shortest path length from every cell to the goal cell on the 8-connected grid.
+
+  Args:
+    blocked: [B, H, W] bool, True where a cell cannot be entered.
+    goal: [B, 2] long (row, col) of each env's goal cell.
+    cell_size: Side of a cell [m].
+    max_rounds: Relaxation rounds at most (default H * W, always enough).
+
+  Returns:
+    [B, H, W] float32 distance [m]; inf at blocked cells and where the goal cannot be
+    reached (everywhere, if the goal cell itself is blocked).
+  """
+  b, h, w = blocked.shape
+  dev = blocked.device
+  rows = torch.arange(b, device=dev)
+  dist = torch.full((b, h, w), math.inf, device=dev)
+  gi, gj = goal[:, 0].clamp(0, h - 1), goal[:, 1].clamp(0, w - 1)
+  inside = (goal[:, 0] == gi) & (goal[:, 1] == gj)
+  start = inside & ~blocked[rows, gi, gj]
+  dist[rows[start], gi[start], gj[start]] = 0.0
+  # Entering cell v from neighbour u = v + offset costs cost(v -> u) by symmetry.
+  costs = neighbour_costs(blocked, cell_size)
+  for _ in range(max_rounds or h * w):
+    padded = F.pad(dist, (1, 1, 1, 1), value=math.inf)
+    best = dist.clone()
+    for k, (di, dj) in enumerate(OFFSETS):
+      torch.minimum(
+        best, padded[:, 1 + di : 1 + di + h, 1 + dj : 1 + dj + w] + costs[k], out=best
+      )
+    if torch.equal(best, dist):
+      break
+    dist = best
+  return dist
