@@ -27,5 +27,11 @@ BENCHES: dict[str, tuple[str, str, str, str]] = {
     "bench_policy",
     "student latency, parameters and batch throughput of the four variants",
   ),
+  "planner": (
+    "focusnav.bench.planner",
+    "PlannerBenchConfig",
+    "bench_planner",
+    "planned envs/s of the waypoint planner; its share of the student step",
+  ),
 }
 """Name -> (module, config class, function, what it measures); imported when run."""

@@ -1,16 +1,17 @@
 """Geodesic distance on an 8-connected occupancy grid, batched (exact Dijkstra
-distances, computed by parallel relaxation to the fixed point).
+distances, computed by relaxation to the fixed point).
 
 The graph: one node per free cell; an orthogonal step costs ``cell_size``, a diagonal
 step ``√2 · cell_size`` and is allowed only when both orthogonal cells it passes are
 free (no corner cutting). Blocked cells have no edges. Every edge is symmetric, so the
 distance from a cell to the goal equals the distance from the goal to the cell.
 
-Relaxing every cell from its eight neighbours at once (Bellman-Ford on the grid)
-reaches the fixed point d(v) = min_u d(u) + w(u, v) after at most as many rounds as
-the longest shortest path has cells; with positive weights that fixed point is exactly
-the shortest-path distance Dijkstra computes. All envs relax together; the loop runs
-until no distance changes in any env.
+Relaxing every cell from its neighbours, one move direction after the other over the
+whole grid (Bellman-Ford on the grid), reaches the fixed point
+d(v) = min_u d(u) + w(u, v) after at most as many rounds as the longest shortest path
+has cells; with positive weights that fixed point is exactly the shortest-path distance
+Dijkstra computes. All envs relax together; the loop runs until no distance changes in
+any env.
 """
 
 from __future__ import annotations
@@ -31,6 +32,9 @@ OFFSETS = (
   (1, 1),
 )
 """(di, dj) of the eight moves: four orthogonal, then four diagonal."""
+
+_CHECK_EVERY = 4
+"""Rounds between two tests of whether anything still changes."""
 
 
 def _shifted(x: torch.Tensor, di: int, dj: int, fill) -> torch.Tensor:
@@ -80,16 +84,22 @@ def geodesic_distance(
   inside = (goal[:, 0] == gi) & (goal[:, 1] == gj)
   start = inside & ~blocked[rows, gi, gj]
   dist[rows[start], gi[start], gj[start]] = 0.0
-  # Entering cell v from neighbour u = v + offset costs cost(v -> u) by symmetry.
   costs = neighbour_costs(blocked, cell_size)
-  for _ in range(max_rounds or h * w):
-    padded = F.pad(dist, (1, 1, 1, 1), value=math.inf)
-    best = dist.clone()
-    for k, (di, dj) in enumerate(OFFSETS):
-      torch.minimum(
-        best, padded[:, 1 + di : 1 + di + h, 1 + dj : 1 + dj + w] + costs[k], out=best
-      )
-    if torch.equal(best, dist):
+  padded = torch.full((b, h + 2, w + 2), math.inf, device=dev)
+  dist_view = padded[:, 1 : 1 + h, 1 : 1 + w]  # relaxed in place
+  dist_view.copy_(dist)
+  views = [padded[:, 1 + di : 1 + di + h, 1 + dj : 1 + dj + w] for di, dj in OFFSETS]
+  step = torch.empty_like(dist)
+  before = dist
+  rounds = max_rounds or h * w
+  for r in range(1, rounds + 1):
+    # In place, move by move: a move sees the values the previous moves improved
+    # (still a relaxation: it only ever lowers a distance to that of a real path).
+    for k, view in enumerate(views):
+      torch.minimum(dist_view, torch.add(view, costs[k], out=step), out=dist_view)
+    if r % _CHECK_EVERY and r != rounds:
+      continue
+    if torch.equal(dist_view, before):
       break
-    dist = best
-  return dist
+    before = dist_view.clone()
+  return dist_view.clone()

@@ -75,17 +75,25 @@ def edge_point(goal_xy: torch.Tensor, grid: BevGridCfg) -> torch.Tensor:
 
 
 def trace_path(
-  dist: torch.Tensor, blocked: torch.Tensor, target: torch.Tensor, cell_size: float
+  dist: torch.Tensor,
+  blocked: torch.Tensor,
+  target: torch.Tensor,
+  source: torch.Tensor,
+  cell_size: float,
 ) -> torch.Tensor:
-  """Cells from ``target`` back to the source of ``dist`` (distance 0), each step to
-  the neighbour on a shortest path (distance + step cost smallest). Among equally
-  short continuations the path keeps its direction (fewer turns than a zigzag: a
-  penalty far below the smallest difference of two path lengths on the grid).
+  """Cells from ``target`` back to ``source`` (where ``dist`` is 0), each step to the
+  neighbour on a shortest path (its distance plus the step cost smallest).
+
+  Each cell's step is chosen once for the whole grid; among equally short
+  continuations it takes the move that points most directly at the source (a penalty
+  far below the smallest difference of two path lengths on the grid), so paths run
+  straight rather than zigzag.
 
   Args:
     dist: [B, H, W] geodesic distance from the source; finite at ``target``.
     blocked: [B, H, W] the grid ``dist`` was computed on.
     target: [B, 2] long (row, col).
+    source: [B, 2] long (row, col).
     cell_size: [m].
 
   Returns:
@@ -96,27 +104,36 @@ def trace_path(
   rows = torch.arange(b, device=dev)
   costs = neighbour_costs(blocked, cell_size)  # [8, B, H, W]
   padded = F.pad(dist, (1, 1, 1, 1), value=math.inf)
-  offsets = torch.tensor(OFFSETS, device=dev)  # [8, 2]
-  cell = target.clone()
-  cells = [cell]
-  previous = torch.full((b,), -1, device=dev)
-  moves = torch.arange(len(OFFSETS), device=dev)
+  offsets = torch.tensor(OFFSETS, device=dev, dtype=torch.float32)  # [8, 2]
+  moves = offsets / offsets.norm(dim=-1, keepdim=True)
+  ii, jj = torch.meshgrid(
+    torch.arange(h, device=dev), torch.arange(w, device=dev), indexing="ij"
+  )
+  to_source = torch.stack(
+    [source[:, 0, None, None] - ii, source[:, 1, None, None] - jj], dim=-1
+  ).float()  # [B, H, W, 2]
+  to_source = to_source / to_source.norm(dim=-1, keepdim=True).clamp(min=1e-6)
+  through = torch.stack(
+    [
+      padded[:, 1 + di : 1 + di + h, 1 + dj : 1 + dj + w] + costs[k]
+      for k, (di, dj) in enumerate(OFFSETS)
+    ],
+    dim=-1,
+  )  # [B, H, W, 8]: distance of the neighbour plus the step to it
+  align = to_source @ moves.T  # [B, H, W, 8]
+  pred = (through + (1.0 - align) * (1e-5 * cell_size)).argmin(dim=-1).flatten(1)
+  step_flat = (offsets[:, 0] * w + offsets[:, 1]).long()
+  src = source[:, 0] * w + source[:, 1]
+  cur = target[:, 0] * w + target[:, 1]
+  path = [cur]
   for _ in range(h * w):
-    here = dist[rows, cell[:, 0], cell[:, 1]]
-    if bool((here <= 0).all()):
+    moving = cur != src
+    if not bool(moving.any()):
       break
-    nb = cell[:, None, :] + offsets[None]  # [B, 8, 2]
-    through = (
-      padded[rows[:, None], nb[..., 0] + 1, nb[..., 1] + 1]
-      + costs[:, rows, cell[:, 0], cell[:, 1]].T
-    )  # [B, 8]: distance of the neighbour plus the step to it
-    turn = (moves[None, :] != previous[:, None]).float() * (1e-5 * cell_size)
-    best = (through + turn).argmin(dim=-1)
-    previous = best
-    step = nb[rows, best]
-    cell = torch.where((here > 0).unsqueeze(-1), step, cell)
-    cells.append(cell)
-  return torch.stack(cells, dim=1)
+    cur = torch.where(moving, cur + step_flat[pred[rows, cur]], cur)
+    path.append(cur)
+  flat = torch.stack(path, dim=1)
+  return torch.stack([flat // w, flat % w], dim=-1)
 
 
 def resample_polyline(points: torch.Tensor, arc: torch.Tensor) -> torch.Tensor:
@@ -169,13 +186,12 @@ def plan_waypoints(
   blocked = dilate(~traversable.bool(), clearance / res)
   robot = cell_of(torch.zeros(b, 2, device=dev), grid)
   blocked[rows, robot[:, 0], robot[:, 1]] = False
-  dist = geodesic_distance(blocked, robot, res)
-
   end = edge_point(goal_xy, grid)
   goal_cell = cell_of(end, grid).clamp(
     min=torch.zeros(2, dtype=torch.long, device=dev),
     max=torch.tensor([h - 1, w - 1], device=dev),
   )
+  dist = geodesic_distance(blocked, robot, res)
   reaches = torch.isfinite(dist[rows, goal_cell[:, 0], goal_cell[:, 1]])
   centres = grid.cell_centers(dev).reshape(1, h * w, 2)
   # Stand-in target: the reachable cell nearest the goal (ties: nearer the robot).
@@ -185,7 +201,7 @@ def plan_waypoints(
   stand_in = torch.stack([nearest // w, nearest % w], dim=-1)
   target = torch.where(reaches.unsqueeze(-1), goal_cell, stand_in)
 
-  cells = trace_path(dist, blocked, target, res).flip(1)  # robot first
+  cells = trace_path(dist, blocked, target, robot, res).flip(1)  # robot first
   points = centres[0][cells[..., 0] * w + cells[..., 1]]  # [B, L, 2]
   at_robot = (cells == robot[:, None, :]).all(dim=-1, keepdim=True)
   points = torch.where(at_robot, torch.zeros_like(points), points)
