@@ -1,0 +1,146 @@
+"""Episode metrics on scripted episodes with known answers: the robot is placed by
+hand every step on the known scene (flat ground, one 0.4 m box pillar at (2, -1) m)."""
+
+import math
+
+import numpy as np
+import pytest
+import torch
+from conftest import PILLAR_HALF, PILLAR_XY
+from scipy.ndimage import binary_dilation
+from test_planning import reference_distance
+
+from focusnav.tasks.nav.env_cfgs import GOAL
+
+pytestmark = pytest.mark.slow  # builds a simulated world
+
+
+def zero_action(env):
+  return torch.zeros(env.num_envs, env.action_manager.total_action_dim)
+
+
+def place(env, xy, tilt: float = 0.0):
+  """Every env's robot standing still at spawn height over spawn + ``xy`` [m],
+  tilted about its x axis by ``tilt`` [rad]."""
+  ids = torch.arange(env.num_envs)
+  robot = env.scene["robot"]
+  pose = robot.data.default_root_state[ids, :7].clone()
+  pose[:, :2] = env.scene.env_origins[:, :2] + torch.tensor(xy)
+  pose[:, 3:7] = torch.tensor([math.cos(tilt / 2), math.sin(tilt / 2), 0.0, 0.0])
+  robot.write_root_link_pose_to_sim(pose, env_ids=ids)
+  robot.write_root_link_velocity_to_sim(torch.zeros(len(ids), 6), env_ids=ids)
+
+
+def episode(env, start, goal, path, tilt=0.0, finish="timeout", on_step=None):
+  """Reset, put start and goal (spawn-relative [m]), walk the robot along ``path``
+  (one placement per step, tilted by ``tilt``: a number, or one per step), then end
+  by a time-out (or whatever ended it first). Returns env 0's logged episode."""
+  tilts = tilt if isinstance(tilt, (list, tuple)) else [tilt] * len(path)
+  ids = torch.arange(env.num_envs)
+  env.reset()
+  env.scene["obstacle_0"].park(ids)
+  term = env.command_manager.get_term(GOAL)
+  origin = env.scene.env_origins[:, :2]
+  term.start_w[:, :2] = origin + torch.tensor(start)
+  term.set_goal(ids, origin + torch.tensor(goal))
+  n_log = len(term.episode_log)
+  for k, xy in enumerate(path):
+    place(env, xy, tilts[k])
+    if on_step is not None:
+      on_step(k)
+    _, _, terminated, timed_out, _ = env.step(zero_action(env))
+    if terminated[0] or timed_out[0]:
+      break
+  else:
+    term.time_left[:] = 0.0
+    if finish == "timeout":
+      place(env, path[-1], tilts[-1])
+    env.step(zero_action(env))
+  return term.episode_log[n_log:][0]
+
+
+def reference_geodesic(goal, points, clearance=0.3, cell=0.1, half=5.0):
+  """Geodesic distance on the known scene's tile built by hand: the pillar's cells,
+  dilated by the robot's clearance (scipy), Dijkstra (scipy); at a point: the nearest
+  free cell's distance plus the straight line to it."""
+  m = round(2 * half / cell)
+  c = (np.arange(m) + 0.5) * cell - half
+  gx, gy = np.meshgrid(c, c, indexing="ij")
+  pillar = (np.abs(gx - PILLAR_XY[0]) <= PILLAR_HALF) & (
+    np.abs(gy - PILLAR_XY[1]) <= PILLAR_HALF
+  )
+  r = clearance / cell
+  d = np.arange(-3, 4)
+  disc = d[:, None] ** 2 + d[None, :] ** 2 <= r**2 + 1e-9
+  blocked = binary_dilation(pillar, structure=disc)
+  gi, gj = (int((v + half) // cell) for v in goal)
+  blocked[gi, gj] = False
+  field = reference_distance(blocked, (gi, gj), cell)
+  out = []
+  for x, y in points:
+    near = (gx - x) ** 2 + (gy - y) ** 2 <= (0.45) ** 2
+    out.append(float(np.min(field[near] + np.hypot(gx - x, gy - y)[near])))
+  return out
+
+
+def test_a_robot_placed_at_the_goal_succeeds(known_env):
+  ep = episode(known_env, (0.0, 0.0), (1.0, 0.5), [(1.0, 0.45), (1.0, 0.45)])
+  assert ep["success"] == 1.0 and ep["success_collision_free"] == 1.0
+  assert ep["traverse_rate"] == 1.0 and ep["failed"] == 0.0
+
+
+def test_standing_still_makes_no_progress(known_env):
+  ep = episode(known_env, (0.0, 0.0), (1.5, 0.0), [(0.0, 0.0)] * 3)
+  assert ep["success"] == 0.0
+  assert ep["traverse_rate"] == pytest.approx(0.0, abs=0.03)
+
+
+def test_halfway_along_a_detour_around_the_pillar_scores_the_geodesic_progress(
+  known_env,
+):
+  start, goal, beside = (1.3, -1.0), (2.7, -1.0), (2.0, -0.35)
+  ep = episode(known_env, start, goal, [beside, beside])
+  g_start, g_beside = reference_geodesic(goal, [start, beside])
+  want = (g_start - g_beside) / g_start
+  assert ep["geodesic0_m"] == pytest.approx(g_start, abs=0.02)
+  assert ep["traverse_rate"] == pytest.approx(want, abs=0.03)
+  assert want == pytest.approx(0.5, abs=0.1)
+  # The straight-line progress would say much less: the robot went round, not closer.
+  straight = 1 - math.dist(beside, goal) / math.dist(start, goal)
+  assert straight < want - 0.1
+
+
+def test_a_fall_is_no_success(known_env):
+  # Upright within the success radius, then lying on the ground: a fall ends it.
+  path, tilts = [(0.1, 0.0), (0.1, 0.0)], [0.0, math.pi / 2]
+  ep = episode(known_env, (0.0, 0.0), (0.3, 0.0), path, tilt=tilts)
+  assert ep["success"] == 0.0 and ep["failed"] == 1.0
+
+
+def test_stability_is_the_mean_of_s_m(known_env):
+  # Held at 15 degrees of tilt, S_m = 0.5 (k1 of eq. 13) on every step.
+  ep = episode(
+    known_env, (0.0, 0.0), (2.0, 0.0), [(0.0, 0.0)] * 4, tilt=math.radians(15)
+  )
+  assert ep["stability"] == pytest.approx(0.5, abs=0.05)
+  ep = episode(known_env, (0.0, 0.0), (2.0, 0.0), [(0.0, 0.0)] * 4)
+  assert ep["stability"] == pytest.approx(1.0, abs=0.05)
+
+
+def test_collision_events_per_second_on_a_scripted_contact(known_env):
+  env = known_env
+  obstacle = env.scene["obstacle_0"]
+  ids = torch.arange(env.num_envs)
+  origin = env.scene.env_origins[:, :2]
+
+  def contact_on_step_one(k):
+    if k == 1:  # the obstacle stands on the robot for one step, then leaves
+      at = origin + torch.tensor([0.0, 0.0])
+      obstacle.set_trajectory(ids, at, at, torch.zeros(2), torch.zeros(2))
+    elif k == 2:
+      obstacle.park(ids)
+
+  path = [(0.0, 0.0)] * 4
+  ep = episode(env, (0.0, 0.0), (2.0, 0.0), path, on_step=contact_on_step_one)
+  assert ep["success_collision_free"] == 0.0
+  assert ep["collision_frequency"] == pytest.approx(100.0 / ep["duration_s"], rel=1e-4)
