@@ -322,3 +322,53 @@ def test_overlapping_obstacles_draw_the_highest_top():
     torch.nan_to_num(got_top, nan=-9), torch.nan_to_num(ref_top, nan=-9)
   )
   assert float(got_top[0, 20, 20]) == pytest.approx(1.7)  # void -> highest top
+
+
+def test_moving_obstacles_stand_on_the_ground_of_every_sub_terrain():
+  """On slopes, stairs and gaps the obstacles' bottoms follow the highest ground under
+  their footprints as they move, checked against vertical rays onto the terrain alone
+  at the footprint points. The ground comes from the static surface cache (nearest
+  sample of a 0.05 m grid): exact to 3 cm on slopes; on stairs and gaps a footprint
+  point within 2.5 cm of an edge may read the other side's height."""
+  from focusnav.obstacles.moving import _footprint_samples
+  from focusnav.sensors.raycast import BatchRaycaster
+  from focusnav.tasks.nav.env_cfgs import oracle_env_cfg
+
+  kinds = ("slope_down", "slope_up", "stairs_down", "stairs_up", "gaps")
+  cfg = oracle_env_cfg("unstructured", num_obstacles=2, play=True, num_rows=1)
+  gen = cfg.scene.terrain.terrain_generator
+  gen.sub_terrains = {k: v for k, v in gen.sub_terrains.items() if k in kinds}
+  gen.num_cols = len(gen.sub_terrains)
+  gen.curriculum = False
+  gen.difficulty_range = (1.0, 1.0)
+  cfg.scene.num_envs = 10
+  env = ManagerBasedRlEnv(cfg, device="cpu")
+  try:
+    env.reset()
+    names = ("obstacle_0", "obstacle_1")
+    rims = {n: _footprint_samples(env.scene[n].cfg) for n in names}
+    caster = BatchRaycaster(env.sim, 9, (TERRAIN_GROUP,), 20.0)
+    ids = torch.arange(env.num_envs)
+    # Which sub-terrain each env stands on (tiles are one column per kind).
+    col = env.scene.terrain.terrain_types.cpu()
+    order = list(gen.sub_terrains)
+    slope = torch.tensor([order[int(c)].startswith("slope") for c in col])
+    errors, heights = [], []
+    for _ in range(25):
+      env.step(zero_action(env))
+      for n in names:
+        pos = env.scene[n].pos_w
+        z0 = pos[:, 2:3] + 5.0
+        dist, _ = caster.cast_down(ids, pos[:, None, :2] + rims[n], z0)
+        ground = torch.where(dist >= 0, z0 - dist, -torch.inf).amax(dim=-1)
+        errors.append((pos[:, 2] - ground).abs())
+        heights.append(pos[:, 2].clone())
+    err = torch.stack(errors)  # [steps * obstacles, envs]
+    assert slope.any() and (~slope).any()
+    assert float(err[:, slope].max()) < 0.03
+    assert float((err[:, ~slope] < 0.03).float().mean()) > 0.95
+    assert float(err[:, ~slope].max()) < 0.2 + 0.03  # at most one stair's rise
+    z = torch.stack(heights)
+    assert float((z.amax(0) - z.amin(0)).max()) > 0.1  # they ride up and down
+  finally:
+    env.close()

@@ -6,10 +6,17 @@ at constant speed. The pose is advanced in ``update(dt)``, which mjlab calls aft
 physics sub-step, so the obstacle moves every physics step and sensors never see a stale
 pose. Trajectories are (re)sampled by the goal command when an episode starts, because
 some of them must cross the robot-goal line.
+
+An obstacle stands on the ground under it: when a ``surface`` sampler is set (the goal
+command sets the static world's), its bottom is put on the highest ground under its
+footprint (the centre and points around its rim) at its current position, every
+physics step; static obstacle tops (pillars) and void do not count as ground.
 """
 
 from __future__ import annotations
 
+import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import mujoco
@@ -101,6 +108,12 @@ class MovingObstacle(Entity):
     self._length = torch.full((n,), 1e-6, device=device)
     """[B] segment length [m], at least 1e-6."""
     self._all_ids = torch.arange(n, device=device)
+    self.surface: Callable[[torch.Tensor], tuple[torch.Tensor, torch.Tensor]] | None = (
+      None
+    )
+    """World xy [B, F, 2] -> (height of the first static surface [B, F] (NaN: void),
+    whether it is a static obstacle [B, F]); None keeps ``ground_z``."""
+    self._rim = _footprint_samples(self.cfg).to(device)  # [F, 2]
 
   def set_trajectory(
     self,
@@ -136,7 +149,18 @@ class MovingObstacle(Entity):
     self.phase += self.speed * dt / self._length
     frac = triangle_wave(self.phase).unsqueeze(-1)
     torch.addcmul(self.start_w, frac, self._delta, out=self._pose[:, 0:2])
+    if self.surface is not None:
+      self._pose[:, 2] = self._standing_z(self._pose[:, 0:2], self.ground_z)
     self.write_mocap_pose_to_sim(self._pose, env_ids=self._all_ids)
+
+  def _standing_z(self, xy: torch.Tensor, fallback: torch.Tensor) -> torch.Tensor:
+    """[K] bottom z on the highest ground under the footprint at ``xy`` [K, 2];
+    ``fallback`` [K] where no ground is found and for parked obstacles."""
+    assert self.surface is not None
+    top, obstacle = self.surface(xy[:, None, :] + self._rim)
+    ground = torch.where(obstacle | torch.isnan(top), -math.inf, top).amax(dim=-1)
+    use = torch.isfinite(ground) & (fallback > PARK_Z)
+    return torch.where(use, ground, fallback)
 
   def _write_pose(self, env_ids) -> None:
     self._delta[env_ids] = self.end_w[env_ids] - self.start_w[env_ids]
@@ -144,8 +168,21 @@ class MovingObstacle(Entity):
     frac = triangle_wave(self.phase[env_ids]).unsqueeze(-1)
     xy = self.start_w[env_ids] + frac * self._delta[env_ids]
     self._pose[env_ids, 0:2] = xy
-    self._pose[env_ids, 2] = self.ground_z[env_ids]
+    z = self.ground_z[env_ids]
+    self._pose[env_ids, 2] = z if self.surface is None else self._standing_z(xy, z)
     self.write_mocap_pose_to_sim(self._pose[env_ids], env_ids=env_ids)
+
+
+def _footprint_samples(cfg: MovingObstacleCfg, inset: float = 0.95) -> torch.Tensor:
+  """[F, 2] points of the footprint relative to its centre: the centre and eight
+  points just inside the rim (circle or box outline)."""
+  angles = torch.arange(8) * (math.pi / 4)
+  ring = torch.stack([angles.cos(), angles.sin()], dim=-1)
+  if cfg.shape == "cylinder":
+    rim = ring * cfg.size[0] * inset
+  else:  # box: corners and edge midpoints
+    rim = torch.sign(ring.round(decimals=6)) * torch.tensor(cfg.size[:2]) * inset
+  return torch.cat([torch.zeros(1, 2), rim]).float()
 
 
 def make_moving_obstacle_cfgs(count: int) -> dict[str, MovingObstacleCfg]:

@@ -154,6 +154,8 @@ class GoalCommand(CommandTerm):
     self._metric_grid = None
     for key in METRIC_KEYS:
       self.metrics[key] = torch.zeros(n, device=dev)
+    for name in cfg.obstacle_names:  # obstacles stand on the static world
+      env.scene[name].surface = self._static_surface
     self.episode_log: list[dict[str, float]] = []
     """Finished episodes (success, traverse_rate, collision_frequency, stability, ...)."""
 
@@ -289,6 +291,12 @@ class GoalCommand(CommandTerm):
     obstacle = hit & (group == PILLAR_GROUP)
     return ground_z, obstacle
 
+  def _static_surface(self, xy_w: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """First static surface under world points [..., 2]: (height, is an obstacle)."""
+    from focusnav.tasks.nav.mdp.observations import _surface_cache
+
+    return _surface_cache(self._env.sim, 0.05).sample(xy_w)
+
   def set_goal(self, env_ids: torch.Tensor, goal_xy: torch.Tensor) -> None:
     """Put the goal of envs ``env_ids`` at world ``goal_xy`` [K, 2] (scripted episodes,
     evaluation): the time budget and the distances of the metrics follow it."""
@@ -388,8 +396,9 @@ class GoalCommand(CommandTerm):
       speed = torch.empty(len(env_ids), device=self.device).uniform_(
         *obstacle.cfg.speed_range
       )
-      ground = start[:, 2] - 1.0  # bottoms sink below the ground on any terrain
-      obstacle.set_trajectory(env_ids, a, b, speed, ground)
+      # The bottom stands on the ground under it (``obstacle.surface``); this is the
+      # height where no ground is found.
+      obstacle.set_trajectory(env_ids, a, b, speed, start[:, 2] - 1.0)
 
   # --- metrics ---------------------------------------------------------------
 
