@@ -20,6 +20,7 @@ PURE = (
   "focusnav.sensors.map_pattern",
   "focusnav.sensors.delay_line",
   "focusnav.models",
+  "focusnav.planning",
 )
 """Modules (and packages) that must not import the simulator layers."""
 

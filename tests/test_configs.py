@@ -31,7 +31,7 @@ def test_student_task_config_writes_plain_yaml(tmp_path):
   text = write_yaml(cfg, tmp_path / "env.yaml").read_text()
   assert "!!" not in text and len(text.encode()) < 100_000
   data = yaml.safe_load(text)
-  assert data["grid"]["x_range"] == [-1.0, 3.0]
+  assert data["grid"]["x_range"] == [-1.0, 4.0]
   lidar = next(s for s in data["scene"]["sensors"] if s["name"] == LIDAR_SENSOR)
   assert lidar["pattern"]["rays_per_frame"] == 20_000
 
@@ -44,7 +44,7 @@ def test_a_grid_flag_reaches_the_maps_the_crop_and_the_lidar():
     [STUDENT_ROUGH, "--env.grid.x-range", "(-1, 5)"], "train", TrainConfig, play=False
   )
   grid = cfg.env.grid
-  assert grid.x_range == (-1.0, 5.0) and grid.map_shape == (60, 40)
+  assert grid.x_range == (-1.0, 5.0) and grid.map_shape == (48, 32)
   lidar = next(s for s in cfg.env.scene.sensors if s.name == LIDAR_SENSOR)
   assert lidar.grid is grid
   assert lidar.cloud_radius == pytest.approx(grid.reach + 1.0)

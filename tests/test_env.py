@@ -42,14 +42,25 @@ def test_maps_see_known_step_and_pillar(known_env):
   env.step(zero_action(env))
   m = maps(env)[0]
   base_z = float(env.scene["robot"].data.root_link_pos_w[0, 2])
-  assert m.shape == (2, 40, 40)
+  assert m.shape == (2, *GRID.map_shape)
   assert float(m[0][cell(0.45, 0.05)]) == pytest.approx(0.0 - base_z, abs=1e-3)
   assert float(m[0][cell(1.45, 0.05)]) == pytest.approx(STEP_HEIGHT - base_z, abs=1e-3)
   i, j = cell(*PILLAR_XY)
   assert float(m[1, i, j]) == 0.0
   assert float(m[0, i, j]) == pytest.approx(PILLAR_TOP - base_z, abs=1e-3)
-  # Exactly the pillar's footprint (0.4 m = 4 x 4 cells) is non-traversable.
-  assert int((m[1] == 0).sum()) == 16
+  # Exactly the pillar's footprint is non-traversable: the cells whose centres lie in
+  # it (up to the 0.05 m sampling of the surface cache at its edges).
+  robot = env.scene["robot"].data
+  q = robot.root_link_quat_w[0]
+  yaw = torch.atan2(2 * (q[0] * q[3] + q[1] * q[2]), 1 - 2 * (q[2] ** 2 + q[3] ** 2))
+  c = GRID.cell_centers()
+  rel = robot.root_link_pos_w[0, :2] - env.scene.env_origins[0, :2]
+  x = rel[0] + yaw.cos() * c[..., 0] - yaw.sin() * c[..., 1] - PILLAR_XY[0]
+  y = rel[1] + yaw.sin() * c[..., 0] + yaw.cos() * c[..., 1] - PILLAR_XY[1]
+  edge = torch.maximum(x.abs(), y.abs()) - PILLAR_HALF  # < 0 inside the pillar
+  blocked = m[1] == 0
+  assert bool(blocked[edge < -0.04].all()) and not bool(blocked[edge > 0.04].any())
+  assert int((edge < -0.04).sum()) >= 4
   assert float(m[1][cell(PILLAR_XY[0] + PILLAR_HALF + 0.1, PILLAR_XY[1])]) == 1.0
 
 
@@ -333,11 +344,13 @@ def test_moving_obstacles_stand_on_the_ground_of_every_sub_terrain():
   from focusnav.obstacles.moving import _footprint_samples
   from focusnav.sensors.raycast import BatchRaycaster
   from focusnav.tasks.nav.env_cfgs import oracle_env_cfg
+  from focusnav.terrains.presets import unstructured_sub_terrains
 
   kinds = ("slope_down", "slope_up", "stairs_down", "stairs_up", "gaps")
   cfg = oracle_env_cfg("unstructured", num_obstacles=2, play=True, num_rows=1)
   gen = cfg.scene.terrain.terrain_generator
-  gen.sub_terrains = {k: v for k, v in gen.sub_terrains.items() if k in kinds}
+  bare = unstructured_sub_terrains(None)  # no static obstacles to stand on
+  gen.sub_terrains = {k: v for k, v in bare.items() if k in kinds}
   gen.num_cols = len(gen.sub_terrains)
   gen.curriculum = False
   gen.difficulty_range = (1.0, 1.0)

@@ -55,14 +55,14 @@ def student_input(b: int, p: int = 512, seed: int = 0, cfg=None) -> StudentInput
 
 
 def test_one_grid_shapes_the_maps_the_rays_and_the_bev():
-  assert GRID.shape == (8, 40, 40) and GRID.map_shape == (40, 40)
+  assert GRID.shape == (12, 40, 32) and GRID.map_shape == (40, 32)
   offsets, dirs = MapGridPatternCfg(grid=GRID).generate_rays(None, "cpu")
   centres = GRID.cell_centers()
   assert torch.equal(offsets[:, :2], centres.reshape(-1, 2))
-  assert torch.equal(centres[0, 0], torch.tensor([-0.95, -1.95]))
+  assert torch.equal(centres[0, 0], torch.tensor([-0.9375, -1.9375]))
   assert (dirs == torch.tensor([0.0, 0.0, -1.0])).all()
-  assert StudentModelCfg().bev_shape == (20, 20)
-  assert StudentModelCfg().patch_grid == (10, 10)
+  assert StudentModelCfg().bev_shape == (20, 16)
+  assert StudentModelCfg().patch_grid == (10, 8)
 
 
 def test_bad_config_is_refused():
@@ -164,8 +164,8 @@ def test_empty_cloud_gives_finite_outputs_for_every_variant():
 
 def test_eq7_traversability_bce_equals_torch_bce_on_probabilities():
   torch.manual_seed(0)
-  logits = torch.randn(3, 40, 40)
-  target = (torch.rand(3, 40, 40) > 0.4).float()
+  logits = torch.randn(3, 40, 32)
+  target = (torch.rand(3, 40, 32) > 0.4).float()
   ref = F.binary_cross_entropy(torch.sigmoid(logits), target)
   assert float(traversability_loss(logits, target)) == pytest.approx(
     float(ref), rel=1e-5
@@ -272,16 +272,16 @@ def test_wgsca_attention_sits_at_the_waypoint():
   wgsca: WaypointGuidedCrossAttention = net.wgsca
   centres = net.centres
   waypoints = torch.tensor(
-    [[[0.2, 0.2], [1.4, -1.0], [2.6, 1.4], [-0.6, -1.8], [1.0, 1.0]]]
+    [[[0.2, 0.2], [1.4, -0.9], [2.6, 1.4], [-0.6, -1.8], [1.1, 0.9]]]
   )
   # BEV values carrying only position: zero features, so keys are PE(centre) alone.
   tokens = torch.zeros(1, centres.shape[0], cfg.d_model)
   latents = torch.zeros(1, 5, cfg.d_model)
   _, weights = wgsca(latents, waypoints, tokens, centres)
-  assert weights.shape == (1, 5, 100)
+  assert weights.shape == (1, 5, cfg.patch_grid[0] * cfg.patch_grid[1])
   torch.testing.assert_close(weights.sum(-1), torch.ones(1, 5))
   dist = (centres[None, None] - waypoints[:, :, None]).norm(dim=-1)  # [1, 5, T]
-  near = (weights * (dist < 0.45)).sum(-1)
+  near = (weights * (dist < 1.1 * cfg.patch_size_m)).sum(-1)
   assert near.min() > 0.5, near
   assert torch.equal(weights.argmax(-1), dist.argmin(-1))
   # Anywhere in the grid, the most attended patch is the one under the waypoint.
@@ -359,7 +359,7 @@ def test_a_few_steps_on_a_fixed_batch_drive_each_loss_down(method):
   net = StudentPolicy(cfg)
   inp = student_input(8, 256)
   g = torch.Generator().manual_seed(3)
-  trav = (torch.rand(8, 40, 40, generator=g) > 0.5).float()
+  trav = (torch.rand(8, *GRID.map_shape, generator=g) > 0.5).float()
   waypoints = torch.randn(8, cfg.num_waypoints, 2, generator=g)
   stability = torch.rand(8, generator=g)
   actions = torch.randn(8, cfg.num_actions, generator=g)

@@ -18,6 +18,8 @@ from focusnav.planning import (
 from focusnav.planning.waypoints import cell_of, edge_point
 
 RES = 0.1
+GRID = BevGridCfg(x_range=(-1.0, 3.0), y_range=(-2.0, 2.0), xy_resolution=RES)
+"""A 40 x 40 grid of 0.1 m cells, on which the expected paths below are worked out."""
 
 
 def reference_distance(blocked: np.ndarray, goal: tuple[int, int], cell: float):
@@ -81,7 +83,7 @@ def test_corner_rule_forbids_cutting_between_two_blocked_cells():
 
 
 def test_a_wall_with_one_gap_sends_the_path_through_the_gap():
-  grid = BevGridCfg()
+  grid = GRID
   h, w = grid.map_shape
   trav = torch.ones(1, h, w, dtype=torch.bool)
   i_wall = cell_of(torch.tensor([1.5, 0.0]), grid)[0]
@@ -103,7 +105,7 @@ def test_resampling_spacing_is_equal_arc_length():
   got = resample_polyline(pts, arc)[0]
   want = torch.tensor([[0.5, 0.0], [1.0, 0.0], [1.0, 0.5], [1.0, 2.0], [1.0, 2.0]])
   torch.testing.assert_close(got, want)
-  grid = BevGridCfg()
+  grid = GRID
   for goal, horizon in (((2.5, 0.0), None), ((2.0, 1.5), None), ((6.0, 0.0), 2.0)):
     plan = plan_waypoints(
       torch.ones(1, *grid.map_shape, dtype=torch.bool),
@@ -118,7 +120,7 @@ def test_resampling_spacing_is_equal_arc_length():
 
 
 def test_a_walled_in_goal_gets_the_path_to_the_nearest_reachable_cell():
-  grid = BevGridCfg()
+  grid = GRID
   h, w = grid.map_shape
   trav = torch.ones(1, h, w, dtype=torch.bool)
   goal = torch.tensor([[2.0, 1.0]])
@@ -133,7 +135,7 @@ def test_a_walled_in_goal_gets_the_path_to_the_nearest_reachable_cell():
 
 
 def test_a_goal_outside_the_map_is_planned_to_the_edge_in_its_direction():
-  grid = BevGridCfg()
+  grid = GRID
   goal = torch.tensor([[6.0, 1.5]])
   edge = edge_point(goal, grid)[0]
   assert float(edge[0]) == pytest.approx(2.95) and float(edge[1]) == pytest.approx(
@@ -146,7 +148,7 @@ def test_a_goal_outside_the_map_is_planned_to_the_edge_in_its_direction():
 
 
 def test_a_batch_of_mixed_cases_in_one_call():
-  grid = BevGridCfg()
+  grid = GRID
   h, w = grid.map_shape
   trav = torch.ones(4, h, w, dtype=torch.bool)
   trav[1, 20:25, :] = False  # env 1: a wall across the whole map: goal unreachable
@@ -177,7 +179,7 @@ def test_dilation_by_the_clearance_radius():
 
 
 def test_the_waypoints_lie_on_free_cells_and_the_horizon_caps_them():
-  grid = BevGridCfg()
+  grid = GRID
   gen = torch.Generator().manual_seed(3)
   trav = torch.rand(8, *grid.map_shape, generator=gen) > 0.04
   goals = torch.rand(8, 2, generator=gen) * torch.tensor([8.0, 8.0]) - 4.0

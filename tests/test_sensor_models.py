@@ -252,3 +252,27 @@ def test_delay_line_delivers_latency_frames_late_and_holds():
   assert torch.equal(line.read()["rot"][2], torch.eye(2))
   with pytest.raises(KeyError, match="fields"):
     line.push(due, x=torch.zeros(2, 2))
+
+
+def test_the_bev_volume_holds_the_ground_going_down_and_reaches_4_m():
+  from focusnav.sensors.point_cloud import fuse_point_cloud
+
+  grid = BevGridCfg()
+  base = 0.78  # the G1's pelvis above its feet, standing
+  slope = [(x, 0.0, -base - x * math.tan(math.radians(22))) for x in (0.5, 1.0, 2.0)]
+  stairs = [(0.3 * k + 0.15, 0.0, -base - 0.2 * k) for k in (1, 2, 3)]
+  far = [(3.9, 1.5, -base), (3.9, -1.9, 0.5)]
+  pts = torch.tensor([slope + stairs + far])
+  assert grid.in_bounds(pts).all()
+  cloud = fuse_point_cloud(
+    pts,
+    torch.ones(1, pts.shape[1], dtype=torch.bool),
+    torch.zeros(1, 0, 3),
+    torch.zeros(1, 0, dtype=torch.bool),
+    torch.zeros(1, 3),
+    torch.zeros(1),
+    grid,
+    16,
+  )
+  assert int(cloud.mask.sum()) == pts.shape[1]  # none cropped away
+  assert grid.x_range[1] >= 4.0

@@ -320,9 +320,9 @@ def test_student_task_observation_groups(monkeypatch):
     2,
     env.observation_manager.group_obs_dim["teacher"][0],
   )
-  assert obs["maps"].shape == (2, 2, 40, 40)
+  assert obs["maps"].shape == (2, 2, *cfg.grid.map_shape)
   gt = obs["ground_truth"]
-  assert gt["traversability"].shape == (2, 40, 40)
+  assert gt["traversability"].shape == (2, *cfg.grid.map_shape)
   torch.testing.assert_close(gt["traversability"], obs["maps"][:, 1])
   assert gt["stability"].shape == (2, 1) and (gt["stability"] <= 1).all()
   assert torch.isfinite(rew).all()

@@ -35,3 +35,32 @@ def test_every_task_steps_without_nan(task, play, backend):
         assert obs[group].shape[1:] == torch.Size(dims)
   finally:
     env.close()
+
+
+def _scenarios():
+  from focusnav.terrains.presets import SCENARIOS
+
+  return list(SCENARIOS)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", _scenarios())
+def test_every_scenario_builds_steps_and_draws(name, tmp_path):
+  import matplotlib.image as mpimg
+
+  from focusnav.tasks.nav.env_cfgs import scenario_env_cfg
+  from focusnav.terrains.presets import SCENARIOS
+  from focusnav.workflows.view_scenario import ViewScenarioConfig, view_scenario
+
+  cfg = scenario_env_cfg(name)
+  sc = SCENARIOS[name]
+  moving = [k for k in cfg.scene.entities if k.startswith("obstacle_")]
+  assert len(moving) == sc.moving_obstacles
+  if sc.crowd:
+    assert all(cfg.scene.entities[k].shape == "cylinder" for k in moving)
+  png = view_scenario(
+    name,
+    ViewScenarioConfig(seconds=0.1, out=str(tmp_path / "s.png"), backend="mujoco-c"),
+  )
+  image = mpimg.imread(png)
+  assert image.shape[0] > 400 and image.shape[1] > 400

@@ -63,7 +63,7 @@ def heights_along_x(model, data, origin, xs, y=0.0, groups=(0,)):
 )
 def test_stair_rise(cls):
   name = "stairs_down" if cls is BoxPyramidStairsTerrainCfg else "stairs_up"
-  sub = unstructured_sub_terrains()[name]
+  sub = unstructured_sub_terrains(None)[name]
   assert isinstance(sub, cls)
   d = 0.8
   model, data, origin = build(sub, d)
@@ -90,7 +90,7 @@ def test_slope_angle(inverted):
 
 
 def test_gap_width_and_depth():
-  sub = unstructured_sub_terrains()["gaps"]
+  sub = unstructured_sub_terrains(None)["gaps"]
   model, data, origin = build(sub, 1.0)
   xs = np.arange(0.0, 4.9, 0.002)
   h = heights_along_x(model, data, origin, xs, y=0.1)
@@ -135,3 +135,51 @@ def test_rough_world_has_every_sub_terrain():
   } <= set(cfg.sub_terrains)
   with pytest.raises(ValueError, match="unknown terrain kind"):
     nav_terrain_cfg("moon")
+
+
+@pytest.mark.parametrize(
+  "name", ["stairs_down", "stairs_up", "slope_down", "slope_up", "gaps", "rough"]
+)
+def test_every_unstructured_sub_terrain_has_obstacles_standing_on_its_surface(name):
+  import mujoco
+
+  from focusnav.terrains.presets import unstructured_sub_terrains
+  from focusnav.terrains.sub_terrains import StaticObstaclesTerrainCfg
+
+  cfg = unstructured_sub_terrains()[name]
+  assert isinstance(cfg, StaticObstaclesTerrainCfg)
+  cfg.size = (10.0, 10.0)
+  spec = mujoco.MjSpec()
+  spec.worldbody.add_body(name="terrain")
+  out = cfg.function(1.0, spec, np.random.default_rng(3))
+  model = spec.compile()
+  data = mujoco.MjData(model)
+  mujoco.mj_forward(model, data)
+  ground_only = np.array([1, 0, 0, 0, 0, 0], dtype=np.uint8)  # terrain group 0
+  geomid = np.zeros(1, dtype=np.int32)
+  obstacles = [i for i in range(model.ngeom) if model.geom_group[i] == PILLAR_GROUP]
+  assert len(obstacles) >= 0.5 * cfg.num_obstacles(1.0) > 0
+  rim = [(0.0, 0.0)] + [(math.cos(a), math.sin(a)) for a in np.arange(8) * math.pi / 4]
+  for i in obstacles:
+    x, y, z = data.geom_xpos[i]
+    size = model.geom_size[i]
+    box = model.geom_type[i] == mujoco.mjtGeom.mjGEOM_BOX
+    r, hz = size[0], size[2] if box else size[1]
+    assert math.hypot(x - out.origin[0], y - out.origin[1]) > cfg.clear_radius
+    below = []
+    for dx, dy in rim:  # the ground alone (the terrain group), under the footprint
+      d = mujoco.mj_ray(
+        model,
+        data,
+        np.array([x + r * dx, y + r * dy, 50.0]),
+        np.array([0, 0, -1.0]),
+        ground_only,
+        1,
+        -1,
+        geomid,
+      )
+      assert d >= 0
+      below.append(50.0 - d)
+    # Its bottom rests 5 cm into the highest ground under it; its top stands above.
+    assert z - hz == pytest.approx(max(below) - 0.05, abs=1e-4)
+    assert z + hz - max(below) >= cfg.height_range[0] - 1e-4

@@ -25,6 +25,7 @@ verbs:
   export --checkpoint PATH [--method M]
                                 ONNX of a student's inference step, checked in onnxruntime
   view-sensors <task>           PNG of a student task's fused LiDAR + depth cloud
+  view-scenario <name>          top-down PNG of an evaluation scenario's world
   bench NAME [--json PATH]      benchmarks: """
   + ", ".join(BENCHES)
   + "\n"
@@ -128,6 +129,24 @@ def view_sensors_main(argv: list[str]) -> None:
   print(f"wrote {path}")
 
 
+def view_scenario_main(argv: list[str]) -> None:
+  from focusnav.terrains.presets import SCENARIOS
+  from focusnav.workflows.view_scenario import ViewScenarioConfig, view_scenario
+
+  if not argv or argv[0].startswith("-"):
+    print(
+      "usage: focusnav view-scenario NAME [flags]\nscenarios:\n  "
+      + "\n  ".join(SCENARIOS)
+    )
+    raise SystemExit(2)
+  if argv[0] not in SCENARIOS:
+    _fail(
+      f"unknown scenario '{argv[0]}'. Valid scenarios:\n  " + "\n  ".join(SCENARIOS)
+    )
+  cfg = _parse(ViewScenarioConfig, argv[1:], f"view-scenario {argv[0]}")
+  print(f"wrote {view_scenario(argv[0], cfg)}")
+
+
 def export_main(argv: list[str]) -> None:
   from focusnav.io import CheckpointMismatchError
   from focusnav.workflows.export import ExportConfig, run_export
@@ -153,6 +172,7 @@ VERBS = {
   "play": play_main,
   "demo": demo_main,
   "view-sensors": view_sensors_main,
+  "view-scenario": view_scenario_main,
   "export": export_main,
   "bench": bench_main,
 }

@@ -20,14 +20,18 @@ import torch
 class BevGridCfg:
   """Extent and resolution of the maps, the cloud crop and the BEV voxels."""
 
-  x_range: tuple[float, float] = (-1.0, 3.0)
-  """Forward extent [m]; the H axis."""
+  x_range: tuple[float, float] = (-1.0, 4.0)
+  """Forward extent [m]; the H axis. 4 m ahead: distal waypoints and what the LiDAR
+  sees of them (goals lie up to 6 m away)."""
   y_range: tuple[float, float] = (-2.0, 2.0)
   """Leftward extent [m]; the W axis."""
-  z_range: tuple[float, float] = (-1.0, 1.0)
-  """Height relative to the base [m]; the BEV's D axis (the maps have no z bins)."""
-  xy_resolution: float = 0.1
-  """Cell side in x and y [m]."""
+  z_range: tuple[float, float] = (-2.0, 1.0)
+  """Height relative to the base [m]; the BEV's D axis (the maps have no z bins).
+  Down to 2 m below the base (about 1.2 m below the feet): the ground 2 m ahead on a
+  22 degree descent and three steps down a 0.20 m stair are inside."""
+  xy_resolution: float = 0.125
+  """Cell side in x and y [m]; chosen with the reach so that the student stays within
+  its onboard latency budget (``docs/student.md``)."""
   z_resolution: float = 0.25
   """Voxel height [m]."""
 

@@ -47,7 +47,7 @@ class StudentModelCfg:
   decoder_layers: int = 1
   num_waypoints: int = 5
   """N of eq. 8-12."""
-  pe_wavelengths: tuple[float, float] = (0.8, 10.0)
+  pe_wavelengths: tuple[float, float] = (1.0, 10.0)
   """Shortest and longest wavelength of the metric sinusoidal PE [m]; the shortest is
   twice the patch pitch, so neighbouring patches never alias."""
   wgsca_init_gain: float = 3.0

@@ -185,11 +185,18 @@ def _footprint_samples(cfg: MovingObstacleCfg, inset: float = 0.95) -> torch.Ten
   return torch.cat([torch.zeros(1, 2), rim]).float()
 
 
-def make_moving_obstacle_cfgs(count: int) -> dict[str, MovingObstacleCfg]:
-  """``count`` obstacles alternating person-sized cylinders and small-robot boxes."""
+def make_moving_obstacle_cfgs(
+  count: int, people_only: bool = False
+) -> dict[str, MovingObstacleCfg]:
+  """``count`` obstacles alternating person-sized cylinders and small-robot boxes
+  (``people_only``: all person-sized, walking at 0.5-1.5 m/s, a crowd)."""
   cfgs: dict[str, MovingObstacleCfg] = {}
   for i in range(count):
-    if i % 2 == 0:
+    if people_only:
+      cfg = MovingObstacleCfg(
+        shape="cylinder", size=(0.25, 0.85), speed_range=(0.5, 1.5)
+      )
+    elif i % 2 == 0:
       cfg = MovingObstacleCfg(shape="cylinder", size=(0.25, 0.85))
     else:
       cfg = MovingObstacleCfg(

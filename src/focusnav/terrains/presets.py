@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Literal
 
 from mjlab.terrains import (
@@ -16,6 +17,7 @@ from focusnav.terrains.sub_terrains import (
   GapTerrainCfg,
   PillarForestTerrainCfg,
   PyramidSlopeTerrainCfg,
+  StaticObstaclesTerrainCfg,
 )
 
 TILE_SIZE = 10.0
@@ -37,16 +39,45 @@ def rough_ground() -> HfRandomUniformTerrainCfg:
   )
 
 
-def unstructured_sub_terrains() -> dict[str, SubTerrainCfg]:
-  """Stairs up and down, slopes, gaps and rough ground (with a forest on it)."""
-  # Five 0.3 m steps between a 4 m platform and a 1.5 m flat border: enough stairs to
-  # climb, and half the geoms of filling the tile with steps (CPU collision cost).
-  stairs = dict(
+def stairs_cfg(**kw) -> dict:
+  """The stairs of the world: five 0.3 m steps between a 4 m platform and a 1.5 m
+  flat border (enough to climb, half the geoms of filling the tile with steps)."""
+  return dict(
     step_height_range=STAIR_HEIGHT_RANGE,
     step_width=0.3,
     platform_width=4.0,
     border_width=1.5,
+    **kw,
   )
+
+
+def with_static_obstacles(
+  base: SubTerrainCfg, density_range: tuple[float, float] = (0.02, 0.06)
+) -> StaticObstaclesTerrainCfg:
+  """``base`` with boxes and pillars standing on its surface."""
+  return StaticObstaclesTerrainCfg(base=base, density_range=density_range)
+
+
+def unstructured_sub_terrains(
+  obstacle_density: tuple[float, float] | None = (0.02, 0.06),
+) -> dict[str, SubTerrainCfg]:
+  """Stairs up and down, slopes, gaps and rough ground (with a forest on it), each
+  with static obstacles (boxes and pillars on its surface) at ``obstacle_density``
+  per m^2 over the difficulty (None: bare terrain)."""
+  bare = _bare_unstructured()
+  if obstacle_density is None:
+    return bare
+  return {
+    name: sub
+    if isinstance(sub, PillarForestTerrainCfg)
+    else with_static_obstacles(sub, obstacle_density)
+    for name, sub in bare.items()
+  }
+
+
+def _bare_unstructured() -> dict[str, SubTerrainCfg]:
+  """Stairs up and down, slopes, gaps and rough ground (with a forest on it)."""
+  stairs = stairs_cfg()
   return {
     "stairs_down": BoxPyramidStairsTerrainCfg(**stairs),
     "stairs_up": BoxInvertedPyramidStairsTerrainCfg(**stairs),
@@ -98,10 +129,94 @@ def nav_terrain_cfg(
   )
 
 
-SCENARIOS: dict[str, tuple[str, bool]] = {
-  "flat-static": ("flat", False),
-  "flat-dynamic": ("flat", True),
-  "unstructured-static": ("unstructured", False),
-  "unstructured-dynamic": ("unstructured", True),
+@dataclass(frozen=True)
+class Scenario:
+  """A named evaluation world."""
+
+  world: str
+  """Key of ``SCENARIO_WORLDS``: the sub-terrains and their difficulty."""
+  moving_obstacles: int = 0
+  """Moving obstacles per env."""
+  crowd: bool = False
+  """Person-sized moving obstacles only, most of them crossing the robot-goal line."""
+  description: str = ""
+
+
+SCENARIOS: dict[str, Scenario] = {
+  # Paper Table 1.
+  "flat-static": Scenario("flat", 0, description="flat ground, open and forest"),
+  "flat-dynamic": Scenario("flat", 4, description="flat-static + 4 moving obstacles"),
+  "unstructured-static": Scenario(
+    "unstructured", 0, description="stairs, slopes, gaps, rough ground, with obstacles"
+  ),
+  "unstructured-dynamic": Scenario(
+    "unstructured", 4, description="unstructured-static + 4 moving obstacles"
+  ),
+  # Crowds (the paper trains with crowd-dense scenes).
+  "crowd": Scenario("open", 12, crowd=True, description="12 people walking, flat"),
+  # The real-world scenes of paper Fig. 10-11.
+  "slope-22": Scenario("slope-22", 0, description="22 degree slopes, up and down"),
+  "stairs-16cm": Scenario("stairs-16cm", 0, description="16 cm stairs, up and down"),
+  "flat-boxes": Scenario("flat-boxes", 0, description="flat ground with boxes"),
+  "slope-dynamic": Scenario(
+    "slope-22", 4, description="22 degree slopes + 4 moving obstacles"
+  ),
+  "slope-boxes": Scenario("slope-22-boxes", 0, description="22 degree slopes + boxes"),
+  "stairs-boxes": Scenario("stairs-16cm-boxes", 0, description="16 cm stairs + boxes"),
 }
-"""Evaluation scenarios of paper Table 1: name -> (terrain kind, moving obstacles)."""
+"""Evaluation scenarios by name."""
+
+
+def _boxes(base: SubTerrainCfg) -> StaticObstaclesTerrainCfg:
+  return StaticObstaclesTerrainCfg(
+    base=base, density_range=(0.06, 0.06), box_fraction=1.0, height_range=(0.3, 0.8)
+  )
+
+
+def _slopes_22() -> dict[str, SubTerrainCfg]:
+  return {
+    "slope_up": PyramidSlopeTerrainCfg(slope_range_deg=(22.0, 22.0), inverted=True),
+    "slope_down": PyramidSlopeTerrainCfg(slope_range_deg=(22.0, 22.0)),
+  }
+
+
+def _stairs_16() -> dict[str, SubTerrainCfg]:
+  rise = dict(step_height_range=(0.16, 0.16))
+  return {
+    "stairs_up": BoxInvertedPyramidStairsTerrainCfg(**{**stairs_cfg(), **rise}),
+    "stairs_down": BoxPyramidStairsTerrainCfg(**{**stairs_cfg(), **rise}),
+  }
+
+
+SCENARIO_WORLDS = {
+  "flat": flat_sub_terrains,
+  "unstructured": unstructured_sub_terrains,
+  "open": lambda: {"flat": BoxFlatTerrainCfg()},
+  "slope-22": _slopes_22,
+  "stairs-16cm": _stairs_16,
+  "flat-boxes": lambda: {"flat": _boxes(BoxFlatTerrainCfg())},
+  "slope-22-boxes": lambda: {k: _boxes(v) for k, v in _slopes_22().items()},
+  "stairs-16cm-boxes": lambda: {k: _boxes(v) for k, v in _stairs_16().items()},
+}
+"""World name -> the sub-terrains of its tiles."""
+
+
+def scenario_terrain_cfg(name: str, num_rows: int = 5, seed: int = 0):
+  """Terrain grid of scenario ``name``: its sub-terrains, one column each, random
+  difficulty (a fixed one where the scene fixes it: slopes, stairs)."""
+  if name not in SCENARIOS:
+    raise ValueError(f"unknown scenario {name!r}; valid: {', '.join(SCENARIOS)}")
+  world = SCENARIOS[name].world
+  if world in ("flat", "unstructured"):
+    return nav_terrain_cfg(world, num_rows=num_rows, curriculum=False, seed=seed)
+  subs = SCENARIO_WORLDS[world]()
+  return TerrainGeneratorCfg(
+    size=(TILE_SIZE, TILE_SIZE),
+    border_width=5.0,
+    num_rows=num_rows,
+    num_cols=len(subs),
+    curriculum=False,
+    sub_terrains=subs,
+    seed=seed,
+    add_lights=True,
+  )

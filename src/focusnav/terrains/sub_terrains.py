@@ -208,3 +208,113 @@ def _flat_base() -> SubTerrainCfg:
   from mjlab.terrains import BoxFlatTerrainCfg
 
   return BoxFlatTerrainCfg()
+
+
+@dataclass(kw_only=True)
+class StaticObstaclesTerrainCfg(SubTerrainCfg):
+  """Static obstacles (boxes and pillars) standing on a base sub-terrain's surface.
+
+  The base is built as usual; a copy of it, built from the same random state on a
+  scratch model, is ray-cast from above to find the ground under each obstacle, whose
+  bottom then sits on the highest ground under its footprint (sunk 5 cm into it) and
+  whose top is ``height_range`` above that. Density (per m^2) is interpolated by
+  difficulty; a disc of ``clear_radius`` around the spawn stays free. Obstacles go into
+  the pillar body and geom group, like the forest's.
+  """
+
+  base: SubTerrainCfg = field(default_factory=lambda: _flat_base())
+  """Ground under the obstacles (any mjlab or FocusNav sub-terrain)."""
+  density_range: tuple[float, float] = (0.02, 0.06)
+  """Obstacles per square metre at difficulty 0 and 1."""
+  size_range: tuple[float, float] = (0.15, 0.35)
+  """Box half-width or pillar radius [m]."""
+  height_range: tuple[float, float] = (0.4, 1.5)
+  """Obstacle top above the ground under it [m] (boxes low, pillars up to the top)."""
+  box_fraction: float = 0.6
+  """Fraction of obstacles that are boxes instead of cylinders."""
+  clear_radius: float = 1.2
+  """No obstacle centre closer than this to the spawn origin [m]."""
+
+  def num_obstacles(self, difficulty: float) -> int:
+    return int(
+      round(_lerp(self.density_range, difficulty) * self.size[0] * self.size[1])
+    )
+
+  def function(
+    self, difficulty: float, spec: mujoco.MjSpec, rng: np.random.Generator
+  ) -> TerrainOutput:
+    import copy
+
+    self.base.size = self.size
+    scratch_rng = copy.deepcopy(rng)
+    out = self.base.function(difficulty, spec, rng)
+    ground = _GroundProbe(self.base, difficulty, scratch_rng)
+    body = spec.body(PILLAR_BODY) or spec.worldbody.add_body(name=PILLAR_BODY)
+    origin_xy = out.origin[:2]
+    margin = self.size_range[1] + 0.1
+    for _ in range(self.num_obstacles(difficulty)):
+      for _attempt in range(20):
+        xy = rng.uniform(margin, np.array(self.size) - margin)
+        if np.linalg.norm(xy - origin_xy) > self.clear_radius:
+          break
+      else:
+        continue
+      r = float(rng.uniform(*self.size_range))
+      box = rng.uniform() < self.box_fraction
+      floor = ground.highest(xy, r)
+      if floor is None:  # nothing under it (a void): skip
+        continue
+      top = floor + float(rng.uniform(*self.height_range))
+      bottom = floor - 0.05
+      hz = (top - bottom) / 2
+      pos = (float(xy[0]), float(xy[1]), bottom + hz)
+      if box:
+        geom = body.add_geom(type=mujoco.mjtGeom.mjGEOM_BOX, size=(r, r, hz), pos=pos)
+      else:
+        geom = body.add_geom(
+          type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=(r, hz, 0), pos=pos
+        )
+      geom.group = PILLAR_GROUP
+      geom.mass = 0
+      geom.rgba = _PILLAR_RGBA
+      out.geometries.append(TerrainGeometry(geom=geom, color=_PILLAR_RGBA))
+    return out
+
+
+class _GroundProbe:
+  """Heights of a sub-terrain's surface, from a scratch copy of it (same random
+  state) compiled on its own and ray-cast from above (``mujoco.mj_ray``)."""
+
+  def __init__(
+    self, cfg: SubTerrainCfg, difficulty: float, rng: np.random.Generator
+  ) -> None:
+    spec = mujoco.MjSpec()
+    spec.worldbody.add_body(name="terrain")
+    cfg.function(difficulty, spec, rng)
+    self.model = spec.compile()
+    self.data = mujoco.MjData(self.model)
+    mujoco.mj_forward(self.model, self.data)
+    self._geomid = np.zeros(1, dtype=np.int32)
+
+  def height(self, x: float, y: float) -> float | None:
+    """Ground z under (x, y) of the tile, None where nothing is below."""
+    start = np.array([x, y, 50.0])
+    d = mujoco.mj_ray(
+      self.model,
+      self.data,
+      start,
+      np.array([0.0, 0.0, -1.0]),
+      None,
+      1,
+      -1,
+      self._geomid,
+    )
+    return None if d < 0 else 50.0 - d
+
+  def highest(self, xy: np.ndarray, radius: float) -> float | None:
+    """The highest ground under a footprint of ``radius`` around ``xy`` (centre and
+    eight rim points); None if any of them has nothing below."""
+    angles = np.arange(8) * np.pi / 4
+    points = [(0.0, 0.0)] + [(radius * np.cos(a), radius * np.sin(a)) for a in angles]
+    zs = [self.height(xy[0] + dx, xy[1] + dy) for dx, dy in points]
+    return None if any(z is None for z in zs) else max(zs)

@@ -35,7 +35,12 @@ from focusnav.sensors.map_sensor import MapRayCastSensorCfg
 from focusnav.sim.config import nav_sim_cfg
 from focusnav.tasks.nav import mdp
 from focusnav.tasks.nav.mdp.curriculums import terrain_levels_nav
-from focusnav.terrains.presets import SCENARIOS, TILE_SIZE, nav_terrain_cfg
+from focusnav.terrains.presets import (
+  SCENARIOS,
+  TILE_SIZE,
+  nav_terrain_cfg,
+  scenario_terrain_cfg,
+)
 
 GOAL = "goal"
 MAP_SENSOR = "map_rays"
@@ -107,6 +112,7 @@ def oracle_env_cfg(
   num_rows: int = 10,
   map_source: Literal["cache", "rays"] = "cache",
   grid: BevGridCfg | None = None,
+  crowd: bool = False,
 ) -> NavEnvCfg:
   """GuideOracle env config.
 
@@ -119,6 +125,8 @@ def oracle_env_cfg(
       grid cast once, sampled per step; moving obstacles added analytically) or
       ``rays`` (one vertical ray per cell per step). See ``privileged_maps``.
     grid: The grid of the maps and the student's view (default ``BevGridCfg()``).
+    crowd: Crowd preset: the ``num_obstacles`` moving obstacles are all person-sized
+      and most cross the robot-goal line (paper: crowd-dense scenes).
   """
   grid = grid if grid is not None else BevGridCfg()
   cfg = unitree_g1_rough_env_cfg(play=False)
@@ -128,7 +136,7 @@ def oracle_env_cfg(
   cfg.scene.terrain.max_init_terrain_level = max(0, num_rows // 2 - 1)
 
   # Scene: robot, moving obstacles, map rays, collision sensors.
-  obstacles = make_moving_obstacle_cfgs(num_obstacles)
+  obstacles = make_moving_obstacle_cfgs(num_obstacles, people_only=crowd)
   cfg.scene.entities.update(obstacles)
   sensors = [s for s in cfg.scene.sensors or () if s.name != "terrain_scan"]
   # With the cache no rays are cast per step (the cache build and the reachability
@@ -158,6 +166,7 @@ def oracle_env_cfg(
       tile_half=TILE_SIZE / 2,
       obstacle_names=tuple(obstacles),
       collision_sensor_names=tuple(contact_names),
+      obstacle_cross_prob=0.75 if crowd else 0.5,
     )
   }
 
@@ -238,14 +247,25 @@ def oracle_env_cfg(
   return _nav_env_cfg(cfg, grid)
 
 
-def scenario_env_cfg(name: str, num_envs: int = 1, num_rows: int = 5) -> NavEnvCfg:
-  """Evaluation config of one of the four scenarios in ``SCENARIOS``."""
+def scenario_env_cfg(
+  name: str, num_envs: int = 1, num_rows: int = 5, student: bool = False
+) -> NavEnvCfg:
+  """Evaluation config of scenario ``name`` (``focusnav.terrains.presets.SCENARIOS``):
+  its world, its moving obstacles, the -Play settings; ``student`` adds the student's
+  sensors and labels."""
   if name not in SCENARIOS:
     raise ValueError(f"unknown scenario {name!r}; valid: {', '.join(SCENARIOS)}")
-  terrain, dynamic = SCENARIOS[name]
-  cfg = oracle_env_cfg(
-    terrain, num_obstacles=4 if dynamic else 0, play=True, num_rows=num_rows
+  sc = SCENARIOS[name]
+  make = student_env_cfg if student else oracle_env_cfg
+  cfg = make(
+    "flat",
+    num_obstacles=sc.moving_obstacles,
+    play=True,
+    num_rows=num_rows,
+    crowd=sc.crowd,
   )
+  cfg.scene.terrain.terrain_generator = scenario_terrain_cfg(name, num_rows)
+  cfg.scene.terrain.max_init_terrain_level = num_rows - 1
   cfg.scene.num_envs = num_envs
   return cfg
 
@@ -275,6 +295,7 @@ def student_env_cfg(
   grid: BevGridCfg | None = None,
   num_waypoints: int = 5,
   waypoint_clearance: float = 0.25,
+  crowd: bool = False,
 ) -> NavEnvCfg:
   """The oracle's world and rewards seen through the student's sensors (paper §IV-A).
 
@@ -287,7 +308,7 @@ def student_env_cfg(
       S_m [B, 1]: the labels of L_t, L_p and L_g, never fed to the student.
 
   Args:
-    terrain, num_obstacles, play, num_rows: As ``oracle_env_cfg``.
+    terrain, num_obstacles, play, num_rows, crowd: As ``oracle_env_cfg``.
     noise: Sensor noise and randomisation; default on for training, off for play.
     lidar_max_points: LiDAR budget of P_LC after voxel downsampling.
     lidar_voxel: Voxel side of the LiDAR downsampling [m].
@@ -299,7 +320,12 @@ def student_env_cfg(
   from focusnav.sensors.student_sensors import DepthCameraSensorCfg, LidarSensorCfg
 
   cfg = oracle_env_cfg(
-    terrain, num_obstacles=num_obstacles, play=play, num_rows=num_rows, grid=grid
+    terrain,
+    num_obstacles=num_obstacles,
+    play=play,
+    num_rows=num_rows,
+    grid=grid,
+    crowd=crowd,
   )
   noisy = (not play) if noise is None else noise
   dt = cfg.sim.mujoco.timestep * cfg.decimation

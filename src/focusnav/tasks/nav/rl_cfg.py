@@ -12,7 +12,7 @@ MAP_CNN = {
   "padding": "none",
   "flatten": True,
 }
-"""40 x 40 x 2 maps -> 32 x 4 x 4 features (rsl_rl ``CNN``)."""
+"""2 x 40 x 32 maps (the default grid) -> 32 x 4 x 3 features (rsl_rl ``CNN``)."""
 
 
 def _map_model(distribution_cfg: dict | None) -> RslRlModelCfg:
