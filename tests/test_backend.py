@@ -242,7 +242,9 @@ def test_backend_benchmark_writes_every_key(tmp_path):
   from focusnav.bench.backend import BackendBenchConfig, bench_backend
 
   path = tmp_path / "backend.json"
-  cfg = BackendBenchConfig(num_envs=(2,), steps=(1,), rounds=1, json=str(path))
+  cfg = BackendBenchConfig(
+    num_envs=(2,), steps=(1,), rounds=1, terrain_rows=1, json=str(path)
+  )
   result = bench_backend(cfg, progress=lambda _: None)
   row = json.loads(path.read_text())["2"]
   assert row == result["2"]

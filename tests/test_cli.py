@@ -136,26 +136,49 @@ def focusnav(*args: str) -> subprocess.CompletedProcess:
   )
 
 
-def test_cli_lists_tasks_and_rejects_unknown_ones():
-  out = focusnav("tasks")
+def test_the_entry_point_lists_tasks():
+  out = focusnav("tasks")  # the installed module as a user runs it
   assert out.returncode == 0
   assert ORACLE_FLAT in out.stdout and ORACLE_ROUGH + "-Play" in out.stdout
-  bad = focusnav("train", "FocusNav-Oracle-Moon-Unitree-G1")
-  assert bad.returncode == 2
-  assert "unknown task id 'FocusNav-Oracle-Moon-Unitree-G1'" in bad.stdout
-  assert ORACLE_ROUGH in bad.stdout
 
 
-def test_cli_malformed_flag_names_the_flag():
-  out = focusnav("train", ORACLE_FLAT, "--env.scene.num-envs", "many")
-  assert out.returncode != 0
-  assert "--env.scene.num-envs" in out.stdout + out.stderr
+def run_main(capsys, *args: str) -> tuple[int, str]:
+  """``focusnav ARGS`` in this process: exit code and everything printed."""
+  from focusnav.cli import main
+
+  code = 0
+  try:
+    main(list(args))
+  except SystemExit as exc:
+    code = exc.code if isinstance(exc.code, int) else 1
+  out = capsys.readouterr()
+  return code, out.out + out.err
 
 
-def test_cli_play_missing_checkpoint_is_a_clear_error(tmp_path):
-  out = focusnav("play", ORACLE_FLAT, "--checkpoint", str(tmp_path / "nope.pt"))
-  assert out.returncode == 2
-  assert "checkpoint not found" in out.stdout
+def test_cli_rejects_unknown_task_ids(capsys):
+  code, text = run_main(capsys, "train", "FocusNav-Oracle-Moon-Unitree-G1")
+  assert code == 2
+  assert "unknown task id 'FocusNav-Oracle-Moon-Unitree-G1'" in text
+  assert ORACLE_ROUGH in text
+
+
+def test_cli_malformed_flag_names_the_flag(capsys):
+  code, text = run_main(capsys, "train", ORACLE_FLAT, "--env.scene.num-envs", "many")
+  assert code != 0
+  assert "--env.scene.num-envs" in text
+
+
+def test_cli_play_missing_checkpoint_is_a_clear_error(tmp_path, capsys):
+  code, text = run_main(
+    capsys, "play", ORACLE_FLAT, "--checkpoint", str(tmp_path / "nope.pt")
+  )
+  assert code == 2
+  assert "checkpoint not found" in text
+
+
+def test_cli_rejects_unknown_scenarios(capsys):
+  code, text = run_main(capsys, "view-scenario", "moon")
+  assert code == 2 and "unknown scenario 'moon'" in text and "slope-22" in text
 
 
 def test_view_sensors_writes_the_cloud_picture(tmp_path, capsys):

@@ -339,8 +339,10 @@ def test_moving_obstacles_stand_on_the_ground_of_every_sub_terrain():
   """On slopes, stairs and gaps the obstacles' bottoms follow the highest ground under
   their footprints as they move, checked against vertical rays onto the terrain alone
   at the footprint points. The ground comes from the static surface cache (nearest
-  sample of a 0.05 m grid): exact to 3 cm on slopes; on stairs and gaps a footprint
-  point within 2.5 cm of an edge may read the other side's height."""
+  sample of a 0.05 m grid): exact to 3 cm on the pyramid slope; on stairs and gaps a
+  footprint point within 2.5 cm of an edge may read the other side's height, and on
+  the inverted slope MuJoCo Warp's rays (the cache's and these) miss parts of the
+  ramps next to the platform (plain MuJoCo's ``mj_ray`` does not)."""
   from focusnav.obstacles.moving import _footprint_samples
   from focusnav.sensors.raycast import BatchRaycaster
   from focusnav.tasks.nav.env_cfgs import oracle_env_cfg
@@ -352,7 +354,7 @@ def test_moving_obstacles_stand_on_the_ground_of_every_sub_terrain():
   bare = unstructured_sub_terrains(None)  # no static obstacles to stand on
   gen.sub_terrains = {k: v for k, v in bare.items() if k in kinds}
   gen.num_cols = len(gen.sub_terrains)
-  gen.curriculum = False
+  gen.curriculum = True  # one column per sub-terrain, in order
   gen.difficulty_range = (1.0, 1.0)
   cfg.scene.num_envs = 10
   env = ManagerBasedRlEnv(cfg, device="cpu")
@@ -365,7 +367,7 @@ def test_moving_obstacles_stand_on_the_ground_of_every_sub_terrain():
     # Which sub-terrain each env stands on (tiles are one column per kind).
     col = env.scene.terrain.terrain_types.cpu()
     order = list(gen.sub_terrains)
-    slope = torch.tensor([order[int(c)].startswith("slope") for c in col])
+    slope = torch.tensor([order[int(c)] == "slope_down" for c in col])
     errors, heights = [], []
     for _ in range(25):
       env.step(zero_action(env))

@@ -55,7 +55,7 @@ def student_input(b: int, p: int = 512, seed: int = 0, cfg=None) -> StudentInput
 
 
 def test_one_grid_shapes_the_maps_the_rays_and_the_bev():
-  assert GRID.shape == (12, 40, 32) and GRID.map_shape == (40, 32)
+  assert GRID.shape == (10, 40, 32) and GRID.map_shape == (40, 32)
   offsets, dirs = MapGridPatternCfg(grid=GRID).generate_rays(None, "cpu")
   centres = GRID.cell_centers()
   assert torch.equal(offsets[:, :2], centres.reshape(-1, 2))

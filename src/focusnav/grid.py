@@ -32,8 +32,9 @@ class BevGridCfg:
   xy_resolution: float = 0.125
   """Cell side in x and y [m]; chosen with the reach so that the student stays within
   its onboard latency budget (``docs/student.md``)."""
-  z_resolution: float = 0.25
-  """Voxel height [m]."""
+  z_resolution: float = 0.3
+  """Voxel height [m] (10 bins over the default z extent; the VFE keeps each point's
+  offset inside its voxel, so finer heights such as a stair's rise survive)."""
 
   def __post_init__(self) -> None:
     for name in ("x_range", "y_range", "z_range"):

@@ -26,6 +26,8 @@ class BackendBenchConfig:
   """Timing windows per backend (median reported)."""
   num_threads: int = 0
   """Worker threads of the mujoco-c backend (0 = all cores)."""
+  terrain_rows: int | None = None
+  """Rows of the terrain grid (None: the task's 10; fewer build faster)."""
   json: str | None = None
   """Write the result to this file."""
 
@@ -78,10 +80,9 @@ def bench_backend(cfg: BackendBenchConfig, progress=print) -> dict:
   for n in cfg.num_envs:
     k = steps.get(n, 4)
     progress(f"[bench backend] {n} envs ...")
-    warp = TimedEnv(ORACLE_ROUGH, n, "cpu", warmup=1, backend="warp")
-    c = TimedEnv(
-      ORACLE_ROUGH, n, "cpu", warmup=1, backend="mujoco-c", num_threads=cfg.num_threads
-    )
+    rows = cfg.terrain_rows
+    warp = TimedEnv(ORACLE_ROUGH, n, "cpu", 1, "warp", terrain_rows=rows)
+    c = TimedEnv(ORACLE_ROUGH, n, "cpu", 1, "mujoco-c", cfg.num_threads, rows)
     decimation = c.env.cfg.decimation
     sim = c.env.sim
     rates: dict[str, list[float]] = {"physics": [], "lock": []}

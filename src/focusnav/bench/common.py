@@ -19,6 +19,7 @@ class TimedEnv:
     warmup: Untimed steps after the reset.
     backend: Physics backend (``warp``/``mujoco-c``); None keeps the task's.
     num_threads: Worker threads of the mujoco-c backend (0 = all cores).
+    terrain_rows: Rows (difficulty levels) of the terrain grid; None keeps the task's.
   """
 
   def __init__(
@@ -29,6 +30,7 @@ class TimedEnv:
     warmup: int = 5,
     backend: str | None = None,
     num_threads: int = 0,
+    terrain_rows: int | None = None,
   ) -> None:
     import torch
     from mjlab.envs import ManagerBasedRlEnv
@@ -41,6 +43,9 @@ class TimedEnv:
     if backend is not None:
       env_cfg.sim.backend = backend
     env_cfg.sim.num_threads = num_threads
+    if terrain_rows is not None:
+      env_cfg.scene.terrain.terrain_generator.num_rows = terrain_rows
+      env_cfg.scene.terrain.max_init_terrain_level = terrain_rows - 1
     self.env = ManagerBasedRlEnv(env_cfg, device=device)
     self.env.reset()
     self.action = torch.zeros(

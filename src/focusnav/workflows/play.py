@@ -39,6 +39,8 @@ def play(
 
   Returns the finished episodes' metrics, env 0's track and the (open) env.
   """
+  if not Path(checkpoint).is_file():  # before minutes of building the world
+    raise FileNotFoundError(f"checkpoint not found: {checkpoint}")
   env = build_env(env_cfg, device, agent_cfg.clip_actions)
   try:
     runner = build_runner(task, env, agent_cfg, None, device)
