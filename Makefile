@@ -34,6 +34,7 @@ bench: $(STAMP)
 	$(BIN)/focusnav bench sensors --json runs/bench/sensors.json
 	$(BIN)/focusnav bench backend --json runs/bench/backend.json
 	$(BIN)/focusnav bench policy --json runs/bench/policy.json
+	$(BIN)/focusnav bench planner --json runs/bench/planner.json
 
 clean:
 	rm -rf $(VENV) runs

@@ -70,7 +70,7 @@ def reference_geodesic(goal, points, clearance=0.3, cell=0.1, half=5.0):
     np.abs(gy - PILLAR_XY[1]) <= PILLAR_HALF
   )
   r = clearance / cell
-  d = np.arange(-3, 4)
+  d = np.arange(-math.ceil(r), math.ceil(r) + 1)
   disc = d[:, None] ** 2 + d[None, :] ** 2 <= r**2 + 1e-9
   blocked = binary_dilation(pillar, structure=disc)
   gi, gj = (int((v + half) // cell) for v in goal)
@@ -78,7 +78,7 @@ def reference_geodesic(goal, points, clearance=0.3, cell=0.1, half=5.0):
   field = reference_distance(blocked, (gi, gj), cell)
   out = []
   for x, y in points:
-    near = (gx - x) ** 2 + (gy - y) ** 2 <= (0.45) ** 2
+    near = (gx - x) ** 2 + (gy - y) ** 2 <= 0.45**2
     out.append(float(np.min(field[near] + np.hypot(gx - x, gy - y)[near])))
   return out
 

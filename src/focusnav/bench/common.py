@@ -78,6 +78,18 @@ class TimedEnv:
     self.env.close()
 
 
+def median_seconds(fn, repeats: int, warmup: int = 1) -> float:
+  """Median wall time of ``fn()`` over ``repeats`` calls, after ``warmup`` calls [s]."""
+  for _ in range(warmup):
+    fn()
+  times = []
+  for _ in range(repeats):
+    t = time.perf_counter()
+    fn()
+    times.append(time.perf_counter() - t)
+  return statistics.median(times)
+
+
 def rate(fn, count: int, repeats: int) -> float:
   """``count * repeats / seconds`` of calling ``fn`` ``repeats`` times."""
   t = time.perf_counter()

@@ -10,10 +10,9 @@ alternate with windows of whole env steps (which include it)."""
 from __future__ import annotations
 
 import statistics
-import time
 from dataclasses import dataclass
 
-from focusnav.bench.common import TimedEnv, finish
+from focusnav.bench.common import TimedEnv, finish, median_seconds
 
 
 @dataclass
@@ -51,16 +50,6 @@ def random_maps(batch: int, grid, seed: int):
   return ~blobs, goals
 
 
-def _median_s(fn, repeats: int) -> float:
-  fn()
-  times = []
-  for _ in range(repeats):
-    t = time.perf_counter()
-    fn()
-    times.append(time.perf_counter() - t)
-  return statistics.median(times)
-
-
 def bench_planner(cfg: PlannerBenchConfig, progress=print) -> dict:
   from focusnav.grid import BevGridCfg
   from focusnav.planning import plan_waypoints
@@ -72,7 +61,7 @@ def bench_planner(cfg: PlannerBenchConfig, progress=print) -> dict:
   for b in cfg.batches:
     progress(f"[bench planner] B = {b} ...")
     trav, goals = random_maps(b, grid, cfg.seed)
-    s = _median_s(lambda: plan_waypoints(trav, goals, grid), cfg.repeats)  # noqa: B023
+    s = median_seconds(lambda: plan_waypoints(trav, goals, grid), cfg.repeats)  # noqa: B023
     result[f"planned_envs_per_s_{b}"] = round(b / s, 1)
     result[f"ms_per_call_{b}"] = round(1e3 * s, 2)
 
@@ -86,7 +75,7 @@ def bench_planner(cfg: PlannerBenchConfig, progress=print) -> dict:
     goal = env.command_manager.get_command(GOAL)[:, :2]
     traversable = maps[:, 1] > 0.5
     plan_s.append(
-      _median_s(lambda: plan_waypoints(traversable, goal, env.cfg.grid), cfg.steps)  # noqa: B023
+      median_seconds(lambda: plan_waypoints(traversable, goal, env.cfg.grid), cfg.steps)  # noqa: B023
     )
   step_s = cfg.num_envs / student.median
   labels_s = statistics.median(plan_s)

@@ -7,13 +7,12 @@ Throughput is one torch forward at a large batch on all threads.
 
 from __future__ import annotations
 
-import statistics
 import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from focusnav.bench.common import finish
+from focusnav.bench.common import finish, median_seconds
 
 
 @dataclass
@@ -32,14 +31,7 @@ class PolicyBenchConfig:
 
 
 def _median_ms(fn, repeats: int) -> float:
-  for _ in range(max(5, repeats // 10)):
-    fn()
-  times = []
-  for _ in range(repeats):
-    t = time.perf_counter()
-    fn()
-    times.append(time.perf_counter() - t)
-  return 1e3 * statistics.median(times)
+  return 1e3 * median_seconds(fn, repeats, warmup=max(5, repeats // 10))
 
 
 def _bench_one(method: str, cfg: PolicyBenchConfig, tmp: Path) -> dict:

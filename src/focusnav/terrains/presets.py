@@ -117,6 +117,13 @@ def nav_terrain_cfg(
     subs = {**flat_sub_terrains(), **unstructured_sub_terrains()}
   else:
     raise ValueError(f"unknown terrain kind {kind!r}; use rough, flat or unstructured")
+  return _terrain_grid(subs, num_rows, curriculum, seed)
+
+
+def _terrain_grid(
+  subs: dict[str, SubTerrainCfg], num_rows: int, curriculum: bool, seed: int | None
+) -> TerrainGeneratorCfg:
+  """One column per sub-terrain of 10 m tiles, ``num_rows`` rows, a 5 m border."""
   return TerrainGeneratorCfg(
     size=(TILE_SIZE, TILE_SIZE),
     border_width=5.0,
@@ -209,14 +216,4 @@ def scenario_terrain_cfg(name: str, num_rows: int = 5, seed: int = 0):
   world = SCENARIOS[name].world
   if world in ("flat", "unstructured"):
     return nav_terrain_cfg(world, num_rows=num_rows, curriculum=False, seed=seed)
-  subs = SCENARIO_WORLDS[world]()
-  return TerrainGeneratorCfg(
-    size=(TILE_SIZE, TILE_SIZE),
-    border_width=5.0,
-    num_rows=num_rows,
-    num_cols=len(subs),
-    curriculum=False,
-    sub_terrains=subs,
-    seed=seed,
-    add_lights=True,
-  )
+  return _terrain_grid(SCENARIO_WORLDS[world](), num_rows, False, seed)

@@ -178,30 +178,45 @@ class PillarForestTerrainCfg(SubTerrainCfg):
     self.base.size = self.size
     out = self.base.function(difficulty, spec, rng)
     body = spec.body(PILLAR_BODY) or spec.worldbody.add_body(name=PILLAR_BODY)
-    origin_xy = out.origin[:2]
-    margin = self.radius_range[1]
     for _ in range(self.num_pillars(difficulty)):
-      for _attempt in range(20):
-        xy = rng.uniform(margin, np.array(self.size) - margin)
-        if np.linalg.norm(xy - origin_xy) > self.clear_radius:
-          break
-      else:
+      xy = _free_spot(
+        rng, self.size, self.radius_range[1], out.origin, self.clear_radius
+      )
+      if xy is None:
         continue
       r = rng.uniform(*self.radius_range)
-      bottom = -1.0
-      hz = (self.height - bottom) / 2
-      pos = (xy[0], xy[1], bottom + hz)
-      if rng.uniform() < self.box_fraction:
-        geom = body.add_geom(type=mujoco.mjtGeom.mjGEOM_BOX, size=(r, r, hz), pos=pos)
-      else:
-        geom = body.add_geom(
-          type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=(r, hz, 0), pos=pos
-        )
-      geom.group = PILLAR_GROUP
-      geom.mass = 0
-      geom.rgba = _PILLAR_RGBA
-      out.geometries.append(TerrainGeometry(geom=geom, color=_PILLAR_RGBA))
+      box = rng.uniform() < self.box_fraction
+      out.geometries.append(_pillar(body, xy, r, -1.0, self.height, box))
     return out
+
+
+def _free_spot(
+  rng: np.random.Generator, size, margin: float, origin, clear_radius: float
+) -> np.ndarray | None:
+  """A random (x, y) in the tile, ``margin`` inside its edge and farther than
+  ``clear_radius`` from the spawn ``origin``; None after 20 tries."""
+  for _attempt in range(20):
+    xy = rng.uniform(margin, np.array(size) - margin)
+    if np.linalg.norm(xy - origin[:2]) > clear_radius:
+      return xy
+  return None
+
+
+def _pillar(
+  body: mujoco.MjsBody, xy, r: float, bottom: float, top: float, box: bool
+) -> TerrainGeometry:
+  """A static obstacle from ``bottom`` to ``top`` [m]: a box of half-width ``r`` or a
+  cylinder of radius ``r``, in the pillar geom group."""
+  hz = (top - bottom) / 2
+  pos = (float(xy[0]), float(xy[1]), bottom + hz)
+  if box:
+    geom = body.add_geom(type=mujoco.mjtGeom.mjGEOM_BOX, size=(r, r, hz), pos=pos)
+  else:
+    geom = body.add_geom(type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=(r, hz, 0), pos=pos)
+  geom.group = PILLAR_GROUP
+  geom.mass = 0
+  geom.rgba = _PILLAR_RGBA
+  return TerrainGeometry(geom=geom, color=_PILLAR_RGBA)
 
 
 def _flat_base() -> SubTerrainCfg:
@@ -250,14 +265,10 @@ class StaticObstaclesTerrainCfg(SubTerrainCfg):
     out = self.base.function(difficulty, spec, rng)
     ground = _GroundProbe(self.base, difficulty, scratch_rng)
     body = spec.body(PILLAR_BODY) or spec.worldbody.add_body(name=PILLAR_BODY)
-    origin_xy = out.origin[:2]
     margin = self.size_range[1] + 0.1
     for _ in range(self.num_obstacles(difficulty)):
-      for _attempt in range(20):
-        xy = rng.uniform(margin, np.array(self.size) - margin)
-        if np.linalg.norm(xy - origin_xy) > self.clear_radius:
-          break
-      else:
+      xy = _free_spot(rng, self.size, margin, out.origin, self.clear_radius)
+      if xy is None:
         continue
       r = float(rng.uniform(*self.size_range))
       box = rng.uniform() < self.box_fraction
@@ -265,19 +276,7 @@ class StaticObstaclesTerrainCfg(SubTerrainCfg):
       if floor is None:  # nothing under it (a void): skip
         continue
       top = floor + float(rng.uniform(*self.height_range))
-      bottom = floor - 0.05
-      hz = (top - bottom) / 2
-      pos = (float(xy[0]), float(xy[1]), bottom + hz)
-      if box:
-        geom = body.add_geom(type=mujoco.mjtGeom.mjGEOM_BOX, size=(r, r, hz), pos=pos)
-      else:
-        geom = body.add_geom(
-          type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=(r, hz, 0), pos=pos
-        )
-      geom.group = PILLAR_GROUP
-      geom.mass = 0
-      geom.rgba = _PILLAR_RGBA
-      out.geometries.append(TerrainGeometry(geom=geom, color=_PILLAR_RGBA))
+      out.geometries.append(_pillar(body, xy, r, floor - 0.05, top, box))
     return out
 
 

@@ -100,7 +100,7 @@ class GoalCommandCfg(CommandTermCfg):
   """Contact sensors (robot vs obstacles) counted for the collision metric."""
   metric_cell: float = 0.1
   """Cell side of the tile grid on which the traverse rate's geodesic distances are
-  planned [m]."""
+  planned [m] (100 x 100 cells per tile, planned at every reset)."""
   stability_k: tuple[float, float] | None = None
   """(k1, k2) of eq. 13; None uses the defaults of ``focusnav.stability``."""
   record_episodes: bool = False
