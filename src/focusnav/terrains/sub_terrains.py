@@ -23,6 +23,8 @@ from focusnav.geom_groups import PILLAR_GROUP
 
 _GROUND_RGBA = (0.55, 0.55, 0.55, 1.0)
 _PILLAR_RGBA = (0.35, 0.55, 0.30, 1.0)
+_SEAM = 0.02
+"""How far each slope ramp reaches past its edges [m] (see PyramidSlopeTerrainCfg)."""
 PILLAR_BODY = "pillars"
 """Static body that holds every pillar of the terrain."""
 
@@ -132,11 +134,17 @@ class PyramidSlopeTerrainCfg(SubTerrainCfg):
     geoms = [
       _box(body, (cx, cy, (h_in + bottom) / 2), (p, p, (h_in - bottom) / 2 + 1e-4))
     ]
-    # Ramp k has its outward direction along +x rotated by k * 90 deg.
+    # Ramp k has its outward direction along +x rotated by k * 90 deg. Each ramp
+    # reaches ``_SEAM`` past its diagonal edges and onto the platform: MuJoCo Warp's
+    # ray-mesh test misses rays that land exactly on a shared edge (plain MuJoCo's does
+    # not), so the ramps overlap there instead of meeting edge to edge. The overlap
+    # sticks out of the neighbouring ramp by at most slope x seam (under 1.5 cm).
     tag = int(rng.integers(1 << 30))
+    q, w, e = p - _SEAM, p + _SEAM, half + _SEAM
+    rise_in = h_in + (h_out - h_in) * (q - p) / (half - p)  # the ramp's plane at x = q
     for k in range(4):
       c, s = np.cos(k * np.pi / 2), np.sin(k * np.pi / 2)
-      local = [(p, -p, h_in), (p, p, h_in), (half, half, h_out), (half, -half, h_out)]
+      local = [(q, -w, rise_in), (q, w, rise_in), (half, e, h_out), (half, -e, h_out)]
       top = [(cx + c * x - s * y, cy + s * x + c * y, z) for x, y, z in local]
       name = _wedge_mesh(spec, f"slope_{tag}_{k}", top, bottom)
       geom = body.add_geom(type=mujoco.mjtGeom.mjGEOM_MESH, meshname=name)
