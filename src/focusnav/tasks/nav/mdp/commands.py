@@ -326,10 +326,7 @@ class GoalCommand(CommandTerm):
     transient and left out. This is the "planned travel distance" of the traverse rate.
     """
     from focusnav.planning import dilate, geodesic_distance
-    from focusnav.tasks.nav.mdp.observations import (
-      _surface_cache,
-      elevation_and_traversability,
-    )
+    from focusnav.tasks.nav.mdp.observations import elevation_and_traversability
 
     cfg = self.cfg
     offsets, m = self._tile_cells()
@@ -337,7 +334,7 @@ class GoalCommand(CommandTerm):
       self._field = torch.full((self.num_envs, m, m), math.inf, device=self.device)
     centre = self._env.scene.env_origins[env_ids, :2]
     xy = centre[:, None, None, :] + offsets  # [K, M, M, 2] world
-    top, obstacle = _surface_cache(self._env.sim, 0.05).sample(xy)
+    top, obstacle = self._static_surface(xy)
     _, traversable = elevation_and_traversability(
       top,
       obstacle,
