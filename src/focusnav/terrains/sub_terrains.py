@@ -33,6 +33,11 @@ def _lerp(bounds: tuple[float, float], t: float) -> float:
   return bounds[0] + t * (bounds[1] - bounds[0])
 
 
+def _count_on_tile(density_range: tuple[float, float], difficulty: float, size) -> int:
+  """Objects on a tile of ``size`` [m] at the density (per m^2) of ``difficulty``."""
+  return int(round(_lerp(density_range, difficulty) * size[0] * size[1]))
+
+
 def _box(body: mujoco.MjsBody, center, half_size) -> TerrainGeometry:
   geom = body.add_geom(type=mujoco.mjtGeom.mjGEOM_BOX, size=half_size, pos=center)
   return TerrainGeometry(geom=geom, color=_GROUND_RGBA)
@@ -176,9 +181,7 @@ class PillarForestTerrainCfg(SubTerrainCfg):
   """Fraction of pillars that are boxes instead of cylinders."""
 
   def num_pillars(self, difficulty: float) -> int:
-    return int(
-      round(_lerp(self.density_range, difficulty) * self.size[0] * self.size[1])
-    )
+    return _count_on_tile(self.density_range, difficulty, self.size)
 
   def function(
     self, difficulty: float, spec: mujoco.MjSpec, rng: np.random.Generator
@@ -259,9 +262,7 @@ class StaticObstaclesTerrainCfg(SubTerrainCfg):
   """No obstacle centre closer than this to the spawn origin [m]."""
 
   def num_obstacles(self, difficulty: float) -> int:
-    return int(
-      round(_lerp(self.density_range, difficulty) * self.size[0] * self.size[1])
-    )
+    return _count_on_tile(self.density_range, difficulty, self.size)
 
   def function(
     self, difficulty: float, spec: mujoco.MjSpec, rng: np.random.Generator
