@@ -1,5 +1,7 @@
 """The oracle task on a tiny known scene: maps, reachability, obstacles, time, NaN."""
 
+import mujoco
+import numpy as np
 import pytest
 import torch
 from conftest import (
@@ -337,14 +339,10 @@ def test_overlapping_obstacles_draw_the_highest_top():
 
 def test_moving_obstacles_stand_on_the_ground_of_every_sub_terrain():
   """On slopes, stairs and gaps the obstacles' bottoms follow the highest ground under
-  their footprints as they move, checked against vertical rays onto the terrain alone
-  at the footprint points. The ground comes from the static surface cache (nearest
-  sample of a 0.05 m grid): exact to 3 cm on the pyramid slope; on stairs and gaps a
-  footprint point within 2.5 cm of an edge may read the other side's height, and on
-  the inverted slope MuJoCo Warp's rays (the cache's and these) miss parts of the
-  ramps next to the platform (plain MuJoCo's ``mj_ray`` does not)."""
+  their footprints (the centre and eight rim points) as they move: within 3 cm of the
+  terrain found by plain MuJoCo's ``mj_ray`` at those points, at every env step, on
+  every tile (the obstacles cast MuJoCo Warp's rays, a different code path)."""
   from focusnav.obstacles.moving import _footprint_samples
-  from focusnav.sensors.raycast import BatchRaycaster
   from focusnav.tasks.nav.env_cfgs import oracle_env_cfg
   from focusnav.terrains.presets import unstructured_sub_terrains
 
@@ -360,30 +358,38 @@ def test_moving_obstacles_stand_on_the_ground_of_every_sub_terrain():
   env = ManagerBasedRlEnv(cfg, device="cpu")
   try:
     env.reset()
+    model = env.sim.mj_model
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)  # the terrain is static: any world's poses do
+    terrain = np.zeros(6, dtype=np.uint8)
+    terrain[TERRAIN_GROUP] = 1
+    geomid = np.zeros(1, dtype=np.int32)
+    down = np.array([0.0, 0.0, -1.0])
+
+    def ground_under(points: np.ndarray) -> float:
+      tops = []
+      for x, y in points:
+        d = mujoco.mj_ray(
+          model, data, np.array([x, y, 20.0]), down, terrain, 1, -1, geomid
+        )
+        tops.append(20.0 - d if d >= 0 else -np.inf)
+      return max(tops)
+
     names = ("obstacle_0", "obstacle_1")
-    rims = {n: _footprint_samples(env.scene[n].cfg) for n in names}
-    caster = BatchRaycaster(env.sim, 9, (TERRAIN_GROUP,), 20.0)
-    ids = torch.arange(env.num_envs)
-    # Which sub-terrain each env stands on (tiles are one column per kind).
+    rims = {n: _footprint_samples(env.scene[n].cfg).numpy() for n in names}
     col = env.scene.terrain.terrain_types.cpu()
-    order = list(gen.sub_terrains)
-    slope = torch.tensor([order[int(c)] == "slope_down" for c in col])
+    seen = {list(gen.sub_terrains)[int(c)] for c in col}
     errors, heights = [], []
     for _ in range(25):
       env.step(zero_action(env))
       for n in names:
-        pos = env.scene[n].pos_w
-        z0 = pos[:, 2:3] + 5.0
-        dist, _ = caster.cast_down(ids, pos[:, None, :2] + rims[n], z0)
-        ground = torch.where(dist >= 0, z0 - dist, -torch.inf).amax(dim=-1)
-        errors.append((pos[:, 2] - ground).abs())
-        heights.append(pos[:, 2].clone())
-    err = torch.stack(errors)  # [steps * obstacles, envs]
-    assert slope.any() and (~slope).any()
-    assert float(err[:, slope].max()) < 0.03
-    assert float((err[:, ~slope] < 0.03).float().mean()) > 0.95
-    assert float(err[:, ~slope].max()) < 0.2 + 0.03  # at most one stair's rise
-    z = torch.stack(heights)
-    assert float((z.amax(0) - z.amin(0)).max()) > 0.1  # they ride up and down
+        pos = env.scene[n].pos_w.cpu().numpy()
+        for e in range(env.num_envs):
+          errors.append(abs(pos[e, 2] - ground_under(pos[e, :2] + rims[n])))
+        heights.append(pos[:, 2].copy())
+    assert seen == set(kinds)
+    assert max(errors) < 0.03
+    z = np.stack(heights)
+    assert float((z.max(0) - z.min(0)).max()) > 0.1  # they ride up and down
   finally:
     env.close()

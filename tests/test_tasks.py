@@ -56,11 +56,49 @@ def test_every_scenario_builds_steps_and_draws(name, tmp_path):
   sc = SCENARIOS[name]
   moving = [k for k in cfg.scene.entities if k.startswith("obstacle_")]
   assert len(moving) == sc.moving_obstacles
-  if sc.crowd:
-    assert all(cfg.scene.entities[k].shape == "cylinder" for k in moving)
+  people = [k for k in cfg.scene.entities if k.startswith("person_")]
+  assert len(people) == (12 if name == "crowd" else 0)
+  assert all(cfg.scene.entities[k].shape == "cylinder" for k in people)
   png = view_scenario(
     name,
     ViewScenarioConfig(seconds=0.1, out=str(tmp_path / "s.png"), backend="mujoco-c"),
   )
   image = mpimg.imread(png)
   assert image.shape[0] > 400 and image.shape[1] > 400
+
+
+@pytest.mark.slow
+def test_crowd_tiles_wake_their_people_and_park_the_rest():
+  """A training world with crowd tiles (``crowd=True``): envs on a crowd tile have as
+  many people walking as the tile holds (8-16 over the difficulty) and the other
+  moving obstacles parked; envs elsewhere have the people parked and the obstacles
+  out."""
+  from mjlab.envs import ManagerBasedRlEnv
+
+  from focusnav.obstacles.moving import PARK_Z
+  from focusnav.tasks.nav.env_cfgs import GOAL, oracle_env_cfg
+
+  # Training layout: one column per sub-terrain, so a tile's column names its kind.
+  cfg = oracle_env_cfg("flat", num_obstacles=2, num_rows=2, crowd=True)
+  cfg.scene.num_envs = 6
+  cfg.sim.backend = "mujoco-c"
+  people = [k for k in cfg.scene.entities if k.startswith("person_")]
+  assert len(people) == 16
+  env = ManagerBasedRlEnv(cfg, device="cpu")
+  try:
+    env.reset()
+    command = env.command_manager.get_term(GOAL)
+    size = command.crowd_size(torch.arange(env.num_envs))
+    names = list(cfg.scene.terrain.terrain_generator.sub_terrains)
+    on_crowd = torch.tensor(
+      [names[int(t)] == "crowd" for t in env.scene.terrain.terrain_types]
+    )
+    assert on_crowd.any() and (~on_crowd).any()
+    assert ((size >= 8) & (size <= 16))[on_crowd].all()
+    assert (size[~on_crowd] == 0).all()
+    out = {n: env.scene[n].pos_w[:, 2] > PARK_Z + 1 for n in (*people, "obstacle_0")}
+    walking = torch.stack([out[n] for n in people]).sum(0)
+    assert torch.equal(walking, size)
+    assert torch.equal(out["obstacle_0"], ~on_crowd)
+  finally:
+    env.close()

@@ -183,3 +183,74 @@ def test_every_unstructured_sub_terrain_has_obstacles_standing_on_its_surface(na
     # Its bottom rests 5 cm into the highest ground under it; its top stands above.
     assert z - hz == pytest.approx(max(below) - 0.05, abs=1e-4)
     assert z + hz - max(below) >= cfg.height_range[0] - 1e-4
+
+
+def _warp_and_mj_ray_heights(inverted: bool, fix: bool):
+  """Vertical rays on a 100 x 100 grid over a 22 degree slope tile: MuJoCo Warp's
+  scene-BVH rays (with or without ``fix_mesh_bounds``) and ``mujoco.mj_ray``."""
+  import mujoco_warp as mjwarp
+  import warp as wp
+
+  from focusnav.sensors.raycast import geom_group_mask
+  from focusnav.sim.bvh import fix_mesh_bounds
+
+  sub = PyramidSlopeTerrainCfg(slope_range_deg=(22.0, 22.0), inverted=inverted)
+  model, data, origin = build(sub, 1.0)
+  g = np.linspace(0.05, 9.95, 100) - TILE_SIZE / 2
+  xy = np.stack(np.meshgrid(g, g, indexing="ij"), -1).reshape(-1, 2) + origin[:2]
+  pnt = np.concatenate([xy, np.full((len(xy), 1), 10.0)], 1)
+  down = np.array([0.0, 0.0, -1.0])
+  geomid = np.zeros(1, dtype=np.int32)
+  ref = np.array(
+    [mujoco.mj_ray(model, data, p, down, None, 1, -1, geomid) for p in pnt]
+  )
+  m, d = mjwarp.put_model(model), mjwarp.put_data(model, data)
+  rc = mjwarp.create_render_context(
+    mjm=model,
+    nworld=1,
+    cam_res=None,
+    render_rgb=None,
+    render_depth=None,
+    use_textures=False,
+    use_shadows=False,
+    enabled_geom_groups=[0],
+    cam_active=[False] * model.ncam,
+    use_precomputed_rays=False,
+  )
+  if fix:
+    fix_mesh_bounds(rc, model)
+  mjwarp.refit_bvh(m, d, rc)
+  n = len(pnt)
+  dist = wp.zeros((1, n), dtype=float)
+  mjwarp.rays(
+    m=m,
+    d=d,
+    pnt=wp.array(pnt[None].astype(np.float32), dtype=wp.vec3),
+    vec=wp.array(np.tile(down, (1, n, 1)).astype(np.float32), dtype=wp.vec3),
+    geomgroup=geom_group_mask((0,)),
+    flg_static=True,
+    bodyexclude=wp.array([-1] * n, dtype=int),
+    dist=dist,
+    geomid=wp.zeros((1, n), dtype=int),
+    normal=wp.zeros((1, n), dtype=wp.vec3),
+    rc=rc,
+  )
+  return dist.numpy()[0], ref
+
+
+@pytest.mark.parametrize("inverted", [False, True])
+def test_warp_rays_meet_the_slope_ramps_where_mj_ray_does(inverted):
+  """With complete mesh bounds in the scene BVH (``focusnav.sim.bvh``) MuJoCo Warp's
+  rays hit the ramps' meshes exactly where plain MuJoCo's do, next to the platform
+  included (``tests/test_mjlab_api.py`` pins the upstream bounds it corrects)."""
+  got, ref = _warp_and_mj_ray_heights(inverted, fix=True)
+  assert (ref > 0).all()
+  np.testing.assert_allclose(got, ref, atol=1e-3)
+
+
+def test_upstream_mesh_bounds_leave_out_part_of_the_bowl_ramps():
+  """Pin: MuJoCo Warp's own mesh bounds (half-extents centred on the geom origin, not
+  on the mesh's box) make rays miss the inverted slope's ramps near the platform. When
+  this fails upstream has fixed it and ``focusnav.sim.bvh`` can go."""
+  got, ref = _warp_and_mj_ray_heights(True, fix=False)
+  assert int((np.abs(got - ref) > 1e-3).sum()) > 100

@@ -7,10 +7,13 @@ physics sub-step, so the obstacle moves every physics step and sensors never see
 pose. Trajectories are (re)sampled by the goal command when an episode starts, because
 some of them must cross the robot-goal line.
 
-An obstacle stands on the ground under it: when a ``surface`` sampler is set (the goal
-command sets the static world's), its bottom is put on the highest ground under its
-footprint (the centre and points around its rim) at its current position, every
-physics step; static obstacle tops (pillars) and void do not count as ground.
+An obstacle stands on the ground under it: when a ``surface`` function is set (the goal
+command sets vertical rays onto the static world), its bottom is put on the highest
+ground under its footprint (the centre and eight points just inside its rim) at its
+current position, every physics step; static obstacle tops (pillars) and void do not
+count as ground. The positions of the next ``lookahead`` physics steps are known from
+the trajectory, so their ground is found in one call when the previous batch runs out
+(one ray cast per obstacle per env step when ``lookahead`` is the env's decimation).
 """
 
 from __future__ import annotations
@@ -111,9 +114,17 @@ class MovingObstacle(Entity):
     self.surface: Callable[[torch.Tensor], tuple[torch.Tensor, torch.Tensor]] | None = (
       None
     )
-    """World xy [B, F, 2] -> (height of the first static surface [B, F] (NaN: void),
-    whether it is a static obstacle [B, F]); None keeps ``ground_z``."""
+    """World xy of all envs [B, N, 2] -> (height of the first static surface [B, N]
+    (NaN: void), whether it is a static obstacle [B, N]); None keeps ``ground_z``."""
+    self.lookahead = 1
+    """Physics steps whose standing heights are found in one ``surface`` call."""
     self._rim = _footprint_samples(self.cfg).to(device)  # [F, 2]
+    self._ahead = torch.zeros(n, 0, device=device)
+    """[B, L] bottom z at this and the next L - 1 physics steps' positions [m]."""
+    self._cursor = 0
+    """Column of ``_ahead`` for the current physics step."""
+    self._active = False
+    """Whether any env has this obstacle out (not parked)."""
 
   def set_trajectory(
     self,
@@ -149,18 +160,36 @@ class MovingObstacle(Entity):
     self.phase += self.speed * dt / self._length
     frac = triangle_wave(self.phase).unsqueeze(-1)
     torch.addcmul(self.start_w, frac, self._delta, out=self._pose[:, 0:2])
-    if self.surface is not None:
-      self._pose[:, 2] = self._standing_z(self._pose[:, 0:2], self.ground_z)
+    if self.surface is not None and self._active:
+      if self._cursor >= self._ahead.shape[1]:
+        self._look_ahead(dt)
+      self._pose[:, 2] = self._ahead[:, self._cursor]
+      self._cursor += 1
     self.write_mocap_pose_to_sim(self._pose, env_ids=self._all_ids)
 
+  def _look_ahead(self, dt: float) -> None:
+    """Standing heights at the current position and the next ``lookahead - 1``
+    physics steps' positions along the trajectory, all envs."""
+    steps = torch.arange(
+      self.lookahead, device=self.phase.device, dtype=self.phase.dtype
+    )
+    phase = self.phase[:, None] + steps * (self.speed * dt / self._length)[:, None]
+    frac = triangle_wave(phase).unsqueeze(-1)  # [B, L, 1]
+    xy = self.start_w[:, None, :] + frac * self._delta[:, None, :]
+    self._ahead = self._standing_z(xy, self.ground_z)
+    self._cursor = 0
+
   def _standing_z(self, xy: torch.Tensor, fallback: torch.Tensor) -> torch.Tensor:
-    """[K] bottom z on the highest ground under the footprint at ``xy`` [K, 2];
-    ``fallback`` [K] where no ground is found and for parked obstacles."""
+    """[B, L] bottom z on the highest ground under the footprint at ``xy`` [B, L, 2]
+    (all envs); ``fallback`` [B] where no ground is found and for parked obstacles."""
     assert self.surface is not None
-    top, obstacle = self.surface(xy[:, None, :] + self._rim)
-    ground = torch.where(obstacle | torch.isnan(top), -math.inf, top).amax(dim=-1)
-    use = torch.isfinite(ground) & (fallback > PARK_Z)
-    return torch.where(use, ground, fallback)
+    b, steps = xy.shape[:2]
+    points = (xy[:, :, None, :] + self._rim).reshape(b, -1, 2)
+    top, obstacle = self.surface(points)
+    top = torch.where(obstacle | torch.isnan(top), -math.inf, top)
+    ground = top.view(b, steps, -1).amax(dim=-1)
+    use = torch.isfinite(ground) & (fallback > PARK_Z)[:, None]
+    return torch.where(use, ground, fallback[:, None])
 
   def _write_pose(self, env_ids) -> None:
     self._delta[env_ids] = self.end_w[env_ids] - self.start_w[env_ids]
@@ -168,8 +197,15 @@ class MovingObstacle(Entity):
     frac = triangle_wave(self.phase[env_ids]).unsqueeze(-1)
     xy = self.start_w[env_ids] + frac * self._delta[env_ids]
     self._pose[env_ids, 0:2] = xy
-    z = self.ground_z[env_ids]
-    self._pose[env_ids, 2] = z if self.surface is None else self._standing_z(xy, z)
+    # One host sync per trajectory change: an obstacle parked in every env (a crowd's
+    # people off crowd tiles) casts no rays.
+    self._active = bool((self.ground_z > PARK_Z).any())
+    if self.surface is None or not self._active:
+      self._pose[env_ids, 2] = self.ground_z[env_ids]
+    else:  # all envs: the surface casts for all; the others keep their height
+      now = self._standing_z(self._pose[:, None, 0:2], self.ground_z)[:, 0]
+      self._pose[env_ids, 2] = now[env_ids]
+      self._cursor = self._ahead.shape[1]  # the next physics step looks ahead anew
     self.write_mocap_pose_to_sim(self._pose[env_ids], env_ids=env_ids)
 
 

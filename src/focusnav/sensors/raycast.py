@@ -24,6 +24,8 @@ import torch
 import warp as wp
 from mujoco_warp import rays
 
+from focusnav.sim.bvh import fix_mesh_bounds
+
 _vec6 = wp.types.vector(length=6, dtype=float)
 
 
@@ -48,6 +50,7 @@ def render_context(sim, geom_groups: tuple[int, ...]):
   ctx = sim._sensor_context
   scene = ctx._raycast_geom_groups() if ctx is not None and ctx.has_raycasts else set()
   if ctx is not None and set(geom_groups) <= scene:
+    fix_mesh_bounds(ctx.render_context, sim.mj_model)
     return ctx.render_context
   expanded = frozenset(sim.expanded_fields)
   known = _OWN_CONTEXTS.get(sim)
@@ -70,6 +73,7 @@ def render_context(sim, geom_groups: tuple[int, ...]):
       cam_active=[False] * mj_model.ncam,
       use_precomputed_rays=False,
     )
+  fix_mesh_bounds(rc, mj_model)
   _OWN_CONTEXTS[sim] = (groups, expanded, rc)
   return rc
 
@@ -82,10 +86,19 @@ class BatchRaycaster:
     num_rays: Rays per env (fixed; buffers are allocated once).
     geom_groups: Geom groups that rays may hit.
     max_distance: Hits farther than this are reported as misses [m].
+    static: The rays look for static geoms only (terrain, pillars): the BVH is refit
+      on the first cast through a render context and not again. Geoms of other
+      groups that moved since keep stale bounds, which rays filtered to these groups
+      never test, and the static geoms' bounds stay right.
   """
 
   def __init__(
-    self, sim, num_rays: int, geom_groups: tuple[int, ...], max_distance: float
+    self,
+    sim,
+    num_rays: int,
+    geom_groups: tuple[int, ...],
+    max_distance: float,
+    static: bool = False,
   ) -> None:
     self._sim = sim
     self.num_rays = num_rays
@@ -100,6 +113,9 @@ class BatchRaycaster:
     self._exclude = wp.array([-1] * num_rays, dtype=int, device=dev)
     self._groups = geom_group_mask(geom_groups)
     self._geom_groups = tuple(geom_groups)
+    self._static = static
+    self._fit = None
+    """The render context this caster last refit (static casters refit once)."""
 
   def cast(
     self, origins_w: torch.Tensor, dirs_w: torch.Tensor
@@ -120,7 +136,9 @@ class BatchRaycaster:
     wp.to_torch(self._vec).view(b, self.num_rays, 3).copy_(dirs_w)
     model, data = self._sim.wp_model, self._sim.wp_data
     with wp.ScopedDevice(self._sim.wp_device):
-      mjwarp.refit_bvh(model, data, rc)
+      if not self._static or self._fit is not rc:
+        mjwarp.refit_bvh(model, data, rc)
+        self._fit = rc
       rays(
         m=model,
         d=data,

@@ -56,14 +56,17 @@ class StaticSurfaceCache:
     lo = (pos[:, :2] - rbound[:, None]).amin(0)
     hi = (pos[:, :2] + rbound[:, None]).amax(0)
     self.z_top = float((pos[:, 2] + rbound).max()) + 1.0
+    """World z above every static geom [m] (where its rays start)."""
     z_low = float((pos[:, 2] - rbound).min()) - 1.0
+    self.depth = self.z_top - z_low
+    """Ray length that reaches below every static geom [m]."""
     self.origin = torch.floor(lo / resolution) * resolution  # [2] world x, y of [0, 0]
     self.shape = tuple(int(v) + 1 for v in torch.ceil((hi - self.origin) / resolution))
     device = sim.device
     n_env = sim.num_envs
     per_env = min(rays_per_env, math.ceil(self.shape[0] * self.shape[1] / n_env))
     caster = BatchRaycaster(
-      sim, per_env, (*ground_groups, *obstacle_groups), self.z_top - z_low
+      sim, per_env, (*ground_groups, *obstacle_groups), self.depth, static=True
     )
     is_obstacle = torch.isin(groups, torch.tensor(obstacle_groups)).to(device)
     nx, ny = self.shape

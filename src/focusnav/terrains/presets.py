@@ -14,6 +14,7 @@ from mjlab.terrains import (
 from mjlab.terrains.terrain_generator import SubTerrainCfg, TerrainGeneratorCfg
 
 from focusnav.terrains.sub_terrains import (
+  CrowdTerrainCfg,
   GapTerrainCfg,
   PillarForestTerrainCfg,
   PyramidSlopeTerrainCfg,
@@ -102,12 +103,14 @@ def nav_terrain_cfg(
   num_rows: int = 10,
   curriculum: bool = True,
   seed: int | None = 0,
+  crowd: bool = False,
 ) -> TerrainGeneratorCfg:
   """Terrain grid: one column per sub-terrain, rows are curriculum levels.
 
   ``rough`` mixes every sub-terrain of the paper (flat, forest, stairs, slopes, gaps,
   rough ground); ``flat`` has flat tiles with and without forest; ``unstructured``
-  has no flat tiles.
+  has no flat tiles. ``crowd`` adds a column of crowd tiles (flat ground, 8-16
+  people over the difficulty; ``CrowdTerrainCfg``).
   """
   if kind == "flat":
     subs = flat_sub_terrains()
@@ -117,6 +120,8 @@ def nav_terrain_cfg(
     subs = {**flat_sub_terrains(), **unstructured_sub_terrains()}
   else:
     raise ValueError(f"unknown terrain kind {kind!r}; use rough, flat or unstructured")
+  if crowd:
+    subs["crowd"] = CrowdTerrainCfg()
   return _terrain_grid(subs, num_rows, curriculum, seed)
 
 
@@ -143,9 +148,7 @@ class Scenario:
   world: str
   """Key of ``SCENARIO_WORLDS``: the sub-terrains and their difficulty."""
   moving_obstacles: int = 0
-  """Moving obstacles per env."""
-  crowd: bool = False
-  """Person-sized moving obstacles only, most of them crossing the robot-goal line."""
+  """Moving obstacles per env (people of crowd tiles come with the world)."""
   description: str = ""
 
 
@@ -160,7 +163,7 @@ SCENARIOS: dict[str, Scenario] = {
     "unstructured", 4, description="unstructured-static + 4 moving obstacles"
   ),
   # Crowds (the paper trains with crowd-dense scenes).
-  "crowd": Scenario("open", 12, crowd=True, description="12 people walking, flat"),
+  "crowd": Scenario("crowd", 0, description="12 people walking, flat"),
   # The real-world scenes of paper Fig. 10-11.
   "slope-22": Scenario("slope-22", 0, description="22 degree slopes, up and down"),
   "stairs-16cm": Scenario("stairs-16cm", 0, description="16 cm stairs, up and down"),
@@ -198,7 +201,7 @@ def _stairs_16() -> dict[str, SubTerrainCfg]:
 SCENARIO_WORLDS = {
   "flat": flat_sub_terrains,
   "unstructured": unstructured_sub_terrains,
-  "open": lambda: {"flat": BoxFlatTerrainCfg()},
+  "crowd": lambda: {"crowd": CrowdTerrainCfg(people_range=(12, 12))},
   "slope-22": _slopes_22,
   "stairs-16cm": _stairs_16,
   "flat-boxes": lambda: {"flat": _boxes(BoxFlatTerrainCfg())},

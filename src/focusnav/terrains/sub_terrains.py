@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 import mujoco
 import numpy as np
 from mjlab.terrains.terrain_generator import (
+  FlatPatchSamplingCfg,
   SubTerrainCfg,
   TerrainGeometry,
   TerrainOutput,
@@ -326,3 +327,67 @@ class _GroundProbe:
     points = [(0.0, 0.0)] + [(radius * np.cos(a), radius * np.sin(a)) for a in angles]
     zs = [self.height(xy[0] + dx, xy[1] + dy) for dx, dy in points]
     return None if any(z is None for z in zs) else max(zs)
+
+
+CROWD_PATCHES = "crowd"
+"""Name of the flat-patch set that marks a crowd tile (``CrowdTerrainCfg``)."""
+
+
+@dataclass(kw_only=True)
+class CrowdTerrainCfg(SubTerrainCfg):
+  """A base sub-terrain with a crowd walking on it (paper: crowd-dense scenes).
+
+  The terrain is the base's; what makes the tile a crowd tile is its ``crowd`` flat
+  patches (mjlab's per-tile point sets): one point per person, where that person may
+  start, at least ``clear_radius`` from the spawn. mjlab fills the unused slots of
+  every tile with the tile's spawn origin, so the number of patch points away from it
+  is the tile's crowd size, which the goal command reads to wake that many person-sized
+  moving obstacles for the envs on the tile (``focusnav.tasks.nav.env_cfgs`` adds the
+  people to the scene when the terrain has crowd tiles).
+  """
+
+  base: SubTerrainCfg = field(default_factory=lambda: _flat_base())
+  people_range: tuple[int, int] = (8, 16)
+  """People on the tile at difficulty 0 and 1."""
+  clear_radius: float = 1.5
+  """No person's start point within this distance of the spawn [m]."""
+
+  def __post_init__(self) -> None:
+    if not 0 < self.people_range[0] <= self.people_range[1]:
+      raise ValueError(f"people_range must be 0 < lo <= hi, got {self.people_range}")
+    self.flat_patch_sampling = {
+      CROWD_PATCHES: FlatPatchSamplingCfg(num_patches=self.people_range[1])
+    }
+
+  def people(self, difficulty: float) -> int:
+    return int(round(_lerp(self.people_range, difficulty)))
+
+  def function(
+    self, difficulty: float, spec: mujoco.MjSpec, rng: np.random.Generator
+  ) -> TerrainOutput:
+    self.base.size = self.size
+    out = self.base.function(difficulty, spec, rng)
+    points = []
+    for _attempt in range(10 * self.people_range[1]):
+      xy = _free_spot(rng, self.size, 0.5, out.origin, self.clear_radius)
+      if xy is not None:
+        points.append((float(xy[0]), float(xy[1]), float(out.origin[2])))
+      if len(points) == self.people(difficulty):
+        break
+    else:
+      raise ValueError(f"no room for a crowd on a {self.size} m tile")
+    patches = dict(out.flat_patches or {})
+    patches[CROWD_PATCHES] = np.array(points)
+    return TerrainOutput(
+      origin=out.origin, geometries=out.geometries, flat_patches=patches
+    )
+
+
+def max_crowd(sub_terrains: dict[str, SubTerrainCfg]) -> int:
+  """Most people on any crowd tile of these sub-terrains (0: no crowd tiles)."""
+  return max(
+    (
+      s.people_range[1] for s in sub_terrains.values() if isinstance(s, CrowdTerrainCfg)
+    ),
+    default=0,
+  )

@@ -14,6 +14,7 @@ import torch
 import warp as wp
 from mjlab.sim.sim import Simulation, SimulationCfg
 
+from focusnav.sim.bvh import MeshBoundsMixin
 from focusnav.sim.mujoco_c.contacts import ContactList, register_source
 from focusnav.sim.mujoco_c.fields import (
   CONTROL_IN,
@@ -29,7 +30,7 @@ from focusnav.sim.mujoco_c.pool import WorkerPool
 from focusnav.sim.mujoco_c.state import STATE_SPEC, StateLayout
 
 
-class MujocoCSimulation(Simulation):
+class MujocoCSimulation(MeshBoundsMixin, Simulation):
   """mjlab ``Simulation`` whose ``step`` and ``forward`` run MuJoCo C on all cores."""
 
   def __init__(self, num_envs: int, cfg: SimulationCfg, *args, **kwargs) -> None:

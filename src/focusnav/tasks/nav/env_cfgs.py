@@ -41,6 +41,7 @@ from focusnav.terrains.presets import (
   nav_terrain_cfg,
   scenario_terrain_cfg,
 )
+from focusnav.terrains.sub_terrains import max_crowd
 
 GOAL = "goal"
 MAP_SENSOR = "map_rays"
@@ -125,18 +126,19 @@ def oracle_env_cfg(
       grid cast once, sampled per step; moving obstacles added analytically) or
       ``rays`` (one vertical ray per cell per step). See ``privileged_maps``.
     grid: The grid of the maps and the student's view (default ``BevGridCfg()``).
-    crowd: Crowd preset: the ``num_obstacles`` moving obstacles are all person-sized
-      and most cross the robot-goal line (paper: crowd-dense scenes).
+    crowd: Add crowd tiles to the terrain (a column of ``CrowdTerrainCfg``: 8-16
+      people per tile, three quarters of them across the robot-goal line; paper:
+      crowd-dense scenes); the people are added to the scene (``sync_crowd``).
   """
   grid = grid if grid is not None else BevGridCfg()
   cfg = unitree_g1_rough_env_cfg(play=False)
-  gen = nav_terrain_cfg(terrain, num_rows=num_rows, curriculum=not play)
+  gen = nav_terrain_cfg(terrain, num_rows=num_rows, curriculum=not play, crowd=crowd)
   assert cfg.scene.terrain is not None
   cfg.scene.terrain.terrain_generator = gen
   cfg.scene.terrain.max_init_terrain_level = max(0, num_rows // 2 - 1)
 
   # Scene: robot, moving obstacles, map rays, collision sensors.
-  obstacles = make_moving_obstacle_cfgs(num_obstacles, people_only=crowd)
+  obstacles = make_moving_obstacle_cfgs(num_obstacles)
   cfg.scene.entities.update(obstacles)
   sensors = [s for s in cfg.scene.sensors or () if s.name != "terrain_scan"]
   # With the cache no rays are cast per step (the cache build and the reachability
@@ -166,7 +168,6 @@ def oracle_env_cfg(
       tile_half=TILE_SIZE / 2,
       obstacle_names=tuple(obstacles),
       collision_sensor_names=tuple(contact_names),
-      obstacle_cross_prob=0.75 if crowd else 0.5,
     )
   }
 
@@ -244,7 +245,37 @@ def oracle_env_cfg(
     cfg.observations["actor"].enable_corruption = False
     cfg.events.pop("push_robot", None)
     cfg.curriculum = {}
-  return _nav_env_cfg(cfg, grid)
+  out = _nav_env_cfg(cfg, grid)
+  sync_crowd(out)
+  return out
+
+
+PERSON_PREFIX = "person_"
+"""Entity names of the crowd's people: ``person_0``, ``person_1``, ..."""
+
+
+def sync_crowd(cfg: NavEnvCfg) -> None:
+  """Give the scene as many people as the terrain's largest crowd tile holds
+  (``focusnav.terrains.sub_terrains.CrowdTerrainCfg``; none without crowd tiles) and
+  point the goal command and every map term at them. Call again after replacing the
+  terrain generator."""
+  gen = cfg.scene.terrain.terrain_generator if cfg.scene.terrain else None
+  count = max_crowd(gen.sub_terrains) if gen is not None else 0
+  for name in [n for n in cfg.scene.entities if n.startswith(PERSON_PREFIX)]:
+    del cfg.scene.entities[name]
+  people = {
+    f"{PERSON_PREFIX}{i}": v
+    for i, v in enumerate(make_moving_obstacle_cfgs(count, people_only=True).values())
+  }
+  cfg.scene.entities.update(people)
+  command = cfg.commands[GOAL]
+  others = tuple(n for n in command.obstacle_names if not n.startswith(PERSON_PREFIX))
+  command.obstacle_names = (*others, *people)
+  command.crowd_names = tuple(people)
+  for group in cfg.observations.values():
+    for term in group.terms.values():
+      if "obstacle_names" in (term.params or {}):
+        term.params["obstacle_names"] = command.obstacle_names
 
 
 def scenario_env_cfg(
@@ -257,16 +288,11 @@ def scenario_env_cfg(
     raise ValueError(f"unknown scenario {name!r}; valid: {', '.join(SCENARIOS)}")
   sc = SCENARIOS[name]
   make = student_env_cfg if student else oracle_env_cfg
-  cfg = make(
-    "flat",
-    num_obstacles=sc.moving_obstacles,
-    play=True,
-    num_rows=num_rows,
-    crowd=sc.crowd,
-  )
+  cfg = make("flat", num_obstacles=sc.moving_obstacles, play=True, num_rows=num_rows)
   cfg.scene.terrain.terrain_generator = scenario_terrain_cfg(name, num_rows)
   cfg.scene.terrain.max_init_terrain_level = num_rows - 1
   cfg.scene.num_envs = num_envs
+  sync_crowd(cfg)
   return cfg
 
 

@@ -25,6 +25,7 @@ from focusnav.tasks.nav.mdp.reachability import (
   non_traversable_along_line,
   project_goal_index,
 )
+from focusnav.terrains.sub_terrains import CROWD_PATCHES
 
 if TYPE_CHECKING:
   from mjlab.entity import Entity
@@ -96,6 +97,11 @@ class GoalCommandCfg(CommandTermCfg):
   """Moving-obstacle entities whose trajectories are resampled with the goal."""
   obstacle_cross_prob: float = 0.5
   """Probability that an obstacle's segment crosses the robot-goal line."""
+  crowd_names: tuple[str, ...] = ()
+  """The people among ``obstacle_names``: on a crowd tile the first k of them walk (k
+  its crowd size) and the other obstacles are parked; elsewhere the people are parked."""
+  crowd_cross_prob: float = 0.75
+  """Probability that a person's segment crosses the robot-goal line."""
   collision_sensor_names: tuple[str, ...] = ()
   """Contact sensors (robot vs obstacles) counted for the collision metric."""
   metric_cell: float = 0.1
@@ -154,8 +160,12 @@ class GoalCommand(CommandTerm):
     self._metric_grid = None
     for key in METRIC_KEYS:
       self.metrics[key] = torch.zeros(n, device=dev)
+    self._ground_casters: dict[int, BatchRaycaster] = {}
+    self._tile_crowd: torch.Tensor | None = None
+    """[rows, cols] people per terrain tile (crowd tiles), or [1, 1] zero."""
     for name in cfg.obstacle_names:  # obstacles stand on the static world
-      env.scene[name].surface = self._static_surface
+      env.scene[name].surface = self._static_ground
+      env.scene[name].lookahead = env.cfg.decimation
     self.episode_log: list[dict[str, float]] = []
     """Finished episodes (success, traverse_rate, collision_frequency, stability, ...)."""
 
@@ -282,7 +292,11 @@ class GoalCommand(CommandTerm):
     """Ground height (NaN if none) and pillar presence under points [K, M, 2]."""
     if self._raycaster is None:
       self._raycaster = BatchRaycaster(
-        self._env.sim, self._num_line, (TERRAIN_GROUP, PILLAR_GROUP), max_distance=10.0
+        self._env.sim,
+        self._num_line,
+        (TERRAIN_GROUP, PILLAR_GROUP),
+        max_distance=10.0,
+        static=True,
       )
     dist, geomid = self._raycaster.cast_down(env_ids, pts_xy, z0)
     hit = dist >= 0
@@ -296,6 +310,32 @@ class GoalCommand(CommandTerm):
     from focusnav.tasks.nav.mdp.observations import _surface_cache
 
     return _surface_cache(self._env.sim, 0.05).sample(xy_w)
+
+  def _static_ground(self, xy_w: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """First static surface under world points of all envs [B, N, 2], by vertical rays
+    (exact, unlike the cache's nearest sample): (height [B, N], NaN where there is
+    none; is a static obstacle [B, N])."""
+    from focusnav.tasks.nav.mdp.observations import _surface_cache
+
+    b, n = xy_w.shape[:2]
+    caster = self._ground_casters.get(n)
+    if caster is None:
+      caster = BatchRaycaster(
+        self._env.sim,
+        n,
+        (TERRAIN_GROUP, PILLAR_GROUP),
+        _surface_cache(self._env.sim, 0.05).depth,
+        static=True,
+      )
+      self._ground_casters[n] = caster
+    z_top = _surface_cache(self._env.sim, 0.05).z_top
+    origins = torch.cat([xy_w, torch.full_like(xy_w[..., :1], z_top)], dim=-1)
+    dirs = torch.zeros_like(origins)
+    dirs[..., 2] = -1.0
+    dist, geomid = caster.cast(origins, dirs)
+    hit = dist >= 0
+    top = torch.where(hit, z_top - dist, torch.full_like(dist, math.nan))
+    return top, hit & (self._geom_group[geomid.clamp(min=0)] == PILLAR_GROUP)
 
   def set_goal(self, env_ids: torch.Tensor, goal_xy: torch.Tensor) -> None:
     """Put the goal of envs ``env_ids`` at world ``goal_xy`` [K, 2] (scripted episodes,
@@ -379,16 +419,39 @@ class GoalCommand(CommandTerm):
     straight = (self.goal_w[env_ids, :2] - xy_w).norm(dim=-1)
     return torch.where(torch.isfinite(total), total, straight)
 
+  def crowd_size(self, env_ids: torch.Tensor) -> torch.Tensor:
+    """[K] people on the tiles of envs ``env_ids`` (0 off crowd tiles)."""
+    if self._tile_crowd is None:
+      terrain = self._env.scene.terrain
+      patches = terrain.flat_patches.get(CROWD_PATCHES) if terrain else None
+      if patches is None or terrain.terrain_origins is None:
+        self._tile_crowd = torch.zeros(1, 1, dtype=torch.long, device=self.device)
+      else:  # patch slots a tile left unused hold its spawn origin
+        away = (patches[..., :2] - terrain.terrain_origins[:, :, None, :2]).norm(dim=-1)
+        self._tile_crowd = (away > 0.5).sum(dim=-1)  # [rows, cols]
+    if self._tile_crowd.numel() == 1:
+      return self._tile_crowd.view(1).expand(len(env_ids))
+    terrain = self._env.scene.terrain
+    return self._tile_crowd[
+      terrain.terrain_levels[env_ids], terrain.terrain_types[env_ids]
+    ]
+
   def _resample_obstacles(self, env_ids, start, goal_xy, center) -> None:
+    people = self.crowd_size(env_ids)
+    crowd = people > 0
+    rank = 0
     for name in self.cfg.obstacle_names:
       obstacle = self._env.scene[name]
+      is_person = name in self.cfg.crowd_names
       a, b = sample_segments(
         start[:, :2],
         goal_xy,
         center,
         self.cfg.tile_half,
         obstacle.cfg.radius,
-        cross_prob=self.cfg.obstacle_cross_prob,
+        cross_prob=self.cfg.crowd_cross_prob
+        if is_person
+        else self.cfg.obstacle_cross_prob,
       )
       speed = torch.empty(len(env_ids), device=self.device).uniform_(
         *obstacle.cfg.speed_range
@@ -396,6 +459,13 @@ class GoalCommand(CommandTerm):
       # The bottom stands on the ground under it (``obstacle.surface``); this is the
       # height where no ground is found.
       obstacle.set_trajectory(env_ids, a, b, speed, start[:, 2] - 1.0)
+      if is_person:
+        idle = people <= rank
+        rank += 1
+      else:
+        idle = crowd
+      if bool(idle.any()):
+        obstacle.park(env_ids[idle])
 
   # --- metrics ---------------------------------------------------------------
 
