@@ -5,13 +5,18 @@ import torch
 from mjlab.envs import ManagerBasedRlEnv
 from mjlab.tasks.registry import load_env_cfg
 
-from focusnav.tasks.nav import ORACLE_FLAT, ORACLE_ROUGH, STUDENT_ROUGH
+from focusnav.tasks.nav import ORACLE_CROWD, ORACLE_FLAT, ORACLE_ROUGH, STUDENT_ROUGH
+
+_EVERY_TASK = [
+  (task, play, backend)
+  for task in (ORACLE_FLAT, ORACLE_ROUGH, STUDENT_ROUGH)
+  for play in (False, True)
+  for backend in ("warp", "mujoco-c")
+] + [(ORACLE_CROWD, False, "mujoco-c")]  # the rough world's code plus crowd tiles
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("backend", ["warp", "mujoco-c"])
-@pytest.mark.parametrize("play", [False, True])
-@pytest.mark.parametrize("task", [ORACLE_FLAT, ORACLE_ROUGH, STUDENT_ROUGH])
+@pytest.mark.parametrize(("task", "play", "backend"), _EVERY_TASK)
 def test_every_task_steps_without_nan(task, play, backend):
   cfg = load_env_cfg(task, play=play)
   cfg.scene.num_envs = 2

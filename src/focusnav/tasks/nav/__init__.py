@@ -11,11 +11,14 @@ from focusnav.tasks.nav.rl_cfg import (
 
 ORACLE_FLAT = "FocusNav-Oracle-Flat-Unitree-G1"
 ORACLE_ROUGH = "FocusNav-Oracle-Rough-Unitree-G1"
+ORACLE_CROWD = "FocusNav-Oracle-Crowd-Unitree-G1"
+"""The rough world plus a column of crowd tiles (8-16 people each)."""
 STUDENT_ROUGH = "FocusNav-Student-Rough-Unitree-G1"
 
 TASKS = {
   ORACLE_FLAT: dict(terrain="flat", num_obstacles=4),
   ORACLE_ROUGH: dict(terrain="rough", num_obstacles=4),
+  ORACLE_CROWD: dict(terrain="rough", num_obstacles=4, crowd=True),
 }
 
 for _task_id, _kw in TASKS.items():
