@@ -21,6 +21,7 @@ PURE = (
   "focusnav.sensors.delay_line",
   "focusnav.models",
   "focusnav.planning",
+  "focusnav.perception.dataset",
 )
 """Modules (and packages) that must not import the simulator layers."""
 

@@ -26,6 +26,7 @@ verbs:
                                 ONNX of a student's inference step, checked in onnxruntime
   view-sensors <task>           PNG of a student task's fused LiDAR + depth cloud
   view-scenario <name>          top-down PNG of an evaluation scenario's world
+  dataset [--out DIR]           perception frames (student sensors + labels), resumable
   bench NAME [--json PATH]      benchmarks: """
   + ", ".join(BENCHES)
   + "\n"
@@ -159,6 +160,18 @@ def export_main(argv: list[str]) -> None:
   print(f"wrote {out} ({cfg.method}); onnxruntime vs torch max abs diff {diff:.2e}")
 
 
+def dataset_main(argv: list[str]) -> None:
+  from focusnav.perception.dataset import DatasetError
+  from focusnav.workflows.dataset import DatasetConfig, make_dataset
+
+  cfg = _parse(DatasetConfig, argv, "dataset")
+  try:
+    path = make_dataset(cfg)
+  except (DatasetError, ValueError) as exc:
+    _fail(str(exc), code=1)
+  print(f"wrote {path}")
+
+
 def tasks_main(argv: list[str]) -> None:
   from focusnav.workflows.common import task_ids
 
@@ -174,6 +187,7 @@ VERBS = {
   "view-sensors": view_sensors_main,
   "view-scenario": view_scenario_main,
   "export": export_main,
+  "dataset": dataset_main,
   "bench": bench_main,
 }
 

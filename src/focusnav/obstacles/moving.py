@@ -143,6 +143,11 @@ class MovingObstacle(Entity):
     self.phase[env_ids] = 0.0 if phase is None else phase
     self._write_pose(env_ids)
 
+  def set_phase(self, env_ids: torch.Tensor, phase: torch.Tensor) -> None:
+    """Jump envs ``env_ids`` to ``phase`` [K] of their motion (0-1 out, 1-2 back)."""
+    self.phase[env_ids] = phase
+    self._write_pose(env_ids)
+
   def park(self, env_ids: torch.Tensor) -> None:
     """Move envs' obstacle far below the world (inactive)."""
     self.speed[env_ids] = 0.0

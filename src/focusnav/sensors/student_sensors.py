@@ -157,6 +157,16 @@ class _ScanningSensor(RayCastSensor):
     self._idle_written = False
     self._resample_extrinsics(torch.arange(n_env, device=device))
 
+  def reseed(self, seed: int) -> None:
+    """Restart the noise generator and the frame schedule (the scan pattern's phase):
+    the frames that follow depend on ``seed`` alone (datasets, shard by shard)."""
+    self._gen.manual_seed(seed)
+    self._sense_calls = 0
+    self._frames_cast = 0
+    self._resample_extrinsics(
+      torch.arange(self._pending.shape[0], device=self._pending.device)
+    )
+
   # -- schedule ------------------------------------------------------------------
 
   def _global_frame_due(self) -> bool:

@@ -1,0 +1,193 @@
+"""The perception dataset on disk: shards of frames and a manifest (pure numpy/torch).
+
+Layout of a dataset folder::
+
+    manifest.json          format, seed, the generating config, the grid, the frame
+                           layout, and per split its terrain seed and finished shards
+    train/shard_00000.npz  frames of the training split, ``shard_frames`` each
+    val/...  test/...
+
+A frame's fields and their stored dtypes (``FIELDS``): the cloud as float16 points
+[P, 3] plus uint8 valid and source [P] (``focusnav.cloud_layout``), S_p [S] and c_t [4]
+in float32, I_t [H, W] as uint8, q_k [N, 2] in float32, S_m, the base pose [7] and
+the tile (level, type). Each shard's entry in the manifest holds its frame count and
+a SHA-256 over its arrays' bytes (not the file's, which carries zip timestamps): the
+same seed gives the same hashes. Every shard is written atomically and the manifest
+after it, so an interrupted generation resumes at the first missing shard.
+
+The splits come from different terrain seeds, so no tile of the test split was seen in
+training.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import zipfile
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from focusnav.cloud_layout import pack_cloud, unpack_cloud
+from focusnav.io import atomic_path, write_json
+
+FORMAT = 1
+"""Version of the on-disk layout."""
+SPLITS = ("train", "val", "test")
+FIELDS = {
+  "points": np.float16,
+  "valid": np.uint8,
+  "source": np.uint8,
+  "proprio": np.float32,
+  "command": np.float32,
+  "traversability": np.uint8,
+  "waypoints": np.float32,
+  "stability": np.float32,
+  "pose": np.float32,
+  "terrain": np.int16,
+}
+"""Stored arrays of a shard (leading axis: frames) and their dtypes."""
+
+
+class DatasetError(ValueError):
+  """A dataset folder, manifest or shard that cannot be used as asked."""
+
+
+def pack_frames(frames: dict[str, torch.Tensor]) -> dict[str, np.ndarray]:
+  """Captured frames (``focusnav.perception.capture.capture``) -> stored arrays."""
+  points, valid, source = unpack_cloud(frames["cloud"])
+  out = {
+    "points": points,
+    "valid": valid,
+    "source": source,
+    **{k: frames[k] for k in FIELDS if k in frames},
+  }
+  return {k: out[k].detach().cpu().numpy().astype(FIELDS[k]) for k in FIELDS}
+
+
+def unpack_frames(arrays: dict[str, np.ndarray]) -> dict[str, torch.Tensor]:
+  """Stored arrays -> model-ready tensors: ``cloud`` [F, P, 5] float32 again, I_t
+  float32, the rest as float32 (``terrain`` long)."""
+  t = {k: torch.from_numpy(np.asarray(v)) for k, v in arrays.items()}
+  cloud = pack_cloud(t["points"].float(), t["valid"].bool(), t["source"].long())
+  out = {"cloud": cloud, "terrain": t["terrain"].long()}
+  for k in ("proprio", "command", "traversability", "waypoints", "stability", "pose"):
+    out[k] = t[k].float()
+  return out
+
+
+def content_hash(arrays: dict[str, np.ndarray]) -> str:
+  """SHA-256 over the arrays' names, dtypes, shapes and bytes, in ``FIELDS`` order."""
+  h = hashlib.sha256()
+  for k in FIELDS:
+    a = np.ascontiguousarray(arrays[k])
+    h.update(f"{k}:{a.dtype.str}:{a.shape}".encode())
+    h.update(a.tobytes())
+  return h.hexdigest()
+
+
+def write_shard(path: Path, arrays: dict[str, np.ndarray]) -> dict:
+  """Write one shard atomically; returns its manifest entry."""
+  counts = {len(v) for v in arrays.values()}
+  if len(counts) != 1:
+    raise DatasetError(f"{path}: fields disagree on the frame count ({counts})")
+  with atomic_path(path) as tmp:
+    with open(tmp, "wb") as f:
+      np.savez(f, **arrays)
+  return {"file": path.name, "frames": counts.pop(), "sha256": content_hash(arrays)}
+
+
+def read_shard(path: Path, entry: dict | None = None) -> dict[str, np.ndarray]:
+  """Load a shard; with its manifest ``entry``, check the frame count and hash."""
+  if not path.is_file():
+    raise DatasetError(f"{path}: shard missing")
+  try:
+    with np.load(path) as z:
+      arrays = {k: z[k] for k in FIELDS}
+  except (zipfile.BadZipFile, EOFError, OSError, ValueError) as e:
+    raise DatasetError(f"{path}: unreadable shard (truncated or corrupt): {e}") from e
+  except KeyError as e:
+    raise DatasetError(f"{path}: shard lacks field {e}") from e
+  if entry is not None:
+    if len(arrays["points"]) != entry["frames"]:
+      raise DatasetError(
+        f"{path}: {len(arrays['points'])} frames, the manifest says {entry['frames']}"
+      )
+    if content_hash(arrays) != entry["sha256"]:
+      raise DatasetError(f"{path}: contents differ from the manifest's hash")
+  return arrays
+
+
+def read_manifest(root: str | Path) -> dict:
+  """The manifest of dataset folder ``root`` (clear errors when absent or malformed)."""
+  path = Path(root) / "manifest.json"
+  if not path.is_file():
+    raise DatasetError(f"{path}: no manifest (not a dataset folder, or not generated)")
+  try:
+    manifest = json.loads(path.read_text())
+  except json.JSONDecodeError as e:
+    raise DatasetError(f"{path}: malformed manifest: {e}") from e
+  if manifest.get("format") != FORMAT:
+    raise DatasetError(
+      f"{path}: format {manifest.get('format')!r}, this version reads {FORMAT}"
+    )
+  for key in ("splits", "layout", "grid"):
+    if key not in manifest:
+      raise DatasetError(f"{path}: manifest lacks {key!r}")
+  return manifest
+
+
+def write_manifest(root: str | Path, manifest: dict) -> None:
+  write_json(manifest, Path(root) / "manifest.json")
+
+
+def check_compatible(manifest: dict, grid: dict, layout: dict, where: str) -> None:
+  """Raise ``DatasetError`` unless the dataset was made on ``grid`` with ``layout``
+  (plain dicts, as stored): a model of another grid or sensor budget cannot use it."""
+  if manifest["grid"] != grid:
+    raise DatasetError(f"{where}: dataset grid {manifest['grid']} != expected {grid}")
+  for key, want in layout.items():
+    got = manifest["layout"].get(key)
+    if got != want:
+      raise DatasetError(f"{where}: dataset {key} = {got}, expected {want}")
+
+
+@dataclass
+class FrameSet:
+  """All frames of one split in memory, as model-ready tensors."""
+
+  tensors: dict[str, torch.Tensor]
+  """Field -> [F, ...] (see ``unpack_frames``)."""
+
+  def __len__(self) -> int:
+    return len(self.tensors["cloud"])
+
+  def batch(self, index: torch.Tensor) -> dict[str, torch.Tensor]:
+    """Frames ``index`` [K] of every field."""
+    return {k: v[index] for k, v in self.tensors.items()}
+
+  def batches(
+    self, batch_size: int, generator: torch.Generator | None = None
+  ) -> Iterator[dict[str, torch.Tensor]]:
+    """One pass in random order (``generator`` None: in order), last batch smaller."""
+    n = len(self)
+    order = torch.randperm(n, generator=generator) if generator else torch.arange(n)
+    for i in range(0, n, batch_size):
+      yield self.batch(order[i : i + batch_size])
+
+
+def load_split(root: str | Path, split: str) -> FrameSet:
+  """Every shard of ``split`` checked against the manifest and concatenated."""
+  if split not in SPLITS:
+    raise DatasetError(f"unknown split {split!r}; valid: {', '.join(SPLITS)}")
+  root = Path(root)
+  manifest = read_manifest(root)
+  entries = manifest["splits"].get(split, {}).get("shards", [])
+  if not entries:
+    raise DatasetError(f"{root}: split {split!r} has no frames")
+  parts = [read_shard(root / split / e["file"], e) for e in entries]
+  arrays = {k: np.concatenate([p[k] for p in parts]) for k in FIELDS}
+  return FrameSet(unpack_frames(arrays))

@@ -1,0 +1,203 @@
+"""``focusnav dataset``: generate the perception dataset (frames of a student world).
+
+Each split is its own world: the scenario's terrain built from that split's terrain
+seed, so the test tiles never appear in training. Each shard is generated from a seed
+of its own (dataset seed, split, shard index) that restarts every random source the
+frames draw on (placement, episode resets, sensor noise), so a resumed generation
+writes exactly the shards an uninterrupted one would.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from focusnav.perception.dataset import (
+  FORMAT,
+  SPLITS,
+  DatasetError,
+  pack_frames,
+  read_manifest,
+  write_manifest,
+  write_shard,
+)
+from focusnav.workflows.common import default_device
+
+
+@dataclass
+class PlacementArgs:
+  """The robot's placement per frame (``focusnav.perception.capture.PlacementCfg``)."""
+
+  height_std: float = 0.02
+  tilt_std_deg: float = 3.0
+  rate_std: float = 0.3
+  goal_distance: tuple[float, float] = (1.5, 6.0)
+
+
+@dataclass
+class DatasetConfig:
+  """Perception frames: the student's sensors with the labels I_t, q_k and S_m."""
+
+  out: str = "runs/dataset"
+  """Dataset folder (created; an unfinished one resumes)."""
+  scenario: str = "unstructured-dynamic"
+  """World the frames come from (``focusnav.terrains.presets.SCENARIOS``)."""
+  train_frames: int = 4096
+  val_frames: int = 512
+  test_frames: int = 512
+  num_envs: int = 16
+  """Frames captured per batch (one per env)."""
+  shard_frames: int = 512
+  """Frames per shard file (a multiple of ``num_envs`` is fastest)."""
+  num_rows: int = 5
+  """Terrain rows per split world (difficulty levels)."""
+  seed: int = 0
+  device: str | None = None
+  backend: str | None = None
+  """Physics backend; default mujoco-c on a CPU (only kinematics run)."""
+  placement: PlacementArgs = field(default_factory=PlacementArgs)
+
+  def frames(self, split: str) -> int:
+    return {
+      "train": self.train_frames,
+      "val": self.val_frames,
+      "test": self.test_frames,
+    }[split]
+
+  def terrain_seed(self, split: str) -> int:
+    """Terrain seed of a split: different for each split of a dataset seed."""
+    return 1000 * self.seed + SPLITS.index(split)
+
+  def identity(self) -> dict:
+    """What a resumed generation must share with the one it continues (plain data)."""
+    from focusnav.io import plain_data
+
+    return plain_data(
+      {
+        "scenario": self.scenario,
+        "shard_frames": self.shard_frames,
+        "num_rows": self.num_rows,
+        "seed": self.seed,
+        "placement": vars(self.placement),
+        "frames": {s: self.frames(s) for s in SPLITS},
+      }
+    )
+
+
+def _shard_seed(seed: int, split: str, index: int) -> int:
+  return (seed * 7919 + SPLITS.index(split) * 104729 + index * 15485863) % 2**31
+
+
+def _student_env(cfg: DatasetConfig, split: str, device: str):
+  import torch
+  from mjlab.envs import ManagerBasedRlEnv
+
+  import focusnav.tasks  # noqa: F401  (the physics backend switch)
+  from focusnav.tasks.nav.env_cfgs import scenario_env_cfg
+
+  env_cfg = scenario_env_cfg(
+    cfg.scenario, num_envs=cfg.num_envs, num_rows=cfg.num_rows, student=True
+  )
+  env_cfg.scene.terrain.terrain_generator.seed = cfg.terrain_seed(split)
+  env_cfg.sim.backend = cfg.backend or ("mujoco-c" if device == "cpu" else "warp")
+  env_cfg.seed = cfg.terrain_seed(split)
+  torch.manual_seed(cfg.terrain_seed(split))
+  return ManagerBasedRlEnv(env_cfg, device=device)
+
+
+def _layout(env, frames: dict) -> dict:
+  """Frame layout (what a model reading the dataset must match), from captured frames."""
+  from focusnav.tasks.nav.env_cfgs import GOAL
+
+  return {
+    "cloud_points": int(frames["cloud"].shape[1]),
+    "proprio_dim": int(frames["proprio"].shape[-1]),
+    "num_waypoints": int(frames["waypoints"].shape[1]),
+    "map_shape": list(frames["traversability"].shape[1:]),
+    "obstacles": list(env.command_manager.get_term(GOAL).cfg.obstacle_names),
+  }
+
+
+def make_dataset(cfg: DatasetConfig) -> Path:
+  """Generate (or finish) the dataset in ``cfg.out``; returns the folder."""
+  import numpy as np
+  import torch
+
+  from focusnav.io import plain_data
+  from focusnav.perception.capture import PlacementCfg, capture
+  from focusnav.progress import CountBar
+  from focusnav.tasks.nav.env_cfgs import DEPTH_SENSOR, LIDAR_SENSOR
+  from focusnav.terrains.presets import SCENARIOS
+
+  if cfg.scenario not in SCENARIOS:
+    raise ValueError(
+      f"unknown scenario {cfg.scenario!r}; valid: {', '.join(SCENARIOS)}"
+    )
+  if cfg.shard_frames <= 0 or cfg.num_envs <= 0:
+    raise ValueError("shard_frames and num_envs must be positive")
+  root = Path(cfg.out)
+  manifest = read_manifest(root) if (root / "manifest.json").exists() else None
+  if manifest is not None and manifest["config"] != cfg.identity():
+    raise DatasetError(
+      f"{root}: holds a dataset of another config ({manifest['config']}); "
+      "use a new --out or the same settings to resume"
+    )
+  device = cfg.device or default_device()
+  placement = PlacementCfg(**vars(cfg.placement))
+  total = sum(cfg.frames(s) for s in SPLITS)
+  done = (
+    0
+    if manifest is None
+    else sum(e["frames"] for s in manifest["splits"].values() for e in s["shards"])
+  )
+  start = time.perf_counter()
+  made = 0
+  with CountBar(total, "frames", "[focusnav] dataset") as bar:
+    bar.update_to(done)
+    for split in SPLITS:
+      want = cfg.frames(split)
+      shards = -(-want // cfg.shard_frames)
+      have = [] if manifest is None else manifest["splits"][split]["shards"]
+      if len(have) >= shards:
+        continue
+      env = _student_env(cfg, split, device)
+      try:
+        env.reset()
+        if manifest is None:
+          manifest = {
+            "format": FORMAT,
+            "config": cfg.identity(),
+            "grid": plain_data(env.cfg.grid),
+            "splits": {
+              s: {"terrain_seed": cfg.terrain_seed(s), "shards": []} for s in SPLITS
+            },
+          }
+        for index in range(len(have), shards):
+          count = min(cfg.shard_frames, want - index * cfg.shard_frames)
+          seed = _shard_seed(cfg.seed, split, index)
+          torch.manual_seed(seed)
+          gen = torch.Generator(device=env.device).manual_seed(seed)
+          for k, name in enumerate((LIDAR_SENSOR, DEPTH_SENSOR)):
+            env.scene[name].reseed(seed + k)
+          env.reset()  # fresh obstacle trajectories for this shard
+          parts = []
+          got = 0
+          while got < count:
+            frames = capture(env, placement, gen)
+            if "layout" not in manifest:
+              manifest["layout"] = _layout(env, frames)
+            parts.append(pack_frames(frames))
+            got += cfg.num_envs
+            made += min(cfg.num_envs, count - (got - cfg.num_envs))
+            bar.update_to(done + made)
+          arrays = {k: np.concatenate([p[k] for p in parts])[:count] for k in parts[0]}
+          entry = write_shard(root / split / f"shard_{index:05d}.npz", arrays)
+          manifest["splits"][split]["shards"].append(entry)
+          write_manifest(root, manifest)
+      finally:
+        env.close()
+  if made:
+    rate = made / (time.perf_counter() - start)
+    print(f"[focusnav] dataset: {made} frames at {rate:.1f} frames/s -> {root}")
+  return root

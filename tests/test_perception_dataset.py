@@ -1,0 +1,153 @@
+"""The perception dataset: deterministic from its seed, resumable, splits from
+different terrain, labels consistent with the frame, clear errors on bad input."""
+
+import json
+import shutil
+
+import numpy as np
+import pytest
+import torch
+
+from focusnav.perception.dataset import (
+  DatasetError,
+  check_compatible,
+  load_split,
+  read_manifest,
+  read_shard,
+)
+
+
+def _make(out, **kw):
+  from focusnav.workflows.dataset import DatasetConfig, make_dataset
+
+  args = dict(
+    scenario="flat-dynamic",
+    train_frames=4,
+    val_frames=2,
+    test_frames=4,
+    num_envs=2,
+    shard_frames=2,
+    num_rows=1,
+  )
+  cfg = DatasetConfig(out=str(out), **{**args, **kw})
+  return make_dataset(cfg)
+
+
+def _hashes(root):
+  m = read_manifest(root)
+  return {s: [e["sha256"] for e in m["splits"][s]["shards"]] for s in m["splits"]}
+
+
+@pytest.fixture(scope="module")
+def dataset(tmp_path_factory):
+  return _make(tmp_path_factory.mktemp("ds") / "a")
+
+
+@pytest.mark.slow
+def test_same_seed_same_frames_and_resume_adds_no_duplicates(dataset, tmp_path):
+  other = _make(tmp_path / "b")
+  assert _hashes(other) == _hashes(dataset)
+  assert [len(v) for v in _hashes(dataset).values()] == [2, 1, 2]
+  # Interrupt: the last test shard never got written; resuming writes just that one.
+  manifest = read_manifest(other)
+  last = manifest["splits"]["test"]["shards"].pop()
+  (other / "test" / last["file"]).unlink()
+  (other / "manifest.json").write_text(json.dumps(manifest))
+  _make(tmp_path / "b")
+  assert _hashes(other) == _hashes(dataset)
+  assert len(load_split(other, "test")) == 4
+  different = _make(tmp_path / "c", seed=1)
+  assert _hashes(different)["train"] != _hashes(dataset)["train"]
+
+
+@pytest.mark.slow
+def test_splits_come_from_different_terrain_and_labels_fit_the_frame(dataset):
+  manifest = read_manifest(dataset)
+  seeds = [manifest["splits"][s]["terrain_seed"] for s in ("train", "val", "test")]
+  assert len(set(seeds)) == 3
+  train = load_split(dataset, "train")
+  assert len(train) == 4
+  frames = train.batch(torch.arange(4))
+  layout = manifest["layout"]
+  assert frames["cloud"].shape == (4, layout["cloud_points"], 5)
+  assert frames["proprio"].shape == (4, layout["proprio_dim"])
+  h, w = layout["map_shape"]
+  assert frames["traversability"].shape == (4, h, w)
+  grid = manifest["grid"]
+  (x0, x1), (y0, y1) = grid["x_range"], grid["y_range"]
+  wp = frames["waypoints"]
+  assert ((wp[..., 0] >= x0) & (wp[..., 0] <= x1)).all()
+  assert ((wp[..., 1] >= y0) & (wp[..., 1] <= y1)).all()
+  # The waypoints run on traversable cells of the frame's own I_t.
+  res = grid["xy_resolution"]
+  i = ((wp[..., 0] - x0) / res).long().clamp(0, h - 1)
+  j = ((wp[..., 1] - y0) / res).long().clamp(0, w - 1)
+  rows = torch.arange(4)[:, None]
+  assert frames["traversability"][rows, i, j].mean() > 0.9
+  # Valid points lie in the grid; S_m of a perturbed stance is below 1.
+  pts = frames["cloud"][..., :3][frames["cloud"][..., 3] > 0.5]
+  assert len(pts) > 1000
+  assert ((pts[:, 0] >= x0 - 1e-3) & (pts[:, 0] <= x1 + 1e-3)).all()
+  assert (frames["stability"] < 1).all() and (frames["stability"] > 0).all()
+  # The goal in c_t is 1.5-6 m away (or at the tile edge).
+  dist = frames["command"][:, :2].norm(dim=-1)
+  assert (dist > 0.3).all() and (dist < 6.01).all()
+
+
+@pytest.mark.slow
+def test_bad_input_is_a_clear_error(dataset, tmp_path):
+  bad = tmp_path / "bad"
+  shutil.copytree(dataset, bad)
+  manifest = read_manifest(bad)
+  entry = manifest["splits"]["train"]["shards"][0]
+  path = bad / "train" / entry["file"]
+  path.write_bytes(path.read_bytes()[:1000])  # truncated
+  with pytest.raises(DatasetError, match="shard_00000.npz.*unreadable"):
+    load_split(bad, "train")
+  path.unlink()
+  with pytest.raises(DatasetError, match="shard missing"):
+    read_shard(path, entry)
+  with pytest.raises(DatasetError, match="another config"):
+    _make(bad, test_frames=6)
+  grid = dict(manifest["grid"], xy_resolution=0.1)
+  with pytest.raises(DatasetError, match="grid"):
+    check_compatible(manifest, grid, {}, "model")
+  with pytest.raises(DatasetError, match="cloud_points"):
+    check_compatible(manifest, manifest["grid"], {"cloud_points": 7}, "model")
+  (bad / "manifest.json").write_text("{not json")
+  with pytest.raises(DatasetError, match="malformed"):
+    load_split(bad, "train")
+  with pytest.raises(DatasetError, match="no manifest"):
+    load_split(tmp_path / "nothing", "train")
+  empty = tmp_path / "empty"
+  shutil.copytree(dataset, empty)
+  m = read_manifest(empty)
+  m["splits"]["val"]["shards"] = []
+  (empty / "manifest.json").write_text(json.dumps(m))
+  with pytest.raises(DatasetError, match="'val' has no frames"):
+    load_split(empty, "val")
+
+
+def test_stored_dtypes_are_compact():
+  from focusnav.perception.dataset import FIELDS, pack_frames, unpack_frames
+
+  b, p = 3, 10
+  frames = {
+    "cloud": torch.cat(
+      [torch.randn(b, p, 3), torch.ones(b, p, 1), torch.zeros(b, p, 1)], -1
+    ),
+    "proprio": torch.randn(b, 5),
+    "command": torch.randn(b, 4),
+    "traversability": (torch.rand(b, 4, 4) > 0.5).float(),
+    "waypoints": torch.randn(b, 5, 2),
+    "stability": torch.rand(b),
+    "pose": torch.randn(b, 7),
+    "terrain": torch.randint(0, 5, (b, 2)),
+  }
+  arrays = pack_frames(frames)
+  assert {k: v.dtype for k, v in arrays.items()} == {
+    k: np.dtype(t) for k, t in FIELDS.items()
+  }
+  back = unpack_frames(arrays)
+  assert torch.equal(back["traversability"], frames["traversability"])
+  assert torch.allclose(back["cloud"], frames["cloud"], atol=2e-3 * 4)
