@@ -22,6 +22,8 @@ PURE = (
   "focusnav.models",
   "focusnav.planning",
   "focusnav.perception.dataset",
+  "focusnav.perception.metrics",
+  "focusnav.perception.pretrain",
 )
 """Modules (and packages) that must not import the simulator layers."""
 

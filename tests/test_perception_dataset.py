@@ -151,3 +151,31 @@ def test_stored_dtypes_are_compact():
   back = unpack_frames(arrays)
   assert torch.equal(back["traversability"], frames["traversability"])
   assert torch.allclose(back["cloud"], frames["cloud"], atol=2e-3 * 4)
+
+
+@pytest.mark.slow
+def test_pretrain_writes_a_checkpoint_and_resumes(dataset, tmp_path):
+  from focusnav.io import read_checkpoint_file
+  from focusnav.workflows.pretrain import PretrainConfig, run_pretrain
+
+  cfg = PretrainConfig(
+    dataset=str(dataset), out=str(tmp_path / "run"), steps=2, batch_size=2, eval_every=2
+  )
+  metrics = run_pretrain(cfg)
+  assert metrics["step"] == 2 and metrics["frames"] == 2
+  assert 0.0 <= metrics["traversability_all"]["iou"] <= 1.0
+  assert metrics["waypoints"]["ade"] > 0
+  cfg.steps, cfg.resume = 4, True
+  assert run_pretrain(cfg)["step"] == 4
+  ckpt = read_checkpoint_file(tmp_path / "run" / "checkpoint.pt")
+  assert [h["step"] for h in ckpt["history"]] == [2, 4]
+  assert all(
+    k.startswith(
+      ("bev.", "traversability.", "patch_embed.", "pe.", "waypoint_predictor.")
+    )
+    for k in ckpt["perception"]
+  )
+  with pytest.raises(FileNotFoundError):
+    run_pretrain(
+      PretrainConfig(dataset=str(dataset), out=str(tmp_path / "none"), resume=True)
+    )

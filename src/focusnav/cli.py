@@ -27,6 +27,7 @@ verbs:
   view-sensors <task>           PNG of a student task's fused LiDAR + depth cloud
   view-scenario <name>          top-down PNG of an evaluation scenario's world
   dataset [--out DIR]           perception frames (student sensors + labels), resumable
+  pretrain [--dataset DIR]      train the student's perception (L_t + L_p) on a dataset
   bench NAME [--json PATH]      benchmarks: """
   + ", ".join(BENCHES)
   + "\n"
@@ -172,6 +173,18 @@ def dataset_main(argv: list[str]) -> None:
   print(f"wrote {path}")
 
 
+def pretrain_main(argv: list[str]) -> None:
+  from focusnav.perception.dataset import DatasetError
+  from focusnav.workflows.pretrain import PretrainConfig, run_pretrain
+
+  cfg = _parse(PretrainConfig, argv, "pretrain")
+  try:
+    metrics = run_pretrain(cfg)
+  except (DatasetError, FileNotFoundError, ValueError) as exc:
+    _fail(str(exc), code=1)
+  print(json.dumps(metrics, indent=2))
+
+
 def tasks_main(argv: list[str]) -> None:
   from focusnav.workflows.common import task_ids
 
@@ -188,6 +201,7 @@ VERBS = {
   "view-scenario": view_scenario_main,
   "export": export_main,
   "dataset": dataset_main,
+  "pretrain": pretrain_main,
   "bench": bench_main,
 }
 

@@ -1,0 +1,199 @@
+"""Supervised pretraining of the student's perception (pure torch; no simulator).
+
+The BEV encoder and the traversability decoder (eq. 6-7) learn I_t with L_t; the
+waypoint predictor (eq. 8-9) learns q_k with L_p under teacher forcing and is
+validated free-running. The modules are those of ``StudentPolicy``, so a checkpoint
+initialises distillation by parameter name (``perception_state``); the policy head
+(GRU, WGSCA, gate) is not trained here.
+
+``sources`` keeps the points of one sensor (``lidar`` or ``depth``) or of both, for the
+cross-modal ablation on the same data.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+
+from focusnav.models.bev_encoder import traversability_loss
+from focusnav.models.config import StudentModelCfg
+from focusnav.models.policy import StudentPolicy
+from focusnav.models.waypoint_predictor import waypoint_loss
+from focusnav.perception.metrics import ade_fde, blocked_scores, waypoint_scores
+
+SOURCES = {"lidar": (0,), "depth": (1,), "both": (0, 1)}
+"""Which cloud ``source`` values each ``sources`` setting keeps."""
+PERCEPTION_PREFIXES = (
+  "bev.",
+  "traversability.",
+  "patch_embed.",
+  "pe.",
+  "waypoint_predictor.",
+)
+"""``StudentPolicy`` parameters that pretraining trains (and hands on)."""
+
+
+@dataclass
+class PerceptionLosses:
+  traversability: torch.Tensor
+  """L_t (eq. 7)."""
+  waypoints: torch.Tensor
+  """L_p (eq. 9); 0 without a waypoint predictor."""
+  total: torch.Tensor
+  """lambda_1 L_t + lambda_2 L_p."""
+
+
+def select_sources(cloud: torch.Tensor, sources: str) -> torch.Tensor:
+  """The cloud [B, P, 5] with points of other sensors marked invalid."""
+  if sources not in SOURCES:
+    raise ValueError(f"unknown sources {sources!r}; use one of {', '.join(SOURCES)}")
+  keep = torch.zeros_like(cloud[..., 4], dtype=torch.bool)
+  for s in SOURCES[sources]:
+    keep |= cloud[..., 4].round() == s
+  out = cloud.clone()
+  out[..., 3] = out[..., 3] * keep
+  return out
+
+
+def perception_forward(
+  model: StudentPolicy, batch: dict[str, torch.Tensor], teacher_forcing: bool
+):
+  """(traversability logits [B, H, W], WaypointPrediction or None) of a batch."""
+  from focusnav.cloud_layout import unpack_cloud
+
+  points, mask, source = unpack_cloud(batch["cloud"])
+  bev = model.bev(points, mask, source)
+  logits = model.traversability(bev)
+  pred = None
+  if model.waypoint_predictor is not None:
+    tokens = model.tokens(bev)
+    memory = model.waypoint_predictor.encode(tokens, model.centres, batch["proprio"])
+    teacher = batch["waypoints"] if teacher_forcing else None
+    pred = model.waypoint_predictor(memory, batch["command"][:, :2], teacher)
+  return logits, pred
+
+
+def perception_losses(model: StudentPolicy, batch: dict) -> PerceptionLosses:
+  """L_t and L_p (teacher forcing) of a batch."""
+  cfg = model.cfg
+  logits, pred = perception_forward(model, batch, teacher_forcing=True)
+  l_t = traversability_loss(logits, batch["traversability"])
+  l_p = (
+    waypoint_loss(pred, batch["waypoints"], cfg.lambda_reg)
+    if pred is not None
+    else l_t.new_zeros(())
+  )
+  return PerceptionLosses(l_t, l_p, cfg.lambda_t * l_t + cfg.lambda_p * l_p)
+
+
+@torch.no_grad()
+def evaluate(model: StudentPolicy, batches, observed_min_points: int = 1) -> dict:
+  """Metrics over ``batches`` (free-running decode): traversability IoU / F1 /
+  accuracy of the non-traversable class over all cells and over observed cells (a
+  cell with at least ``observed_min_points`` valid points in its column), ADE / FDE
+  [m], waypoints on traversable cells, collision-free paths; and the losses."""
+  was_training = model.training
+  model.eval()
+  grid = model.cfg.grid
+  preds, truths, seen, wp_pred, wp_true, trav = [], [], [], [], [], []
+  l_t = l_p = 0.0
+  n = 0
+  for batch in batches:
+    logits, pred = perception_forward(model, batch, teacher_forcing=False)
+    losses = perception_losses(model, batch)
+    b = len(logits)
+    l_t += float(losses.traversability) * b
+    l_p += float(losses.waypoints) * b
+    n += b
+    preds.append(logits < 0)
+    truths.append(batch["traversability"] < 0.5)
+    seen.append(_observed(batch["cloud"], grid, observed_min_points))
+    trav.append(batch["traversability"])
+    if pred is not None:
+      wp_pred.append(pred.waypoints)
+      wp_true.append(batch["waypoints"])
+  if was_training:
+    model.train()
+  p, t = torch.cat(preds), torch.cat(truths)
+  out = {
+    "frames": n,
+    "loss_traversability": l_t / max(n, 1),
+    "loss_waypoints": l_p / max(n, 1),
+    "traversability_all": blocked_scores(p, t),
+    "traversability_observed": blocked_scores(p, t, torch.cat(seen)),
+  }
+  if wp_pred:
+    q_hat, q = torch.cat(wp_pred), torch.cat(wp_true)
+    ade, fde = ade_fde(q_hat, q)
+    out["waypoints"] = {
+      "ade": ade,
+      "fde": fde,
+      **waypoint_scores(q_hat, torch.cat(trav), grid),
+    }
+  return out
+
+
+def _observed(cloud: torch.Tensor, grid, min_points: int) -> torch.Tensor:
+  """[B, H, W] cells whose column holds at least ``min_points`` valid points."""
+  h, w = grid.map_shape
+  b = cloud.shape[0]
+  (x0, _), (y0, _) = grid.x_range, grid.y_range
+  i = torch.floor((cloud[..., 0] - x0) / grid.xy_resolution).long()
+  j = torch.floor((cloud[..., 1] - y0) / grid.xy_resolution).long()
+  ok = (cloud[..., 3] > 0.5) & (i >= 0) & (i < h) & (j >= 0) & (j < w)
+  flat = torch.where(ok, i * w + j, h * w)
+  counts = torch.zeros(b, h * w + 1, device=cloud.device)
+  counts.scatter_add_(1, flat, torch.ones_like(flat, dtype=counts.dtype))
+  return (counts[:, : h * w] >= min_points).view(b, h, w)
+
+
+def perception_state(model: StudentPolicy) -> dict[str, torch.Tensor]:
+  """The pretrained parameters, by ``StudentPolicy`` name."""
+  return {
+    k: v for k, v in model.state_dict().items() if k.startswith(PERCEPTION_PREFIXES)
+  }
+
+
+def load_perception(model: StudentPolicy, state: dict[str, torch.Tensor]) -> list[str]:
+  """Copy pretrained perception parameters into a student (of any variant that has
+  them); returns the names loaded. A parameter of another shape is an error naming it
+  (another grid, width or waypoint count)."""
+  own = model.state_dict()
+  loaded = []
+  for name, value in state.items():
+    if name not in own:
+      continue
+    if own[name].shape != value.shape:
+      raise ValueError(
+        f"pretrained {name} has shape {tuple(value.shape)}, the student's is "
+        f"{tuple(own[name].shape)} (another width, waypoint count or S_p size?)"
+      )
+    own[name] = value
+    loaded.append(name)
+  if not loaded:
+    raise ValueError("the checkpoint holds no perception parameter of this student")
+  model.load_state_dict(own)
+  return loaded
+
+
+def model_cfg_for(manifest: dict, method: str, **overrides) -> StudentModelCfg:
+  """A student config that fits a dataset: its grid, S_p size and waypoint count."""
+  from focusnav.grid import BevGridCfg
+
+  g = manifest["grid"]
+  grid = BevGridCfg(
+    x_range=tuple(g["x_range"]),
+    y_range=tuple(g["y_range"]),
+    z_range=tuple(g["z_range"]),
+    xy_resolution=g["xy_resolution"],
+    z_resolution=g["z_resolution"],
+  )
+  layout = manifest["layout"]
+  return StudentModelCfg(
+    method=method,
+    grid=grid,
+    proprio_dim=layout["proprio_dim"],
+    num_waypoints=layout["num_waypoints"],
+    **overrides,
+  )

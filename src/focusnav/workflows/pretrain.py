@@ -1,0 +1,148 @@
+"""``focusnav pretrain``: train the student's perception on a dataset (``focusnav
+dataset``) with L_t + L_p, validate free-running, checkpoint atomically, resume."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from focusnav.workflows.common import default_device
+
+
+@dataclass
+class PretrainConfig:
+  """Perception pretraining (BEV encoder, traversability decoder, waypoint predictor)."""
+
+  dataset: str = "runs/dataset"
+  """Dataset folder (``focusnav dataset``)."""
+  out: str = "runs/pretrain"
+  """Run folder: ``checkpoint.pt``, ``metrics.json``, tensorboard events."""
+  method: str = "focusnav"
+  """Student variant whose modules are trained (waypoints: focusnav, wgsca_only)."""
+  sources: str = "both"
+  """Points kept: lidar, depth or both (the cross-modal ablation)."""
+  steps: int = 2000
+  """Optimiser steps in all (a resumed run continues to this count)."""
+  minutes: float | None = None
+  """Stop after this wall time even if ``steps`` is not reached (a CPU budget)."""
+  batch_size: int = 32
+  lr: float = 3e-4
+  weight_decay: float = 1e-4
+  eval_every: int = 250
+  """Steps between validations and checkpoints."""
+  seed: int = 0
+  resume: bool = False
+  """Continue from ``out/checkpoint.pt``."""
+  device: str | None = None
+
+
+def run_pretrain(cfg: PretrainConfig) -> dict:
+  """Train; returns the final validation metrics (also in ``out/metrics.json``)."""
+  import torch
+  from tqdm import tqdm
+
+  from focusnav.io import (
+    atomic_torch_save,
+    plain_data,
+    read_checkpoint_file,
+    write_json,
+  )
+  from focusnav.models.policy import StudentPolicy
+  from focusnav.perception.dataset import load_split, read_manifest
+  from focusnav.perception.pretrain import (
+    evaluate,
+    model_cfg_for,
+    perception_losses,
+    perception_state,
+    select_sources,
+  )
+
+  device = cfg.device or default_device()
+  manifest = read_manifest(cfg.dataset)
+  train = load_split(cfg.dataset, "train")
+  val = load_split(cfg.dataset, "val")
+  model_cfg = model_cfg_for(manifest, cfg.method)
+  torch.manual_seed(cfg.seed)
+  model = StudentPolicy(model_cfg).to(device)
+  params = [p for n, p in model.named_parameters() if n in perception_state(model)]
+  opt = torch.optim.AdamW(params, lr=cfg.lr, weight_decay=cfg.weight_decay)
+  out = Path(cfg.out)
+  ckpt_path = out / "checkpoint.pt"
+  step = 0
+  history: list[dict] = []
+  if cfg.resume:
+    if not ckpt_path.is_file():
+      raise FileNotFoundError(f"--resume: no checkpoint at {ckpt_path}")
+    ckpt = read_checkpoint_file(ckpt_path)
+    if ckpt.get("config", {}).get("method") != cfg.method:
+      raise ValueError(f"{ckpt_path} is a {ckpt.get('config', {}).get('method')} run")
+    model.load_state_dict(ckpt["model"])
+    opt.load_state_dict(ckpt["optimizer"])
+    step, history = ckpt["step"], ckpt["history"]
+  gen = torch.Generator().manual_seed(cfg.seed + step)
+
+  def to_device(batch):
+    batch = {k: v.to(device) for k, v in batch.items()}
+    batch["cloud"] = select_sources(batch["cloud"], cfg.sources)
+    return batch
+
+  def validate() -> dict:
+    metrics = evaluate(model, (to_device(b) for b in val.batches(cfg.batch_size)))
+    metrics["step"] = step
+    history.append(metrics)
+    state = {
+      "model": model.state_dict(),
+      "perception": perception_state(model),
+      "optimizer": opt.state_dict(),
+      "step": step,
+      "history": history,
+      "config": plain_data(cfg),
+      "model_cfg": plain_data(model_cfg),
+      "dataset": {"path": str(cfg.dataset), "layout": manifest["layout"]},
+    }
+    atomic_torch_save(state, ckpt_path)
+    write_json(metrics, out / "metrics.json")
+    return metrics
+
+  try:
+    from torch.utils.tensorboard import SummaryWriter
+
+    writer = SummaryWriter(str(out))
+  except ImportError:  # tensorboard is optional
+    writer = None
+  start = time.perf_counter()
+  model.train()
+  bar = tqdm(total=cfg.steps, initial=step, desc="[focusnav] pretrain", unit=" step")
+  batches = iter(())
+  while step < cfg.steps:
+    if cfg.minutes is not None and time.perf_counter() - start > 60 * cfg.minutes:
+      break
+    batch = next(batches, None)
+    if batch is None:
+      batches = train.batches(cfg.batch_size, gen)
+      batch = next(batches)
+    losses = perception_losses(model, to_device(batch))
+    opt.zero_grad(set_to_none=True)
+    losses.total.backward()
+    torch.nn.utils.clip_grad_norm_(params, 1.0)
+    opt.step()
+    step += 1
+    bar.update(1)
+    bar.set_postfix(
+      L_t=f"{float(losses.traversability):.3f}", L_p=f"{float(losses.waypoints):.3f}"
+    )
+    if writer is not None:
+      writer.add_scalar("loss/traversability", float(losses.traversability), step)
+      writer.add_scalar("loss/waypoints", float(losses.waypoints), step)
+    if step % cfg.eval_every == 0:
+      m = validate()
+      if writer is not None:
+        writer.add_scalar("val/iou", m["traversability_all"]["iou"], step)
+        if "waypoints" in m:
+          writer.add_scalar("val/ade", m["waypoints"]["ade"], step)
+  bar.close()
+  metrics = validate() if not history or history[-1]["step"] != step else history[-1]
+  if writer is not None:
+    writer.close()
+  return metrics
