@@ -28,6 +28,8 @@ verbs:
   view-scenario <name>          top-down PNG of an evaluation scenario's world
   dataset [--out DIR]           perception frames (student sensors + labels), resumable
   pretrain [--dataset DIR]      train the student's perception (L_t + L_p) on a dataset
+  evaluate-perception --checkpoint PATH
+                                held-out traversability and waypoint metrics (+ Fig. 6)
   bench NAME [--json PATH]      benchmarks: """
   + ", ".join(BENCHES)
   + "\n"
@@ -185,6 +187,22 @@ def pretrain_main(argv: list[str]) -> None:
   print(json.dumps(metrics, indent=2))
 
 
+def evaluate_perception_main(argv: list[str]) -> None:
+  from focusnav.io import CheckpointMismatchError
+  from focusnav.perception.dataset import DatasetError
+  from focusnav.workflows.evaluate_perception import (
+    EvaluatePerceptionConfig,
+    evaluate_perception,
+  )
+
+  cfg = _parse(EvaluatePerceptionConfig, argv, "evaluate-perception")
+  try:
+    report = evaluate_perception(cfg)
+  except (CheckpointMismatchError, DatasetError, FileNotFoundError, ValueError) as exc:
+    _fail(str(exc), code=1)
+  print(json.dumps(report, indent=2))
+
+
 def tasks_main(argv: list[str]) -> None:
   from focusnav.workflows.common import task_ids
 
@@ -202,6 +220,7 @@ VERBS = {
   "export": export_main,
   "dataset": dataset_main,
   "pretrain": pretrain_main,
+  "evaluate-perception": evaluate_perception_main,
   "bench": bench_main,
 }
 

@@ -48,6 +48,8 @@ def run_pretrain(cfg: PretrainConfig) -> dict:
     read_checkpoint_file,
     write_json,
   )
+  from focusnav.models.checkpoint import FORMAT as STUDENT_FORMAT
+  from focusnav.models.checkpoint import cfg_to_dict
   from focusnav.models.policy import StudentPolicy
   from focusnav.perception.dataset import load_split, read_manifest
   from focusnav.perception.pretrain import (
@@ -77,7 +79,7 @@ def run_pretrain(cfg: PretrainConfig) -> dict:
     ckpt = read_checkpoint_file(ckpt_path)
     if ckpt.get("config", {}).get("method") != cfg.method:
       raise ValueError(f"{ckpt_path} is a {ckpt.get('config', {}).get('method')} run")
-    model.load_state_dict(ckpt["model"])
+    model.load_state_dict(ckpt["model_state_dict"])
     opt.load_state_dict(ckpt["optimizer"])
     step, history = ckpt["step"], ckpt["history"]
   gen = torch.Generator().manual_seed(cfg.seed + step)
@@ -91,14 +93,17 @@ def run_pretrain(cfg: PretrainConfig) -> dict:
     metrics = evaluate(model, (to_device(b) for b in val.batches(cfg.batch_size)))
     metrics["step"] = step
     history.append(metrics)
+    # A student checkpoint (``load_student``, ``focusnav export``) plus the run.
     state = {
-      "model": model.state_dict(),
+      "format": STUDENT_FORMAT,
+      "method": model_cfg.method,
+      "model_cfg": cfg_to_dict(model_cfg),
+      "model_state_dict": model.state_dict(),
       "perception": perception_state(model),
       "optimizer": opt.state_dict(),
       "step": step,
       "history": history,
       "config": plain_data(cfg),
-      "model_cfg": plain_data(model_cfg),
       "dataset": {"path": str(cfg.dataset), "layout": manifest["layout"]},
     }
     atomic_torch_save(state, ckpt_path)

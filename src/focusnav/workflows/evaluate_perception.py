@@ -1,0 +1,130 @@
+"""``focusnav evaluate-perception``: a pretrained perception on fresh held-out frames.
+
+The frames are generated from the evaluation seed on the test split's terrain of that
+seed (``focusnav dataset`` with only a test split), so neither the tiles nor the
+placements were seen in training; they are kept beside the report and reused when
+the same evaluation runs again.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+
+@dataclass
+class EvaluatePerceptionConfig:
+  """Held-out perception metrics (and the paper's Fig. 6 pictures)."""
+
+  checkpoint: str = ""
+  """A ``focusnav pretrain`` checkpoint."""
+  scenarios: tuple[str, ...] = ("unstructured-dynamic",)
+  seed: int = 1
+  """Evaluation seed: its test-split terrain and placements."""
+  samples: int = 256
+  """Frames per scenario."""
+  num_envs: int = 16
+  json: str | None = None
+  """Report path; default beside the checkpoint, ``perception_eval.json``."""
+  figures: str | None = None
+  """Folder for Fig. 6a / 6b PNGs (none when unset)."""
+  frames_dir: str | None = None
+  """Where the held-out frames go; default ``<checkpoint dir>/heldout``."""
+  batch_size: int = 32
+  device: str | None = None
+  sources: str | None = None
+  """Override the checkpoint's sources (lidar, depth, both)."""
+
+
+def load_pretrained(path: str | Path, device: str = "cpu"):
+  """(StudentPolicy with the checkpoint's weights, its pretrain config dict)."""
+  from focusnav.io import CheckpointMismatchError, read_checkpoint_file
+  from focusnav.models.checkpoint import load_student
+
+  ckpt = read_checkpoint_file(path)
+  if not isinstance(ckpt, dict) or "perception" not in ckpt:
+    raise CheckpointMismatchError(f"{path} is not a focusnav pretrain checkpoint")
+  model = load_student(path).to(device)
+  model.eval()
+  return model, ckpt["config"]
+
+
+def evaluate_perception(cfg: EvaluatePerceptionConfig) -> dict:
+  """Generate (or reuse) held-out frames per scenario, evaluate, write the report."""
+  import torch
+
+  from focusnav.io import write_json
+  from focusnav.perception.dataset import (
+    check_compatible,
+    load_split,
+    read_manifest,
+  )
+  from focusnav.perception.pretrain import evaluate, select_sources
+  from focusnav.workflows.common import default_device
+  from focusnav.workflows.dataset import DatasetConfig, make_dataset
+
+  if not cfg.checkpoint:
+    raise ValueError("--checkpoint is required")
+  device = cfg.device or default_device()
+  model, train_cfg = load_pretrained(cfg.checkpoint, device)
+  sources = cfg.sources or train_cfg.get("sources", "both")
+  ckpt_dir = Path(cfg.checkpoint).parent
+  frames_root = Path(cfg.frames_dir or ckpt_dir / "heldout")
+  from focusnav.io import plain_data
+
+  report: dict = {
+    "checkpoint": str(cfg.checkpoint),
+    "method": model.cfg.method,
+    "sources": sources,
+    "seed": cfg.seed,
+    "scenarios": {},
+  }
+  for name in cfg.scenarios:
+    root = frames_root / f"{name}_seed{cfg.seed}_{cfg.samples}"
+    make_dataset(
+      DatasetConfig(
+        out=str(root),
+        scenario=name,
+        train_frames=0,
+        val_frames=0,
+        test_frames=cfg.samples,
+        num_envs=cfg.num_envs,
+        shard_frames=max(cfg.num_envs, 256),
+        seed=cfg.seed,
+        device=device,
+      )
+    )
+    manifest = read_manifest(root)
+    check_compatible(
+      manifest,
+      plain_data(model.cfg.grid),
+      {
+        "proprio_dim": model.cfg.proprio_dim,
+        "num_waypoints": model.cfg.num_waypoints,
+      },
+      str(cfg.checkpoint),
+    )
+    frames = load_split(root, "test")
+
+    def prepared(batch):
+      batch = {k: v.to(device) for k, v in batch.items()}
+      batch["cloud"] = select_sources(batch["cloud"], sources)
+      return batch
+
+    metrics = evaluate(model, (prepared(b) for b in frames.batches(cfg.batch_size)))
+    metrics["terrain_seed"] = manifest["splits"]["test"]["terrain_seed"]
+    report["scenarios"][name] = metrics
+    if cfg.figures:
+      from focusnav.evaluation.perception_figures import (
+        plot_traversability,
+        plot_waypoint_directions,
+      )
+
+      batch = prepared(frames.batch(torch.arange(min(4, len(frames)))))
+      out = Path(cfg.figures)
+      plot_traversability(model, batch, out / f"fig6a_{name}.png")
+      plot_waypoint_directions(model, batch, out / f"fig6b_{name}.png")
+  path = Path(cfg.json) if cfg.json else ckpt_dir / "perception_eval.json"
+  write_json(report, path)
+  report["json"] = str(path)
+  return report
