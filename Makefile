@@ -6,7 +6,7 @@ STAMP := $(VENV)/.installed
 # CPU default. On a CUDA machine: make install TORCH_SPEC="torch torchvision"
 TORCH_SPEC ?= torch==2.13.0 torchvision==0.28.0
 
-.PHONY: install demo test test-fast lint bench clean
+.PHONY: install demo test test-fast lint bench pretrain-cpu clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -35,6 +35,16 @@ bench: $(STAMP)
 	$(BIN)/focusnav bench backend --json runs/bench/backend.json
 	$(BIN)/focusnav bench policy --json runs/bench/policy.json
 	$(BIN)/focusnav bench planner --json runs/bench/planner.json
+
+# The CPU preset of perception pretraining (docs/perception.md): about 10 min of frames,
+# then the same budget for each source setting, and the held-out evaluation.
+PRETRAIN_MINUTES ?= 28
+pretrain-cpu: $(STAMP)
+	$(BIN)/focusnav dataset --out runs/dataset_cpu --train-frames 12288 --val-frames 1024 --test-frames 1024 --num-envs 16 --shard-frames 1024 --seed 0
+	for src in both lidar depth; do \
+	  $(BIN)/focusnav pretrain --dataset runs/dataset_cpu --out results/pretrain/$$src --sources $$src --minutes $(PRETRAIN_MINUTES) --steps 100000 --eval-every 500 --seed 0 && \
+	  $(BIN)/focusnav evaluate-perception --checkpoint results/pretrain/$$src/checkpoint.pt --samples 512 --seed 1 --frames-dir runs/heldout --figures results/pretrain/$$src; \
+	done
 
 clean:
 	rm -rf $(VENV) runs

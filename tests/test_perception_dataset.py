@@ -179,3 +179,37 @@ def test_pretrain_writes_a_checkpoint_and_resumes(dataset, tmp_path):
     run_pretrain(
       PretrainConfig(dataset=str(dataset), out=str(tmp_path / "none"), resume=True)
     )
+
+
+@pytest.mark.slow
+def test_a_rollout_recorder_writes_the_same_frame_format(tmp_path):
+  """Frames read after env steps of any policy (here: zero actions) go into a split
+  of the same format, shard by shard."""
+  from mjlab.envs import ManagerBasedRlEnv
+
+  from focusnav.io import plain_data
+  from focusnav.perception.capture import read_frames
+  from focusnav.perception.dataset import FrameWriter
+  from focusnav.tasks.nav.env_cfgs import scenario_env_cfg
+
+  cfg = scenario_env_cfg("flat-dynamic", num_envs=2, num_rows=1, student=True)
+  cfg.sim.backend = "mujoco-c"
+  env = ManagerBasedRlEnv(cfg, device="cpu")
+  try:
+    env.reset()
+    writer = FrameWriter(
+      tmp_path / "roll", plain_data(env.cfg.grid), {"policy": "zero"}, shard_frames=4
+    )
+    action = torch.zeros(env.num_envs, env.action_manager.total_action_dim)
+    for _ in range(3):
+      env.step(action)
+      writer.add(read_frames(env))
+    writer.close()
+  finally:
+    env.close()
+  frames = load_split(tmp_path / "roll", "train")
+  assert len(frames) == 6
+  assert [
+    e["frames"] for e in read_manifest(tmp_path / "roll")["splits"]["train"]["shards"]
+  ] == [4, 2]
+  assert frames.tensors["cloud"].shape[-1] == 5

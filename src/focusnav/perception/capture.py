@@ -120,6 +120,12 @@ def capture(env, cfg: PlacementCfg, gen: torch.Generator) -> dict[str, torch.Ten
   for name in (LIDAR_SENSOR, DEPTH_SENSOR):
     env.scene[name].reset(None)  # cast on the next sense, as a reset env does
   env.sim.sense()
+  return read_frames(env)
+
+
+def read_frames(env) -> dict[str, torch.Tensor]:
+  """The frame fields (see ``capture``) of the env's current state and sensor data:
+  after ``capture``'s placement, or after any env step of a roll-out."""
   # compute_group, not compute(): the manager returns its cached step buffer there.
   manager = env.observation_manager
   student = manager.compute_group("student", update_history=False)

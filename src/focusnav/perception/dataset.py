@@ -191,3 +191,71 @@ def load_split(root: str | Path, split: str) -> FrameSet:
   parts = [read_shard(root / split / e["file"], e) for e in entries]
   arrays = {k: np.concatenate([p[k] for p in parts]) for k in FIELDS}
   return FrameSet(unpack_frames(arrays))
+
+
+class FrameWriter:
+  """Append frames to one split of a dataset folder, shard by shard (roll-outs).
+
+  ``add`` takes captured frames ([B, ...] tensors, ``capture`` or ``read_frames``);
+  every ``shard_frames`` frames a shard and the manifest are written atomically;
+  ``close`` writes the rest. The manifest's ``config`` records ``source`` (what made
+  the frames, e.g. the policy checkpoint).
+  """
+
+  def __init__(
+    self,
+    root: str | Path,
+    grid: dict,
+    source: dict,
+    split: str = "train",
+    shard_frames: int = 512,
+  ) -> None:
+    if split not in SPLITS:
+      raise DatasetError(f"unknown split {split!r}; valid: {', '.join(SPLITS)}")
+    self.root = Path(root)
+    self.split = split
+    self.shard_frames = shard_frames
+    if (self.root / "manifest.json").exists():
+      self.manifest = read_manifest(self.root)
+      if self.manifest["grid"] != grid:
+        raise DatasetError(f"{self.root}: holds frames of another grid")
+    else:
+      self.manifest = {
+        "format": FORMAT,
+        "config": {"source": source},
+        "grid": grid,
+        "splits": {s: {"terrain_seed": None, "shards": []} for s in SPLITS},
+      }
+    self._pending: list[dict[str, np.ndarray]] = []
+    self._count = 0
+
+  def add(self, frames: dict[str, torch.Tensor]) -> None:
+    if "layout" not in self.manifest:
+      self.manifest["layout"] = {
+        "cloud_points": int(frames["cloud"].shape[1]),
+        "proprio_dim": int(frames["proprio"].shape[-1]),
+        "num_waypoints": int(frames["waypoints"].shape[1]),
+        "map_shape": list(frames["traversability"].shape[1:]),
+      }
+    arrays = pack_frames(frames)
+    self._pending.append(arrays)
+    self._count += len(arrays["points"])
+    while self._count >= self.shard_frames:
+      self._flush(self.shard_frames)
+
+  def _flush(self, count: int) -> None:
+    arrays = {k: np.concatenate([p[k] for p in self._pending]) for k in FIELDS}
+    shards = self.manifest["splits"][self.split]["shards"]
+    name = f"shard_{len(shards):05d}.npz"
+    entry = write_shard(
+      self.root / self.split / name, {k: v[:count] for k, v in arrays.items()}
+    )
+    shards.append(entry)
+    write_manifest(self.root, self.manifest)
+    rest = {k: v[count:] for k, v in arrays.items()}
+    self._pending = [rest] if len(rest["points"]) else []
+    self._count -= count
+
+  def close(self) -> None:
+    if self._count:
+      self._flush(self._count)
