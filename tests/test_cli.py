@@ -226,3 +226,43 @@ def test_oracle_checkpoint_plays_in_the_student_world_on_the_c_backend(trained):
   env.close()
   assert len(episodes) == 2 and all(0.0 < ep["stability"] <= 1.0 for ep in episodes)
   assert cloud[..., VALID].sum() > 100  # the student's sensors were live
+
+
+def test_distill_from_a_smoke_teacher_exports_and_resumes(trained, tmp_path):
+  """A ``train --smoke`` checkpoint is the teacher; two DAgger iterations on the
+  student task write checkpoints that ``focusnav export`` reads as they are
+  (onnxruntime parity), and a resume continues the iteration count; a teacher of
+  another shape is refused by name."""
+  from focusnav.tasks.nav import STUDENT_ROUGH
+  from focusnav.workflows.distill import DistillConfig, run_distill
+  from focusnav.workflows.export import ExportConfig, run_export
+
+  _, run_dir = trained
+  teacher = checkpoints_in(run_dir)[-1]
+
+  def cfg(**kw):
+    env = load_env_cfg(STUDENT_ROUGH)
+    env.scene.num_envs = 2
+    env.scene.terrain.terrain_generator.num_rows = 1
+    env.scene.terrain.max_init_terrain_level = 0
+    env.sim.backend = "mujoco-c"
+    return DistillConfig(
+      env=env, method="gallant", log_root=str(tmp_path), smoke=True, **kw
+    )
+
+  out = run_distill(STUDENT_ROUGH, cfg(teacher=str(teacher)))
+  ckpts = checkpoints_in(out)
+  assert ckpts and (out / "params" / "storage.json").is_file()
+  data = torch.load(ckpts[-1], map_location="cpu", weights_only=False)
+  assert data["iter"] == 1 and "student_state_dict" in data
+  onnx, diff = run_export(ExportConfig(checkpoint=str(ckpts[-1]), method="gallant"))
+  assert onnx.is_file() and diff <= 1e-4
+  again = run_distill(STUDENT_ROUGH, cfg(resume=str(ckpts[-1])))
+  assert torch.load(checkpoints_in(again)[-1], weights_only=False)["iter"] == 2
+  bad = dict(torch.load(teacher, weights_only=False))
+  bad["actor_state_dict"] = {
+    k: v[..., :-1] if v.ndim == 2 else v for k, v in bad["actor_state_dict"].items()
+  }
+  atomic_torch_save(bad, tmp_path / "bad.pt")
+  with pytest.raises(CheckpointMismatchError, match="teacher: tensor"):
+    run_distill(STUDENT_ROUGH, cfg(teacher=str(tmp_path / "bad.pt")))

@@ -21,6 +21,8 @@ verbs:
   tasks                         list task ids
   train <task> [config flags]   train with PPO (see `focusnav train <task> --help`)
   play <task> --checkpoint PATH roll the policy out and report episode metrics
+  distill <student task> --teacher PATH [--method M]
+                                DAgger from an oracle checkpoint into a student (eq. 15)
   demo                          small CPU run: train a few iterations, play 4 scenarios
   export --checkpoint PATH [--method M]
                                 ONNX of a student's inference step, checked in onnxruntime
@@ -100,6 +102,28 @@ def play_main(argv: list[str]) -> None:
   except (CheckpointMismatchError, FileNotFoundError, ValueError) as exc:
     _fail(str(exc))
   print(format_table({task: result["summary"]}))
+
+
+def distill_main(argv: list[str]) -> None:
+  from mjlab.tasks.registry import load_env_cfg
+
+  from focusnav.io import CheckpointMismatchError
+  from focusnav.workflows.distill import DistillConfig, run_distill
+
+  task, rest = _require_task(argv, "distill")
+  default = DistillConfig(env=load_env_cfg(task, play=False))
+  cfg = tyro.cli(
+    DistillConfig,
+    args=rest,
+    default=default,
+    prog=f"focusnav distill {task}",
+    config=_tyro_flags(),
+  )
+  try:
+    run_dir = run_distill(task, cfg)
+  except (CheckpointMismatchError, FileNotFoundError, ValueError) as exc:
+    _fail(str(exc), code=1)
+  print(f"[focusnav] distillation run: {run_dir}")
 
 
 def demo_main(argv: list[str]) -> None:
@@ -213,6 +237,7 @@ def tasks_main(argv: list[str]) -> None:
 VERBS = {
   "tasks": tasks_main,
   "train": train_main,
+  "distill": distill_main,
   "play": play_main,
   "demo": demo_main,
   "view-sensors": view_sensors_main,

@@ -84,3 +84,61 @@ def cpu_smoke(
   cfg.algorithm.num_mini_batches = 1
   cfg.save_interval = 1
   return cfg
+
+
+def student_distillation_cfg(
+  method: str = "focusnav",
+  num_steps_per_env: int = 24,
+  max_iterations: int = 2000,
+  beta_start: float = 0.5,
+  beta_decay: float = 0.95,
+  gradient_length: int = 15,
+  learning_rate: float = 3e-4,
+  model_overrides: dict | None = None,
+) -> dict:
+  """rsl_rl runner config (a plain dict) of DAgger from the oracle to a student.
+
+  The teacher is the oracle's PPO actor (same model config), reading the student
+  task's ``teacher`` and ``maps`` groups; the student reads ``student``; the labels
+  come from ``ground_truth`` stored with the roll-out.
+  """
+  from dataclasses import asdict
+
+  from focusnav.models.checkpoint import cfg_to_dict
+  from focusnav.models.config import StudentModelCfg
+  from focusnav.tasks.nav.env_cfgs import PROPRIO_TERMS
+
+  actor = asdict(oracle_ppo_runner_cfg().actor)
+  teacher = {k: v for k, v in actor.items() if v is not None}
+  teacher.pop("rnn_type", None), teacher.pop("rnn_hidden_dim", None)
+  teacher.pop("rnn_num_layers", None)
+  model = StudentModelCfg(method=method, **(model_overrides or {}))
+  return {
+    "seed": 42,
+    "device": "cpu",
+    "num_steps_per_env": num_steps_per_env,
+    "max_iterations": max_iterations,
+    "save_interval": 50,
+    "experiment_name": f"focusnav_distill_{method}",
+    "run_name": "",
+    "logger": "tensorboard",
+    "obs_groups": {"student": ["student"], "teacher": ["teacher", "maps"]},
+    "student": {
+      "class_name": "focusnav.learning.distillation:StudentModel",
+      "model_cfg": cfg_to_dict(model),
+      "proprio_terms": PROPRIO_TERMS,
+    },
+    "teacher": teacher,
+    "algorithm": {
+      "class_name": "focusnav.learning.distillation:StudentDistillation",
+      "num_learning_epochs": 1,
+      "gradient_length": gradient_length,
+      "learning_rate": learning_rate,
+      "max_grad_norm": 1.0,
+      "loss_type": "mse",
+      "beta_start": beta_start,
+      "beta_decay": beta_decay,
+    },
+    "check_for_nan": True,
+    "upload_model": False,
+  }

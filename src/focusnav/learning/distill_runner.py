@@ -1,0 +1,81 @@
+"""The runner of ``focusnav distill``: mjlab's runner around ``StudentDistillation``.
+
+mjlab 1.6 has no distillation runner; this is rsl_rl's ``DistillationRunner`` check
+(no learning before a teacher is loaded) on mjlab's runner, with atomic checkpoints,
+and a teacher load that names what does not fit.
+"""
+
+from __future__ import annotations
+
+import io
+from pathlib import Path
+
+import torch
+from mjlab.rl import MjlabOnPolicyRunner
+
+from focusnav.io import CheckpointMismatchError, atomic_path, check_state_dict_fits
+
+
+class DistillRunner(MjlabOnPolicyRunner):
+  """Runner whose algorithm is ``focusnav.learning.distillation.StudentDistillation``."""
+
+  def learn(self, num_learning_iterations: int, init_at_random_ep_len: bool = False):
+    if not self.alg.teacher_loaded:
+      raise ValueError("no teacher loaded: pass --teacher with an oracle checkpoint")
+    return super().learn(num_learning_iterations, init_at_random_ep_len)
+
+  def save(self, path: str, infos=None) -> None:
+    """rsl_rl's checkpoint plus the student as ``save_student`` writes it, so that
+    ``focusnav export``, ``play`` and the evaluation read the file as it is; beta too,
+    so a resumed run continues its schedule. Written atomically."""
+    from focusnav.models.checkpoint import FORMAT, cfg_to_dict
+
+    policy = self.alg.student.policy
+    with atomic_path(path) as tmp:
+      super().save(str(tmp), infos)
+      data = torch.load(tmp, map_location="cpu", weights_only=False)
+      data.update(
+        format=FORMAT,
+        method=policy.cfg.method,
+        model_cfg=cfg_to_dict(policy.cfg),
+        model_state_dict=policy.state_dict(),
+        dagger_beta=self.alg.beta,
+      )
+      torch.save(data, tmp)
+
+  def load_teacher(self, path: str | Path) -> None:
+    """The actor of a ``focusnav train`` checkpoint as the frozen teacher."""
+    from focusnav.learning.checkpoint import load_checkpoint
+
+    path = Path(path)
+    data = load_checkpoint(path, path.read_bytes())
+    if "actor_state_dict" not in data:
+      raise CheckpointMismatchError(f"{path} is not an oracle (PPO) checkpoint")
+    check_state_dict_fits(
+      self.alg.teacher.state_dict(), data["actor_state_dict"], "teacher"
+    )
+    self.alg.teacher.load_state_dict(data["actor_state_dict"])
+    self.alg.teacher_loaded = True
+
+  def load(self, path: str, load_cfg=None, strict: bool = True, map_location=None):
+    """Resume a distillation run (student, teacher, optimiser, iteration, beta, the
+    env's step counter). Not mjlab's ``load``: it takes the student's
+    ``model_state_dict`` entry for a legacy PPO checkpoint and rewrites it."""
+    path = Path(path)
+    if not path.is_file():
+      raise FileNotFoundError(f"checkpoint not found: {path}")
+    data = torch.load(
+      io.BytesIO(path.read_bytes()), map_location="cpu", weights_only=False
+    )
+    if "student_state_dict" not in data:
+      raise CheckpointMismatchError(f"{path} is not a distillation checkpoint")
+    check_state_dict_fits(
+      self.alg.student.state_dict(), data["student_state_dict"], "student"
+    )
+    if self.alg.load(data, load_cfg, strict):
+      self.current_learning_iteration = data["iter"]
+    self.alg.beta = data.get("dagger_beta", self.alg.beta)
+    infos = data.get("infos")
+    if infos and "env_state" in infos:
+      self.env.unwrapped.common_step_counter = infos["env_state"]["common_step_counter"]
+    return infos

@@ -1,0 +1,305 @@
+"""DAgger from GuideOracle with the total loss of eq. 15, on rsl_rl's ``Distillation``.
+
+``StudentModel`` wraps ``focusnav.models.StudentPolicy`` (any variant) in the model
+interface rsl_rl's distillation drives: observation groups in, actions out, the GRU
+state kept per env, reset on done, detached at truncation boundaries.
+
+``StudentDistillation`` is rsl_rl's algorithm with two additions:
+
+- eq. 15, L_total = L_bc + lambda_1 L_t + lambda_2 L_p + lambda_3 L_g, the labels I_t,
+  q_k and S_m read from the ``ground_truth`` observation group stored with the
+  roll-out (never an input of the student); L_p is teacher-forced in the update only;
+  each term is logged on its own;
+- DAgger's mixing: each env executes the teacher's action with probability beta,
+  which starts at ``beta_start`` and is multiplied by ``beta_decay`` after every
+  update (a fresh student that falls at once visits no useful states).
+
+The teacher is rsl_rl's model of the oracle's PPO actor, frozen: it is never in the
+optimiser, runs in eval mode, and its observation normaliser is not updated.
+"""
+
+from __future__ import annotations
+
+import torch
+from rsl_rl.algorithms import Distillation
+from rsl_rl.storage import RolloutStorage
+from tensordict import TensorDict
+from torch import nn
+
+from focusnav.models.checkpoint import cfg_from_dict
+from focusnav.models.policy import StudentInput, StudentOutput, StudentPolicy
+
+GROUND_TRUTH = "ground_truth"
+"""Observation group of the labels (I_t ``traversability``, q_k ``waypoints``, S_m
+``stability``)."""
+
+
+def _group(obs, name: str) -> dict[str, torch.Tensor]:
+  value = obs[name]
+  return {k: value[k] for k in value.keys()} if hasattr(value, "keys") else value
+
+
+class NestedRolloutStorage(RolloutStorage):
+  """rsl_rl's storage with the observations allocated like the first observation,
+  nested groups included (mjlab gives a group of separate terms, such as the
+  student's, as a nested TensorDict; rsl_rl's own allocation keeps only its batch
+  shape)."""
+
+  def __init__(
+    self, training_type, num_envs, num_transitions_per_env, obs, *args, **kw
+  ):
+    super().__init__(training_type, num_envs, num_transitions_per_env, obs, *args, **kw)
+    steps = num_transitions_per_env
+    self.observations = (
+      obs.to(self.device).unsqueeze(0).expand(steps, *obs.batch_size).clone().zero_()
+    )
+
+  @staticmethod
+  def bytes_per_env_step(obs) -> dict[str, int]:
+    """Bytes one env-step of the roll-out stores, per observation group."""
+    out = {}
+    for key in obs.keys():
+      value = obs[key]
+      leaves = (
+        list(value.values(True, True)) if isinstance(value, TensorDict) else [value]
+      )
+      out[key] = sum(t[0].numel() * t.element_size() for t in leaves)
+    return out
+
+
+class StudentModel(nn.Module):
+  """rsl_rl model interface over ``StudentPolicy``.
+
+  Args:
+    obs: A first observation (TensorDict), for the sizes.
+    obs_groups: rsl_rl's observation sets -> groups; the set ``obs_set`` must name the
+      ``student`` group (a dict of S_p terms, ``command`` and ``cloud``).
+    obs_set: ``student``.
+    output_dim: Actions.
+    model_cfg: ``StudentModelCfg`` fields as a dict (``cfg_to_dict``).
+    proprio_terms: The S_p terms of the student group, in order.
+  """
+
+  is_recurrent = True
+
+  def __init__(
+    self,
+    obs,
+    obs_groups: dict[str, list[str]],
+    obs_set: str,
+    output_dim: int,
+    model_cfg: dict,
+    proprio_terms: tuple[str, ...],
+  ) -> None:
+    super().__init__()
+    groups = list(obs_groups[obs_set])
+    if len(groups) != 1:
+      raise ValueError(f"the student reads one observation group, got {groups}")
+    self.group = groups[0]
+    self.proprio_terms = tuple(proprio_terms)
+    cfg = cfg_from_dict(model_cfg)
+    student = _group(obs, self.group)
+    proprio = sum(student[k].shape[-1] for k in self.proprio_terms)
+    if proprio != cfg.proprio_dim or output_dim != cfg.num_actions:
+      raise ValueError(
+        f"the task gives S_p of {proprio} and {output_dim} actions; the student "
+        f"config expects {cfg.proprio_dim} and {cfg.num_actions}"
+      )
+    self.policy = StudentPolicy(cfg)
+    self.hidden: torch.Tensor | None = None
+    """[B, H] GRU state of the roll-out (None: zeros)."""
+    self.teacher_forcing = False
+    """Feed q_k to the waypoint decoder (the update sets it; never in a roll-out)."""
+    self.last_output: StudentOutput | None = None
+
+  def forward(self, obs, masks=None, hidden_state=None, stochastic_output=False):
+    del (
+      masks,
+      stochastic_output,
+    )  # deterministic student, stepped one env step at a time
+    inp = StudentInput.from_observation(_group(obs, self.group), self.proprio_terms)
+    teacher = None
+    if self.teacher_forcing and self.policy.cfg.uses_waypoints:
+      teacher = _group(obs, GROUND_TRUTH)["waypoints"]
+    h = hidden_state if hidden_state is not None else self.hidden
+    out = self.policy(inp, h, teacher_waypoints=teacher)
+    self.hidden = out.hidden
+    self.last_output = out
+    return out.actions
+
+  def reset(self, dones: torch.Tensor | None = None, hidden_state=None) -> None:
+    """Zero the GRU state of finished envs (all when ``dones`` is None), or set it."""
+    if hidden_state is not None:
+      self.hidden = hidden_state
+    elif self.hidden is not None:
+      if dones is None:
+        self.hidden = torch.zeros_like(self.hidden)
+      else:
+        keep = (~dones.bool()).to(self.hidden.dtype).unsqueeze(-1)
+        self.hidden = self.hidden * keep
+
+  def get_hidden_state(self):
+    return self.hidden
+
+  def detach_hidden_state(self, dones: torch.Tensor | None = None) -> None:
+    """Cut the gradient through the GRU state (truncated backpropagation)."""
+    if self.hidden is not None:
+      self.hidden = self.hidden.detach()
+
+  def update_normalization(self, obs) -> None:
+    """No normaliser: the student's inputs are in metres, radians and seconds."""
+
+  @property
+  def output_std(self) -> torch.Tensor:
+    """0: the student acts deterministically (rsl_rl's logger reads this)."""
+    return torch.zeros(self.policy.cfg.num_actions)
+
+
+class StudentDistillation(Distillation):
+  """rsl_rl ``Distillation`` with eq. 15's auxiliary losses and DAgger's beta."""
+
+  student: StudentModel
+
+  def __init__(
+    self,
+    student,
+    teacher,
+    storage,
+    beta_start: float = 0.0,
+    beta_decay: float = 0.9,
+    seed: int = 0,
+    **kwargs,
+  ) -> None:
+    super().__init__(student, teacher, storage, **kwargs)
+    if not 0.0 <= beta_start <= 1.0:
+      raise ValueError(f"beta_start must be in [0, 1], got {beta_start}")
+    self.beta = beta_start
+    self.beta_decay = beta_decay
+    self._gen = torch.Generator(device=self.device).manual_seed(seed)
+    for p in self.teacher.parameters():
+      p.requires_grad_(False)
+
+  def act(self, obs) -> torch.Tensor:
+    """The student's action, or with probability beta per env the teacher's; both
+    and the observation are stored."""
+    student = self.student(obs).detach()
+    teacher = self.teacher(obs).detach()
+    self.transition.actions = student
+    self.transition.privileged_actions = teacher
+    self.transition.observations = obs
+    if self.beta <= 0.0:
+      return student
+    pick = torch.rand(student.shape[0], 1, device=student.device, generator=self._gen)
+    return torch.where(pick < self.beta, teacher, student)
+
+  def process_env_step(self, obs, rewards, dones, extras) -> None:
+    # The teacher's normaliser stays as trained: only the student's is updated (none).
+    super().process_env_step(obs, rewards, dones, extras)
+
+  def update(self) -> dict[str, float]:
+    """rsl_rl's truncated-BPTT loop over the stored steps with L_total of eq. 15."""
+    self.num_updates += 1
+    totals = {"behavior": 0.0, "traversability": 0.0, "waypoints": 0.0, "gate": 0.0}
+    loss = 0
+    cnt = 0
+    policy = self.student.policy
+    self.student.teacher_forcing = True
+    try:
+      for _ in range(self.num_learning_epochs):
+        self.student.reset(hidden_state=self.last_hidden_states[0])
+        self.student.detach_hidden_state()
+        for batch in self.storage.generator():
+          actions = self.student(batch.observations)
+          out = self.student.last_output
+          truth = _group(batch.observations, GROUND_TRUTH)
+          aux = policy.auxiliary_losses(
+            out,
+            truth["traversability"],
+            truth.get("waypoints"),
+            truth["stability"].reshape(-1),
+          )
+          bc = self.loss_fn(actions, batch.privileged_actions)
+          loss = loss + bc + aux.total
+          totals["behavior"] += bc.item()
+          totals["traversability"] += aux.traversability.item()
+          totals["waypoints"] += aux.waypoints.item()
+          totals["gate"] += aux.gate.item()
+          cnt += 1
+          if cnt % self.gradient_length == 0:
+            self._step(loss)
+            loss = 0
+          done = batch.dones.view(-1)
+          self.student.reset(done)
+          self.student.detach_hidden_state(done)
+        if not isinstance(loss, int):  # the tail shorter than gradient_length
+          self._step(loss)
+          loss = 0
+    finally:
+      self.student.teacher_forcing = False
+    self.storage.clear()
+    self.last_hidden_states = (self.student.get_hidden_state(), None)
+    self.student.detach_hidden_state()
+    self.beta *= self.beta_decay
+    return {k: v / max(cnt, 1) for k, v in totals.items()}
+
+  @staticmethod
+  def construct_algorithm(obs, env, cfg: dict, device: str) -> StudentDistillation:
+    """rsl_rl's ``Distillation.construct_algorithm`` with the student adapter and the
+    nested storage (``cfg`` as ``student_distillation_cfg`` makes it)."""
+    from rsl_rl.utils import resolve_callable, resolve_obs_groups
+
+    alg_cfg = dict(cfg["algorithm"])
+    alg_cfg.pop("class_name", None)
+    cfg["obs_groups"] = resolve_obs_groups(
+      obs, cfg["obs_groups"], ["student", "teacher"]
+    )
+    student_cfg, teacher_cfg = dict(cfg["student"]), dict(cfg["teacher"])
+    student_cfg.pop("class_name", None)
+    teacher_class = resolve_callable(teacher_cfg.pop("class_name"))
+    if teacher_cfg.get("distribution_cfg") is not None:
+      teacher_cfg["distribution_cfg"] = dict(teacher_cfg["distribution_cfg"])
+    student = StudentModel(
+      obs, cfg["obs_groups"], "student", env.num_actions, **student_cfg
+    )
+    teacher = teacher_class(
+      obs, cfg["obs_groups"], "teacher", env.num_actions, **teacher_cfg
+    )
+    storage = NestedRolloutStorage(
+      "distillation",
+      env.num_envs,
+      cfg["num_steps_per_env"],
+      obs,
+      [env.num_actions],
+      device,
+    )
+    cfg["algorithm"]["rnd_cfg"] = None
+    cfg["algorithm"]["symmetry_cfg"] = None
+    alg_cfg.pop("rnd_cfg", None)
+    alg_cfg.pop("symmetry_cfg", None)
+    return StudentDistillation(
+      student.to(device),
+      teacher.to(device),
+      storage,
+      device=device,
+      multi_gpu_cfg=cfg.get("multi_gpu"),
+      **alg_cfg,
+    )
+
+  def _step(self, loss: torch.Tensor) -> None:
+    self.optimizer.zero_grad()
+    loss.backward()
+    if self.is_multi_gpu:
+      self.reduce_parameters()
+    if self.max_grad_norm:
+      nn.utils.clip_grad_norm_(self.student.parameters(), self.max_grad_norm)
+    self.optimizer.step()
+    self.student.detach_hidden_state()
+
+
+def relative_imitation_error(student: torch.Tensor, teacher: torch.Tensor) -> float:
+  """E||a_s - a_t||^2 / E||a_t - mean(a_t)||^2 over steps and envs ([..., A]):
+  1.0 is as good as always predicting the teacher's mean action."""
+  a_t = teacher.reshape(-1, teacher.shape[-1])
+  a_s = student.reshape(-1, student.shape[-1])
+  spread = (a_t - a_t.mean(0)).square().sum(-1).mean()
+  return float((a_s - a_t).square().sum(-1).mean() / spread.clamp(min=1e-12))

@@ -1,0 +1,106 @@
+"""``focusnav distill``: DAgger from a GuideOracle checkpoint into a student variant."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from datetime import datetime
+from pathlib import Path
+
+from focusnav.tasks.nav.env_cfgs import NavEnvCfg
+from focusnav.workflows.common import build_env, default_device
+
+
+@dataclass
+class DistillConfig:
+  """Distil the oracle (``--teacher``) into a student (``--method``) with eq. 15."""
+
+  env: NavEnvCfg
+  """Environment config of the student task."""
+  teacher: str = ""
+  """Oracle checkpoint written by ``focusnav train``."""
+  method: str = "focusnav"
+  """focusnav, wgsca_only, pgca or gallant."""
+  init: str | None = None
+  """A ``focusnav pretrain`` checkpoint whose perception initialises the student."""
+  iterations: int = 2000
+  num_steps_per_env: int = 24
+  beta_start: float = 0.5
+  """Probability that an env executes the teacher's action in the first iteration."""
+  beta_decay: float = 0.95
+  """beta is multiplied by this after every update."""
+  gradient_length: int = 15
+  """Env steps per truncated-backpropagation window of the GRU."""
+  learning_rate: float = 3e-4
+  save_interval: int = 50
+  log_root: str = "logs"
+  resume: str | None = None
+  """A distillation checkpoint to continue (student, teacher, optimiser, iteration)."""
+  smoke: bool = False
+  """CPU smoke preset: 2 iterations of 8 steps (checks the pipeline, learns nothing)."""
+  seed: int = 42
+  device: str | None = None
+
+
+def run_distill(task: str, cfg: DistillConfig) -> Path:
+  """Distil; returns the run directory (``model_<it>.pt``, ``params/``, tensorboard)."""
+  from focusnav.io import write_json, write_yaml
+  from focusnav.learning.distill_runner import DistillRunner
+  from focusnav.learning.distillation import NestedRolloutStorage
+  from focusnav.tasks.nav.rl_cfg import student_distillation_cfg
+
+  if not cfg.teacher and not cfg.resume:
+    raise ValueError("--teacher is required (an oracle checkpoint of focusnav train)")
+  if cfg.smoke:
+    cfg.iterations, cfg.num_steps_per_env, cfg.save_interval = 2, 8, 1
+  device = cfg.device or default_device()
+  agent = student_distillation_cfg(
+    cfg.method,
+    num_steps_per_env=cfg.num_steps_per_env,
+    max_iterations=cfg.iterations,
+    beta_start=cfg.beta_start,
+    beta_decay=cfg.beta_decay,
+    gradient_length=cfg.gradient_length,
+    learning_rate=cfg.learning_rate,
+    model_overrides={"grid": cfg.env.grid},
+  )
+  agent["seed"], agent["device"], agent["save_interval"] = (
+    cfg.seed,
+    device,
+    cfg.save_interval,
+  )
+  cfg.env.seed = cfg.seed
+  log_dir = (
+    Path(cfg.log_root)
+    / agent["experiment_name"]
+    / datetime.now().strftime("%Y-%m-%d_%H-%M-%S")
+  ).resolve()
+  print(
+    f"[focusnav] distilling {cfg.method} on {task}, {cfg.env.scene.num_envs} envs -> {log_dir}"
+  )
+  env = build_env(cfg.env, device)
+  try:
+    write_yaml(cfg.env, log_dir / "params" / "env.yaml")
+    runner = DistillRunner(env, agent, str(log_dir), device)
+    write_yaml(agent, log_dir / "params" / "agent.yaml")
+    sizes = NestedRolloutStorage.bytes_per_env_step(env.get_observations())
+    write_json(
+      {"bytes_per_env_step": sizes, "total": sum(sizes.values())},
+      log_dir / "params" / "storage.json",
+    )
+    if cfg.resume:
+      runner.load(cfg.resume)
+    else:
+      runner.load_teacher(cfg.teacher)
+      if cfg.init:
+        from focusnav.perception.pretrain import load_perception
+        from focusnav.workflows.evaluate_perception import load_pretrained
+
+        pretrained, _ = load_pretrained(cfg.init)
+        from focusnav.perception.pretrain import perception_state
+
+        names = load_perception(runner.alg.student.policy, perception_state(pretrained))
+        print(f"[focusnav] initialised {len(names)} perception tensors from {cfg.init}")
+    runner.learn(cfg.iterations)
+  finally:
+    env.close()
+  return log_dir

@@ -1,0 +1,152 @@
+"""DAgger with eq. 15 on rsl_rl's Distillation: on a fixed synthetic roll-out (no
+simulator), the teacher stays bit-identical, every loss term falls, beta = 1 executes
+the teacher, and the GRU's gradient stops at a done."""
+
+import pytest
+import torch
+from rsl_rl.models import MLPModel
+from tensordict import TensorDict
+
+from focusnav.learning.distillation import (
+  NestedRolloutStorage,
+  StudentDistillation,
+  StudentModel,
+  relative_imitation_error,
+)
+from focusnav.models.checkpoint import cfg_to_dict
+from focusnav.models.config import StudentModelCfg
+
+B, P, A, S = 4, 128, 29, 93
+
+
+def _obs(seed=0):
+  g = torch.Generator().manual_seed(seed)
+  cfg = StudentModelCfg()
+  h, w = cfg.grid.map_shape
+  cloud = torch.rand(B, P, 5, generator=g)
+  cloud[..., 0] = cloud[..., 0] * 4.0
+  cloud[..., 1] = cloud[..., 1] * 3.0 - 1.5
+  cloud[..., 2] = cloud[..., 2] - 0.7
+  cloud[..., 3] = 1.0
+  cloud[..., 4] = (cloud[..., 4] > 0.5).float()
+  return TensorDict(
+    {
+      "student": TensorDict(
+        {
+          "joint_pos": torch.randn(B, S, generator=g),
+          "command": torch.randn(B, 4, generator=g),
+          "cloud": cloud,
+        },
+        batch_size=[B],
+      ),
+      "teacher": torch.randn(B, 12, generator=g),
+      "ground_truth": TensorDict(
+        {
+          "traversability": (torch.rand(B, h, w, generator=g) > 0.3).float(),
+          "waypoints": torch.randn(B, cfg.num_waypoints, 2, generator=g),
+          "stability": torch.rand(B, 1, generator=g),
+        },
+        batch_size=[B],
+      ),
+    },
+    batch_size=[B],
+  )
+
+
+def _algorithm(method="focusnav", steps=4, gradient_length=2, beta=0.0):
+  torch.manual_seed(0)
+  obs = _obs()
+  groups = {"student": ["student"], "teacher": ["teacher"]}
+  student = StudentModel(
+    obs,
+    groups,
+    "student",
+    A,
+    cfg_to_dict(StudentModelCfg(method=method)),
+    ("joint_pos",),
+  )
+  teacher = MLPModel(obs, groups, "teacher", A, hidden_dims=(32,))
+  storage = NestedRolloutStorage("distillation", B, steps, obs, [A], "cpu")
+  alg = StudentDistillation(
+    student,
+    teacher,
+    storage,
+    beta_start=beta,
+    gradient_length=gradient_length,
+    learning_rate=3e-3,
+  )
+  return alg, obs
+
+
+def _rollout(alg, obs, steps, dones_at=()):
+  for t in range(steps):
+    alg.act(obs)
+    done = torch.zeros(B, dtype=torch.bool)
+    if t in dones_at:
+      done[0] = True
+    alg.process_env_step(obs, torch.zeros(B), done, {})
+
+
+def test_teacher_bit_identical_and_every_loss_falls():
+  alg, obs = _algorithm()
+  before = {k: v.clone() for k, v in alg.teacher.state_dict().items()}
+  history = []
+  for _ in range(6):
+    _rollout(alg, obs, 4)
+    history.append(alg.update())
+  for k, v in alg.teacher.state_dict().items():
+    assert torch.equal(v, before[k]), k
+  assert not any(p.requires_grad for p in alg.teacher.parameters())
+  first, last = history[0], history[-1]
+  for term in ("behavior", "traversability", "waypoints", "gate"):
+    assert last[term] < first[term], (term, first[term], last[term])
+  assert last["behavior"] < 0.5 * first["behavior"]
+
+
+def test_beta_one_executes_the_teacher_and_decays():
+  alg, obs = _algorithm(beta=1.0)
+  executed = alg.act(obs)
+  assert torch.equal(executed, alg.teacher(obs))
+  assert not torch.equal(executed, alg.transition.actions)  # the student's is stored
+  alg.process_env_step(obs, torch.zeros(B), torch.zeros(B, dtype=torch.bool), {})
+  alg.storage.clear()
+  alg.beta = 0.0
+  assert torch.equal(alg.act(obs), alg.transition.actions)
+  with pytest.raises(ValueError, match="beta_start"):
+    _algorithm(beta=1.5)
+
+
+def test_gru_gradient_spans_steps_and_stops_at_a_done():
+  alg, obs = _algorithm(method="gallant")
+  model = alg.student
+  inputs, outs = [], []
+  for t in range(4):
+    o = obs.clone()
+    x = o["student"]["joint_pos"].clone().requires_grad_(True)
+    o["student"]["joint_pos"] = x
+    inputs.append(x)
+    outs.append(model(o))
+    if t == 1:  # env 0 finishes after step 1
+      done = torch.tensor([True, False, False, False])
+      model.reset(done)
+      model.detach_hidden_state(done)
+  g = torch.autograd.grad(outs[3][:, 0].sum(), inputs[2], retain_graph=True)[0]
+  assert g.abs().sum() > 0  # step 3 depends on step 2 through the GRU
+  g0 = torch.autograd.grad(outs[3][:, 0].sum(), inputs[0], allow_unused=True)[0]
+  assert g0 is None or g0.abs().sum() == 0  # ... and not across the cut at the done
+
+
+def test_relative_imitation_error_by_hand():
+  teacher = torch.tensor([[1.0, 0.0], [-1.0, 0.0]])
+  assert relative_imitation_error(teacher, teacher) == 0.0
+  assert relative_imitation_error(torch.zeros(2, 2), teacher) == pytest.approx(1.0)
+  assert relative_imitation_error(0.5 * teacher, teacher) == pytest.approx(0.25)
+
+
+def test_storage_keeps_nested_groups_and_counts_its_bytes():
+  obs = _obs()
+  storage = NestedRolloutStorage("distillation", B, 3, obs, [A], "cpu")
+  assert storage.observations["student"]["cloud"].shape == (3, B, P, 5)
+  sizes = NestedRolloutStorage.bytes_per_env_step(obs)
+  assert sizes["student"] == (S + 4 + P * 5) * 4
+  assert sizes["teacher"] == 12 * 4
