@@ -56,7 +56,7 @@ def test_same_seed_same_frames_and_resume_adds_no_duplicates(dataset, tmp_path):
   _make(tmp_path / "b")
   assert _hashes(other) == _hashes(dataset)
   assert len(load_split(other, "test")) == 4
-  different = _make(tmp_path / "c", seed=1)
+  different = _make(tmp_path / "c", seed=1, val_frames=0, test_frames=0)
   assert _hashes(different)["train"] != _hashes(dataset)["train"]
 
 
