@@ -37,12 +37,13 @@ bench: $(STAMP)
 	$(BIN)/focusnav bench planner --json runs/bench/planner.json
 
 # The CPU preset of perception pretraining (docs/perception.md): about 10 min of frames,
-# then the same budget for each source setting, and the held-out evaluation.
-PRETRAIN_MINUTES ?= 28
+# then the same step budget for each source setting (about 13 min each on 2 cores),
+# and the held-out evaluation.
+PRETRAIN_STEPS ?= 6000
 pretrain-cpu: $(STAMP)
 	$(BIN)/focusnav dataset --out runs/dataset_cpu --train-frames 12288 --val-frames 1024 --test-frames 1024 --num-envs 16 --shard-frames 1024 --seed 0
 	for src in both lidar depth; do \
-	  $(BIN)/focusnav pretrain --dataset runs/dataset_cpu --out results/pretrain/$$src --sources $$src --minutes $(PRETRAIN_MINUTES) --steps 100000 --eval-every 500 --seed 0 && \
+	  $(BIN)/focusnav pretrain --dataset runs/dataset_cpu --out results/pretrain/$$src --sources $$src --steps $(PRETRAIN_STEPS) --eval-every 1000 --seed 0 && \
 	  $(BIN)/focusnav evaluate-perception --checkpoint results/pretrain/$$src/checkpoint.pt --samples 512 --seed 1 --frames-dir runs/heldout --figures results/pretrain/$$src; \
 	done
 

@@ -104,3 +104,35 @@ def plot_waypoint_directions(
   fig.savefig(path, dpi=110)
   plt.close(fig)
   return path
+
+
+def plot_history(runs: dict[str, list[dict]], path: Path) -> Path:
+  """Validation curves of pretraining runs (name -> the checkpoint's ``history``):
+  non-traversable IoU, ADE and the two losses against the step."""
+  import matplotlib
+
+  matplotlib.use("Agg")
+  import matplotlib.pyplot as plt
+
+  panels = (
+    ("non-traversable IoU (all cells)", lambda h: h["traversability_all"]["iou"]),
+    (
+      "ADE [m] (free-running)",
+      lambda h: h.get("waypoints", {}).get("ade", float("nan")),
+    ),
+    ("L_t (val)", lambda h: h["loss_traversability"]),
+    ("L_p (val, teacher-forced)", lambda h: h["loss_waypoints"]),
+  )
+  fig, axes = plt.subplots(1, len(panels), figsize=(4 * len(panels), 3.4))
+  for ax, (title, get) in zip(axes, panels, strict=True):
+    for name, history in runs.items():
+      ax.plot([h["step"] for h in history], [get(h) for h in history], "o-", label=name)
+    ax.set_title(title, fontsize=10)
+    ax.set_xlabel("step")
+    ax.grid(alpha=0.3)
+  axes[0].legend()
+  fig.tight_layout()
+  path.parent.mkdir(parents=True, exist_ok=True)
+  fig.savefig(path, dpi=110)
+  plt.close(fig)
+  return path

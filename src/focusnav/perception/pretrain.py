@@ -13,6 +13,7 @@ cross-modal ablation on the same data.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 
 import torch
 
@@ -197,3 +198,16 @@ def model_cfg_for(manifest: dict, method: str, **overrides) -> StudentModelCfg:
     num_waypoints=layout["num_waypoints"],
     **overrides,
   )
+
+
+def load_pretrained(path: str | Path, device: str = "cpu"):
+  """(StudentPolicy with the checkpoint's weights, its pretrain config dict)."""
+  from focusnav.io import CheckpointMismatchError, read_checkpoint_file
+  from focusnav.models.checkpoint import load_student
+
+  ckpt = read_checkpoint_file(path)
+  if not isinstance(ckpt, dict) or "perception" not in ckpt:
+    raise CheckpointMismatchError(f"{path} is not a focusnav pretrain checkpoint")
+  model = load_student(path).to(device)
+  model.eval()
+  return model, ckpt["config"]

@@ -92,12 +92,13 @@ def run_distill(task: str, cfg: DistillConfig) -> Path:
     else:
       runner.load_teacher(cfg.teacher)
       if cfg.init:
-        from focusnav.perception.pretrain import load_perception
-        from focusnav.workflows.evaluate_perception import load_pretrained
+        from focusnav.perception.pretrain import (
+          load_perception,
+          load_pretrained,
+          perception_state,
+        )
 
         pretrained, _ = load_pretrained(cfg.init)
-        from focusnav.perception.pretrain import perception_state
-
         names = load_perception(runner.alg.student.policy, perception_state(pretrained))
         print(f"[focusnav] initialised {len(names)} perception tensors from {cfg.init}")
     runner.learn(cfg.iterations)

@@ -36,19 +36,6 @@ class EvaluatePerceptionConfig:
   """Override the checkpoint's sources (lidar, depth, both)."""
 
 
-def load_pretrained(path: str | Path, device: str = "cpu"):
-  """(StudentPolicy with the checkpoint's weights, its pretrain config dict)."""
-  from focusnav.io import CheckpointMismatchError, read_checkpoint_file
-  from focusnav.models.checkpoint import load_student
-
-  ckpt = read_checkpoint_file(path)
-  if not isinstance(ckpt, dict) or "perception" not in ckpt:
-    raise CheckpointMismatchError(f"{path} is not a focusnav pretrain checkpoint")
-  model = load_student(path).to(device)
-  model.eval()
-  return model, ckpt["config"]
-
-
 def evaluate_perception(cfg: EvaluatePerceptionConfig) -> dict:
   """Generate (or reuse) held-out frames per scenario, evaluate, write the report."""
   import torch
@@ -59,7 +46,7 @@ def evaluate_perception(cfg: EvaluatePerceptionConfig) -> dict:
     load_split,
     read_manifest,
   )
-  from focusnav.perception.pretrain import evaluate, select_sources
+  from focusnav.perception.pretrain import evaluate, load_pretrained, select_sources
   from focusnav.workflows.common import default_device
   from focusnav.workflows.dataset import DatasetConfig, make_dataset
 
