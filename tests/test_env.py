@@ -393,3 +393,25 @@ def test_moving_obstacles_stand_on_the_ground_of_every_sub_terrain():
     assert float((z.max(0) - z.min(0)).max()) > 0.1  # they ride up and down
   finally:
     env.close()
+
+
+def test_surface_cache_sees_no_void_on_stairs():
+  """Abutting boxes share edges on 5 cm multiples, where a vertical MuJoCo Warp ray
+  hits neither; the cache's grid sits half a cell off them, so a stairs tile (boxes
+  only, no gaps) has ground under every cache point."""
+  from focusnav.tasks.nav.env_cfgs import scenario_env_cfg
+  from focusnav.tasks.nav.mdp.observations import _surface_cache
+
+  cfg = scenario_env_cfg("stairs-16cm", num_envs=1, num_rows=1)
+  cfg.sim.backend = "mujoco-c"
+  env = ManagerBasedRlEnv(cfg, device="cpu")
+  try:
+    env.reset()
+    cache = _surface_cache(env.sim, 0.05)
+    g = torch.arange(-4.5, 4.5, 0.05)
+    gx, gy = torch.meshgrid(g, g, indexing="ij")
+    top, _ = cache.sample(torch.stack([gx, gy], -1) + env.scene.env_origins[0, :2])
+    assert int(torch.isnan(top).sum()) == 0
+    assert float(top.max() - top.min()) > 0.5  # the stairs are there
+  finally:
+    env.close()

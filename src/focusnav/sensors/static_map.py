@@ -9,8 +9,12 @@ current pose analytically (``focusnav.tasks.nav.mdp.observations``), which is wh
 per-step rays measured, at a fraction of the cost (height samples of the terrain are
 what legged-robot codes have long used for their height maps).
 
-Grid points sit on multiples of ``resolution`` in world x and y; a query takes the
-nearest grid point (at most resolution / sqrt(2) away).
+Grid points sit half a cell off the multiples of ``resolution`` in world x and y
+(at (k + 1/2) * resolution); a query takes the nearest grid point (at most
+resolution / sqrt(2) away). The half-cell offset matters: the terrain's boxes (stairs,
+gap rings, tile borders) meet on multiples of 5 cm, and a vertical ray exactly on the
+shared edge of two abutting boxes hits neither in MuJoCo Warp, so a grid on those
+multiples read 3.5 % of a stairs tile as void (non-traversable).
 """
 
 from __future__ import annotations
@@ -60,7 +64,8 @@ class StaticSurfaceCache:
     z_low = float((pos[:, 2] - rbound).min()) - 1.0
     self.depth = self.z_top - z_low
     """Ray length that reaches below every static geom [m]."""
-    self.origin = torch.floor(lo / resolution) * resolution  # [2] world x, y of [0, 0]
+    # [2] world x, y of grid point [0, 0], half a cell off the 5 cm multiples.
+    self.origin = (torch.floor(lo / resolution) + 0.5) * resolution
     self.shape = tuple(int(v) + 1 for v in torch.ceil((hi - self.origin) / resolution))
     device = sim.device
     n_env = sim.num_envs
