@@ -79,6 +79,16 @@ def unpack_frames(arrays: dict[str, np.ndarray]) -> dict[str, torch.Tensor]:
   return out
 
 
+def frame_layout(frames: dict[str, torch.Tensor]) -> dict:
+  """What a model reading these frames must match: cloud points, S_p size, N, map."""
+  return {
+    "cloud_points": int(frames["cloud"].shape[1]),
+    "proprio_dim": int(frames["proprio"].shape[-1]),
+    "num_waypoints": int(frames["waypoints"].shape[1]),
+    "map_shape": list(frames["traversability"].shape[1:]),
+  }
+
+
 def content_hash(arrays: dict[str, np.ndarray]) -> str:
   """SHA-256 over the arrays' names, dtypes, shapes and bytes, in ``FIELDS`` order."""
   h = hashlib.sha256()
@@ -231,12 +241,7 @@ class FrameWriter:
 
   def add(self, frames: dict[str, torch.Tensor]) -> None:
     if "layout" not in self.manifest:
-      self.manifest["layout"] = {
-        "cloud_points": int(frames["cloud"].shape[1]),
-        "proprio_dim": int(frames["proprio"].shape[-1]),
-        "num_waypoints": int(frames["waypoints"].shape[1]),
-        "map_shape": list(frames["traversability"].shape[1:]),
-      }
+      self.manifest["layout"] = frame_layout(frames)
     arrays = pack_frames(frames)
     self._pending.append(arrays)
     self._count += len(arrays["points"])

@@ -51,7 +51,7 @@ def ade_fde(pred: torch.Tensor, true: torch.Tensor) -> tuple[float, float]:
   return float(err.mean()), float(err[:, -1].mean())
 
 
-def _cells(
+def grid_cells(
   points: torch.Tensor, grid: BevGridCfg
 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
   """Row, column [...] of yaw-frame points [..., 2] and whether they are on the map."""
@@ -86,7 +86,7 @@ def waypoint_scores(
   b = pred.shape[0]
   free = traversability > 0.5
   rows = torch.arange(b, device=pred.device)
-  i, j, inside = _cells(pred, grid)
+  i, j, inside = grid_cells(pred, grid)
   on_free = free[rows[:, None], i, j] | ~inside
   path = torch.cat([pred.new_zeros(b, 1, 2), pred], dim=1)  # from the robot
   seg = path[:, 1:] - path[:, :-1]  # [B, N, 2]
@@ -94,7 +94,7 @@ def waypoint_scores(
   steps = max(2, int(longest / grid.xy_resolution * samples_per_cell) + 2)
   t = torch.linspace(0, 1, steps, device=pred.device)
   pts = path[:, :-1, None, :] + t[None, None, :, None] * seg[:, :, None, :]
-  pi, pj, pin = _cells(pts.reshape(b, -1, 2), grid)
+  pi, pj, pin = grid_cells(pts.reshape(b, -1, 2), grid)
   clear = (free[rows[:, None], pi, pj] | ~pin).all(dim=1)
   return {
     "in_traversable": float(on_free.float().mean()),

@@ -21,7 +21,12 @@ from focusnav.models.bev_encoder import traversability_loss
 from focusnav.models.config import StudentModelCfg
 from focusnav.models.policy import StudentPolicy
 from focusnav.models.waypoint_predictor import waypoint_loss
-from focusnav.perception.metrics import ade_fde, blocked_scores, waypoint_scores
+from focusnav.perception.metrics import (
+  ade_fde,
+  blocked_scores,
+  grid_cells,
+  waypoint_scores,
+)
 
 SOURCES = {"lidar": (0,), "depth": (1,), "both": (0, 1)}
 """Which cloud ``source`` values each ``sources`` setting keeps."""
@@ -139,11 +144,8 @@ def _observed(cloud: torch.Tensor, grid, min_points: int) -> torch.Tensor:
   """[B, H, W] cells whose column holds at least ``min_points`` valid points."""
   h, w = grid.map_shape
   b = cloud.shape[0]
-  (x0, _), (y0, _) = grid.x_range, grid.y_range
-  i = torch.floor((cloud[..., 0] - x0) / grid.xy_resolution).long()
-  j = torch.floor((cloud[..., 1] - y0) / grid.xy_resolution).long()
-  ok = (cloud[..., 3] > 0.5) & (i >= 0) & (i < h) & (j >= 0) & (j < w)
-  flat = torch.where(ok, i * w + j, h * w)
+  i, j, inside = grid_cells(cloud[..., :2], grid)
+  flat = torch.where((cloud[..., 3] > 0.5) & inside, i * w + j, h * w)
   counts = torch.zeros(b, h * w + 1, device=cloud.device)
   counts.scatter_add_(1, flat, torch.ones_like(flat, dtype=counts.dtype))
   return (counts[:, : h * w] >= min_points).view(b, h, w)

@@ -13,26 +13,18 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from focusnav.perception.capture import PlacementCfg
 from focusnav.perception.dataset import (
   FORMAT,
   SPLITS,
   DatasetError,
+  frame_layout,
   pack_frames,
   read_manifest,
   write_manifest,
   write_shard,
 )
 from focusnav.workflows.common import default_device
-
-
-@dataclass
-class PlacementArgs:
-  """The robot's placement per frame (``focusnav.perception.capture.PlacementCfg``)."""
-
-  height_std: float = 0.02
-  tilt_std_deg: float = 3.0
-  rate_std: float = 0.3
-  goal_distance: tuple[float, float] = (1.5, 6.0)
 
 
 @dataclass
@@ -56,7 +48,7 @@ class DatasetConfig:
   device: str | None = None
   backend: str | None = None
   """Physics backend; default mujoco-c on a CPU (only kinematics run)."""
-  placement: PlacementArgs = field(default_factory=PlacementArgs)
+  placement: PlacementCfg = field(default_factory=PlacementCfg)
 
   def frames(self, split: str) -> int:
     return {
@@ -107,16 +99,11 @@ def _student_env(cfg: DatasetConfig, split: str, device: str):
 
 
 def _layout(env, frames: dict) -> dict:
-  """Frame layout (what a model reading the dataset must match), from captured frames."""
+  """The frames' layout plus the moving obstacles' names."""
   from focusnav.tasks.nav.env_cfgs import GOAL
 
-  return {
-    "cloud_points": int(frames["cloud"].shape[1]),
-    "proprio_dim": int(frames["proprio"].shape[-1]),
-    "num_waypoints": int(frames["waypoints"].shape[1]),
-    "map_shape": list(frames["traversability"].shape[1:]),
-    "obstacles": list(env.command_manager.get_term(GOAL).cfg.obstacle_names),
-  }
+  names = env.command_manager.get_term(GOAL).cfg.obstacle_names
+  return {**frame_layout(frames), "obstacles": list(names)}
 
 
 def make_dataset(cfg: DatasetConfig) -> Path:
@@ -125,7 +112,7 @@ def make_dataset(cfg: DatasetConfig) -> Path:
   import torch
 
   from focusnav.io import plain_data
-  from focusnav.perception.capture import PlacementCfg, capture
+  from focusnav.perception.capture import capture
   from focusnav.progress import CountBar
   from focusnav.tasks.nav.env_cfgs import DEPTH_SENSOR, LIDAR_SENSOR
   from focusnav.terrains.presets import SCENARIOS
@@ -144,7 +131,6 @@ def make_dataset(cfg: DatasetConfig) -> Path:
       "use a new --out or the same settings to resume"
     )
   device = cfg.device or default_device()
-  placement = PlacementCfg(**vars(cfg.placement))
   total = sum(cfg.frames(s) for s in SPLITS)
   done = (
     0
@@ -184,7 +170,7 @@ def make_dataset(cfg: DatasetConfig) -> Path:
           parts = []
           got = 0
           while got < count:
-            frames = capture(env, placement, gen)
+            frames = capture(env, cfg.placement, gen)
             if "layout" not in manifest:
               manifest["layout"] = _layout(env, frames)
             parts.append(pack_frames(frames))
