@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import sys
+from pathlib import Path
 
 import tyro
 
@@ -29,6 +30,7 @@ verbs:
   view-sensors <task>           PNG of a student task's fused LiDAR + depth cloud
   view-scenario <name>          top-down PNG of an evaluation scenario's world
   dataset [--out DIR]           perception frames (student sensors + labels), resumable
+  curves RUN_DIR [OUT.png]      reward and episode-length curves of a training run
   pretrain [--dataset DIR]      train the student's perception (L_t + L_p) on a dataset
   evaluate-perception --checkpoint PATH
                                 held-out traversability and waypoint metrics (+ Fig. 6)
@@ -227,6 +229,19 @@ def evaluate_perception_main(argv: list[str]) -> None:
   print(json.dumps(report, indent=2))
 
 
+def curves_main(argv: list[str]) -> None:
+  from focusnav.evaluation.curves import plot_curves
+
+  if len(argv) < 1 or argv[0].startswith("-"):
+    print("usage: focusnav curves RUN_DIR [OUT.png]")
+    raise SystemExit(2)
+  out = argv[1] if len(argv) > 1 else str(Path(argv[0]) / "curves.png")
+  try:
+    print(f"wrote {plot_curves(argv[0], out, title=str(argv[0]))}")
+  except FileNotFoundError as exc:
+    _fail(str(exc), code=1)
+
+
 def tasks_main(argv: list[str]) -> None:
   from focusnav.workflows.common import task_ids
 
@@ -244,6 +259,7 @@ VERBS = {
   "view-scenario": view_scenario_main,
   "export": export_main,
   "dataset": dataset_main,
+  "curves": curves_main,
   "pretrain": pretrain_main,
   "evaluate-perception": evaluate_perception_main,
   "bench": bench_main,

@@ -1,0 +1,55 @@
+"""Learning curves of a training run, drawn from its tensorboard event files."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+CURVES = (
+  ("Train/mean_reward", "mean episode reward"),
+  ("Train/mean_episode_length", "mean episode length [steps]"),
+)
+"""rsl_rl's scalars that show whether PPO learns at all."""
+
+
+def read_scalars(run_dir: str | Path, tags=tuple(t for t, _ in CURVES)) -> dict:
+  """tag -> (steps, values) from every event file under ``run_dir``."""
+  from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+  files = sorted(Path(run_dir).glob("**/events.out.tfevents.*"))
+  if not files:
+    raise FileNotFoundError(f"no tensorboard event files under {run_dir}")
+  out: dict = {t: ([], []) for t in tags}
+  for f in files:
+    acc = EventAccumulator(str(f), size_guidance={"scalars": 0})
+    acc.Reload()
+    for t in tags:
+      if t in acc.Tags().get("scalars", []):
+        for e in acc.Scalars(t):
+          out[t][0].append(e.step)
+          out[t][1].append(e.value)
+  return out
+
+
+def plot_curves(run_dir: str | Path, path: str | Path, title: str = "") -> Path:
+  """One panel per ``CURVES`` tag against the PPO iteration; returns the PNG path."""
+  import matplotlib
+
+  matplotlib.use("Agg")
+  import matplotlib.pyplot as plt
+
+  data = read_scalars(run_dir)
+  fig, axes = plt.subplots(1, len(CURVES), figsize=(5.5 * len(CURVES), 3.6))
+  for ax, (tag, label) in zip(axes, CURVES, strict=True):
+    steps, values = data[tag]
+    ax.plot(steps, values, lw=1.2)
+    ax.set_xlabel("PPO iteration")
+    ax.set_title(label, fontsize=10)
+    ax.grid(alpha=0.3)
+  if title:
+    fig.suptitle(title, fontsize=10)
+  fig.tight_layout()
+  path = Path(path)
+  path.parent.mkdir(parents=True, exist_ok=True)
+  fig.savefig(path, dpi=110)
+  plt.close(fig)
+  return path
