@@ -34,6 +34,8 @@ verbs:
   pretrain [--dataset DIR]      train the student's perception (L_t + L_p) on a dataset
   evaluate-perception --checkpoint PATH
                                 held-out traversability and waypoint metrics (+ Fig. 6)
+  evaluate --policy METHOD=PATH[,PATH] [--scenarios ...] [--episodes N] [--seeds S ...]
+                                Table 1 / Fig. 11: per-episode records, summary, tables
   bench NAME [--json PATH]      benchmarks: """
   + ", ".join(BENCHES)
   + "\n"
@@ -229,6 +231,26 @@ def evaluate_perception_main(argv: list[str]) -> None:
   print(json.dumps(report, indent=2))
 
 
+def evaluate_main(argv: list[str]) -> None:
+  from focusnav.evaluation.table import format_summary
+  from focusnav.io import CheckpointMismatchError
+  from focusnav.workflows.evaluate import EvaluateConfig, run_evaluate
+
+  # Lists as the shell gives them (``--scenarios a b``), not in Python syntax.
+  cfg = tyro.cli(
+    EvaluateConfig,
+    args=argv,
+    prog="focusnav evaluate",
+    config=(tyro.conf.AvoidSubcommands, tyro.conf.FlagConversionOff),
+  )
+  try:
+    result = run_evaluate(cfg)
+  except (CheckpointMismatchError, FileNotFoundError, ValueError) as exc:
+    _fail(str(exc), code=1)
+  print(format_summary(result["summary"]))
+  print(f"[focusnav] wrote {cfg.out}: episodes.jsonl, summary.json, table.md/.csv/.tex")
+
+
 def curves_main(argv: list[str]) -> None:
   from focusnav.evaluation.curves import plot_curves
 
@@ -262,6 +284,7 @@ VERBS = {
   "curves": curves_main,
   "pretrain": pretrain_main,
   "evaluate-perception": evaluate_perception_main,
+  "evaluate": evaluate_main,
   "bench": bench_main,
 }
 

@@ -19,6 +19,11 @@ class CountBar:
     if done > self._bar.n:
       self._bar.update(done - self._bar.n)
 
+  @property
+  def n(self) -> int:
+    """The count shown."""
+    return int(self._bar.n)
+
   def close(self) -> None:
     self._bar.close()
 

@@ -1,0 +1,318 @@
+"""Episode records -> the paper's numbers: per-method summaries and Table 1 (pure).
+
+A method's value for a metric is the mean over its training seeds (checkpoints) of the
+per-checkpoint mean over episodes, and its spread the standard deviation over those
+checkpoints, as the paper reports. With one checkpoint the spread is over evaluation
+seeds instead, and the summary says so (``spread_over``).
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+from collections import defaultdict
+from collections.abc import Iterable
+
+import numpy as np
+
+TABLE_METRICS = ("success", "traverse_rate", "collision_frequency", "stability")
+"""Table 1's columns, in order."""
+PERCENT = {"success", "success_collision_free", "traverse_rate"}
+"""Stored as fractions, reported in %."""
+HIGHER_IS_BETTER = {
+  "success": True,
+  "success_collision_free": True,
+  "traverse_rate": True,
+  "collision_frequency": False,
+  "stability": True,
+}
+HEADERS = {
+  "success": ("E_success (%)", r"$E_{\mathrm{success}}(\%)\uparrow$"),
+  "traverse_rate": ("E_traverse (%)", r"$E_{\mathrm{traverse}}(\%)\uparrow$"),
+  "collision_frequency": ("E_collision (%)", r"$E_{\mathrm{collision}}(\%)\downarrow$"),
+  "stability": ("E_stability", r"$E_{\mathrm{stability}}\uparrow$"),
+}
+TABLE1_LAYOUT = (
+  ("Static", (("Flat", "flat-static"), ("Unstructured", "unstructured-static"))),
+  ("Dynamic", (("Flat", "flat-dynamic"), ("Unstructured", "unstructured-dynamic"))),
+)
+"""Table 1: blocks (obstacles) of columns (terrain), each one scenario."""
+TABLE1_SCENARIOS = tuple(sc for _, cols in TABLE1_LAYOUT for _, sc in cols)
+FIG11_SCENES = (
+  "slope-22",
+  "stairs-16cm",
+  "flat-boxes",
+  "slope-dynamic",
+  "slope-boxes",
+  "stairs-boxes",
+)
+"""The real-world scenes of paper Fig. 11, as simulated scenarios."""
+METHOD_NAMES = {
+  "gallant": "Gallant",
+  "pgca": "PGCA",
+  "wgsca_only": "WGSCA-Only",
+  "focusnav": "FocusNav",
+}
+
+PAPER_TABLE1: dict[str, dict[str, tuple[tuple[float, float], ...]]] = {
+  # method -> scenario -> (success, traverse, collision, stability) as (mean, std).
+  "Gallant": {
+    "flat-static": ((85.45, 2.12), (88.30, 3.45), (2.65, 0.32), (0.79, 0.04)),
+    "unstructured-static": ((60.14, 3.56), (65.55, 4.12), (4.42, 0.45), (0.61, 0.05)),
+    "flat-dynamic": ((68.23, 4.15), (72.12, 5.22), (8.45, 0.89), (0.67, 0.05)),
+    "unstructured-dynamic": ((50.32, 7.67), (53.15, 8.12), (12.55, 1.25), (0.55, 0.07)),
+  },
+  "PGCA": {
+    "flat-static": ((90.67, 1.55), (92.12, 2.05), (2.24, 0.15), (0.82, 0.03)),
+    "unstructured-static": ((71.89, 2.89), (75.34, 3.21), (3.52, 0.25), (0.70, 0.04)),
+    "flat-dynamic": ((75.45, 3.25), (78.88, 4.05), (6.62, 0.65), (0.72, 0.04)),
+    "unstructured-dynamic": ((63.67, 5.45), (66.23, 5.15), (8.94, 0.88), (0.62, 0.06)),
+  },
+  "WGSCA-Only": {
+    "flat-static": ((95.12, 0.85), (96.45, 1.15), (1.69, 0.06), (0.84, 0.02)),
+    "unstructured-static": ((82.23, 2.01), (85.17, 2.55), (2.58, 0.09), (0.73, 0.05)),
+    "flat-dynamic": ((84.34, 1.85), (88.12, 2.45), (3.88, 0.22), (0.77, 0.03)),
+    "unstructured-dynamic": ((74.15, 3.15), (78.78, 4.25), (4.32, 0.35), (0.68, 0.05)),
+  },
+  "FocusNav": {
+    "flat-static": ((97.54, 0.35), (98.88, 0.52), (1.42, 0.05), (0.88, 0.02)),
+    "unstructured-static": ((91.15, 0.88), (93.20, 1.12), (2.08, 0.08), (0.81, 0.03)),
+    "flat-dynamic": ((93.45, 1.02), (94.42, 1.85), (3.75, 0.15), (0.84, 0.06)),
+    "unstructured-dynamic": ((87.02, 1.15), (89.17, 2.99), (4.56, 0.21), (0.76, 0.04)),
+  },
+}
+"""The paper's Table 1 (3 training seeds x 100 episodes each), for ``--reference
+paper``; rows are labelled as the paper's wherever they are shown."""
+
+PAPER_SUFFIX = " (paper)"
+PM = r"\pm"
+
+
+def _scale(metric: str) -> float:
+  return 100.0 if metric in PERCENT else 1.0
+
+
+def summarize(
+  records: Iterable[dict],
+  metrics: tuple[str, ...] = (*TABLE_METRICS, "success_collision_free"),
+) -> dict[str, dict[str, dict]]:
+  """Records -> ``{method: {scenario: {metric: {mean, std, n}, episodes,
+  checkpoints, seeds, spread_over}}}``, metrics in the units of the table.
+
+  Each record needs ``method``, ``scenario``, ``checkpoint`` (index of the training
+  seed), ``seed`` (evaluation seed) and the metrics.
+  """
+  groups: dict[tuple[str, str], list[dict]] = defaultdict(list)
+  for r in records:
+    groups[(r["method"], r["scenario"])].append(r)
+  out: dict[str, dict[str, dict]] = defaultdict(dict)
+  for (method, scenario), rows in sorted(groups.items()):
+    checkpoints = sorted({r["checkpoint"] for r in rows})
+    seeds = sorted({r["seed"] for r in rows})
+    if len(checkpoints) > 1:
+      by, spread = "checkpoint", "training seeds"
+    elif len(seeds) > 1:
+      by, spread = "seed", "evaluation seeds"
+    else:
+      by, spread = None, "episodes"
+    entry: dict = {
+      "episodes": len(rows),
+      "checkpoints": len(checkpoints),
+      "seeds": seeds,
+      "spread_over": spread,
+    }
+    for m in metrics:
+      scale = _scale(m)
+      if by is None:
+        vals = np.array([r[m] for r in rows], dtype=float) * scale
+      else:
+        keys = sorted({r[by] for r in rows})
+        vals = (
+          np.array(
+            [np.mean([r[m] for r in rows if r[by] == k]) for k in keys], dtype=float
+          )
+          * scale
+        )
+      entry[m] = {"mean": float(vals.mean()), "std": float(vals.std()), "n": len(vals)}
+    out[method][scenario] = entry
+  return dict(out)
+
+
+def with_paper_reference(summary: dict) -> dict:
+  """``summary`` plus the paper's Table 1 rows, named ``<Method> (paper)``."""
+  out = dict(summary)
+  for method, scenarios in PAPER_TABLE1.items():
+    out[method + PAPER_SUFFIX] = {
+      sc: {
+        m: {"mean": v[0], "std": v[1], "n": 3}
+        for m, v in zip(TABLE_METRICS, values, strict=True)
+      }
+      | {"spread_over": "training seeds (paper)"}
+      for sc, values in scenarios.items()
+    }
+  return out
+
+
+def _display(method: str) -> str:
+  return METHOD_NAMES.get(method, method)
+
+
+def _best(summary: dict, scenario: str, metric: str) -> float | None:
+  """Best mean of ``metric`` on ``scenario`` among this run's methods (not the paper's
+  rows), or None when no method has it."""
+  vals = [
+    s[scenario][metric]["mean"]
+    for method, s in summary.items()
+    if not method.endswith(PAPER_SUFFIX)
+    and scenario in s
+    and not math.isnan(s[scenario][metric]["mean"])
+  ]
+  if not vals:
+    return None
+  return max(vals) if HIGHER_IS_BETTER[metric] else min(vals)
+
+
+def _cell(
+  summary: dict, method: str, scenario: str, metric: str, bold: str
+) -> str | None:
+  """``mean ± std`` of one method, scenario and metric (None if not run); ``bold``
+  formats the best value of this run's methods."""
+  entry = summary[method].get(scenario, {}).get(metric)
+  if entry is None:
+    return None
+  text = f"{entry['mean']:.2f} ± {entry['std']:.2f}"
+  best = _best(summary, scenario, metric)
+  if (
+    best is not None
+    and not method.endswith(PAPER_SUFFIX)
+    and round(entry["mean"], 2) == round(best, 2)
+  ):
+    return bold.format(text)
+  return text
+
+
+def _row_order(summary: dict) -> list[str]:
+  order = list(METHOD_NAMES)
+  ours = sorted(
+    (m for m in summary if not m.endswith(PAPER_SUFFIX)),
+    key=lambda m: (order.index(m) if m in order else -1, m),
+  )
+  paper = [m for m in summary if m.endswith(PAPER_SUFFIX)]
+  return ours + paper
+
+
+def _spread_note(summary: dict) -> str:
+  spreads = sorted(
+    {
+      e.get("spread_over", "")
+      for method, s in summary.items()
+      if not method.endswith(PAPER_SUFFIX)
+      for e in s.values()
+    }
+    - {""}
+  )
+  return "mean ± std over " + " / ".join(spreads) if spreads else ""
+
+
+def table_markdown(summary: dict) -> str:
+  """Table 1 as Markdown, in the paper's layout: flat and unstructured columns (four
+  metrics each), a static and a dynamic block of rows, the best value of this run's
+  methods in bold, and what the spread is over."""
+  terrains = [terrain for terrain, _ in TABLE1_LAYOUT[0][1]]
+  head = ["Method"] + [f"{t} {HEADERS[m][0]}" for t in terrains for m in TABLE_METRICS]
+  lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+  for block, cols in TABLE1_LAYOUT:
+    lines.append(f"| **{block} obstacles** |" + " |" * (len(head) - 1))
+    for method in _row_order(summary):
+      cells = [
+        _cell(summary, method, sc, m, "**{}**") or "-"
+        for _, sc in cols
+        for m in TABLE_METRICS
+      ]
+      lines.append("| " + " | ".join([_display(method), *cells]) + " |")
+  note = _spread_note(summary)
+  return "\n".join(lines) + "\n" + (f"\n{note}.\n" if note else "")
+
+
+def table_csv(summary: dict) -> str:
+  """Table 1 as CSV, one line per method, scenario and metric (mean, std, n)."""
+  buf = io.StringIO()
+  writer = csv.writer(buf, lineterminator="\n")
+  writer.writerow(["method", "scenario", "metric", "mean", "std", "n", "spread_over"])
+  for method in _row_order(summary):
+    for _, cols in TABLE1_LAYOUT:
+      for _, sc in cols:
+        entry = summary[method].get(sc)
+        if entry is None:
+          continue
+        for m in TABLE_METRICS:
+          e = entry[m]
+          writer.writerow(
+            [
+              _display(method),
+              sc,
+              m,
+              f"{e['mean']:.4f}",
+              f"{e['std']:.4f}",
+              e["n"],
+              entry.get("spread_over", ""),
+            ]
+          )
+  return buf.getvalue()
+
+
+def table_latex(summary: dict) -> str:
+  """Table 1 in the paper's LaTeX layout: flat / unstructured columns, the static and
+  the dynamic block as row groups, the best value in bold."""
+  head = " & ".join(HEADERS[m][1] for m in TABLE_METRICS)
+  lines = [
+    r"\begin{tabular}{l cccc cccc}",
+    r"\toprule",
+    r"\multirow{2}{*}{\textbf{Method}} & \multicolumn{4}{c}{Flat Terrain} & "
+    r"\multicolumn{4}{c}{Unstructured Terrain} \\",
+    r"\cmidrule(lr){2-5} \cmidrule(lr){6-9}",
+    f"& {head} & {head} \\\\",
+  ]
+  for block, cols in TABLE1_LAYOUT:
+    lines += [
+      r"\midrule",
+      rf"\multicolumn{{9}}{{l}}{{\textbf{{{block} Obstacle Environment}}}}\\",
+      r"\cmidrule{1-9}",
+    ]
+    for method in _row_order(summary):
+      cells = []
+      for _, sc in cols:
+        for m in TABLE_METRICS:
+          text = _cell(summary, method, sc, m, r"\mathbf{{{}}}")
+          cells.append("--" if text is None else "$" + text.replace(" ± ", PM) + "$")
+      name = _display(method).replace("_", r"\_")
+      lines.append(" & ".join([name, *cells]) + r" \\")
+  lines += [r"\bottomrule", r"\end{tabular}"]
+  return "\n".join(lines) + "\n"
+
+
+def format_summary(summary: dict) -> str:
+  """Plain text for the terminal: one line per method and scenario, mean ± std of
+  every metric, the episodes and what the spread is over."""
+  metrics = (*TABLE_METRICS, "success_collision_free")
+  head = ["method", "scenario", *metrics, "episodes", "spread over"]
+  rows = [head]
+  for method in _row_order(summary):
+    for sc, e in summary[method].items():
+      rows.append(
+        [
+          _display(method),
+          sc,
+          *(
+            f"{e[m]['mean']:.2f} ± {e[m]['std']:.2f}" if m in e else "-"
+            for m in metrics
+          ),
+          str(e.get("episodes", "-")),
+          e.get("spread_over", ""),
+        ]
+      )
+  widths = [max(len(r[i]) for r in rows) for i in range(len(head))]
+  return "\n".join(
+    "  ".join(c.ljust(w) for c, w in zip(r, widths, strict=True)).rstrip() for r in rows
+  )

@@ -1,0 +1,293 @@
+"""``focusnav evaluate``: policies x scenarios x evaluation seeds, the paper's way.
+
+Every env runs its own quota of episodes and the world of each episode depends on the
+evaluation seed and the episode index only (``focusnav.evaluation.episodes``), so all
+methods meet the same episodes. Records are appended to ``episodes.jsonl`` as episodes
+finish; a rerun with the same ``--out`` runs only what is missing.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Literal
+
+from focusnav.evaluation.table import TABLE1_SCENARIOS
+from focusnav.workflows.common import default_device
+
+RECORDS = "episodes.jsonl"
+IDENTITY = "evaluate.json"
+
+
+@dataclass
+class EvaluateConfig:
+  """Evaluate policies on scenarios: Table 1, Fig. 11, per-episode records."""
+
+  policy: tuple[str, ...] = ()
+  """``METHOD=PATH[,PATH...]``, one or more: several paths are the method's training
+  seeds. PATH is an oracle or student checkpoint, an ``.onnx`` student, or
+  ``scripted:stand|teleport|fall@N``."""
+  scenarios: tuple[str, ...] = TABLE1_SCENARIOS
+  """Scenario names (``focusnav view-scenario`` lists them); the six Fig. 11 scenes
+  are slope-22 stairs-16cm flat-boxes slope-dynamic slope-boxes stairs-boxes."""
+  episodes: int = 100
+  """Episodes per scenario, per checkpoint and per evaluation seed."""
+  seeds: tuple[int, ...] = (0,)
+  """Evaluation seeds (each gives its own episodes)."""
+  num_envs: int = 16
+  """Parallel envs; the episodes do not depend on it."""
+  num_rows: int = 5
+  """Terrain rows of each scenario's world (part of the episodes' identity)."""
+  goal_distance: tuple[float, float] | None = None
+  """Override the goal distance range [m] (shorter episodes for quick CPU checks;
+  part of the episodes' identity)."""
+  out: str = "runs/evaluate"
+  """Output folder: episodes.jsonl, summary.json, table.{md,csv,tex}, fig11.png."""
+  reference: Literal["none", "paper"] = "none"
+  """``paper`` adds the paper's Table 1 rows, labelled as the paper's."""
+  backend: str | None = None
+  """Physics backend (warp or mujoco-c); default mujoco-c on a CPU, warp on a GPU."""
+  device: str | None = None
+
+
+@dataclass
+class PolicySpec:
+  method: str
+  paths: list[str] = field(default_factory=list)
+
+
+def parse_policies(specs: tuple[str, ...]) -> list[PolicySpec]:
+  """``METHOD=PATH[,PATH...]`` -> specs; a clear error for a malformed one or a file
+  that does not exist."""
+  from focusnav.evaluation.policies import SCRIPTED
+
+  if not specs:
+    raise ValueError("no --policy given: pass METHOD=PATH[,PATH...] at least once")
+  out, seen = [], set()
+  for spec in specs:
+    method, sep, paths = spec.partition("=")
+    if not sep or not method or not paths:
+      raise ValueError(f"--policy {spec!r}: expected METHOD=PATH[,PATH...]")
+    if method in seen:
+      raise ValueError(f"--policy: method {method!r} given twice")
+    seen.add(method)
+    items = [p for p in paths.split(",") if p]
+    for p in items:
+      if not p.startswith("scripted:") and not Path(p).is_file():
+        raise FileNotFoundError(f"--policy {method}: no such file {p}")
+      if p.startswith("scripted:") and not any(
+        p[9:] == s or (s == "fall@N" and p[9:].startswith("fall@")) for s in SCRIPTED
+      ):
+        raise ValueError(
+          f"--policy {method}: unknown {p}; valid: {', '.join(SCRIPTED)}"
+        )
+    out.append(PolicySpec(method, items))
+  return out
+
+
+def _identity(cfg: EvaluateConfig) -> dict:
+  """What the episodes depend on besides the seed and the index."""
+  return {
+    "num_rows": cfg.num_rows,
+    "goal_distance": list(cfg.goal_distance) if cfg.goal_distance else None,
+  }
+
+
+def _check_identity(out: Path, cfg: EvaluateConfig) -> None:
+  import json
+
+  from focusnav.io import write_json
+
+  path = out / IDENTITY
+  ident = _identity(cfg)
+  if path.is_file():
+    stored = json.loads(path.read_text()).get("identity")
+    if stored != ident:
+      diff = {k: (stored.get(k), v) for k, v in ident.items() if stored.get(k) != v}
+      raise ValueError(
+        f"{out} holds episodes of another world setting {diff} (stored, asked); "
+        "use another --out"
+      )
+  write_json({"identity": ident, "config": asdict(cfg)}, path)
+
+
+def scenario_cfg(cfg: EvaluateConfig, scenario: str, student: bool, backend: str):
+  """The env config of one scenario for this evaluation."""
+  from focusnav.tasks.nav.env_cfgs import GOAL, scenario_env_cfg
+
+  env_cfg = scenario_env_cfg(
+    scenario, num_envs=cfg.num_envs, num_rows=cfg.num_rows, student=student
+  )
+  env_cfg.sim.backend = backend
+  # The robot's randomised physics (friction, encoder bias, COM) is drawn per episode
+  # at its seeded reset, not once per env at startup: the episode then fixes it, as
+  # it fixes the start and goal, whatever env runs it.
+  for term in env_cfg.events.values():
+    if term.mode == "startup":
+      term.mode = "reset"
+  if cfg.goal_distance is not None:
+    env_cfg.commands[GOAL].distance_range = tuple(cfg.goal_distance)
+  return env_cfg
+
+
+def evaluate_in_env(
+  env,
+  policy,
+  *,
+  method: str,
+  checkpoint: int,
+  checkpoint_path: str,
+  scenario: str,
+  seed: int,
+  episodes: int,
+  done: set[int],
+  writer,
+  bar=None,
+) -> int:
+  """Run one (policy, scenario, seed) in an open env, appending each new record to
+  ``writer``; returns the records written."""
+  from focusnav.evaluation.episodes import EpisodePlan
+  from focusnav.evaluation.harness import num_tiles, run_episodes
+
+  plan = EpisodePlan(
+    seed=seed,
+    num_episodes=episodes,
+    num_envs=env.num_envs,
+    num_tiles=num_tiles(env),
+    skip=frozenset(done),
+  )
+  tags = {
+    "method": method,
+    "checkpoint": checkpoint,
+    "checkpoint_path": checkpoint_path,
+    "scenario": scenario,
+    "seed": seed,
+  }
+  start = bar.n if bar is not None else 0
+
+  def record(r: dict) -> None:
+    writer.write({**tags, **r})
+
+  def progress(n: int) -> None:
+    if bar is not None:
+      bar.update_to(start + n)
+
+  return run_episodes(env, policy, plan, record, progress)
+
+
+def run_evaluate(cfg: EvaluateConfig) -> dict:
+  """Evaluate; returns the summary (also in ``out/summary.json``) and writes the
+  table and, when a Fig. 11 scene was run, ``fig11.png``.
+
+  Raises:
+    ValueError, FileNotFoundError, CheckpointMismatchError: Bad scenario, policy spec,
+      file or a policy that does not fit its task.
+  """
+  from focusnav.evaluation.fig11 import plot_fig11
+  from focusnav.evaluation.policies import load_policy
+  from focusnav.evaluation.records import RecordWriter, read_records
+  from focusnav.evaluation.table import (
+    FIG11_SCENES,
+    summarize,
+    table_csv,
+    table_latex,
+    table_markdown,
+    with_paper_reference,
+  )
+  from focusnav.io import write_json
+  from focusnav.progress import CountBar
+  from focusnav.terrains.presets import SCENARIOS
+  from focusnav.workflows.common import build_env
+
+  for sc in cfg.scenarios:
+    if sc not in SCENARIOS:
+      raise ValueError(f"unknown scenario {sc!r}; valid: {', '.join(SCENARIOS)}")
+  if cfg.episodes < 1 or cfg.num_envs < 1 or not cfg.seeds:
+    raise ValueError("--episodes and --num-envs must be positive, --seeds non-empty")
+  specs = parse_policies(cfg.policy)
+  device = cfg.device or default_device()
+  backend = cfg.backend or ("mujoco-c" if device == "cpu" else "warp")
+  out = Path(cfg.out)
+  out.mkdir(parents=True, exist_ok=True)
+  _check_identity(out, cfg)
+  records_path = out / RECORDS
+  existing = read_records(records_path, repair=True)
+  done: dict[tuple, set[int]] = {}
+  for r in existing:
+    key = (r["method"], r["checkpoint"], r["scenario"], r["seed"])
+    done.setdefault(key, set()).add(r["episode"])
+
+  # Load every policy first: a bad file fails before minutes of building worlds.
+  policies = {
+    (s.method, i): load_policy(p, device) for s in specs for i, p in enumerate(s.paths)
+  }
+  total = len(policies) * len(cfg.scenarios) * len(cfg.seeds) * cfg.episodes
+  already = sum(
+    len({j for j in done.get((m, i, sc, seed), set()) if j < cfg.episodes})
+    for (m, i) in policies
+    for sc in cfg.scenarios
+    for seed in cfg.seeds
+  )
+  t0 = time.time()
+  with RecordWriter(records_path) as writer, CountBar(total, "episodes") as bar:
+    bar.update_to(already)
+    for sc in cfg.scenarios:
+      for world in ("oracle", "student"):
+        todo = [k for k, p in policies.items() if p.world == world]
+        if not todo:
+          continue
+        missing = [
+          (k, seed)
+          for k in todo
+          for seed in cfg.seeds
+          if len({j for j in done.get((*k, sc, seed), set()) if j < cfg.episodes})
+          < cfg.episodes
+        ]
+        if not missing:
+          continue
+        env = build_env(scenario_cfg(cfg, sc, world == "student", backend), device)
+        try:
+          for (method, i), seed in missing:
+            spec = next(s for s in specs if s.method == method)
+            evaluate_in_env(
+              env,
+              policies[(method, i)],
+              method=method,
+              checkpoint=i,
+              checkpoint_path=spec.paths[i],
+              scenario=sc,
+              seed=seed,
+              episodes=cfg.episodes,
+              done=done.get((method, i, sc, seed), set()),
+              writer=writer,
+              bar=bar,
+            )
+        finally:
+          env.close()
+
+  records = [
+    r
+    for r in read_records(records_path)
+    if r["episode"] < cfg.episodes
+    and r["scenario"] in cfg.scenarios
+    and r["seed"] in cfg.seeds
+    and (r["method"], r["checkpoint"]) in policies
+  ]
+  summary = summarize(records)
+  table = with_paper_reference(summary) if cfg.reference == "paper" else summary
+  (out / "table.md").write_text(table_markdown(table))
+  (out / "table.csv").write_text(table_csv(table))
+  (out / "table.tex").write_text(table_latex(table))
+  result = {
+    "summary": summary,
+    "episodes": len(records),
+    "wall_time_s": round(time.time() - t0, 1),
+    "device": device,
+    "backend": backend,
+    "policies": {s.method: s.paths for s in specs},
+  }
+  if any(sc in FIG11_SCENES for sc in cfg.scenarios):
+    result["fig11"] = str(plot_fig11(summary, out / "fig11.png"))
+  write_json(result, out / "summary.json")
+  return result

@@ -1,0 +1,456 @@
+"""``focusnav evaluate``: episode plans, the harness with scripted policies of known
+outcome, records, resume and the table writers."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from focusnav.evaluation.episodes import EpisodePlan
+from focusnav.evaluation.harness import num_tiles, run_episodes
+from focusnav.evaluation.policies import (
+  FallAtStep,
+  OnnxStudentPolicy,
+  StandStill,
+  StudentTorchPolicy,
+  TeleportToGoal,
+  load_policy,
+)
+from focusnav.evaluation.records import RecordWriter, read_records
+from focusnav.evaluation.table import (
+  summarize,
+  table_csv,
+  table_latex,
+  table_markdown,
+  with_paper_reference,
+)
+from focusnav.io import CheckpointMismatchError
+from focusnav.workflows.evaluate import (
+  EvaluateConfig,
+  evaluate_in_env,
+  parse_policies,
+  run_evaluate,
+  scenario_cfg,
+)
+
+# --- episode plans (pure) -------------------------------------------------------------
+
+
+def test_each_env_runs_its_own_quota_and_episodes_do_not_depend_on_the_env_count():
+  a = EpisodePlan(seed=3, num_episodes=10, num_envs=4, num_tiles=6)
+  b = EpisodePlan(seed=3, num_episodes=10, num_envs=2, num_tiles=6)
+  assert a.quota == 3 and b.quota == 5
+  assert [a.env_episodes(e) for e in range(4)] == [[0, 1, 2], [3, 4, 5], [6, 7, 8], [9]]
+  assert a.pending == b.pending == list(range(10))
+  assert [a.tile(j) for j in range(10)] == [b.tile(j) for j in range(10)]
+  assert sorted(a.tile(j) for j in range(6)) == list(range(6))  # tiles evenly covered
+  assert a.episode_seed(7) == b.episode_seed(7) != a.episode_seed(8)
+  assert EpisodePlan(seed=4, num_episodes=10, num_envs=4, num_tiles=6).episode_seed(
+    7
+  ) != (a.episode_seed(7))
+  # Env 3's one episode, then spares whose seeds are never a counted episode's.
+  assert a.next_episode(3)[0] == 9
+  spares = [a.next_episode(3) for _ in range(3)]
+  assert all(j is None for j, _, _ in spares)
+  counted = {a.episode_seed(j) for j in range(10_000)}
+  assert not counted & {s for _, _, s in spares}
+
+
+def test_a_resumed_plan_skips_the_recorded_episodes():
+  plan = EpisodePlan(
+    seed=0, num_episodes=6, num_envs=2, num_tiles=4, skip=frozenset({0, 4})
+  )
+  assert plan.pending == [1, 2, 3, 5]
+  assert plan.next_episode(0)[0] == 1
+  assert plan.next_episode(1)[0] == 3
+  with pytest.raises(ValueError, match="positive"):
+    EpisodePlan(seed=0, num_episodes=0, num_envs=2, num_tiles=4)
+
+
+# --- records ---------------------------------------------------------------------------
+
+
+def test_records_survive_an_interrupted_write(tmp_path):
+  path = tmp_path / "episodes.jsonl"
+  with RecordWriter(path) as w:
+    w.write({"episode": 0})
+    w.write({"episode": 1})
+  with path.open("a") as f:
+    f.write('{"episode": 2, "succ')  # killed mid-line
+  assert [r["episode"] for r in read_records(path, repair=True)] == [0, 1]
+  with RecordWriter(path) as w:
+    w.write({"episode": 2})
+  assert [r["episode"] for r in read_records(path)] == [0, 1, 2]
+  path.write_text('{"episode": 0}\nnot json\n{"episode": 1}\n')
+  with pytest.raises(ValueError, match=r"episodes.jsonl:2"):
+    read_records(path)
+
+
+# --- summaries and tables (pure) -----------------------------------------------------
+
+
+def _rec(method, scenario, checkpoint, seed, **m):
+  base = {"success": 0.0, "success_collision_free": 0.0, "traverse_rate": 0.0}
+  base |= {"collision_frequency": 0.0, "stability": 0.5}
+  return {
+    "method": method,
+    "scenario": scenario,
+    "checkpoint": checkpoint,
+    "seed": seed,
+    **(base | m),
+  }
+
+
+def test_the_spread_is_over_training_seeds_when_there_are_several():
+  records = [
+    # checkpoint 0: success 1, 1 -> 100 %; checkpoint 1: 1, 0 -> 50 %.
+    _rec("focusnav", "flat-static", 0, 0, success=1.0),
+    _rec("focusnav", "flat-static", 0, 0, success=1.0),
+    _rec("focusnav", "flat-static", 1, 0, success=1.0),
+    _rec("focusnav", "flat-static", 1, 0, success=0.0),
+    # One checkpoint, two evaluation seeds: stability 0.2 / 0.6 -> 0.4 +- 0.2.
+    _rec("gallant", "flat-static", 0, 0, stability=0.2),
+    _rec("gallant", "flat-static", 0, 1, stability=0.6),
+  ]
+  s = summarize(records)
+  ours = s["focusnav"]["flat-static"]
+  assert ours["spread_over"] == "training seeds" and ours["checkpoints"] == 2
+  assert ours["success"] == {"mean": 75.0, "std": 25.0, "n": 2}
+  theirs = s["gallant"]["flat-static"]
+  assert theirs["spread_over"] == "evaluation seeds"
+  assert theirs["stability"]["mean"] == pytest.approx(0.4)
+  assert theirs["stability"]["std"] == pytest.approx(0.2)
+
+
+HAND = {
+  "focusnav": {
+    "flat-static": {
+      "success": {"mean": 90.0, "std": 1.0, "n": 3},
+      "traverse_rate": {"mean": 95.0, "std": 2.0, "n": 3},
+      "collision_frequency": {"mean": 1.5, "std": 0.25, "n": 3},
+      "stability": {"mean": 0.8, "std": 0.05, "n": 3},
+      "spread_over": "training seeds",
+    }
+  },
+  "gallant": {
+    "flat-static": {
+      "success": {"mean": 80.0, "std": 3.0, "n": 3},
+      "traverse_rate": {"mean": 97.0, "std": 1.0, "n": 3},
+      "collision_frequency": {"mean": 2.0, "std": 0.5, "n": 3},
+      "stability": {"mean": 0.7, "std": 0.04, "n": 3},
+      "spread_over": "training seeds",
+    }
+  },
+}
+
+
+def test_table_writers_reproduce_a_hand_made_summary():
+  md = table_markdown(HAND).splitlines()
+  assert md[0].startswith("| Method | Flat E_success (%) | Flat E_traverse (%) |")
+  assert md[2] == "| **Static obstacles** | | | | | | | | |"
+  assert md[3] == (
+    "| Gallant | 80.00 ± 3.00 | **97.00 ± 1.00** | 2.00 ± 0.50 | 0.70 ± 0.04 | - | - | - | - |"
+  )
+  assert md[4] == (
+    "| FocusNav | **90.00 ± 1.00** | 95.00 ± 2.00 | **1.50 ± 0.25** | **0.80 ± 0.05** "
+    "| - | - | - | - |"
+  )
+  assert md[5].startswith("| **Dynamic obstacles** |")
+  assert md[-1] == "mean ± std over training seeds."
+  csv = table_csv(HAND).splitlines()
+  assert csv[0] == "method,scenario,metric,mean,std,n,spread_over"
+  assert csv[1] == "Gallant,flat-static,success,80.0000,3.0000,3,training seeds"
+  assert len(csv) == 1 + 2 * 4
+  tex = table_latex(HAND)
+  assert (
+    r"FocusNav & $\mathbf{90.00\pm1.00}$ & $95.00\pm2.00$ & $\mathbf{1.50\pm0.25}$"
+    in tex
+  )
+  assert r"\multicolumn{9}{l}{\textbf{Dynamic Obstacle Environment}}\\" in tex
+  # The paper's rows are labelled as such and never take the bold.
+  ref = table_markdown(with_paper_reference(HAND))
+  assert (
+    "| FocusNav (paper) | 97.54 ± 0.35 | 98.88 ± 0.52 | 1.42 ± 0.05 | 0.88 ± 0.02 |"
+    in ref
+  )
+  assert "**97.54" not in ref
+
+
+# --- policies and bad input --------------------------------------------------------------
+
+
+def test_bad_policy_specs_and_files_are_clear_errors(tmp_path):
+  with pytest.raises(ValueError, match="METHOD=PATH"):
+    parse_policies(("focusnav",))
+  with pytest.raises(ValueError, match="no --policy"):
+    parse_policies(())
+  with pytest.raises(FileNotFoundError, match="no such file"):
+    parse_policies((f"focusnav={tmp_path / 'missing.pt'}",))
+  with pytest.raises(ValueError, match="unknown scripted:dance"):
+    parse_policies(("x=scripted:dance",))
+  junk = tmp_path / "junk.pt"
+  torch.save({"weights": 1}, junk)
+  with pytest.raises(CheckpointMismatchError, match="neither"):
+    load_policy(str(junk))
+  with pytest.raises(ValueError, match="unknown scenario 'moon'"):
+    run_evaluate(
+      EvaluateConfig(
+        policy=("a=scripted:stand",), scenarios=("moon",), out=str(tmp_path)
+      )
+    )
+
+
+class _FakeEnv:
+  """What a student policy reads of an env: observations, sizes, device."""
+
+  def __init__(self, obs, num_actions=29):
+    self.obs, self.num_envs, self.num_actions, self.device = obs, 3, num_actions, "cpu"
+
+  def get_observations(self):
+    return self.obs
+
+
+def _student_obs(gen, cfg, num_points=200):
+  from focusnav.cloud_layout import CLOUD_CHANNELS
+
+  g = cfg.grid
+  cloud = torch.zeros(3, num_points, len(CLOUD_CHANNELS))
+  cloud[..., 0] = torch.empty(3, num_points).uniform_(*g.x_range, generator=gen)
+  cloud[..., 1] = torch.empty(3, num_points).uniform_(*g.y_range, generator=gen)
+  cloud[..., 2] = torch.empty(3, num_points).uniform_(*g.z_range, generator=gen)
+  cloud[..., 3] = 1.0
+  cloud[..., 4] = (torch.rand(3, num_points, generator=gen) > 0.5).float()
+  sizes = {
+    "base_ang_vel": 3,
+    "projected_gravity": 3,
+    "joint_pos": 29,
+    "joint_vel": 29,
+    "actions": 29,
+  }
+  group = {k: torch.randn(3, n, generator=gen) for k, n in sizes.items()}
+  group["command"] = torch.randn(3, 4, generator=gen)
+  group["cloud"] = cloud
+  return {"student": group}
+
+
+@pytest.mark.slow  # runs the ONNX exporter (about 10 s)
+def test_onnx_and_torch_students_act_alike_and_reset_the_gru_of_finished_envs(tmp_path):
+  from focusnav.deploy.onnx_export import export_onnx
+  from focusnav.models import StudentModelCfg, StudentPolicy
+  from focusnav.models.checkpoint import save_student
+
+  torch.manual_seed(0)
+  model = StudentPolicy(StudentModelCfg(method="focusnav"))
+  save_student(model, tmp_path / "s.pt")
+  export_onnx(model, tmp_path / "s.onnx", num_points=256)
+  torch_policy = load_policy(str(tmp_path / "s.pt"))
+  onnx_policy = load_policy(str(tmp_path / "s.onnx"))
+  assert isinstance(torch_policy, StudentTorchPolicy)
+  assert isinstance(onnx_policy, OnnxStudentPolicy)
+  gen = torch.Generator().manual_seed(1)
+  env = _FakeEnv(_student_obs(gen, model.cfg))
+  for p in (torch_policy, onnx_policy):
+    p.bind(env)
+  for step in range(4):
+    obs = _student_obs(gen, model.cfg)
+    a = torch_policy.act(obs)
+    b = onnx_policy.act(obs)
+    np.testing.assert_allclose(a.numpy(), b.numpy(), atol=1e-4)
+    dones = torch.tensor([step == 1, False, False])
+    torch_policy.reset(dones)
+    onnx_policy.reset(dones)
+    if step == 1:  # env 0 finished: its state is zero, the others' is not
+      assert torch_policy.hidden[0].abs().max() == 0
+      assert np.abs(onnx_policy.hidden[0]).max() == 0
+      assert torch_policy.hidden[1].abs().sum() > 0
+  # A student of another proprio size does not fit the task.
+  env.obs["student"]["joint_pos"] = torch.zeros(3, 12)
+  with pytest.raises(CheckpointMismatchError, match="S_p of"):
+    torch_policy.bind(env)
+
+
+# --- the harness in a simulated world -----------------------------------------------------
+
+pytest_sim = pytest.mark.slow
+
+
+GOALS = (1.0, 1.2)
+"""Short goals: short episodes."""
+
+
+def _env(num_envs: int):
+  from focusnav.workflows.common import build_env
+
+  cfg = EvaluateConfig(num_envs=num_envs, num_rows=2, goal_distance=GOALS)
+  return build_env(scenario_cfg(cfg, "flat-static", False, "mujoco-c"), "cpu")
+
+
+@pytest.fixture(scope="module")
+def env2():
+  env = _env(2)
+  yield env
+  env.close()
+
+
+def _run(env, policy, episodes=4, seed=0):
+  plan = EpisodePlan(
+    seed=seed, num_episodes=episodes, num_envs=env.num_envs, num_tiles=num_tiles(env)
+  )
+  out = []
+  run_episodes(env, policy, plan, out.append)
+  return sorted(out, key=lambda r: r["episode"])
+
+
+@pytest_sim
+def test_scripted_policies_give_their_known_metrics_on_identical_episodes(env2):
+  stand = _run(env2, StandStill(), episodes=2)
+  tele = _run(env2, TeleportToGoal(), episodes=2)
+  fall = _run(env2, FallAtStep(5), episodes=2)
+  step_dt = env2.unwrapped.step_dt
+  for records in (stand, tele, fall):
+    assert [r["episode"] for r in records] == [0, 1]
+  for s, t, f in zip(stand, tele, fall, strict=True):
+    # The same episode for every policy: start, goal, tile.
+    assert s["start_xy"] == t["start_xy"] == f["start_xy"]
+    assert s["goal_xy"] == t["goal_xy"] == f["goal_xy"]
+    assert s["tile"] == t["tile"] == f["tile"]
+    assert 0.3 < math.dist(s["start_xy"], s["goal_xy"]) <= GOALS[1] + 1e-3
+    # Held still: times out at T_max, never reaches the goal, upright and unmoving.
+    assert s["success"] == 0.0 and s["failed"] == 0.0
+    assert s["traverse_rate"] == pytest.approx(0.0, abs=1e-6)
+    assert s["stability"] > 0.999 and s["collision_frequency"] == 0.0
+    # Moved onto the goal at step 1: success, traverse 1, same duration.
+    assert t["success"] == 1.0 and t["success_collision_free"] == 1.0
+    assert t["traverse_rate"] == 1.0 and t["duration_s"] == pytest.approx(
+      s["duration_s"]
+    )
+    # Laid down at step 5: the episode ends on the next step as a fall.
+    assert f["failed"] == 1.0 and f["success"] == 0.0
+    assert f["duration_s"] == pytest.approx(6 * step_dt)
+  # Different episodes for different seeds.
+  other = _run(env2, FallAtStep(1), episodes=1, seed=1)
+  assert other[0]["start_xy"] != stand[0]["start_xy"]
+
+
+@pytest_sim
+def test_the_result_does_not_depend_on_how_many_envs_run(env2):
+  env4 = _env(4)
+  try:
+    four = _run(env4, FallAtStep(20), episodes=6)
+  finally:
+    env4.close()
+  two = _run(env2, FallAtStep(20), episodes=6)
+  keys = ("success", "traverse_rate", "stability", "duration_s", "geodesic0_m")
+  for a, b in zip(two, four, strict=True):
+    assert a["start_xy"] == b["start_xy"] and a["goal_xy"] == b["goal_xy"]
+    for k in keys:
+      assert a[k] == pytest.approx(b[k], rel=1e-6, abs=1e-7), k
+  assert summarize(
+    [{**r, "method": "m", "scenario": "s", "checkpoint": 0, "seed": 0} for r in two]
+  )["m"]["s"]["stability"]["mean"] == pytest.approx(
+    summarize(
+      [{**r, "method": "m", "scenario": "s", "checkpoint": 0, "seed": 0} for r in four]
+    )["m"]["s"]["stability"]["mean"],
+    rel=1e-5,
+  )
+
+
+class _CountingStub(FallAtStep):
+  """A recurrent stub: its state counts the steps it has seen since its last reset,
+  which must equal the env's step in the episode whenever it acts."""
+
+  def bind(self, env):
+    super().bind(env)
+    self.state = torch.zeros(env.num_envs)
+    self.mismatches = 0
+
+  def act(self, obs):
+    self.mismatches += int((self.state != self.base.episode_length_buf.float()).sum())
+    self.state += 1
+    return super().act(obs)
+
+  def reset(self, dones):
+    self.state[dones.bool()] = 0
+
+
+@pytest_sim
+def test_the_harness_resets_a_recurrent_policy_of_finished_envs(env2):
+  stub = _CountingStub(3)
+  _run(env2, stub, episodes=6)
+  assert stub.mismatches == 0
+
+
+@pytest_sim
+def test_an_interrupted_evaluation_resumes_without_duplicates(env2, tmp_path):
+  path = tmp_path / "episodes.jsonl"
+
+  class Interrupt(Exception):
+    pass
+
+  class Dying(RecordWriter):
+    def write(self, record):
+      super().write(record)
+      if len(read_records(self.path)) == 2:
+        raise Interrupt
+
+  kw = dict(
+    method="stand",
+    checkpoint=0,
+    checkpoint_path="scripted:fall@4",
+    scenario="flat-static",
+    seed=0,
+    episodes=5,
+  )
+  with Dying(path) as w, pytest.raises(Interrupt):
+    evaluate_in_env(env2, FallAtStep(4), done=set(), writer=w, **kw)
+  done = {r["episode"] for r in read_records(path)}
+  assert len(done) == 2
+  with RecordWriter(path) as w:
+    evaluate_in_env(env2, FallAtStep(4), done=done, writer=w, **kw)
+  episodes = [r["episode"] for r in read_records(path)]
+  assert sorted(episodes) == [0, 1, 2, 3, 4]
+
+
+@pytest_sim
+def test_evaluate_writes_records_summary_and_tables_and_resumes(tmp_path):
+  cfg = EvaluateConfig(
+    policy=("early=scripted:fall@3", "late=scripted:fall@9"),
+    scenarios=("flat-static",),
+    episodes=3,
+    num_envs=2,
+    num_rows=2,
+    goal_distance=GOALS,
+    out=str(tmp_path / "ev"),
+    reference="paper",
+  )
+  first = run_evaluate(cfg)
+  assert first["episodes"] == 2 * 3
+  s = first["summary"]
+  assert s["early"]["flat-static"]["success"]["mean"] == 0.0
+  assert s["late"]["flat-static"]["episodes"] == 3
+  out = tmp_path / "ev"
+  assert "FocusNav (paper)" in (out / "table.md").read_text()
+  assert (out / "table.tex").is_file() and (out / "table.csv").is_file()
+  again = run_evaluate(cfg)  # everything recorded: nothing reruns, same numbers
+  assert len(read_records(out / "episodes.jsonl")) == 6
+  assert again["summary"] == s
+  stored = json.loads((out / "summary.json").read_text())
+  assert stored["summary"] == json.loads(json.dumps(s))
+  cfg.num_rows = 3  # another world under the same folder is refused
+  with pytest.raises(ValueError, match="another world setting"):
+    run_evaluate(cfg)
+
+
+def test_fig11_draws_a_bar_group_per_scene(tmp_path):
+  from focusnav.evaluation.fig11 import plot_fig11
+
+  entry = {"success_collision_free": {"mean": 60.0, "std": 0.0, "n": 1}, "episodes": 15}
+  summary = {
+    "focusnav": {"slope-22": entry, "stairs-boxes": entry},
+    "gallant": {"slope-22": entry},
+  }
+  assert plot_fig11(summary, tmp_path / "f.png").stat().st_size > 5000
+  with pytest.raises(ValueError, match="no Fig. 11 scene"):
+    plot_fig11({"focusnav": {"flat-static": entry}}, tmp_path / "g.png")
