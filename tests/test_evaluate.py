@@ -454,3 +454,138 @@ def test_fig11_draws_a_bar_group_per_scene(tmp_path):
   assert plot_fig11(summary, tmp_path / "f.png").stat().st_size > 5000
   with pytest.raises(ValueError, match="no Fig. 11 scene"):
     plot_fig11({"focusnav": {"flat-static": entry}}, tmp_path / "g.png")
+
+
+# --- recorded episodes, analysis figures and the report ----------------------------------
+
+
+@pytest_sim
+def test_recorded_episodes_hold_every_step_of_the_counted_episodes(env2, tmp_path):
+  from focusnav.evaluation.recorder import RolloutRecorder, load_rollout
+
+  tags = {"scenario": "flat-static", "method": "fall", "checkpoint": 0, "seed": 0}
+  rec = RolloutRecorder(tmp_path, tags, env_ids=(0, 1), episodes=1)
+  plan = EpisodePlan(seed=0, num_episodes=4, num_envs=2, num_tiles=num_tiles(env2))
+  records = {}
+  run_episodes(
+    env2, FallAtStep(5), plan, lambda r: records.update({r["episode"]: r}), recorder=rec
+  )
+  # Env 0 runs episodes 0, 1 and env 1 runs 2, 3: the first of each is recorded.
+  assert sorted(p.name for p in rec.written) == [
+    "fall_0_flat-static_s0_e0000.npz",
+    "fall_0_flat-static_s0_e0002.npz",
+  ]
+  r = load_rollout(tmp_path / "fall_0_flat-static_s0_e0002.npz")
+  assert r["episode"] == 2 and r["metrics"]["failed"] == 1.0
+  assert list(r["t"]) == [0, 1, 2, 3, 4, 5]  # six actions, the sixth step ends it
+  np.testing.assert_allclose(r["robot_xyz"][0, :2], records[2]["start_xy"], atol=1e-4)
+  np.testing.assert_allclose(r["goal_xy"], records[2]["goal_xy"])
+  assert r["stability"].shape == (6,) and r["stability"].max() <= 1.0
+  assert r["heights"].shape == r["pillars"].shape and r["extent"].shape == (4,)
+
+
+def _synthetic_rollout(path, method, gate, stability, scenario="stairs-16cm"):
+  """A recorded episode written by hand: the robot walks along x over a 10 m tile."""
+  t = len(stability)
+  x = np.linspace(-4.0, 4.0, t)
+  grid = np.array([-1.0, 4.0, -2.0, 2.0], dtype=np.float32)
+  arrays = dict(
+    scenario=np.asarray(scenario),
+    method=np.asarray(method),
+    checkpoint=np.asarray(0),
+    seed=np.asarray(0),
+    episode=np.asarray(0),
+    metrics_json=np.asarray(json.dumps({"success": 1.0, "traverse_rate": 1.0})),
+    t=np.arange(t),
+    robot_xyz=np.stack([x, np.zeros(t), np.full(t, 0.8)], axis=1),
+    robot_yaw=np.zeros(t),
+    stability=np.asarray(stability, dtype=float),
+    obstacles_xy=np.zeros((t, 1, 2)),
+    start_xy=np.array([-4.0, 0.0]),
+    goal_xy=np.array([4.0, 0.0]),
+    heights=np.zeros((20, 20)),
+    pillars=np.zeros((20, 20), dtype=bool),
+    extent=np.array([-5.0, 5.0, -5.0, 5.0]),
+    traversability=np.ones((t, 8, 8), dtype=np.float16),
+    waypoints=np.tile(np.array([[0.5, 0.0], [1.0, 0.0], [1.5, 0.0]]), (t, 1, 1)),
+    attention=np.full((t, 3, 4), 0.25, dtype=np.float16),
+    patch_centres=np.array([[0.0, -1.0], [0.0, 1.0], [2.0, -1.0], [2.0, 1.0]]),
+    grid=grid,
+  )
+  if gate is not None:
+    arrays["gate"] = np.asarray(gate, dtype=float)
+  np.savez_compressed(path, **arrays)
+
+
+def test_analysis_figures_and_numbers_from_hand_written_rollouts(tmp_path):
+  from focusnav.evaluation.analysis import (
+    draw_all,
+    load_rollouts,
+    stability_vs_gate,
+    truncation_map,
+  )
+
+  folder = tmp_path / "rollouts"
+  folder.mkdir()
+  # FocusNav: gate open on the first half of the path (x < 0), closed on the second.
+  gate = [1.0] * 10 + [0.0] * 10
+  _synthetic_rollout(folder / "a.npz", "focusnav", gate, [0.8] * 20)
+  _synthetic_rollout(folder / "b.npz", "wgsca_only", None, [0.6] * 20)
+  rollouts = load_rollouts(folder)
+  rate, visits, ext = truncation_map(rollouts, cell=5.0)
+  assert ext == (-5.0, 5.0, -5.0, 5.0) and visits.sum() == 20
+  # Row = y cell (all at y = 0 -> the upper one), column = x cell.
+  assert rate[1, 0] == 0.0 and rate[1, 1] == 1.0 and np.isnan(rate[0]).all()
+  v = stability_vs_gate(rollouts)["stairs-16cm"]
+  assert v["improvement_pct"] == pytest.approx(100 * (0.8 - 0.6) / 0.6)
+  assert v["truncation_rate"] == 0.5
+  made = draw_all(folder, tmp_path / "figures")
+  assert set(made) == {"tracks", "fig6a", "fig7", "fig8", "fig9a", "fig9b"}
+  for files in made.values():
+    for f in files:
+      assert (tmp_path / "figures" / f.split("/")[-1]).stat().st_size > 5000
+
+
+def test_the_report_is_one_self_contained_page(tmp_path):
+  from html.parser import HTMLParser
+
+  from focusnav.evaluation.fig11 import plot_fig11
+  from focusnav.evaluation.report import write_report
+
+  entry = {"success_collision_free": {"mean": 60.0, "std": 0.0, "n": 1}, "episodes": 15}
+  fig = plot_fig11({"focusnav": {"slope-22": entry}}, tmp_path / "fig11.png")
+  path = write_report(
+    tmp_path,
+    with_paper_reference(HAND),
+    {"fig11": [str(fig)]},
+    {"episodes": 15},
+    note="CPU",
+  )
+
+  class Parser(HTMLParser):
+    def __init__(self):
+      super().__init__()
+      self.images, self.rows, self.cells, self.links = [], 0, [], []
+      self._in_td = False
+
+    def handle_starttag(self, tag, attrs):
+      a = dict(attrs)
+      if tag == "img":
+        self.images.append(a["src"])
+      if tag == "tr":
+        self.rows += 1
+      if tag in ("link", "script") or (tag == "a" and "href" in a):
+        self.links.append(a)
+      self._in_td = tag in ("td", "b")
+
+    def handle_data(self, data):
+      if self._in_td and data.strip():
+        self.cells.append(data.strip())
+
+  p = Parser()
+  p.feed(path.read_text())
+  assert len(p.images) == 1 and p.images[0].startswith("data:image/png;base64,")
+  assert not p.links  # nothing fetched from elsewhere
+  # 2 header rows + per block (2): a block row, 2 methods and 4 paper rows.
+  assert p.rows == 2 + 2 * (1 + 2 + 4)
+  assert "90.00 ± 1.00" in p.cells and "FocusNav (paper)" in p.cells

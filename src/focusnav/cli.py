@@ -36,6 +36,8 @@ verbs:
                                 held-out traversability and waypoint metrics (+ Fig. 6)
   evaluate --policy METHOD=PATH[,PATH] [--scenarios ...] [--episodes N] [--seeds S ...]
                                 Table 1 / Fig. 11: per-episode records, summary, tables
+  analyze DIR [--reference paper]
+                                redraw an evaluation's tables, figures and report.html
   bench NAME [--json PATH]      benchmarks: """
   + ", ".join(BENCHES)
   + "\n"
@@ -251,6 +253,21 @@ def evaluate_main(argv: list[str]) -> None:
   print(f"[focusnav] wrote {cfg.out}: episodes.jsonl, summary.json, table.md/.csv/.tex")
 
 
+def analyze_main(argv: list[str]) -> None:
+  from focusnav.workflows.evaluate import write_outputs
+
+  if len(argv) < 1 or argv[0].startswith("-"):
+    print("usage: focusnav analyze EVALUATION_DIR [--reference paper]")
+    raise SystemExit(2)
+  reference = "paper" if "--reference" in argv and "paper" in argv else "none"
+  try:
+    figures = write_outputs(argv[0], reference=reference)
+  except (FileNotFoundError, ValueError) as exc:
+    _fail(str(exc), code=1)
+  count = sum(len(v) for v in figures.values())
+  print(f"[focusnav] {argv[0]}: tables, {count} figures, report.html")
+
+
 def curves_main(argv: list[str]) -> None:
   from focusnav.evaluation.curves import plot_curves
 
@@ -285,6 +302,7 @@ VERBS = {
   "pretrain": pretrain_main,
   "evaluate-perception": evaluate_perception_main,
   "evaluate": evaluate_main,
+  "analyze": analyze_main,
   "bench": bench_main,
 }
 

@@ -96,6 +96,7 @@ def run_episodes(
   on_episode: Callable[[dict], None],
   progress: Callable[[int], None] | None = None,
   on_step: Callable[[object, EvalPolicy, torch.Tensor], None] | None = None,
+  recorder=None,
 ) -> int:
   """Roll ``policy`` out in ``env`` (an ``RslRlVecEnvWrapper``) until every pending
   episode of ``plan`` has finished; returns how many were recorded.
@@ -105,7 +106,9 @@ def run_episodes(
       command's episode metrics plus ``episode``, ``env``, ``episode_seed``, ``tile``,
       ``start_xy`` and ``goal_xy`` (world frame [m]).
     progress: Called with the number of counted episodes finished so far.
-    on_step: Called after every env step with (env, policy, dones), for recorders.
+    on_step: Called after every env step with (env, policy, dones).
+    recorder: A ``focusnav.evaluation.recorder.RolloutRecorder``: given the state and
+      the policy's output before every step, and each counted episode as it ends.
 
   Raises:
     RuntimeError: The episodes did not finish in the step budget (an episode that
@@ -119,6 +122,8 @@ def run_episodes(
     if record["episode"] in wanted and record["episode"] not in done:
       done.add(record["episode"])
       on_episode(record)
+      if recorder is not None:
+        recorder.finish(env_id, record)
       if progress is not None:
         progress(len(done))
 
@@ -138,6 +143,8 @@ def run_episodes(
         actions = policy.act(obs)
         if not bool(torch.isfinite(actions).all()):
           raise RuntimeError("the policy returned NaN or infinite actions")
+        if recorder is not None:
+          recorder.step(env, policy, resets.running, obs)
         obs, _, dones, _ = env.step(actions)
         policy.reset(dones)
         if on_step is not None:

@@ -158,7 +158,7 @@ def _display(method: str) -> str:
   return METHOD_NAMES.get(method, method)
 
 
-def _best(summary: dict, scenario: str, metric: str) -> float | None:
+def best_value(summary: dict, scenario: str, metric: str) -> float | None:
   """Best mean of ``metric`` on ``scenario`` among this run's methods (not the paper's
   rows), or None when no method has it."""
   vals = [
@@ -182,7 +182,7 @@ def _cell(
   if entry is None:
     return None
   text = f"{entry['mean']:.2f} ± {entry['std']:.2f}"
-  best = _best(summary, scenario, metric)
+  best = best_value(summary, scenario, metric)
   if (
     best is not None
     and not method.endswith(PAPER_SUFFIX)
@@ -192,7 +192,7 @@ def _cell(
   return text
 
 
-def _row_order(summary: dict) -> list[str]:
+def row_order(summary: dict) -> list[str]:
   order = list(METHOD_NAMES)
   ours = sorted(
     (m for m in summary if not m.endswith(PAPER_SUFFIX)),
@@ -224,7 +224,7 @@ def table_markdown(summary: dict) -> str:
   lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
   for block, cols in TABLE1_LAYOUT:
     lines.append(f"| **{block} obstacles** |" + " |" * (len(head) - 1))
-    for method in _row_order(summary):
+    for method in row_order(summary):
       cells = [
         _cell(summary, method, sc, m, "**{}**") or "-"
         for _, sc in cols
@@ -240,7 +240,7 @@ def table_csv(summary: dict) -> str:
   buf = io.StringIO()
   writer = csv.writer(buf, lineterminator="\n")
   writer.writerow(["method", "scenario", "metric", "mean", "std", "n", "spread_over"])
-  for method in _row_order(summary):
+  for method in row_order(summary):
     for _, cols in TABLE1_LAYOUT:
       for _, sc in cols:
         entry = summary[method].get(sc)
@@ -280,7 +280,7 @@ def table_latex(summary: dict) -> str:
       rf"\multicolumn{{9}}{{l}}{{\textbf{{{block} Obstacle Environment}}}}\\",
       r"\cmidrule{1-9}",
     ]
-    for method in _row_order(summary):
+    for method in row_order(summary):
       cells = []
       for _, sc in cols:
         for m in TABLE_METRICS:
@@ -298,7 +298,7 @@ def format_summary(summary: dict) -> str:
   metrics = (*TABLE_METRICS, "success_collision_free")
   head = ["method", "scenario", *metrics, "episodes", "spread over"]
   rows = [head]
-  for method in _row_order(summary):
+  for method in row_order(summary):
     for sc, e in summary[method].items():
       rows.append(
         [

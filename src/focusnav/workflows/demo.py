@@ -20,7 +20,8 @@ DISCLAIMER = (
 
 @dataclass
 class DemoConfig:
-  """Small CPU demo: train the oracle briefly, then play one episode per scenario."""
+  """Small CPU demo: train the oracle briefly, then evaluate one episode per scenario
+  (with a held-still robot beside it) and write ``report.html``."""
 
   num_envs: int = 4
   """Training envs."""
@@ -42,19 +43,17 @@ class DemoConfig:
 
 
 def run_demo(cfg: DemoConfig) -> Path:
-  """Train briefly on the rough world, then play one episode in each scenario.
+  """Train briefly on the rough world, then evaluate one episode in each scenario.
 
-  Returns the run directory: one top-down PNG per scenario, ``metrics.json`` and the
-  training run under ``train/``.
+  Returns the run directory: ``metrics.json``, the training run under ``train/`` and
+  the evaluation under ``evaluate/`` (tables, top-down tracks, ``report.html``).
   """
   from mjlab.tasks.registry import load_env_cfg, load_rl_cfg
 
-  from focusnav.evaluation.rollout import format_table, summarize
-  from focusnav.evaluation.topdown import plot_topdown, tile_heightmap
+  from focusnav.evaluation.table import format_summary
   from focusnav.learning.checkpoint import checkpoints_in
   from focusnav.tasks.nav import ORACLE_ROUGH
-  from focusnav.tasks.nav.env_cfgs import GOAL, scenario_env_cfg
-  from focusnav.workflows.play import play
+  from focusnav.workflows.evaluate import EvaluateConfig, run_evaluate, write_outputs
   from focusnav.workflows.train import TrainConfig, run_train
 
   t0 = time.time()
@@ -80,40 +79,32 @@ def run_demo(cfg: DemoConfig) -> Path:
   run_dir = run_train(ORACLE_ROUGH, train)
   checkpoint = checkpoints_in(run_dir)[-1]
 
-  rows, figures = {}, {}
-  for i, name in enumerate(cfg.scenarios, start=1):
-    print(f"[demo] 2/2 scenario {i}/{len(cfg.scenarios)}: {name}")
-    sc_cfg = scenario_env_cfg(name, num_envs=1, num_rows=2)
-    sc_cfg.sim.backend = backend
-    episodes, track, env = play(
-      ORACLE_ROUGH, sc_cfg, train.agent, str(checkpoint), 1, device
+  print(f"[demo] 2/2 evaluating it on {len(cfg.scenarios)} scenarios (1 episode each)")
+  evaluation = run_evaluate(
+    EvaluateConfig(
+      policy=(f"oracle={checkpoint}", "stand=scripted:stand"),
+      scenarios=tuple(cfg.scenarios),
+      episodes=1,
+      num_envs=1,
+      num_rows=2,
+      out=str(out / "evaluate"),
+      backend=backend,
+      device=device,
     )
-    base = env.unwrapped
-    half = base.command_manager.get_term(GOAL).cfg.tile_half
-    heights, pillars, extent = tile_heightmap(base, 0, half)
-    env.close()
-    png = out / f"{name}.png"
-    ep = episodes[0]
-    title = (
-      f"{name}: success {ep['success']:.0f}, traverse {100 * ep['traverse_rate']:.0f} %, "
-      f"{ep['duration_s']:.1f} s"
-    )
-    plot_topdown(png, heights, pillars, extent, track, title)
-    rows[name] = summarize(episodes)
-    figures[name] = png.name
-
+  )
+  write_outputs(out / "evaluate", note=DISCLAIMER.replace("\n", " "))
   metrics = {
     "note": DISCLAIMER,
     "checkpoint": str(checkpoint),
     "iterations": cfg.iterations,
     "num_envs": cfg.num_envs,
     "device": device,
-    "scenarios": rows,
-    "figures": figures,
+    "summary": evaluation["summary"],
+    "report": str(out / "evaluate" / "report.html"),
     "wall_time_s": round(time.time() - t0, 1),
   }
   write_json(metrics, out / "metrics.json")
-  print(format_table(rows))
+  print(format_summary(evaluation["summary"]))
   print(DISCLAIMER)
-  print(f"[demo] wrote {out} ({metrics['wall_time_s']} s)")
+  print(f"[demo] wrote {out} ({metrics['wall_time_s']} s); open {metrics['report']}")
   return out

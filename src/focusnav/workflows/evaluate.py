@@ -17,6 +17,9 @@ from focusnav.evaluation.table import TABLE1_SCENARIOS
 from focusnav.workflows.common import default_device
 
 RECORDS = "episodes.jsonl"
+ROLLOUTS = "rollouts"
+"""Per-step records of the recorded episodes (``focusnav.evaluation.recorder``)."""
+FIGURES = "figures"
 IDENTITY = "evaluate.json"
 
 
@@ -46,6 +49,13 @@ class EvaluateConfig:
   """Output folder: episodes.jsonl, summary.json, table.{md,csv,tex}, fig11.png."""
   reference: Literal["none", "paper"] = "none"
   """``paper`` adds the paper's Table 1 rows, labelled as the paper's."""
+  record_envs: int = 1
+  """Envs whose episodes are recorded step by step for the analysis figures (the
+  first ones; 0 = none)."""
+  record_episodes: int = 1
+  """Counted episodes recorded per recorded env, per policy, scenario and seed."""
+  record_cloud: bool = True
+  """Store the observed cloud in the records (about 40 kB per step)."""
   backend: str | None = None
   """Physics backend (warp or mujoco-c); default mujoco-c on a CPU, warp on a GPU."""
   device: str | None = None
@@ -144,6 +154,7 @@ def evaluate_in_env(
   done: set[int],
   writer,
   bar=None,
+  recorder=None,
 ) -> int:
   """Run one (policy, scenario, seed) in an open env, appending each new record to
   ``writer``; returns the records written."""
@@ -173,7 +184,7 @@ def evaluate_in_env(
     if bar is not None:
       bar.update_to(start + n)
 
-  return run_episodes(env, policy, plan, record, progress)
+  return run_episodes(env, policy, plan, record, progress, recorder=recorder)
 
 
 def run_evaluate(cfg: EvaluateConfig) -> dict:
@@ -184,17 +195,10 @@ def run_evaluate(cfg: EvaluateConfig) -> dict:
     ValueError, FileNotFoundError, CheckpointMismatchError: Bad scenario, policy spec,
       file or a policy that does not fit its task.
   """
-  from focusnav.evaluation.fig11 import plot_fig11
   from focusnav.evaluation.policies import load_policy
+  from focusnav.evaluation.recorder import RolloutRecorder
   from focusnav.evaluation.records import RecordWriter, read_records
-  from focusnav.evaluation.table import (
-    FIG11_SCENES,
-    summarize,
-    table_csv,
-    table_latex,
-    table_markdown,
-    with_paper_reference,
-  )
+  from focusnav.evaluation.table import summarize
   from focusnav.io import write_json
   from focusnav.progress import CountBar
   from focusnav.terrains.presets import SCENARIOS
@@ -250,6 +254,18 @@ def run_evaluate(cfg: EvaluateConfig) -> dict:
         try:
           for (method, i), seed in missing:
             spec = next(s for s in specs if s.method == method)
+            tags = {"scenario": sc, "method": method, "checkpoint": i, "seed": seed}
+            recorder = (
+              RolloutRecorder(
+                out / ROLLOUTS,
+                tags,
+                env_ids=tuple(range(min(cfg.record_envs, cfg.num_envs))),
+                episodes=cfg.record_episodes,
+                with_cloud=cfg.record_cloud,
+              )
+              if cfg.record_envs > 0
+              else None
+            )
             evaluate_in_env(
               env,
               policies[(method, i)],
@@ -262,6 +278,7 @@ def run_evaluate(cfg: EvaluateConfig) -> dict:
               done=done.get((method, i, sc, seed), set()),
               writer=writer,
               bar=bar,
+              recorder=recorder,
             )
         finally:
           env.close()
@@ -275,10 +292,6 @@ def run_evaluate(cfg: EvaluateConfig) -> dict:
     and (r["method"], r["checkpoint"]) in policies
   ]
   summary = summarize(records)
-  table = with_paper_reference(summary) if cfg.reference == "paper" else summary
-  (out / "table.md").write_text(table_markdown(table))
-  (out / "table.csv").write_text(table_csv(table))
-  (out / "table.tex").write_text(table_latex(table))
   result = {
     "summary": summary,
     "episodes": len(records),
@@ -286,8 +299,44 @@ def run_evaluate(cfg: EvaluateConfig) -> dict:
     "device": device,
     "backend": backend,
     "policies": {s.method: s.paths for s in specs},
+    "config": asdict(cfg),
   }
-  if any(sc in FIG11_SCENES for sc in cfg.scenarios):
-    result["fig11"] = str(plot_fig11(summary, out / "fig11.png"))
   write_json(result, out / "summary.json")
+  result["figures"] = write_outputs(out, reference=cfg.reference)
   return result
+
+
+def write_outputs(out: str | Path, reference: str = "none", note: str = "") -> dict:
+  """Tables, figures and ``report.html`` of an evaluation folder, from its files
+  alone (``summary.json``, ``rollouts/``); returns figure kind -> files. This is what
+  ``focusnav analyze DIR`` redraws."""
+  import json
+
+  from focusnav.evaluation.analysis import draw_all
+  from focusnav.evaluation.fig11 import plot_fig11
+  from focusnav.evaluation.report import write_report
+  from focusnav.evaluation.table import (
+    FIG11_SCENES,
+    table_csv,
+    table_latex,
+    table_markdown,
+    with_paper_reference,
+  )
+
+  out = Path(out)
+  path = out / "summary.json"
+  if not path.is_file():
+    raise FileNotFoundError(f"{path}: not an evaluation folder (run focusnav evaluate)")
+  result = json.loads(path.read_text())
+  summary = result["summary"]
+  table = with_paper_reference(summary) if reference == "paper" else summary
+  (out / "table.md").write_text(table_markdown(table))
+  (out / "table.csv").write_text(table_csv(table))
+  (out / "table.tex").write_text(table_latex(table))
+  figures: dict[str, list[str]] = {}
+  if any(sc in FIG11_SCENES for s in summary.values() for sc in s):
+    figures["fig11"] = [str(plot_fig11(summary, out / "fig11.png"))]
+  if (out / ROLLOUTS).is_dir():
+    figures.update(draw_all(out / ROLLOUTS, out / FIGURES))
+  write_report(out, table, figures, result.get("config", {}), note=note)
+  return figures

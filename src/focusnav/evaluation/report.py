@@ -1,0 +1,125 @@
+"""``report.html``: one self-contained page of an evaluation (images embedded)."""
+
+from __future__ import annotations
+
+import base64
+import html
+import json
+from pathlib import Path
+
+from focusnav.evaluation.table import (
+  HEADERS,
+  METHOD_NAMES,
+  PAPER_SUFFIX,
+  TABLE1_LAYOUT,
+  TABLE_METRICS,
+  best_value,
+  row_order,
+)
+
+CSS = """
+body { font-family: system-ui, sans-serif; margin: 2em auto; max-width: 1100px; color: #222; }
+table { border-collapse: collapse; font-size: 13px; margin: 1em 0; }
+th, td { border: 1px solid #bbb; padding: 3px 7px; text-align: center; }
+th { background: #eee; } td.method { text-align: left; } tr.block td { background: #f6f6f6;
+  font-weight: bold; text-align: left; } tr.paper td { color: #666; font-style: italic; }
+.note { color: #a33; } img { max-width: 100%; border: 1px solid #ddd; margin: 4px 0; }
+figure { display: inline-block; margin: 6px; vertical-align: top; max-width: 48%; }
+figcaption { font-size: 12px; color: #555; } pre { background: #f4f4f4; padding: 8px; }
+"""
+
+
+def _img(path: str | Path) -> str:
+  data = base64.b64encode(Path(path).read_bytes()).decode()
+  return (
+    f'<img alt="{html.escape(Path(path).name)}" src="data:image/png;base64,{data}">'
+  )
+
+
+def table_html(summary: dict) -> str:
+  """Table 1 as an HTML table (same layout and bold rule as the Markdown one)."""
+  terrains = [t for t, _ in TABLE1_LAYOUT[0][1]]
+  head = "".join(f"<th colspan=4>{t} terrain</th>" for t in terrains)
+  sub = "".join(f"<th>{HEADERS[m][0]}</th>" for _ in terrains for m in TABLE_METRICS)
+  rows = [f"<tr><th rowspan=2>Method</th>{head}</tr>", f"<tr>{sub}</tr>"]
+  for block, cols in TABLE1_LAYOUT:
+    rows.append(f'<tr class="block"><td colspan=9>{block} obstacles</td></tr>')
+    for method in row_order(summary):
+      cells = []
+      for _, sc in cols:
+        for m in TABLE_METRICS:
+          e = summary[method].get(sc, {}).get(m)
+          if e is None:
+            cells.append("<td>-</td>")
+            continue
+          text = f"{e['mean']:.2f} ± {e['std']:.2f}"
+          best = best_value(summary, sc, m)
+          bold = (
+            best is not None
+            and not method.endswith(PAPER_SUFFIX)
+            and round(e["mean"], 2) == round(best, 2)
+          )
+          cells.append(f"<td><b>{text}</b></td>" if bold else f"<td>{text}</td>")
+      cls = ' class="paper"' if method.endswith(PAPER_SUFFIX) else ""
+      name = html.escape(METHOD_NAMES.get(method, method))
+      rows.append(f'<tr{cls}><td class="method">{name}</td>{"".join(cells)}</tr>')
+  return '<table id="table1">' + "".join(rows) + "</table>"
+
+
+def write_report(
+  out_dir: str | Path,
+  summary: dict,
+  figures: dict[str, list[str]],
+  config: dict,
+  note: str = "",
+  title: str = "FocusNav evaluation",
+) -> Path:
+  """Write ``out_dir/report.html``: the note, the table, Fig. 11, every figure and the
+  configuration (the command's fields and the checkpoints) that produced them."""
+  out_dir = Path(out_dir)
+  parts = [
+    f"<!doctype html><html><head><meta charset='utf-8'><title>{html.escape(title)}</title>",
+    f"<style>{CSS}</style></head><body><h1>{html.escape(title)}</h1>",
+  ]
+  if note:
+    parts.append(f'<p class="note">{html.escape(note)}</p>')
+  parts.append("<h2>Table 1 layout</h2>")
+  parts.append(table_html(summary))
+  spread = sorted(
+    {
+      e.get("spread_over", "")
+      for m, s in summary.items()
+      if not m.endswith(PAPER_SUFFIX)
+      for e in s.values()
+    }
+    - {""}
+  )
+  if spread:
+    parts.append(f"<p>mean ± std over {html.escape(' / '.join(spread))}.</p>")
+  captions = {
+    "fig11": "Fig. 11 in simulation: success without fall or collision per scene",
+    "fig6a": "Fig. 6a: predicted traversability beside the ground truth, cloud overlaid",
+    "fig6b": "Fig. 6b: waypoints for goals in four directions",
+    "fig7": "Fig. 7: WGSCA attention of the proximal and of the distal waypoint",
+    "fig8": "Fig. 8: the gate and S_m along an episode",
+    "fig9a": "Fig. 9a: gate truncation rate over the tile",
+    "fig9b": "Fig. 9b: stability improvement over WGSCA-only against truncation",
+    "tracks": "Top-down tracks of recorded episodes",
+  }
+  for kind, caption in captions.items():
+    files = figures.get(kind, [])
+    if not files:
+      continue
+    parts.append(f'<h2 id="{kind}">{html.escape(caption)}</h2>')
+    for f in files:
+      parts.append(
+        f"<figure>{_img(f)}<figcaption>{html.escape(Path(f).name)}</figcaption></figure>"
+      )
+  parts.append("<h2>What produced it</h2><pre>")
+  parts.append(html.escape(json.dumps(config, indent=2, default=str)))
+  parts.append("</pre></body></html>")
+  path = out_dir / "report.html"
+  tmp = path.with_suffix(".html.tmp")
+  tmp.write_text("".join(parts), encoding="utf-8")
+  tmp.replace(path)
+  return path
