@@ -24,6 +24,12 @@ PURE = (
   "focusnav.perception.dataset",
   "focusnav.perception.metrics",
   "focusnav.perception.pretrain",
+  "focusnav.evaluation.episodes",
+  "focusnav.evaluation.table",
+  "focusnav.evaluation.records",
+  "focusnav.evaluation.analysis",
+  "focusnav.evaluation.fig11",
+  "focusnav.evaluation.report",
 )
 """Modules (and packages) that must not import the simulator layers."""
 

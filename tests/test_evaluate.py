@@ -461,7 +461,8 @@ def test_fig11_draws_a_bar_group_per_scene(tmp_path):
 
 @pytest_sim
 def test_recorded_episodes_hold_every_step_of_the_counted_episodes(env2, tmp_path):
-  from focusnav.evaluation.recorder import RolloutRecorder, load_rollout
+  from focusnav.evaluation.recorder import RolloutRecorder
+  from focusnav.evaluation.records import load_rollout
 
   tags = {"scenario": "flat-static", "method": "fall", "checkpoint": 0, "seed": 0}
   rec = RolloutRecorder(tmp_path, tags, env_ids=(0, 1), episodes=1)

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from focusnav.evaluation.recorder import load_rollout
+from focusnav.evaluation.records import load_rollout
 
 
 def _plt():
@@ -274,11 +274,12 @@ def plot_fig9b(rollouts: list[dict], out: str | Path) -> Path:
 
 def plot_track(r: dict, out: str | Path) -> Path:
   """Top-down picture of a recorded episode: terrain, pillars, obstacle tracks, path."""
-  from focusnav.evaluation.rollout import Track
+  from types import SimpleNamespace
+
   from focusnav.evaluation.topdown import plot_topdown
 
   obs = r["obstacles_xy"]
-  track = Track(
+  track = SimpleNamespace(
     robot_xy=list(r["robot_xyz"][:, :2]),
     obstacles_xy={f"o{i}": list(obs[:, i]) for i in range(obs.shape[1])},
     start_xy=r["start_xy"],

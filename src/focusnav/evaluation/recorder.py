@@ -195,15 +195,3 @@ def _four_directions(student, obs, e: int) -> np.ndarray:
   inp.command = command
   out = student(inp, None)
   return _np(out.waypoints.waypoints)
-
-
-def load_rollout(path: str | Path) -> dict:
-  """A recorded episode as a dict of arrays (scalars unwrapped, ``metrics`` parsed)."""
-  with np.load(path, allow_pickle=False) as data:
-    out = {k: data[k] for k in data.files}
-  for k, v in list(out.items()):
-    if v.ndim == 0:
-      out[k] = v.item()
-  out["metrics"] = json.loads(out.pop("metrics_json"))
-  out["path"] = str(path)
-  return out

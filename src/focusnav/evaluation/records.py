@@ -6,6 +6,8 @@ import json
 import os
 from pathlib import Path
 
+import numpy as np
+
 
 def read_records(path: str | os.PathLike, repair: bool = False) -> list[dict]:
   """The records of ``path`` (none if it does not exist).
@@ -59,3 +61,15 @@ class RecordWriter:
 
   def __exit__(self, *exc) -> None:
     self.close()
+
+
+def load_rollout(path: str | Path) -> dict:
+  """A recorded episode as a dict of arrays (scalars unwrapped, ``metrics`` parsed)."""
+  with np.load(path, allow_pickle=False) as data:
+    out = {k: data[k] for k in data.files}
+  for k, v in list(out.items()):
+    if v.ndim == 0:
+      out[k] = v.item()
+  out["metrics"] = json.loads(out.pop("metrics_json"))
+  out["path"] = str(path)
+  return out
