@@ -1,5 +1,6 @@
 """Training, checkpoints, resume, play and the CLI's error paths."""
 
+import json
 import subprocess
 import sys
 from pathlib import Path
@@ -235,6 +236,7 @@ def test_distill_from_a_smoke_teacher_exports_and_resumes(trained, tmp_path):
   another shape is refused by name."""
   from focusnav.tasks.nav import STUDENT_ROUGH
   from focusnav.workflows.distill import DistillConfig, run_distill
+  from focusnav.workflows.evaluate import EvaluateConfig, run_evaluate
   from focusnav.workflows.export import ExportConfig, run_export
 
   _, run_dir = trained
@@ -257,6 +259,24 @@ def test_distill_from_a_smoke_teacher_exports_and_resumes(trained, tmp_path):
   assert data["iter"] == 1 and "student_state_dict" in data
   onnx, diff = run_export(ExportConfig(checkpoint=str(ckpts[-1]), method="gallant"))
   assert onnx.is_file() and diff <= 1e-4
+  # ``focusnav evaluate`` takes the teacher (oracle world) and the distilled student
+  # (student world) as they are, on the same episodes.
+  ev = EvaluateConfig(
+    policy=(f"oracle={teacher}", f"gallant={ckpts[-1]}"),
+    scenarios=("flat-static",),
+    episodes=1,
+    num_envs=1,
+    num_rows=1,
+    goal_distance=(1.0, 1.2),
+    out=str(tmp_path / "ev"),
+    record_envs=1,
+    record_cloud=False,
+  )
+  result = run_evaluate(ev)
+  records = [json.loads(x) for x in (tmp_path / "ev" / "episodes.jsonl").open()]
+  assert sorted(r["method"] for r in records) == ["gallant", "oracle"]
+  assert records[0]["start_xy"] == records[1]["start_xy"]
+  assert len(result["figures"]["tracks"]) == 2 and "fig6a" in result["figures"]
   again = run_distill(STUDENT_ROUGH, cfg(resume=str(ckpts[-1])))
   assert torch.load(checkpoints_in(again)[-1], weights_only=False)["iter"] == 2
   bad = dict(torch.load(teacher, weights_only=False))
