@@ -587,6 +587,7 @@ def test_the_report_is_one_self_contained_page(tmp_path):
   p.feed(path.read_text())
   assert len(p.images) == 1 and p.images[0].startswith("data:image/png;base64,")
   assert not p.links  # nothing fetched from elsewhere
-  # 2 header rows + per block (2): a block row, 2 methods and 4 paper rows.
-  assert p.rows == 2 + 2 * (1 + 2 + 4)
+  # Table 1: 2 header rows + per block (2) a block row, 2 methods and 4 paper rows;
+  # then every scenario of the run: a header row and one per method (not the paper's).
+  assert p.rows == 2 + 2 * (1 + 2 + 4) + 1 + 2
   assert "90.00 ± 1.00" in p.cells and "FocusNav (paper)" in p.cells

@@ -79,8 +79,8 @@ def plot_fig6a(r: dict, out: str | Path, step: int | None = None) -> Path:
 
 
 def plot_fig6b(r: dict, out: str | Path) -> Path:
-  """Fig. 6b: the waypoints decoded at the episode's first step for goals 3 m ahead,
-  left, right and behind, over that step's predicted Î_t."""
+  """Fig. 6b: the waypoints decoded at the episode's first step for goals ahead, left,
+  right and behind (``recorder.four_goals``), over that step's predicted Î_t."""
   if "waypoints_4dir" not in r:
     raise ValueError(f"{r['path']}: no four-direction waypoints (a waypoint student?)")
   plt = _plt()

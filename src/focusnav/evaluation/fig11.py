@@ -49,7 +49,7 @@ def plot_fig11(
   ax.set_xticks(x, scenes, rotation=15)
   ax.set_ylim(0, 105)
   ax.set_ylabel("success without fall or collision (%)")
-  ax.set_title("Real-world scenes in simulation (numbers: trials)")
+  ax.set_title("Fig. 11 scenes in simulation (labels: trials)", fontsize=10)
   ax.legend(fontsize=8, ncols=min(len(methods), 4))
   ax.grid(axis="y", alpha=0.3)
   fig.tight_layout()

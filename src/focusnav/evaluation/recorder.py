@@ -21,8 +21,8 @@ from files alone (``focusnav.evaluation.analysis``). Each file is a compressed `
   gate               [T] g (focusnav)
   cloud              [T, points, 5] float16 P_LC as observed (``with_cloud``)
   traversability_true [T, H_t, W_t] uint8 I_t (1 = traversable)
-  waypoints_4dir     [4, N, 2] q̂_k decoded at the first step for goals 3 m ahead,
-                     left, right and behind (Fig. 6b)
+  waypoints_4dir     [4, N, 2] q̂_k decoded at the first step for goals ahead, left,
+                     right and behind (``four_goals``; Fig. 6b)
   grid               [6] x0, x1, y0, y1 of the BEV grid and of the map [m] (x0 x1 y0 y1)
 """
 
@@ -174,21 +174,31 @@ class RolloutRecorder:
     return path
 
 
-FOUR_GOALS = ((3.0, 0.0), (0.0, 3.0), (0.0, -3.0), (-3.0, 0.0))
-"""Goals ahead, left, right and behind [m] (yaw frame) for Fig. 6b."""
+def four_goals(grid) -> list[tuple[float, float]]:
+  """Goals ahead, left, right and behind (yaw frame [m]) inside the BEV grid, for
+  Fig. 6b: three quarters of the way to the grid's edge (left and right at half the
+  forward reach)."""
+  x0, x1 = grid.x_range
+  y0, y1 = grid.y_range
+  return [
+    (0.75 * x1, 0.0),
+    (0.5 * x1, 0.75 * y1),
+    (0.5 * x1, 0.75 * y0),
+    (0.75 * x0, 0.0),
+  ]
 
 
 @torch.no_grad()
 def _four_directions(student, obs, e: int) -> np.ndarray:
   """[4, N, 2] waypoints the student decodes from env ``e``'s observation for the goals
-  of ``FOUR_GOALS`` (free-running, zero GRU state)."""
+  of ``four_goals`` (free-running, zero GRU state)."""
   from focusnav.models.policy import StudentInput
   from focusnav.tasks.nav.env_cfgs import PROPRIO_TERMS
 
   group = obs["student"]
   one = {k: group[k][e : e + 1].expand(4, *group[k].shape[1:]) for k in group.keys()}
   inp = StudentInput.from_observation(one, PROPRIO_TERMS)
-  goals = torch.tensor(FOUR_GOALS, device=inp.command.device)
+  goals = torch.tensor(four_goals(student.cfg.grid), device=inp.command.device)
   command = inp.command.clone()
   command[:, :2] = goals
   command[:, 2] = torch.atan2(goals[:, 1], goals[:, 0])

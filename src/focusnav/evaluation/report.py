@@ -66,6 +66,34 @@ def table_html(summary: dict) -> str:
   return '<table id="table1">' + "".join(rows) + "</table>"
 
 
+def scenarios_html(summary: dict) -> str:
+  """Every method and scenario of this run (Table 1's and the others) with all five
+  metrics, the episodes and what the spread is over."""
+  metrics = (*TABLE_METRICS, "success_collision_free")
+  names = {
+    **{m: HEADERS[m][0] for m in TABLE_METRICS},
+    "success_collision_free": "collision-free success (%)",
+  }
+  head = "".join(f"<th>{names[m]}</th>" for m in metrics)
+  rows = [
+    f"<tr><th>Method</th><th>Scenario</th>{head}<th>episodes</th><th>spread over</th></tr>"
+  ]
+  for method in row_order(summary):
+    if method.endswith(PAPER_SUFFIX):
+      continue
+    for sc, e in summary[method].items():
+      cells = "".join(
+        f"<td>{e[m]['mean']:.2f} ± {e[m]['std']:.2f}</td>" if m in e else "<td>-</td>"
+        for m in metrics
+      )
+      rows.append(
+        f'<tr><td class="method">{html.escape(METHOD_NAMES.get(method, method))}</td>'
+        f"<td>{html.escape(sc)}</td>{cells}<td>{e.get('episodes', '-')}</td>"
+        f"<td>{html.escape(str(e.get('spread_over', '')))}</td></tr>"
+      )
+  return '<table id="scenarios">' + "".join(rows) + "</table>"
+
+
 def write_report(
   out_dir: str | Path,
   summary: dict,
@@ -96,6 +124,8 @@ def write_report(
   )
   if spread:
     parts.append(f"<p>mean ± std over {html.escape(' / '.join(spread))}.</p>")
+  parts.append("<h2>Every scenario of this run</h2>")
+  parts.append(scenarios_html(summary))
   captions = {
     "fig11": "Fig. 11 in simulation: success without fall or collision per scene",
     "fig6a": "Fig. 6a: predicted traversability beside the ground truth, cloud overlaid",

@@ -22,6 +22,7 @@ def tile_heightmap(
   Returns (heights, pillars, extent=(x0, x1, y0, y1)); row index is y, column x.
   """
   from focusnav.sensors.raycast import BatchRaycaster
+
   center = env.scene.env_origins[env_id, :2]
   n = int(round(2 * half / resolution))
   c = (torch.arange(n, device=env.device) + 0.5) * resolution - half
