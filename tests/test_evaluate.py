@@ -591,3 +591,31 @@ def test_the_report_is_one_self_contained_page(tmp_path):
   # then every scenario of the run: a header row and one per method (not the paper's).
   assert p.rows == 2 + 2 * (1 + 2 + 4) + 1 + 2
   assert "90.00 ± 1.00" in p.cells and "FocusNav (paper)" in p.cells
+
+
+@pytest_sim
+def test_play_resets_the_recurrent_state_of_finished_envs(env2):
+  """``focusnav play``'s roll-out calls the policy's ``reset(dones)`` after each step,
+  so a recurrent student starts every episode from a zero state."""
+  from focusnav.evaluation.rollout import rollout
+
+  base = env2.unwrapped
+
+  class Recurrent:
+    def __init__(self):
+      self.state = torch.zeros(env2.num_envs)
+      self.mismatches = 0
+      self.fall = FallAtStep(2)
+      self.fall.bind(env2)
+
+    def __call__(self, obs):
+      self.mismatches += int((self.state != base.episode_length_buf.float()).sum())
+      self.state += 1
+      return self.fall.act(obs)
+
+    def reset(self, dones):
+      self.state[dones.bool()] = 0
+
+  stub = Recurrent()
+  episodes, _ = rollout(env2, stub, 4, max_steps=200)
+  assert len(episodes) == 4 and stub.mismatches == 0

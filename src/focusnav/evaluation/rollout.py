@@ -47,7 +47,8 @@ def rollout(
   obstacle_names = list(term.cfg.obstacle_names)
   log_start = len(term.episode_log)
   track = Track(obstacles_xy={n: [] for n in obstacle_names})
-  obs, _ = env.reset()
+  with torch.inference_mode():
+    obs, _ = env.reset()
   track.start_xy = _snapshot(term.start_w[0, :2])
   track.goal_xy = _snapshot(term.goal_w[0, :2])
   recording = True
@@ -58,6 +59,9 @@ def rollout(
         track.obstacles_xy[n].append(_snapshot(base.scene[n].pos_w[0, :2]))
     with torch.inference_mode():
       obs, _, dones, _ = env.step(policy(obs))
+      reset = getattr(policy, "reset", None)
+      if callable(reset):  # a recurrent policy (the student) forgets finished envs
+        reset(dones)
     if recording and bool(dones[0]):
       recording = False
     done_count = len(term.episode_log) - log_start
