@@ -36,6 +36,8 @@ verbs:
                                 held-out traversability and waypoint metrics (+ Fig. 6)
   evaluate --policy METHOD=PATH[,PATH] [--scenarios ...] [--episodes N] [--seeds S ...]
                                 Table 1 / Fig. 11: per-episode records, summary, tables
+  pipeline [--preset smoke|cpu|paper] [--out DIR]
+                                teacher -> pretraining -> distillation -> evaluation
   analyze DIR [--reference paper]
                                 redraw an evaluation's tables, figures and report.html
   bench NAME [--json PATH]      benchmarks: """
@@ -253,6 +255,25 @@ def evaluate_main(argv: list[str]) -> None:
   print(f"[focusnav] wrote {cfg.out}: episodes.jsonl, summary.json, table.md/.csv/.tex")
 
 
+def pipeline_main(argv: list[str]) -> None:
+  from focusnav.io import CheckpointMismatchError
+  from focusnav.workflows.pipeline import PipelineConfig, run_pipeline
+
+  cfg = tyro.cli(
+    PipelineConfig,
+    args=argv,
+    prog="focusnav pipeline",
+    config=(tyro.conf.AvoidSubcommands, tyro.conf.FlagConversionOff),
+  )
+  try:
+    state = run_pipeline(cfg)
+  except (CheckpointMismatchError, FileNotFoundError, ValueError) as exc:
+    _fail(str(exc), code=1)
+  print(
+    f"[pipeline] done: {cfg.out}/pipeline.json; report {state['stages']['evaluate']['report']}"
+  )
+
+
 def analyze_main(argv: list[str]) -> None:
   from focusnav.workflows.evaluate import write_outputs
 
@@ -303,6 +324,7 @@ VERBS = {
   "evaluate-perception": evaluate_perception_main,
   "evaluate": evaluate_main,
   "analyze": analyze_main,
+  "pipeline": pipeline_main,
   "bench": bench_main,
 }
 

@@ -1,0 +1,345 @@
+"""``focusnav pipeline``: teacher (PPO) -> perception data and pretraining ->
+distillation of each method -> evaluation, in one run folder.
+
+Each stage writes into its own subfolder of ``--out`` and is recorded in
+``pipeline.json`` when it finishes (what it wrote, how long it took). A rerun skips
+finished stages and continues an interrupted one from its last checkpoint: PPO and
+DAgger from their ``model_<it>.pt``, the dataset shard by shard, pretraining from its
+checkpoint, the evaluation from its episode records.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Literal
+
+from focusnav.workflows.common import default_device
+
+STATE = "pipeline.json"
+
+
+@dataclass
+class PipelinePreset:
+  """Sizes of every stage."""
+
+  teacher_task: str
+  teacher_envs: int
+  teacher_iterations: int
+  dataset_frames: tuple[int, int, int]
+  """Train, validation and test frames."""
+  dataset_envs: int
+  pretrain_steps: int
+  distill_envs: int
+  distill_iterations: int
+  scenarios: tuple[str, ...]
+  episodes: int
+  eval_envs: int
+  goal_distance: tuple[float, float] | None = None
+  num_rows: int = 5
+  smoke: bool = False
+  """Smoke sizes of PPO and DAgger iterations (short rollouts, one epoch)."""
+  expected_hours: str = ""
+  """What is known of the time it takes."""
+
+
+PRESETS: dict[str, PipelinePreset] = {
+  "smoke": PipelinePreset(
+    teacher_task="FocusNav-Oracle-Flat-Unitree-G1",
+    teacher_envs=2,
+    teacher_iterations=2,
+    dataset_frames=(32, 16, 16),
+    dataset_envs=4,
+    pretrain_steps=20,
+    distill_envs=2,
+    distill_iterations=2,
+    scenarios=("flat-static",),
+    episodes=1,
+    eval_envs=1,
+    goal_distance=(1.0, 1.2),
+    num_rows=1,
+    smoke=True,
+    expected_hours="a few minutes on 2 CPU cores; learns nothing, checks the stages",
+  ),
+  "cpu": PipelinePreset(
+    teacher_task="FocusNav-Oracle-Flat-Unitree-G1",
+    teacher_envs=64,
+    teacher_iterations=300,
+    dataset_frames=(12288, 1024, 1024),
+    dataset_envs=16,
+    pretrain_steps=6000,
+    distill_envs=16,
+    distill_iterations=100,
+    scenarios=("flat-static", "unstructured-dynamic"),
+    episodes=8,
+    eval_envs=4,
+    num_rows=2,
+    expected_hours=(
+      "about 20 min teacher, 10 min data, 15 min pretraining, then the distillation "
+      "of each method and the evaluation, on 2 CPU cores (the teacher does not walk)"
+    ),
+  ),
+  "paper": PipelinePreset(
+    teacher_task="FocusNav-Oracle-Rough-Unitree-G1",
+    teacher_envs=4096,
+    teacher_iterations=30_000,
+    dataset_frames=(65536, 4096, 4096),
+    dataset_envs=256,
+    pretrain_steps=50_000,
+    distill_envs=4096,
+    distill_iterations=5000,
+    scenarios=(
+      "flat-static",
+      "flat-dynamic",
+      "unstructured-static",
+      "unstructured-dynamic",
+      "slope-22",
+      "stairs-16cm",
+      "flat-boxes",
+      "slope-dynamic",
+      "slope-boxes",
+      "stairs-boxes",
+    ),
+    episodes=100,
+    eval_envs=100,
+    expected_hours="unmeasured: no GPU has run these stages for this project yet",
+  ),
+}
+
+
+@dataclass
+class PipelineConfig:
+  """The whole pipeline from teacher to evaluated students, resumable by stage."""
+
+  preset: Literal["smoke", "cpu", "paper"] = "smoke"
+  out: str = "runs/pipeline"
+  """Run folder: teacher/, dataset/, pretrain/, distill/<method>/, evaluate/,
+  pipeline.json."""
+  methods: tuple[str, ...] = ("focusnav", "wgsca_only", "pgca", "gallant")
+  """Student variants distilled and evaluated."""
+  seed: int = 0
+  backend: str | None = None
+  """Physics backend; default mujoco-c on a CPU, warp on a GPU."""
+  device: str | None = None
+
+
+def _load_state(out: Path, cfg: PipelineConfig) -> dict:
+  path = out / STATE
+  if path.is_file():
+    state = json.loads(path.read_text())
+    if state.get("preset") != cfg.preset:
+      raise ValueError(
+        f"{out} holds a pipeline of preset {state.get('preset')!r}, not "
+        f"{cfg.preset!r}; use another --out"
+      )
+    return state
+  return {"preset": cfg.preset, "config": asdict(cfg), "stages": {}}
+
+
+def _save_state(out: Path, state: dict) -> None:
+  from focusnav.io import write_json
+
+  write_json(state, out / STATE)
+
+
+def _last_checkpoint(root: Path) -> tuple[Path | None, int]:
+  """Newest ``model_<it>.pt`` under ``root`` and the iterations it holds, it + 1
+  (None, 0 if none)."""
+  from focusnav.learning.checkpoint import checkpoints_in
+
+  best: tuple[Path | None, int] = (None, 0)
+  for run in sorted(p for p in root.glob("*/*") if p.is_dir()):
+    ckpts = checkpoints_in(run)
+    if ckpts:
+      it = int(ckpts[-1].stem.split("_")[1]) + 1
+      if it >= best[1]:
+        best = (ckpts[-1], it)
+  return best
+
+
+def _teacher(p: PipelinePreset, out: Path, cfg: PipelineConfig, backend, device):
+  from mjlab.tasks.registry import load_env_cfg, load_rl_cfg
+
+  from focusnav.workflows.train import TrainConfig, run_train
+
+  root = out / "teacher"
+  last, it = _last_checkpoint(root)
+  if last is not None and it >= p.teacher_iterations:
+    return {"checkpoint": str(last), "iterations": it}
+  env = load_env_cfg(p.teacher_task)
+  env.scene.num_envs = p.teacher_envs
+  env.sim.backend = backend
+  if p.smoke:
+    env.scene.terrain.terrain_generator.num_rows = 1
+    env.scene.terrain.max_init_terrain_level = 0
+  agent = load_rl_cfg(p.teacher_task)
+  agent.max_iterations = p.teacher_iterations - it
+  agent.seed = cfg.seed
+  train = TrainConfig(
+    env=env,
+    agent=agent,
+    log_root=str(root),
+    resume=str(last) if last else None,
+    smoke=p.smoke,
+    device=device,
+  )
+  run_train(p.teacher_task, train)
+  last, it = _last_checkpoint(root)
+  return {"checkpoint": str(last), "iterations": it}
+
+
+def _dataset(p: PipelinePreset, out: Path, cfg: PipelineConfig, backend, device):
+  from focusnav.workflows.dataset import DatasetConfig, make_dataset
+
+  train, val, test = p.dataset_frames
+  folder = make_dataset(
+    DatasetConfig(
+      out=str(out / "dataset"),
+      train_frames=train,
+      val_frames=val,
+      test_frames=test,
+      num_envs=p.dataset_envs,
+      shard_frames=max(p.dataset_envs, min(1024, train)),
+      num_rows=p.num_rows,
+      seed=cfg.seed,
+      device=device,
+      backend=backend,
+    )
+  )
+  return {"folder": str(folder)}
+
+
+def _pretrain(p: PipelinePreset, out: Path, cfg: PipelineConfig, device):
+  from focusnav.workflows.pretrain import PretrainConfig, run_pretrain
+
+  folder = out / "pretrain"
+  metrics = run_pretrain(
+    PretrainConfig(
+      dataset=str(out / "dataset"),
+      out=str(folder),
+      steps=p.pretrain_steps,
+      eval_every=max(1, p.pretrain_steps // 6),
+      seed=cfg.seed,
+      resume=(folder / "checkpoint.pt").is_file(),
+      device=device,
+    )
+  )
+  return {"checkpoint": str(folder / "checkpoint.pt"), "metrics": metrics}
+
+
+def _distill(
+  p: PipelinePreset,
+  out: Path,
+  cfg: PipelineConfig,
+  method: str,
+  teacher,
+  init,
+  backend,
+  device,
+):
+  from mjlab.tasks.registry import load_env_cfg
+
+  from focusnav.tasks.nav import STUDENT_ROUGH
+  from focusnav.workflows.distill import DistillConfig, run_distill
+
+  root = out / "distill" / method
+  last, it = _last_checkpoint(root)
+  target = 2 if p.smoke else p.distill_iterations
+  if last is not None and it >= target:
+    return {"checkpoint": str(last), "iterations": it}
+  env = load_env_cfg(STUDENT_ROUGH)
+  env.scene.num_envs = p.distill_envs
+  env.sim.backend = backend
+  env.scene.terrain.terrain_generator.num_rows = p.num_rows
+  env.scene.terrain.max_init_terrain_level = p.num_rows - 1
+  dcfg = DistillConfig(
+    env=env,
+    teacher=teacher,
+    method=method,
+    init=init,
+    iterations=target - it,
+    log_root=str(root),
+    resume=str(last) if last else None,
+    smoke=p.smoke and last is None,
+    seed=cfg.seed,
+    device=device,
+  )
+  if p.smoke and last is not None:
+    dcfg.num_steps_per_env, dcfg.save_interval = 8, 1
+  run_distill(STUDENT_ROUGH, dcfg)
+  last, it = _last_checkpoint(root)
+  return {"checkpoint": str(last), "iterations": it}
+
+
+def _evaluate(
+  p: PipelinePreset, out: Path, cfg: PipelineConfig, policies, backend, device
+):
+  from focusnav.workflows.evaluate import EvaluateConfig, run_evaluate
+
+  result = run_evaluate(
+    EvaluateConfig(
+      policy=tuple(f"{m}={path}" for m, path in policies.items()),
+      scenarios=p.scenarios,
+      episodes=p.episodes,
+      seeds=(cfg.seed,),
+      num_envs=p.eval_envs,
+      num_rows=p.num_rows,
+      goal_distance=p.goal_distance,
+      out=str(out / "evaluate"),
+      record_cloud=False,
+      backend=backend,
+      device=device,
+    )
+  )
+  return {
+    "folder": str(out / "evaluate"),
+    "report": str(out / "evaluate" / "report.html"),
+    "episodes": result["episodes"],
+  }
+
+
+def run_pipeline(cfg: PipelineConfig) -> dict:
+  """Run (or continue) every stage; returns ``pipeline.json``'s content."""
+  from focusnav.models.config import METHODS
+
+  if cfg.preset not in PRESETS:
+    raise ValueError(f"unknown preset {cfg.preset!r}; valid: {', '.join(PRESETS)}")
+  for m in cfg.methods:
+    if m not in METHODS:
+      raise ValueError(f"unknown method {m!r}; valid: {', '.join(METHODS)}")
+  p = PRESETS[cfg.preset]
+  device = cfg.device or default_device()
+  backend = cfg.backend or ("mujoco-c" if device == "cpu" else "warp")
+  out = Path(cfg.out)
+  out.mkdir(parents=True, exist_ok=True)
+  state = _load_state(out, cfg)
+  state["preset_sizes"] = asdict(p)
+  stages = state["stages"]
+
+  def stage(name: str, fn):
+    if stages.get(name, {}).get("done"):
+      print(f"[pipeline] {name}: done before, skipped")
+      return stages[name]
+    print(f"[pipeline] {name} ...")
+    t0 = time.time()
+    result = fn()
+    stages[name] = {**result, "done": True, "wall_s": round(time.time() - t0, 1)}
+    _save_state(out, state)
+    return stages[name]
+
+  print(f"[pipeline] preset {cfg.preset} -> {out} ({p.expected_hours})")
+  teacher = stage("teacher", lambda: _teacher(p, out, cfg, backend, device))[
+    "checkpoint"
+  ]
+  stage("dataset", lambda: _dataset(p, out, cfg, backend, device))
+  init = stage("pretrain", lambda: _pretrain(p, out, cfg, device))["checkpoint"]
+  policies = {"oracle": teacher}
+  for m in cfg.methods:
+    policies[m] = stage(
+      f"distill_{m}",
+      lambda m=m: _distill(p, out, cfg, m, teacher, init, backend, device),
+    )["checkpoint"]
+  stage("evaluate", lambda: _evaluate(p, out, cfg, policies, backend, device))
+  return state

@@ -1,0 +1,87 @@
+"""``focusnav pipeline``: stages in order, each output handed to the next, finished
+stages skipped on a rerun, an interrupted one continued (the stages themselves are
+tested with their workflows; ``--preset smoke`` runs them all, see docs/results.md)."""
+
+import json
+
+import pytest
+
+from focusnav.workflows import pipeline
+from focusnav.workflows.pipeline import PipelineConfig, run_pipeline
+
+
+@pytest.fixture
+def fake_stages(monkeypatch, tmp_path):
+  calls = []
+  fail = {"at": None}
+
+  def record(name, result):
+    calls.append(name)
+    if fail["at"] == name:
+      raise KeyboardInterrupt  # the session stops here
+    return result
+
+  monkeypatch.setattr(
+    pipeline,
+    "_teacher",
+    lambda p, out, cfg, b, d: record("teacher", {"checkpoint": "T.pt"}),
+  )
+  monkeypatch.setattr(
+    pipeline, "_dataset", lambda p, out, cfg, b, d: record("dataset", {"folder": "D"})
+  )
+  monkeypatch.setattr(
+    pipeline,
+    "_pretrain",
+    lambda p, out, cfg, d: record("pretrain", {"checkpoint": "P.pt"}),
+  )
+
+  def distill(p, out, cfg, method, teacher, init, b, d):
+    assert (teacher, init) == ("T.pt", "P.pt")
+    return record(f"distill_{method}", {"checkpoint": f"{method}.pt"})
+
+  def evaluate(p, out, cfg, policies, b, d):
+    assert policies == {"oracle": "T.pt", "gallant": "gallant.pt", "pgca": "pgca.pt"}
+    return record("evaluate", {"folder": "E", "report": "E/report.html"})
+
+  monkeypatch.setattr(pipeline, "_distill", distill)
+  monkeypatch.setattr(pipeline, "_evaluate", evaluate)
+  return calls, fail
+
+
+def test_stages_run_in_order_and_a_rerun_continues_where_it_stopped(
+  fake_stages, tmp_path
+):
+  calls, fail = fake_stages
+  cfg = PipelineConfig(
+    preset="smoke", out=str(tmp_path), methods=("gallant", "pgca"), device="cpu"
+  )
+  fail["at"] = "distill_pgca"
+  with pytest.raises(KeyboardInterrupt):
+    run_pipeline(cfg)
+  assert calls == ["teacher", "dataset", "pretrain", "distill_gallant", "distill_pgca"]
+  state = json.loads((tmp_path / "pipeline.json").read_text())
+  assert sorted(state["stages"]) == [
+    "dataset",
+    "distill_gallant",
+    "pretrain",
+    "teacher",
+  ]
+  assert all(s["done"] for s in state["stages"].values())
+  calls.clear()
+  fail["at"] = None
+  state = run_pipeline(cfg)
+  assert calls == ["distill_pgca", "evaluate"]  # finished stages are skipped
+  assert state["stages"]["evaluate"]["report"] == "E/report.html"
+  calls.clear()
+  run_pipeline(cfg)
+  assert calls == []
+
+
+def test_bad_pipeline_input_is_refused(tmp_path, fake_stages):
+  with pytest.raises(ValueError, match="unknown method 'dance'"):
+    run_pipeline(PipelineConfig(out=str(tmp_path), methods=("dance",)))
+  run_pipeline(
+    PipelineConfig(out=str(tmp_path), methods=("gallant", "pgca"), device="cpu")
+  )
+  with pytest.raises(ValueError, match="preset 'smoke', not 'cpu'"):
+    run_pipeline(PipelineConfig(preset="cpu", out=str(tmp_path), device="cpu"))
