@@ -147,6 +147,12 @@ def test_storage_keeps_nested_groups_and_counts_its_bytes():
   obs = _obs()
   storage = NestedRolloutStorage("distillation", B, 3, obs, [A], "cpu")
   assert storage.observations["student"]["cloud"].shape == (3, B, P, 5)
+  assert storage.observations["student"]["cloud"].dtype == torch.float16
+  assert storage.observations["student"]["command"].dtype == torch.float32
   sizes = NestedRolloutStorage.bytes_per_env_step(obs)
-  assert sizes["student"] == (S + 4 + P * 5) * 4
+  assert sizes["student"] == (S + 4) * 4 + P * 5 * 2  # the cloud in float16
+  stored = storage.observations[0]
+  assert sizes["student"] == sum(
+    t[0].numel() * t.element_size() for t in stored["student"].values(True, True)
+  )
   assert sizes["teacher"] == 12 * 4

@@ -39,11 +39,29 @@ def _group(obs, name: str) -> dict[str, torch.Tensor]:
   return {k: value[k] for k in value.keys()} if hasattr(value, "keys") else value
 
 
+HALF_PRECISION = ("cloud",)
+"""Observation terms the roll-out stores in float16: the cloud is most of a step's
+bytes, and float16 keeps its coordinates (within the BEV grid, |x| < 8 m) to better
+than 4 mm, far below the 0.125 m voxel; its valid and source channels are 0/1."""
+
+
+def _leaves(obs):
+  """(key, tensor) of every observation term, nested groups included."""
+  for key in obs.keys():
+    value = obs[key]
+    if isinstance(value, TensorDict):
+      for sub in value.keys(True, True):
+        yield (key, *((sub,) if isinstance(sub, str) else sub)), value[sub]
+    else:
+      yield (key,), value
+
+
 class NestedRolloutStorage(RolloutStorage):
   """rsl_rl's storage with the observations allocated like the first observation,
   nested groups included (mjlab gives a group of separate terms, such as the
   student's, as a nested TensorDict; rsl_rl's own allocation keeps only its batch
-  shape)."""
+  shape), and the terms of ``HALF_PRECISION`` stored in float16 (``copy_`` casts on
+  the way in; ``StudentModel`` casts back)."""
 
   def __init__(
     self, training_type, num_envs, num_transitions_per_env, obs, *args, **kw
@@ -53,17 +71,20 @@ class NestedRolloutStorage(RolloutStorage):
     self.observations = (
       obs.to(self.device).unsqueeze(0).expand(steps, *obs.batch_size).clone().zero_()
     )
+    for key, value in list(_leaves(self.observations)):
+      if key[-1] in HALF_PRECISION and value.is_floating_point():
+        self.observations.set(key, value.to(torch.float16))
 
   @staticmethod
   def bytes_per_env_step(obs) -> dict[str, int]:
-    """Bytes one env-step of the roll-out stores, per observation group."""
-    out = {}
-    for key in obs.keys():
-      value = obs[key]
-      leaves = (
-        list(value.values(True, True)) if isinstance(value, TensorDict) else [value]
+    """Bytes one env-step of the roll-out stores, per observation group (with the
+    float16 terms of ``HALF_PRECISION``)."""
+    out: dict[str, int] = {}
+    for key, t in _leaves(obs):
+      size = (
+        2 if key[-1] in HALF_PRECISION and t.is_floating_point() else t.element_size()
       )
-      out[key] = sum(t[0].numel() * t.element_size() for t in leaves)
+      out[key[0]] = out.get(key[0], 0) + t[0].numel() * size
     return out
 
 
@@ -117,7 +138,8 @@ class StudentModel(nn.Module):
       masks,
       stochastic_output,
     )  # deterministic student, stepped one env step at a time
-    inp = StudentInput.from_observation(_group(obs, self.group), self.proprio_terms)
+    group = {k: v.float() for k, v in _group(obs, self.group).items()}  # float16 cloud
+    inp = StudentInput.from_observation(group, self.proprio_terms)
     teacher = None
     if self.teacher_forcing and self.policy.cfg.uses_waypoints:
       teacher = _group(obs, GROUND_TRUTH)["waypoints"]
