@@ -33,5 +33,11 @@ BENCHES: dict[str, tuple[str, str, str, str]] = {
     "bench_planner",
     "planned envs/s of the waypoint planner; its share of the student step",
   ),
+  "distill": (
+    "focusnav.bench.distill",
+    "DistillBenchConfig",
+    "bench_distill",
+    "DAgger roll-out env-steps/s and update samples/s next to the env alone",
+  ),
 }
 """Name -> (module, config class, function, what it measures); imported when run."""

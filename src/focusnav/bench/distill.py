@@ -1,0 +1,130 @@
+"""DAgger throughput on the student task: roll-out env-steps/s and update samples/s
+(JSON), against the same env stepped with zero actions in the same process.
+
+The roll-out step is what ``focusnav distill`` does per env step: the student and the
+frozen teacher act, the env steps, the transition is stored. The update is eq. 15's
+truncated-BPTT pass over the stored roll-out. The teacher's weights are its initial
+ones (timing does not depend on them).
+"""
+
+from __future__ import annotations
+
+import statistics
+import time
+from dataclasses import dataclass
+
+from focusnav.bench.common import finish
+
+
+@dataclass
+class DistillBenchConfig:
+  """DAgger roll-out and update throughput at the CPU preset's size."""
+
+  num_envs: int = 16
+  """Parallel envs (the CPU preset's)."""
+  num_steps_per_env: int = 24
+  """Roll-out length per iteration."""
+  iterations: int = 3
+  """Timed iterations (median reported), after one untimed."""
+  method: str = "focusnav"
+  backend: str | None = None
+  """Physics backend; default mujoco-c on a CPU, warp on a GPU."""
+  terrain_rows: int = 2
+  device: str | None = None
+  json: str | None = None
+  """Write the result to this file."""
+
+
+def bench_distill(cfg: DistillBenchConfig, progress=print) -> dict:
+  """``{rollout_env_steps_per_s, update_samples_per_s, env_only_env_steps_per_s,
+  rollout_over_env_only, bytes_per_env_step, ...}``."""
+  import torch
+  from mjlab.tasks.registry import load_env_cfg
+
+  from focusnav.learning.distill_runner import DistillRunner
+  from focusnav.learning.distillation import NestedRolloutStorage
+  from focusnav.tasks.nav import STUDENT_ROUGH
+  from focusnav.tasks.nav.rl_cfg import student_distillation_cfg
+  from focusnav.workflows.common import build_env, default_device
+
+  device = cfg.device or default_device()
+  env_cfg = load_env_cfg(STUDENT_ROUGH)
+  env_cfg.scene.num_envs = cfg.num_envs
+  env_cfg.sim.backend = cfg.backend or ("mujoco-c" if device == "cpu" else "warp")
+  env_cfg.scene.terrain.terrain_generator.num_rows = cfg.terrain_rows
+  env_cfg.scene.terrain.max_init_terrain_level = cfg.terrain_rows - 1
+  agent = student_distillation_cfg(
+    cfg.method,
+    num_steps_per_env=cfg.num_steps_per_env,
+    model_overrides={"grid": env_cfg.grid},
+  )
+  agent["device"] = device
+  progress(
+    f"[bench distill] {cfg.method}, {cfg.num_envs} envs on {env_cfg.sim.backend}"
+  )
+  env = build_env(env_cfg, device)
+  try:
+    runner = DistillRunner(env, agent, None, device)
+    alg = runner.alg
+    alg.teacher_loaded = True
+    obs = env.get_observations().to(device)
+    zeros = torch.zeros(cfg.num_envs, env.num_actions, device=device)
+    rollout, update, env_only = [], [], []
+
+    def sync():
+      if device.startswith("cuda"):
+        torch.cuda.synchronize()
+
+    for it in range(cfg.iterations + 1):
+      t = time.perf_counter()
+      with torch.inference_mode():
+        for _ in range(cfg.num_steps_per_env):
+          actions = alg.act(obs)
+          obs, rewards, dones, extras = env.step(actions.to(env.device))
+          alg.process_env_step(obs, rewards, dones, extras)
+      sync()
+      t_roll = time.perf_counter() - t
+      t = time.perf_counter()
+      alg.update()
+      sync()
+      t_upd = time.perf_counter() - t
+      t = time.perf_counter()
+      with torch.inference_mode():  # the baseline window, alternating with the others
+        for _ in range(cfg.num_steps_per_env):
+          env.step(zeros)
+      sync()
+      t_env = time.perf_counter() - t
+      obs = env.get_observations().to(device)
+      if it == 0:
+        continue  # warm-up
+      steps = cfg.num_envs * cfg.num_steps_per_env
+      rollout.append(steps / t_roll)
+      update.append(steps / t_upd)
+      env_only.append(steps / t_env)
+      progress(
+        f"[bench distill] it {it}: roll-out {rollout[-1]:.1f} env-steps/s, "
+        f"update {update[-1]:.1f} samples/s, env alone {env_only[-1]:.1f}"
+      )
+    sizes = NestedRolloutStorage.bytes_per_env_step(obs)
+  finally:
+    env.close()
+  r, u, e = (statistics.median(x) for x in (rollout, update, env_only))
+  total = sum(sizes.values())
+  return finish(
+    {
+      "method": cfg.method,
+      "num_envs": cfg.num_envs,
+      "num_steps_per_env": cfg.num_steps_per_env,
+      "backend": env_cfg.sim.backend,
+      "device": device,
+      "rollout_env_steps_per_s": round(r, 1),
+      "update_samples_per_s": round(u, 1),
+      "iteration_env_steps_per_s": round(1.0 / (1.0 / r + 1.0 / u), 1),
+      "env_only_env_steps_per_s": round(e, 1),
+      "rollout_over_env_only": round(r / e, 3),
+      "windows": {"rollout": rollout, "update": update, "env_only": env_only},
+      "bytes_per_env_step": sizes,
+      "storage_gb_at_4096x24": round(total * 4096 * 24 / 1e9, 2),
+    },
+    cfg.json,
+  )
