@@ -277,6 +277,16 @@ def test_distill_from_a_smoke_teacher_exports_and_resumes(trained, tmp_path):
   assert sorted(r["method"] for r in records) == ["gallant", "oracle"]
   assert records[0]["start_xy"] == records[1]["start_xy"]
   assert len(result["figures"]["tracks"]) == 2 and "fig6a" in result["figures"]
+  # ``focusnav play`` plays it as the student (not as an empty PPO actor).
+  play_cfg = load_env_cfg(STUDENT_ROUGH, play=True)
+  play_cfg.scene.num_envs = 1
+  play_cfg.scene.terrain.terrain_generator.num_rows = 1
+  play_cfg.sim.backend = "mujoco-c"
+  episodes, _, env = play(
+    STUDENT_ROUGH, play_cfg, load_rl_cfg(STUDENT_ROUGH), str(ckpts[-1]), 1, "cpu"
+  )
+  env.close()
+  assert len(episodes) == 1 and 0.0 < episodes[0]["stability"] <= 1.0
   again = run_distill(STUDENT_ROUGH, cfg(resume=str(ckpts[-1])))
   assert torch.load(checkpoints_in(again)[-1], weights_only=False)["iter"] == 2
   bad = dict(torch.load(teacher, weights_only=False))

@@ -97,6 +97,8 @@ class StudentTorchPolicy:
     if self.hidden is not None:
       self.hidden = self.hidden * (~dones.bool()).unsqueeze(-1).to(self.hidden.dtype)
 
+  __call__ = act  # as ``focusnav play``'s roll-out calls a policy
+
 
 class OnnxStudentPolicy:
   """An exported student (``focusnav export``) in onnxruntime; the GRU state is an

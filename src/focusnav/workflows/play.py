@@ -32,20 +32,39 @@ class PlayConfig:
   """Also write the metrics to this JSON file."""
 
 
+def _is_student(checkpoint: str) -> bool:
+  """Whether ``checkpoint`` holds a student (``save_student``'s entries, as distill
+  and pretrain checkpoints do) rather than an oracle's PPO actor."""
+  from focusnav.io import read_checkpoint_file
+  from focusnav.models.checkpoint import FORMAT
+
+  data = read_checkpoint_file(checkpoint)
+  return isinstance(data, dict) and data.get("format") == FORMAT
+
+
 def play(
   task: str, env_cfg, agent_cfg, checkpoint: str, episodes: int, device: str
 ) -> tuple[list[dict[str, float]], Track, object]:
-  """Load ``checkpoint`` into the task's runner on a fresh env and roll it out.
+  """Load ``checkpoint`` on a fresh env and roll it out: a student checkpoint
+  (``focusnav distill``) as the student on a student task, with its GRU state reset
+  for finished envs; an oracle checkpoint into the task's runner.
 
   Returns the finished episodes' metrics, env 0's track and the (open) env.
   """
   if not Path(checkpoint).is_file():  # before minutes of building the world
     raise FileNotFoundError(f"checkpoint not found: {checkpoint}")
+  student = _is_student(checkpoint)
   env = build_env(env_cfg, device, agent_cfg.clip_actions)
   try:
-    runner = build_runner(task, env, agent_cfg, None, device)
-    runner.load(checkpoint, map_location=device)
-    policy = runner.get_inference_policy(device)
+    if student:  # written by distill or pretrain: the student, its GRU per env
+      from focusnav.evaluation.policies import StudentTorchPolicy
+
+      policy = StudentTorchPolicy(checkpoint, device)
+      policy.bind(env)
+    else:
+      runner = build_runner(task, env, agent_cfg, None, device)
+      runner.load(checkpoint, map_location=device)
+      policy = runner.get_inference_policy(device)
     max_steps = int(episodes * env.unwrapped.max_episode_length) + 10
     with CountBar(episodes, "episodes") as bar:
       episodes_log, track = rollout(
