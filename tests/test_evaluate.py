@@ -438,6 +438,9 @@ def test_evaluate_writes_records_summary_and_tables_and_resumes(tmp_path):
   assert again["summary"] == s
   stored = json.loads((out / "summary.json").read_text())
   assert stored["summary"] == json.loads(json.dumps(s))
+  cfg.policy = ("early=scripted:fall@4", "late=scripted:fall@9")
+  with pytest.raises(ValueError, match="not scripted:fall@4"):
+    run_evaluate(cfg)  # the same name for another checkpoint is refused
   cfg.num_rows = 3  # another world under the same folder is refused
   with pytest.raises(ValueError, match="another world setting"):
     run_evaluate(cfg)

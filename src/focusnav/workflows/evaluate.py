@@ -222,6 +222,15 @@ def run_evaluate(cfg: EvaluateConfig) -> dict:
     key = (r["method"], r["checkpoint"], r["scenario"], r["seed"])
     done.setdefault(key, set()).add(r["episode"])
 
+  paths = {(s.method, i): p for s in specs for i, p in enumerate(s.paths)}
+  for r in existing:
+    key = (r["method"], r["checkpoint"])
+    if key in paths and r.get("checkpoint_path") != paths[key]:
+      raise ValueError(
+        f"{records_path} has episodes of {r['method']} (training seed {key[1]}) from "
+        f"{r.get('checkpoint_path')}, not {paths[key]}; use another --out or method name"
+      )
+
   # Load every policy first: a bad file fails before minutes of building worlds.
   policies = {
     (s.method, i): load_policy(p, device) for s in specs for i, p in enumerate(s.paths)
