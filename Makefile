@@ -6,7 +6,7 @@ STAMP := $(VENV)/.installed
 # CPU default. On a CUDA machine: make install TORCH_SPEC="torch torchvision"
 TORCH_SPEC ?= torch==2.13.0 torchvision==0.28.0
 
-.PHONY: install demo test test-fast lint bench pretrain-cpu clean
+.PHONY: install demo test test-fast lint bench pretrain-cpu pretrain-gpu clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -37,7 +37,7 @@ bench: $(STAMP)
 	$(BIN)/focusnav bench planner --json runs/bench/planner.json
 
 # The CPU preset of perception pretraining (docs/perception.md): about 10 min of frames,
-# then the same step budget for each source setting (about 13 min each on 2 cores),
+# then the same step budget for each source setting (about 13 min each on 2 idle cores),
 # and the held-out evaluation.
 PRETRAIN_STEPS ?= 6000
 pretrain-cpu: $(STAMP)
@@ -45,6 +45,14 @@ pretrain-cpu: $(STAMP)
 	for src in both lidar depth; do \
 	  $(BIN)/focusnav pretrain --dataset runs/dataset_cpu --out results/pretrain/$$src --sources $$src --steps $(PRETRAIN_STEPS) --eval-every 1000 --seed 0 && \
 	  $(BIN)/focusnav evaluate-perception --checkpoint results/pretrain/$$src/checkpoint.pt --samples 512 --seed 1 --frames-dir runs/heldout --figures results/pretrain/$$src; \
+	done
+
+# The GPU preset (docs/perception.md): the same steps at a GPU's size (not yet run).
+pretrain-gpu: $(STAMP)
+	$(BIN)/focusnav dataset --out runs/dataset_gpu --train-frames 65536 --val-frames 4096 --test-frames 4096 --num-envs 256 --shard-frames 4096 --seed 0
+	for src in both lidar depth; do \
+	  $(BIN)/focusnav pretrain --dataset runs/dataset_gpu --out runs/pretrain_gpu/$$src --sources $$src --steps 50000 --batch-size 128 --eval-every 5000 --seed 0 && \
+	  $(BIN)/focusnav evaluate-perception --checkpoint runs/pretrain_gpu/$$src/checkpoint.pt --samples 2048 --seed 1 --frames-dir runs/heldout_gpu --figures runs/pretrain_gpu/$$src; \
 	done
 
 clean:

@@ -5,7 +5,12 @@ import pytest
 import torch
 
 from focusnav.grid import BevGridCfg
-from focusnav.perception.metrics import ade_fde, blocked_scores, waypoint_scores
+from focusnav.perception.metrics import (
+  ade_fde,
+  blocked_scores,
+  label_ceilings,
+  waypoint_scores,
+)
 
 
 def test_blocked_scores_by_hand():
@@ -50,6 +55,31 @@ def test_waypoint_scores_on_a_wall():
   on_wall[2, 0] = 2.05
   s = waypoint_scores(on_wall[None], trav[:1], grid)
   assert s["in_traversable"] == pytest.approx(4 / 5) and s["collision_free"] == 0.0
+
+
+def test_label_ceilings_by_hand():
+  grid = BevGridCfg()
+  h, w = grid.map_shape
+  trav = torch.ones(1, h, w)
+  trav[0, 0, :4] = 0  # four blocked cells in the first row (x in [-1, -0.875])
+  r = grid.xy_resolution
+  y0 = grid.y_range[0]
+  # Points in two of the blocked cells and one free cell; an invalid one in a third.
+  xy = [
+    (-1 + r / 2, y0 + r / 2),
+    (-1 + r / 2, y0 + 1.5 * r),
+    (1.0, 0.0),
+    (-1 + r / 2, y0 + 2.5 * r),
+  ]
+  cloud = torch.zeros(1, 4, 5)
+  cloud[0, :, :2] = torch.tensor(xy)
+  cloud[0, :3, 3] = 1.0
+  wp = torch.stack([torch.linspace(0.3, 1.5, 5), torch.zeros(5)], -1)[None]
+  c = label_ceilings([{"traversability": trav, "cloud": cloud, "waypoints": wp}], grid)
+  assert c["blocked_fraction"] == pytest.approx(4 / (h * w))
+  assert c["blocked_cells_observed"] == pytest.approx(2 / 4)
+  assert c["cells_observed"] == pytest.approx(3 / (h * w))
+  assert c["ground_truth_waypoints_collision_free"] == 1.0
 
 
 def _batch(cfg, b=8, p=256, seed=0):

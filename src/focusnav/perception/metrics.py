@@ -100,3 +100,42 @@ def waypoint_scores(
     "in_traversable": float(on_free.float().mean()),
     "collision_free": float(clear.float().mean()),
   }
+
+
+def label_ceilings(
+  batches, grid: BevGridCfg, valid_channel: int = 3
+) -> dict[str, float]:
+  """What the frames themselves allow, whatever the model: the ground-truth q_k
+  scored like a prediction (``waypoint_scores``: the collision-free ceiling), the
+  fraction of cells that are non-traversable, and the fraction of those (and of all
+  cells) holding at least one observed point of the cloud.
+
+  Args:
+    batches: Frame batches with ``waypoints`` [B, N, 2], ``traversability`` [B, H, W]
+      and ``cloud`` [B, P, C] (x, y first; ``valid_channel`` > 0.5 for real points).
+    grid: The map's grid.
+  """
+  wps, travs, seen_all = [], [], []
+  for b in batches:
+    trav = b["traversability"]
+    cloud = b["cloud"].float()
+    i, j, inside = grid_cells(cloud[..., :2], grid)
+    ok = inside & (cloud[..., valid_channel] > 0.5)
+    seen = torch.zeros(trav.shape, dtype=torch.bool, device=trav.device)
+    rows = torch.arange(len(cloud), device=trav.device)[:, None].expand_as(i)
+    seen[rows[ok], i[ok], j[ok]] = True
+    wps.append(b["waypoints"])
+    travs.append(trav)
+    seen_all.append(seen)
+  wp, trav, seen = torch.cat(wps), torch.cat(travs), torch.cat(seen_all)
+  blocked = trav < 0.5
+  truth = waypoint_scores(wp, trav, grid)
+  return {
+    "ground_truth_waypoints_in_traversable": truth["in_traversable"],
+    "ground_truth_waypoints_collision_free": truth["collision_free"],
+    "blocked_fraction": float(blocked.float().mean()),
+    "blocked_cells_observed": float(
+      (seen & blocked).sum() / blocked.sum().clamp(min=1)
+    ),
+    "cells_observed": float(seen.float().mean()),
+  }

@@ -46,6 +46,7 @@ def evaluate_perception(cfg: EvaluatePerceptionConfig) -> dict:
     load_split,
     read_manifest,
   )
+  from focusnav.perception.metrics import label_ceilings
   from focusnav.perception.pretrain import evaluate, load_pretrained, select_sources
   from focusnav.workflows.common import default_device
   from focusnav.workflows.dataset import DatasetConfig, make_dataset
@@ -100,6 +101,9 @@ def evaluate_perception(cfg: EvaluatePerceptionConfig) -> dict:
 
     metrics = evaluate(model, (prepared(b) for b in frames.batches(cfg.batch_size)))
     metrics["terrain_seed"] = manifest["splits"]["test"]["terrain_seed"]
+    metrics["label_ceilings"] = label_ceilings(
+      (prepared(b) for b in frames.batches(cfg.batch_size)), model.cfg.grid
+    )
     report["scenarios"][name] = metrics
     if cfg.figures:
       from focusnav.evaluation.perception_figures import (
