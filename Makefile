@@ -35,6 +35,7 @@ bench: $(STAMP)
 	$(BIN)/focusnav bench backend --json runs/bench/backend.json
 	$(BIN)/focusnav bench policy --json runs/bench/policy.json
 	$(BIN)/focusnav bench planner --json runs/bench/planner.json
+	$(BIN)/focusnav bench distill --json runs/bench/distill.json
 
 # The CPU preset of perception pretraining (docs/perception.md): about 10 min of frames,
 # then the same step budget for each source setting (about 13 min each on 2 idle cores),
