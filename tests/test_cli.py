@@ -277,6 +277,21 @@ def test_distill_from_a_smoke_teacher_exports_and_resumes(trained, tmp_path):
   assert sorted(r["method"] for r in records) == ["gallant", "oracle"]
   assert records[0]["start_xy"] == records[1]["start_xy"]
   assert len(result["figures"]["tracks"]) == 2 and "fig6a" in result["figures"]
+  # Its imitation error on a held-out roll-out that the teacher drives (the formula
+  # itself is checked by hand in test_distillation.py).
+  from focusnav.workflows.imitation import ImitationConfig, run_imitation
+
+  imit = run_imitation(
+    ImitationConfig(
+      teacher=str(teacher),
+      students=(str(ckpts[0]), str(ckpts[-1])),
+      num_envs=1,
+      steps=10,
+      num_rows=1,
+    )
+  )
+  assert set(imit["students"]) == {str(ckpts[0]), str(ckpts[-1])}
+  assert all(0.0 < e < float("inf") for e in imit["students"].values())
   # ``focusnav play`` plays it as the student (not as an empty PPO actor).
   play_cfg = load_env_cfg(STUDENT_ROUGH, play=True)
   play_cfg.scene.num_envs = 1

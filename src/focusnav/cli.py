@@ -36,6 +36,8 @@ verbs:
                                 held-out traversability and waypoint metrics (+ Fig. 6)
   evaluate --policy METHOD=PATH[,PATH] [--scenarios ...] [--episodes N] [--seeds S ...]
                                 Table 1 / Fig. 11: per-episode records, summary, tables
+  imitation --teacher PATH --students PATH ...
+                                relative imitation error of students on a teacher roll-out
   pipeline [--preset smoke|cpu|paper] [--out DIR]
                                 teacher -> pretraining -> distillation -> evaluation
   analyze DIR [--reference paper]
@@ -255,6 +257,23 @@ def evaluate_main(argv: list[str]) -> None:
   print(f"[focusnav] wrote {cfg.out}: episodes.jsonl, summary.json, table.md/.csv/.tex")
 
 
+def imitation_main(argv: list[str]) -> None:
+  from focusnav.io import CheckpointMismatchError
+  from focusnav.workflows.imitation import ImitationConfig, run_imitation
+
+  cfg = tyro.cli(
+    ImitationConfig,
+    args=argv,
+    prog="focusnav imitation",
+    config=(tyro.conf.AvoidSubcommands, tyro.conf.FlagConversionOff),
+  )
+  try:
+    result = run_imitation(cfg)
+  except (CheckpointMismatchError, FileNotFoundError, ValueError) as exc:
+    _fail(str(exc), code=1)
+  print(json.dumps(result, indent=2))
+
+
 def pipeline_main(argv: list[str]) -> None:
   from focusnav.io import CheckpointMismatchError
   from focusnav.workflows.pipeline import PipelineConfig, run_pipeline
@@ -325,6 +344,7 @@ VERBS = {
   "evaluate": evaluate_main,
   "analyze": analyze_main,
   "pipeline": pipeline_main,
+  "imitation": imitation_main,
   "bench": bench_main,
 }
 
