@@ -20,3 +20,22 @@ def test_curves_read_what_was_logged_and_draw(tmp_path):
   assert png.stat().st_size > 5_000
   with pytest.raises(FileNotFoundError, match="no tensorboard event files"):
     read_scalars(tmp_path / "empty")
+
+
+def test_a_distillation_run_draws_the_terms_of_eq_15(tmp_path, monkeypatch):
+  from torch.utils.tensorboard import SummaryWriter
+
+  from focusnav.evaluation import curves
+
+  writer = SummaryWriter(str(tmp_path / "run"))
+  for it in range(4):
+    for tag in ("Loss/behavior", "Loss/traversability", "Loss/gate"):
+      writer.add_scalar(tag, 1.0 / (it + 1), it)
+  writer.close()
+  drawn = []
+  real = curves.read_scalars
+  monkeypatch.setattr(
+    curves, "read_scalars", lambda d, t=None: drawn.append(t) or real(d, t)
+  )
+  assert curves.plot_curves(tmp_path / "run", tmp_path / "d.png").stat().st_size > 5_000
+  assert drawn[0] == tuple(t for t, _ in curves.DISTILL_CURVES) and len(drawn) == 1

@@ -9,6 +9,13 @@ CURVES = (
   ("Train/mean_episode_length", "mean episode length [steps]"),
 )
 """rsl_rl's scalars that show whether PPO learns at all."""
+DISTILL_CURVES = (
+  ("Loss/behavior", "L_bc (behaviour cloning)"),
+  ("Loss/traversability", "L_t (eq. 7)"),
+  ("Loss/waypoints", "L_p (eq. 9)"),
+  ("Loss/gate", "L_g (eq. 14)"),
+)
+"""The terms of eq. 15 a distillation run logs."""
 
 
 def read_scalars(run_dir: str | Path, tags=tuple(t for t, _ in CURVES)) -> dict:
@@ -31,18 +38,28 @@ def read_scalars(run_dir: str | Path, tags=tuple(t for t, _ in CURVES)) -> dict:
 
 
 def plot_curves(run_dir: str | Path, path: str | Path, title: str = "") -> Path:
-  """One panel per ``CURVES`` tag against the PPO iteration; returns the PNG path."""
+  """One panel per ``CURVES`` tag against the iteration, or per eq. 15 term
+  (``DISTILL_CURVES``) for a distillation run; returns the PNG path."""
   import matplotlib
 
   matplotlib.use("Agg")
   import matplotlib.pyplot as plt
 
-  data = read_scalars(run_dir)
-  fig, axes = plt.subplots(1, len(CURVES), figsize=(5.5 * len(CURVES), 3.6))
-  for ax, (tag, label) in zip(axes, CURVES, strict=True):
+  distill = read_scalars(run_dir, tuple(t for t, _ in DISTILL_CURVES))
+  curves = CURVES
+  data = None
+  if distill["Loss/behavior"][0]:
+    curves = tuple(c for c in DISTILL_CURVES if distill[c[0]][0])
+    data = distill
+  if data is None:
+    data = read_scalars(run_dir)
+  fig, axes = plt.subplots(1, len(curves), figsize=(5.0 * len(curves), 3.6))
+  for ax, (tag, label) in zip(axes, curves, strict=True):
     steps, values = data[tag]
     ax.plot(steps, values, lw=1.2)
-    ax.set_xlabel("PPO iteration")
+    if data is distill:
+      ax.set_yscale("log")
+    ax.set_xlabel("iteration")
     ax.set_title(label, fontsize=10)
     ax.grid(alpha=0.3)
   if title:
