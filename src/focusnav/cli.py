@@ -94,6 +94,17 @@ def _parse(cls, argv: list[str], prog: str):
   return tyro.cli(cls, args=argv, prog=f"focusnav {prog}", config=_tyro_flags())
 
 
+def _parse_lists(cls, argv: list[str], prog: str):
+  """Like ``_parse``, with lists as the shell gives them (``--scenarios a b``), not in
+  Python syntax: for the verbs whose flags are lists of names and paths."""
+  return tyro.cli(
+    cls,
+    args=argv,
+    prog=f"focusnav {prog}",
+    config=(tyro.conf.AvoidSubcommands, tyro.conf.FlagConversionOff),
+  )
+
+
 def train_main(argv: list[str]) -> None:
   from focusnav.workflows.train import TrainConfig, run_train
 
@@ -242,13 +253,7 @@ def evaluate_main(argv: list[str]) -> None:
   from focusnav.io import CheckpointMismatchError
   from focusnav.workflows.evaluate import EvaluateConfig, run_evaluate
 
-  # Lists as the shell gives them (``--scenarios a b``), not in Python syntax.
-  cfg = tyro.cli(
-    EvaluateConfig,
-    args=argv,
-    prog="focusnav evaluate",
-    config=(tyro.conf.AvoidSubcommands, tyro.conf.FlagConversionOff),
-  )
+  cfg = _parse_lists(EvaluateConfig, argv, "evaluate")
   try:
     result = run_evaluate(cfg)
   except (CheckpointMismatchError, FileNotFoundError, ValueError) as exc:
@@ -261,12 +266,7 @@ def imitation_main(argv: list[str]) -> None:
   from focusnav.io import CheckpointMismatchError
   from focusnav.workflows.imitation import ImitationConfig, run_imitation
 
-  cfg = tyro.cli(
-    ImitationConfig,
-    args=argv,
-    prog="focusnav imitation",
-    config=(tyro.conf.AvoidSubcommands, tyro.conf.FlagConversionOff),
-  )
+  cfg = _parse_lists(ImitationConfig, argv, "imitation")
   try:
     result = run_imitation(cfg)
   except (CheckpointMismatchError, FileNotFoundError, ValueError) as exc:
@@ -278,12 +278,7 @@ def pipeline_main(argv: list[str]) -> None:
   from focusnav.io import CheckpointMismatchError
   from focusnav.workflows.pipeline import PipelineConfig, run_pipeline
 
-  cfg = tyro.cli(
-    PipelineConfig,
-    args=argv,
-    prog="focusnav pipeline",
-    config=(tyro.conf.AvoidSubcommands, tyro.conf.FlagConversionOff),
-  )
+  cfg = _parse_lists(PipelineConfig, argv, "pipeline")
   try:
     state = run_pipeline(cfg)
   except (CheckpointMismatchError, FileNotFoundError, ValueError) as exc:

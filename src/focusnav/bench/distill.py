@@ -39,20 +39,15 @@ def bench_distill(cfg: DistillBenchConfig, progress=print) -> dict:
   """``{rollout_env_steps_per_s, update_samples_per_s, env_only_env_steps_per_s,
   rollout_over_env_only, bytes_per_env_step, ...}``."""
   import torch
-  from mjlab.tasks.registry import load_env_cfg
 
   from focusnav.learning.distill_runner import DistillRunner
   from focusnav.learning.distillation import NestedRolloutStorage
-  from focusnav.tasks.nav import STUDENT_ROUGH
   from focusnav.tasks.nav.rl_cfg import student_distillation_cfg
-  from focusnav.workflows.common import build_env, default_device
+  from focusnav.workflows.common import build_env, default_device, student_task_cfg
 
   device = cfg.device or default_device()
-  env_cfg = load_env_cfg(STUDENT_ROUGH)
-  env_cfg.scene.num_envs = cfg.num_envs
-  env_cfg.sim.backend = cfg.backend or ("mujoco-c" if device == "cpu" else "warp")
-  env_cfg.scene.terrain.terrain_generator.num_rows = cfg.terrain_rows
-  env_cfg.scene.terrain.max_init_terrain_level = cfg.terrain_rows - 1
+  backend = cfg.backend or ("mujoco-c" if device == "cpu" else "warp")
+  env_cfg = student_task_cfg(cfg.num_envs, backend, cfg.terrain_rows)
   agent = student_distillation_cfg(
     cfg.method,
     num_steps_per_env=cfg.num_steps_per_env,

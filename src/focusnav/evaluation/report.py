@@ -15,6 +15,7 @@ from focusnav.evaluation.table import (
   TABLE_METRICS,
   best_value,
   row_order,
+  spread_note,
 )
 
 CSS = """
@@ -113,17 +114,9 @@ def write_report(
     parts.append(f'<p class="note">{html.escape(note)}</p>')
   parts.append("<h2>Table 1 layout</h2>")
   parts.append(table_html(summary))
-  spread = sorted(
-    {
-      e.get("spread_over", "")
-      for m, s in summary.items()
-      if not m.endswith(PAPER_SUFFIX)
-      for e in s.values()
-    }
-    - {""}
-  )
-  if spread:
-    parts.append(f"<p>mean ± std over {html.escape(' / '.join(spread))}.</p>")
+  note_text = spread_note(summary)
+  if note_text:
+    parts.append(f"<p>{html.escape(note_text)}.</p>")
   parts.append("<h2>Every scenario of this run</h2>")
   parts.append(scenarios_html(summary))
   captions = {

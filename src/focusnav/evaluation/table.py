@@ -202,7 +202,8 @@ def row_order(summary: dict) -> list[str]:
   return ours + paper
 
 
-def _spread_note(summary: dict) -> str:
+def spread_note(summary: dict) -> str:
+  """The "mean ± std over ..." line of this run's methods ("" when none says)."""
   spreads = sorted(
     {
       e.get("spread_over", "")
@@ -231,7 +232,7 @@ def table_markdown(summary: dict) -> str:
         for m in TABLE_METRICS
       ]
       lines.append("| " + " | ".join([_display(method), *cells]) + " |")
-  note = _spread_note(summary)
+  note = spread_note(summary)
   return "\n".join(lines) + "\n" + (f"\n{note}.\n" if note else "")
 
 

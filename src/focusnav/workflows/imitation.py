@@ -49,14 +49,14 @@ def run_imitation(cfg: ImitationConfig) -> dict:
       a missing file, a checkpoint that does not fit the student task.
   """
   import torch
-  from mjlab.tasks.registry import load_env_cfg, load_rl_cfg
+  from mjlab.tasks.registry import load_rl_cfg
 
   from focusnav.evaluation.policies import StudentTorchPolicy
   from focusnav.io import write_json
   from focusnav.learning.distillation import relative_imitation_error
   from focusnav.progress import CountBar
   from focusnav.tasks.nav import STUDENT_ROUGH
-  from focusnav.workflows.common import build_env, build_runner
+  from focusnav.workflows.common import build_env, build_runner, student_task_cfg
 
   if not cfg.teacher or not cfg.students:
     raise ValueError("--teacher and at least one of --students are required")
@@ -64,11 +64,8 @@ def run_imitation(cfg: ImitationConfig) -> dict:
     if not Path(path).is_file():
       raise FileNotFoundError(f"checkpoint not found: {path}")
   device = cfg.device or default_device()
-  env_cfg = load_env_cfg(STUDENT_ROUGH)
-  env_cfg.scene.num_envs = cfg.num_envs
-  env_cfg.sim.backend = cfg.backend or ("mujoco-c" if device == "cpu" else "warp")
-  env_cfg.scene.terrain.terrain_generator.num_rows = cfg.num_rows
-  env_cfg.scene.terrain.max_init_terrain_level = cfg.num_rows - 1
+  backend = cfg.backend or ("mujoco-c" if device == "cpu" else "warp")
+  env_cfg = student_task_cfg(cfg.num_envs, backend, cfg.num_rows)
   env_cfg.seed = cfg.seed
   agent = load_rl_cfg(STUDENT_ROUGH)
   env = build_env(env_cfg, device, agent.clip_actions)

@@ -16,6 +16,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Literal
 
+from focusnav.evaluation.table import FIG11_SCENES, TABLE1_SCENARIOS
 from focusnav.workflows.common import default_device
 
 STATE = "pipeline.json"
@@ -90,18 +91,7 @@ PRESETS: dict[str, PipelinePreset] = {
     pretrain_steps=50_000,
     distill_envs=4096,
     distill_iterations=5000,
-    scenarios=(
-      "flat-static",
-      "flat-dynamic",
-      "unstructured-static",
-      "unstructured-dynamic",
-      "slope-22",
-      "stairs-16cm",
-      "flat-boxes",
-      "slope-dynamic",
-      "slope-boxes",
-      "stairs-boxes",
-    ),
+    scenarios=(*TABLE1_SCENARIOS, *FIG11_SCENES),
     episodes=100,
     eval_envs=100,
     expected_hours="unmeasured: no GPU has run these stages for this project yet",
@@ -239,9 +229,8 @@ def _distill(
   backend,
   device,
 ):
-  from mjlab.tasks.registry import load_env_cfg
-
   from focusnav.tasks.nav import STUDENT_ROUGH
+  from focusnav.workflows.common import student_task_cfg
   from focusnav.workflows.distill import DistillConfig, run_distill
 
   root = out / "distill" / method
@@ -249,11 +238,7 @@ def _distill(
   target = 2 if p.smoke else p.distill_iterations
   if last is not None and it >= target:
     return {"checkpoint": str(last), "iterations": it}
-  env = load_env_cfg(STUDENT_ROUGH)
-  env.scene.num_envs = p.distill_envs
-  env.sim.backend = backend
-  env.scene.terrain.terrain_generator.num_rows = p.num_rows
-  env.scene.terrain.max_init_terrain_level = p.num_rows - 1
+  env = student_task_cfg(p.distill_envs, backend, p.num_rows)
   dcfg = DistillConfig(
     env=env,
     teacher=teacher,
