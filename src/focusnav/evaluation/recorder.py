@@ -99,8 +99,10 @@ class RolloutRecorder:
       yaw = math.atan2(
         2 * float(q[0] * q[3] + q[1] * q[2]), 1 - 2 * float(q[2] ** 2 + q[3] ** 2)
       )
-      s_m = stability_metric(
-        data.projected_gravity_b[e : e + 1], data.root_link_ang_vel_b[e : e + 1]
+      s_m = stability_metric(  # with the constants the episode metric uses
+        data.projected_gravity_b[e : e + 1],
+        data.root_link_ang_vel_b[e : e + 1],
+        *(term.cfg.stability_k or ()),
       )
       row = {
         "t": int(base.episode_length_buf[e]),
