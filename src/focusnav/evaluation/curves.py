@@ -49,7 +49,8 @@ def plot_curves(run_dir: str | Path, path: str | Path, title: str = "") -> Path:
   curves = CURVES
   data = None
   if distill["Loss/behavior"][0]:
-    curves = tuple(c for c in DISTILL_CURVES if distill[c[0]][0])
+    # Terms a variant does not have (L_p, L_g of gallant) are logged as 0: left out.
+    curves = tuple(c for c in DISTILL_CURVES if any(v != 0 for v in distill[c[0]][1]))
     data = distill
   if data is None:
     data = read_scalars(run_dir)
