@@ -43,10 +43,15 @@ def bench_distill(cfg: DistillBenchConfig, progress=print) -> dict:
   from focusnav.learning.distill_runner import DistillRunner
   from focusnav.learning.distillation import NestedRolloutStorage
   from focusnav.tasks.nav.rl_cfg import student_distillation_cfg
-  from focusnav.workflows.common import build_env, default_device, student_task_cfg
+  from focusnav.workflows.common import (
+    build_env,
+    choose_backend,
+    default_device,
+    student_task_cfg,
+  )
 
   device = cfg.device or default_device()
-  backend = cfg.backend or ("mujoco-c" if device == "cpu" else "warp")
+  backend = choose_backend(cfg.backend, device)
   env_cfg = student_task_cfg(cfg.num_envs, backend, cfg.terrain_rows)
   agent = student_distillation_cfg(
     cfg.method,

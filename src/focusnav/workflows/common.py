@@ -15,6 +15,12 @@ def default_device() -> str:
   return "cpu"
 
 
+def choose_backend(backend: str | None, device: str) -> str:
+  """``backend`` if given, else the faster physics backend for ``device``: MuJoCo C on
+  a CPU, MuJoCo Warp on a GPU."""
+  return backend or ("mujoco-c" if device == "cpu" else "warp")
+
+
 def task_ids() -> list[str]:
   """The registered FocusNav task ids (training and ``-Play`` variants)."""
   from mjlab.tasks.registry import list_tasks

@@ -24,7 +24,7 @@ from focusnav.perception.dataset import (
   write_manifest,
   write_shard,
 )
-from focusnav.workflows.common import default_device
+from focusnav.workflows.common import choose_backend, default_device
 
 
 @dataclass
@@ -92,7 +92,7 @@ def _student_env(cfg: DatasetConfig, split: str, device: str):
     cfg.scenario, num_envs=cfg.num_envs, num_rows=cfg.num_rows, student=True
   )
   env_cfg.scene.terrain.terrain_generator.seed = cfg.terrain_seed(split)
-  env_cfg.sim.backend = cfg.backend or ("mujoco-c" if device == "cpu" else "warp")
+  env_cfg.sim.backend = choose_backend(cfg.backend, device)
   env_cfg.seed = cfg.terrain_seed(split)
   torch.manual_seed(cfg.terrain_seed(split))
   return ManagerBasedRlEnv(env_cfg, device=device)

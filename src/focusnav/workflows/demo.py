@@ -8,7 +8,7 @@ from datetime import datetime
 from pathlib import Path
 
 from focusnav.io import write_json
-from focusnav.workflows.common import default_device
+from focusnav.workflows.common import choose_backend, default_device
 
 DISCLAIMER = (
   "NOTE: this is a few PPO iterations on a CPU with a handful of envs. It checks the\n"
@@ -62,7 +62,7 @@ def run_demo(cfg: DemoConfig) -> Path:
   out.mkdir(parents=True, exist_ok=True)
   print(DISCLAIMER)
 
-  backend = cfg.backend or ("mujoco-c" if device == "cpu" else "warp")
+  backend = choose_backend(cfg.backend, device)
   print(f"[demo] physics backend: {backend} on {device}")
   env_cfg = load_env_cfg(ORACLE_ROUGH)
   env_cfg.sim.backend = backend

@@ -14,7 +14,7 @@ from pathlib import Path
 from typing import Literal
 
 from focusnav.evaluation.table import TABLE1_SCENARIOS
-from focusnav.workflows.common import default_device
+from focusnav.workflows.common import choose_backend, default_device
 
 RECORDS = "episodes.jsonl"
 ROLLOUTS = "rollouts"
@@ -211,7 +211,7 @@ def run_evaluate(cfg: EvaluateConfig) -> dict:
     raise ValueError("--episodes and --num-envs must be positive, --seeds non-empty")
   specs = parse_policies(cfg.policy)
   device = cfg.device or default_device()
-  backend = cfg.backend or ("mujoco-c" if device == "cpu" else "warp")
+  backend = choose_backend(cfg.backend, device)
   out = Path(cfg.out)
   out.mkdir(parents=True, exist_ok=True)
   _check_identity(out, cfg)

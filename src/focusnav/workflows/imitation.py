@@ -17,7 +17,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from focusnav.workflows.common import default_device
+from focusnav.workflows.common import choose_backend, default_device
 
 
 @dataclass
@@ -64,7 +64,7 @@ def run_imitation(cfg: ImitationConfig) -> dict:
     if not Path(path).is_file():
       raise FileNotFoundError(f"checkpoint not found: {path}")
   device = cfg.device or default_device()
-  backend = cfg.backend or ("mujoco-c" if device == "cpu" else "warp")
+  backend = choose_backend(cfg.backend, device)
   env_cfg = student_task_cfg(cfg.num_envs, backend, cfg.num_rows)
   env_cfg.seed = cfg.seed
   agent = load_rl_cfg(STUDENT_ROUGH)

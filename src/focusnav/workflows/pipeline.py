@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import Literal
 
 from focusnav.evaluation.table import FIG11_SCENES, TABLE1_SCENARIOS
-from focusnav.workflows.common import default_device
+from focusnav.workflows.common import choose_backend, default_device
 
 STATE = "pipeline.json"
 
@@ -296,7 +296,7 @@ def run_pipeline(cfg: PipelineConfig) -> dict:
       raise ValueError(f"unknown method {m!r}; valid: {', '.join(METHODS)}")
   p = PRESETS[cfg.preset]
   device = cfg.device or default_device()
-  backend = cfg.backend or ("mujoco-c" if device == "cpu" else "warp")
+  backend = choose_backend(cfg.backend, device)
   out = Path(cfg.out)
   out.mkdir(parents=True, exist_ok=True)
   state = _load_state(out, cfg)

@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from focusnav.workflows.common import default_device
+from focusnav.workflows.common import choose_backend, default_device
 
 
 @dataclass
@@ -40,7 +40,7 @@ def view_scenario(name: str, cfg: ViewScenarioConfig) -> Path:
 
   env_cfg = scenario_env_cfg(name, num_envs=cfg.num_envs, num_rows=1)
   device = cfg.device or default_device()
-  env_cfg.sim.backend = cfg.backend or ("mujoco-c" if device == "cpu" else "warp")
+  env_cfg.sim.backend = choose_backend(cfg.backend, device)
   env_cfg.seed = cfg.seed
   env = ManagerBasedRlEnv(env_cfg, device=device)
   try:
