@@ -201,7 +201,7 @@ def test_static_bvh_is_fit_once_and_rays_still_agree():
   backend fits it once instead of every step, and the scan still matches warp."""
   warp, c = make("warp", map_source="cache"), make("mujoco-c", map_source="cache")
   rc = c.sim._sensor_context.render_context
-  assert c.sim._bvh_is_static(rc)
+  assert c.sim._sees_static_only(rc, c.sim._sensor_context.raycast_sensors)
   same_start(warp, c)
   step_both(warp, c)
   assert c.sim._bvh_fit is rc

@@ -415,3 +415,26 @@ def test_surface_cache_sees_no_void_on_stairs():
     assert float(top.max() - top.min()) > 0.5  # the stairs are there
   finally:
     env.close()
+
+
+def test_a_failure_costs_the_termination_penalty_and_ends_the_alive_reward(known_env):
+  """Per-step reward rates (weight x value, before dt) of the survival terms: env 1's
+  pelvis on the floor terminates it (illegal contact), env 0 stands."""
+  from focusnav.tasks.nav.env_cfgs import ALIVE_WEIGHT, TERMINATION_WEIGHT
+
+  env = known_env
+  env.reset()
+  env.scene["obstacle_0"].park(torch.arange(env.num_envs))
+  env.step(zero_action(env))
+  pose = env.scene["robot"].data.root_link_pose_w[1:].clone()
+  pose[:, 2] = env.scene.env_origins[1:, 2] + 0.05
+  env.scene["robot"].write_root_link_pose_to_sim(pose, torch.tensor([1]))
+  env.sim.forward()
+  _, _, terminated, timed_out, _ = env.step(zero_action(env))
+  assert terminated.tolist() == [False, True] and not timed_out.any()
+  names = env.reward_manager.active_terms
+  rates = env.reward_manager._step_reward
+  alive = rates[:, names.index("alive")].tolist()
+  term = rates[:, names.index("termination")].tolist()
+  assert alive == [ALIVE_WEIGHT, 0.0]
+  assert term == [0.0, TERMINATION_WEIGHT]

@@ -149,7 +149,7 @@ def slow_voxel_downsample(points: np.ndarray, valid: np.ndarray, voxel: float):
   groups: dict[tuple, list] = {}
   for p, ok in zip(points, valid, strict=True):
     if ok:
-      groups.setdefault(tuple(np.floor(p / voxel).astype(int)), []).append(p)
+      groups.setdefault(tuple(np.floor(p / voxel + 0.5).astype(int)), []).append(p)
   return sorted(tuple(np.mean(v, axis=0).round(5)) for v in groups.values())
 
 
@@ -175,6 +175,18 @@ def test_voxel_downsampling_equals_slow_reference():
   full_d = [out[b][mask[b]].norm(dim=-1).sort().values[:10] for b in range(3)]
   for b in range(3):
     torch.testing.assert_close(small[b].norm(dim=-1).sort().values, full_d[b])
+
+
+def test_flat_ground_at_zero_is_one_layer_of_voxels_despite_rounding():
+  """Hits on z = 0 with float noise of either sign fall in one voxel layer."""
+  torch.manual_seed(1)
+  xy = torch.rand(1, 2000, 2) * 2.0
+  z = (torch.rand(1, 2000, 1) - 0.5) * 1e-6
+  pts = torch.cat([xy, z], dim=-1)
+  out, mask = voxel_downsample(pts, torch.ones(1, 2000, dtype=torch.bool), 0.1, 4096)
+  # Cells centred on multiples of 0.1 m over [0, 2] m: 21 x 21 at most, one layer.
+  assert int(mask.sum()) <= 21 * 21
+  assert float(out[mask][:, 2].abs().max()) < 1e-6
 
 
 def test_empty_inputs_give_an_empty_fully_masked_cloud():

@@ -52,7 +52,10 @@ def voxel_downsample(
   center: torch.Tensor | None = None,
 ) -> tuple[torch.Tensor, torch.Tensor]:
   """One point per occupied voxel (the centroid of its points), voxels aligned with
-  the axes of ``points``' frame.
+  the axes of ``points``' frame and centred on multiples of ``voxel``: the cell of a
+  point p is round(p / voxel). Flat ground at z = 0 (and other surfaces at round
+  coordinates) lies mid-voxel, not on a boundary, where float rounding of the hits
+  would split it into two layers of voxels at random.
 
   Args:
     points: [B, N, 3] [m], within +-200 m of the origin.
@@ -70,7 +73,7 @@ def voxel_downsample(
   span = 1 << 12  # voxel coordinates offset into [0, 4096) per axis
   if voxel * span / 2 < 200.0:
     raise ValueError(f"voxel {voxel} m too small for a +-200 m key range")
-  cell = torch.floor(torch.nan_to_num(points) / voxel).long() + span // 2
+  cell = torch.floor(torch.nan_to_num(points) / voxel + 0.5).long() + span // 2
   inside = valid & ((cell >= 0) & (cell < span)).all(dim=-1)
   batch = torch.arange(b, device=dev).unsqueeze(-1).expand(b, n)
   key = ((batch * span + cell[..., 0]) * span + cell[..., 1]) * span + cell[..., 2]

@@ -136,6 +136,10 @@ class _ScanningSensor(RayCastSensor):
 
   cfg: _ScanningSensorCfg
 
+  shared_origin = True
+  """Every ray of an env starts at the sensor's origin: the MuJoCo C backend casts
+  such sensors on its workers (``focusnav.sim.mujoco_c.sensing``)."""
+
   def _nominal_directions(self) -> torch.Tensor:
     """[N, 3] ray directions in the sensor frame for the frame being cast."""
     raise NotImplementedError

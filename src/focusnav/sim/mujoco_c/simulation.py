@@ -9,6 +9,7 @@ import os
 from collections.abc import Callable
 
 import mujoco
+import mujoco_warp as mjwarp
 import numpy as np
 import torch
 import warp as wp
@@ -27,6 +28,7 @@ from focusnav.sim.mujoco_c.fields import (
 )
 from focusnav.sim.mujoco_c.model_rows import RandomisedRows
 from focusnav.sim.mujoco_c.pool import WorkerPool
+from focusnav.sim.mujoco_c.sensing import SensorCasting
 from focusnav.sim.mujoco_c.state import STATE_SPEC, StateLayout
 
 
@@ -96,6 +98,7 @@ class MujocoCSimulation(MeshBoundsMixin, Simulation):
     self._randomised = RandomisedRows(m, self._models, num_envs)
     self._check_rows = True
     self._static_bvh: tuple | None = None
+    self._casting = SensorCasting(self)
     self._bvh_fit = None
     register_source(self._wp_data, self)
 
@@ -224,29 +227,54 @@ class MujocoCSimulation(MeshBoundsMixin, Simulation):
       contacts.dirty = True
 
   def _sense_kernel(self) -> None:
-    """mjlab's sensing kernels, minus the BVH refit once the BVH has been fit if it
-    holds static geoms only (world-welded, not mocap, no randomised geometry): the
-    foot-height scan of the oracle task sees the terrain alone, so the per-step refit
-    would rewrite the same bounds for every geom of every env."""
+    """mjlab's sensing kernels, with two changes on the CPU:
+
+    - Shared-origin ray sensors (the student's LiDAR and depth camera) are cast on
+      the workers (``focusnav.sim.mujoco_c.sensing``), not by MuJoCo Warp.
+    - The BVH refit is skipped once the BVH has been fit if the rays still cast on
+      Warp look for static geoms only (world-welded, not mocap, no randomised
+      geometry): the foot-height scan sees the terrain alone, and the stale bounds
+      of moving geoms are never tested by rays filtered to other groups.
+    """
     ctx = self._sensor_context
     assert ctx is not None
     rc = ctx.render_context
-    if ctx.has_cameras or not self._bvh_is_static(rc) or self._bvh_fit is not rc:
+    if ctx.has_cameras:
       super()._sense_kernel()
       self._bvh_fit = rc
       return
+    on_warp = []
     for sensor in ctx.raycast_sensors:
+      if self._casting.takes(sensor):
+        self._casting.cast(sensor)
+      else:
+        on_warp.append(sensor)
+    if not on_warp:
+      return
+    if not self._sees_static_only(rc, on_warp) or self._bvh_fit is not rc:
+      mjwarp.refit_bvh(self.wp_model, self.wp_data, rc)
+      self._bvh_fit = rc
+    for sensor in on_warp:
       sensor.raycast_kernel(rc=rc)
 
-  def _bvh_is_static(self, rc) -> bool:
-    if self._static_bvh is None or self._static_bvh[0] is not rc:
+  def _sees_static_only(self, rc, sensors) -> bool:
+    """Whether every geom the rays of ``sensors`` can hit is static."""
+    key = (id(rc), tuple(id(s) for s in sensors))
+    if self._static_bvh is None or self._static_bvh[0] != key:
       m = self._mj_model
       ids = rc.enabled_geom_ids.numpy()
+      groups: set[int] = set()
+      for s in sensors:
+        inc = s.cfg.include_geom_groups
+        groups |= set(range(mujoco.mjNGROUP)) if inc is None else set(inc)
+      ids = ids[
+        np.isin(np.clip(m.geom_group[ids], 0, mujoco.mjNGROUP - 1), list(groups))
+      ]
       body = m.geom_bodyid[ids]
       static = bool(
         ((m.body_weldid[body] == 0) & (m.body_mocapid[body] < 0)).all() and not m.nflex
       )
-      self._static_bvh = (rc, static)
+      self._static_bvh = (key, static)
     moved = {f for f in self.expanded_fields if f.startswith(GEOMETRY_FIELDS)}
     return self._static_bvh[1] and not moved
 

@@ -81,6 +81,13 @@ def _nav_env_cfg(base: ManagerBasedRlEnvCfg, grid: BevGridCfg) -> NavEnvCfg:
   return NavEnvCfg(**values, grid=grid)
 
 
+ALIVE_WEIGHT = 6.0
+"""Reward per second alive (mjlab's ``is_alive``; every step until a failure)."""
+
+TERMINATION_WEIGHT = -200.0
+"""Reward rate of a failure's step (mjlab's ``is_terminated``: not a time-out); with
+the env step's dt (0.02 s) a fall costs 4."""
+
 _VELOCITY_ONLY_REWARDS = (
   "track_linear_velocity",
   "track_angular_velocity",
@@ -211,6 +218,13 @@ def oracle_env_cfg(
     func=mdp.obstacle_collision,
     weight=-2.0,
     params={"sensor_names": tuple(contact_names)},
+  )
+  # Survival. The goal reward pays only in its final window, and the dense velocity
+  # terms it replaces paid up to 6/s; without these the regularisers (about 7/s for
+  # a fresh policy, mostly the action rate) make the shortest episode the best one.
+  cfg.rewards["alive"] = RewardTermCfg(func=envs_mdp.is_alive, weight=ALIVE_WEIGHT)
+  cfg.rewards["termination"] = RewardTermCfg(
+    func=envs_mdp.is_terminated, weight=TERMINATION_WEIGHT
   )
   cfg.rewards["posture"] = RewardTermCfg(
     func=envs_mdp.posture,

@@ -1,0 +1,256 @@
+"""The CPU ray caster against analytic geometry and against ``mujoco.mj_multiRay``."""
+
+import math
+
+import mujoco
+import numpy as np
+import pytest
+
+from focusnav.sim import ray_primitives as rp
+from focusnav.sim.cpu_raycast import CpuRayCaster, StaticWorld, hfield_triangles
+
+SCENE = """
+<mujoco>
+  <asset>
+    <hfield name="bumps" nrow="12" ncol="15" size="1.5 1.2 0.3 0.2"/>
+    <mesh name="wedge" vertex="0 0 0  1 0 0  0 1 0  0 0 1  1 0 0.5  0 1 0.5"/>
+  </asset>
+  <worldbody>
+    <geom name="floor" type="box" size="6 6 0.05" pos="0 0 -0.05"/>
+    <geom name="rough" type="hfield" hfield="bumps" pos="3 0 0"/>
+    <geom name="ramp" type="mesh" mesh="wedge" pos="-3 1 0" euler="0 0 30"/>
+    <geom name="pillar" type="cylinder" size="0.3 0.8" pos="0 2.5 0.8"/>
+    <geom name="tilted" type="cylinder" size="0.2 0.5" pos="-2 -2 0.6" euler="40 10 0"/>
+    <geom name="ball" type="sphere" size="0.4" pos="1.5 -2.5 0.4"/>
+    <geom name="post" type="capsule" size="0.15 0.6" pos="-1 -3 0.75"/>
+    <geom name="crate" type="box" size="0.3 0.4 0.5" pos="2 2 0.5" euler="0 0 25"/>
+    <geom name="ghost" type="box" size="0.5 0.5 0.5" pos="0 -1.5 0.5" rgba="1 1 1 0"/>
+    <geom name="hidden" type="box" size="0.5 0.5 0.5" pos="-2 0.5 0.5" group="2"/>
+    <body name="person" mocap="true" pos="1 0.5 0.85">
+      <geom name="person" type="cylinder" size="0.25 0.85" group="4"/>
+    </body>
+    <body name="cart" mocap="true" pos="-1 1 0.3" euler="0 0 15">
+      <geom name="cart" type="box" size="0.35 0.25 0.3" group="4"/>
+    </body>
+    <body name="robot" pos="0 0 1.0">
+      <freejoint/>
+      <geom name="torso" type="capsule" size="0.1 0.2" group="3"/>
+      <body name="arm" pos="0.25 0 0">
+        <joint type="hinge" axis="0 1 0"/>
+        <geom name="arm" type="capsule" size="0.05 0.2" fromto="0 0 0 0.4 0 -0.2"
+              group="3"/>
+        <geom name="hand" type="sphere" size="0.07" pos="0.4 0 -0.2" group="3"/>
+      </body>
+    </body>
+  </worldbody>
+</mujoco>
+"""
+
+GROUPS = (0, 4)
+GROUPS_SELF = (0, 3, 4)
+
+
+@pytest.fixture(scope="module")
+def scene():
+  m = mujoco.MjModel.from_xml_string(SCENE)
+  adr = m.hfield_adr[0]
+  rng = np.random.default_rng(3)
+  n = m.hfield_nrow[0] * m.hfield_ncol[0]
+  m.hfield_data[adr : adr + n] = rng.uniform(0.0, 1.0, n)
+  d = mujoco.MjData(m)
+  d.qpos[3:7] = [math.cos(0.2), 0.0, 0.0, math.sin(0.2)]
+  d.qpos[7] = 0.4
+  mujoco.mj_forward(m, d)
+  return m, d
+
+
+def sphere_rays(n: int, seed: int) -> np.ndarray:
+  rng = np.random.default_rng(seed)
+  v = rng.normal(size=(n, 3))
+  return v / np.linalg.norm(v, axis=1, keepdims=True)
+
+
+def multiray(m, d, origin, dirs, groups, bodyexclude, cutoff):
+  mask = np.zeros(6, dtype=np.uint8)
+  mask[list(groups)] = 1
+  n = dirs.shape[0]
+  geomid = np.zeros(n, dtype=np.int32)
+  dist = np.zeros(n)
+  mujoco.mj_multiRay(
+    m,
+    d,
+    origin,
+    dirs.ravel().copy(),
+    mask,
+    1,
+    bodyexclude,
+    geomid,
+    dist,
+    None,
+    n,
+    cutoff,
+  )
+  return dist, geomid
+
+
+# -- primitives against hand computation ------------------------------------------
+
+
+def test_primitive_distances_by_hand():
+  o = np.array([[-5.0, 0.0, 0.0], [0.0, 0.0, 5.0], [0.0, 3.0, 0.0], [-5.0, 2.0, 0.0]])
+  d = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, -1.0, 0.0], [1.0, 0.0, 0.0]])
+  np.testing.assert_allclose(rp.ray_sphere(o, d, 1.0), [4.0, 4.0, 2.0, np.inf])
+  # Cylinder r = 1, h = 2: side at x = -1, cap at z = 2, side at y = 1.
+  np.testing.assert_allclose(rp.ray_cylinder(o, d, 1.0, 2.0), [4.0, 3.0, 2.0, np.inf])
+  # Capsule r = 1, h = 2: the top sphere reaches z = 3.
+  np.testing.assert_allclose(rp.ray_capsule(o, d, 1.0, 2.0), [4.0, 2.0, 2.0, np.inf])
+  np.testing.assert_allclose(
+    rp.ray_box(o, d, np.array([1.0, 0.5, 2.0])), [4.0, 3.0, 2.5, np.inf]
+  )
+  # From inside: the way out.
+  np.testing.assert_allclose(rp.ray_box(np.zeros((1, 3)), d[:1], np.ones(3)), [1.0])
+  np.testing.assert_allclose(
+    rp.ray_plane(o[1:2], d[1:2], np.array([0.0, 0.0, 0.0])), [5.0]
+  )
+
+
+def test_primitives_match_mujoco_ray_per_geom():
+  rng = np.random.default_rng(0)
+  for kind, size in (
+    (mujoco.mjtGeom.mjGEOM_SPHERE, [0.4, 0, 0]),
+    (mujoco.mjtGeom.mjGEOM_CAPSULE, [0.2, 0.5, 0]),
+    (mujoco.mjtGeom.mjGEOM_CYLINDER, [0.3, 0.6, 0]),
+    (mujoco.mjtGeom.mjGEOM_BOX, [0.3, 0.5, 0.2]),
+  ):
+    size = np.array(size, dtype=np.float64)
+    pos = rng.normal(size=3)
+    quat = rng.normal(size=4)
+    quat /= np.linalg.norm(quat)
+    mat = np.zeros(9)
+    mujoco.mju_quat2Mat(mat, quat)
+    origin = pos + rng.normal(size=3) * 2.0
+    aim = pos + rng.normal(size=(400, 3)) * 0.5 - origin
+    dirs = aim / np.linalg.norm(aim, axis=1, keepdims=True)
+    ours = rp.ray_geom(int(kind), size, pos, mat.reshape(3, 3), origin, dirs)
+    ref = np.array(
+      [mujoco.mju_rayGeom(pos, mat, size, origin, v, int(kind)) for v in dirs]
+    )
+    ref[ref < 0] = np.inf
+    assert (np.isfinite(ours) == np.isfinite(ref)).all(), kind
+    assert np.isfinite(ours).sum() > 50
+    hit = np.isfinite(ref)
+    np.testing.assert_allclose(ours[hit], ref[hit], atol=1e-9)
+
+
+def test_heightfield_triangles_follow_mujoco(scene):
+  m, d = scene
+  verts, faces = hfield_triangles(m, 0, d.geom_xpos[1], d.geom_xmat[1].reshape(3, 3))
+  nr, nc = m.hfield_nrow[0], m.hfield_ncol[0]
+  n_ring = 2 * (nr - 1) + 2 * (nc - 1)
+  assert faces.shape[0] == 2 * (nr - 1) * (nc - 1) + 2 * n_ring + n_ring - 2
+  # The corner vertex (row 0, col 0) sits at (-sx, -sy, h * top) about the geom.
+  sx, sy, top, _ = m.hfield_size[0]
+  np.testing.assert_allclose(
+    verts[0], d.geom_xpos[1] + [-sx, -sy, m.hfield_data[0] * top], atol=1e-12
+  )
+
+
+# -- the whole caster against mj_multiRay -----------------------------------------
+
+
+def assert_same_as_multiray(m, d, origin, dirs, groups, bodyexclude, cutoff=30.0):
+  caster = CpuRayCaster(m, groups, bodyexclude)
+  xmat = d.geom_xmat.reshape(-1, 3, 3)
+  ours, ours_geom = caster.cast_env(origin, dirs, d.geom_xpos, xmat, cutoff)
+  ref, ref_geom = multiray(m, d, origin, dirs, groups, bodyexclude, cutoff)
+  assert ((ours >= 0) == (ref >= 0)).all()
+  hit = ref >= 0
+  assert hit.sum() > 0.3 * len(dirs)
+  np.testing.assert_allclose(ours[hit], ref[hit], atol=1e-4)
+  assert (ours_geom[hit] == ref_geom[hit]).mean() > 0.999
+  return ours_geom, ref_geom
+
+
+def test_world_from_above_matches_multiray(scene):
+  m, d = scene
+  dirs = sphere_rays(20000, 1)
+  dirs = dirs[dirs[:, 2] < 0.2]
+  geoms, _ = assert_same_as_multiray(m, d, np.array([0.1, 0.2, 2.5]), dirs, GROUPS, -1)
+  names = {
+    mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, g)
+    for g in np.unique(geoms)
+    if g >= 0
+  }
+  # Every kind of surface was hit, and nothing transparent or outside the groups.
+  assert {
+    "floor",
+    "rough",
+    "ramp",
+    "pillar",
+    "ball",
+    "post",
+    "crate",
+    "person",
+  } <= names
+  assert names.isdisjoint({"ghost", "hidden", "torso", "arm", "hand"})
+
+
+def test_grazing_rays_between_pillars_match_multiray(scene):
+  """Near-horizontal rays from low down: the proxies' corners and the tilted pillar."""
+  m, d = scene
+  rng = np.random.default_rng(2)
+  az = rng.uniform(0, 2 * np.pi, 20000)
+  el = rng.uniform(-0.15, 0.05, 20000)
+  dirs = np.stack([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)], 1)
+  assert_same_as_multiray(m, d, np.array([-1.2, -1.0, 0.45]), dirs, GROUPS, -1)
+
+
+def test_self_occlusion_and_the_excluded_body_match_multiray(scene):
+  m, d = scene
+  torso = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "robot")
+  dirs = sphere_rays(20000, 4)
+  geoms, _ = assert_same_as_multiray(
+    m, d, d.xpos[torso] + [0.0, 0.0, 0.25], dirs, GROUPS_SELF, torso
+  )
+  arm = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "arm")
+  torso_geom = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "torso")
+  assert (geoms == arm).any() and not (geoms == torso_geom).any()
+
+
+def test_moving_geoms_are_cast_at_their_current_pose(scene):
+  m, d0 = scene
+  d = mujoco.MjData(m)
+  d.qpos[:] = d0.qpos
+  person = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "person")
+  d.mocap_pos[m.body_mocapid[person]] = [-0.5, -0.5, 0.85]
+  mujoco.mj_forward(m, d)
+  origin = np.array([-3.0, -0.5, 1.0])
+  dirs = np.array([[1.0, 0.0, 0.0]])
+  caster = CpuRayCaster(m, GROUPS)
+  dist, geom = caster.cast_env(
+    origin, dirs, d.geom_xpos, d.geom_xmat.reshape(-1, 3, 3), 30.0
+  )
+  # The person's cylinder (r = 0.25) now stands at x = -0.5: hit at x = -0.75.
+  np.testing.assert_allclose(dist, [2.25], atol=1e-9)
+  assert geom[0] == mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "person")
+  assert_same_as_multiray(m, d, origin, sphere_rays(5000, 5), GROUPS, -1)
+
+
+def test_cutoff_makes_far_hits_misses(scene):
+  m, d = scene
+  dirs = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
+  caster = CpuRayCaster(m, GROUPS)
+  dist, _ = caster.cast_env(
+    np.array([-5.0, -0.5, 0.5]), dirs, d.geom_xpos, d.geom_xmat.reshape(-1, 3, 3), 1.0
+  )
+  assert dist[0] == -1.0 and dist[1] == pytest.approx(0.5, abs=1e-6)
+
+
+def test_a_world_with_an_unsupported_static_geom_is_refused():
+  m = mujoco.MjModel.from_xml_string(
+    '<mujoco><worldbody><geom type="ellipsoid" size="1 2 3"/></worldbody></mujoco>'
+  )
+  d = mujoco.MjData(m)
+  mujoco.mj_kinematics(m, d)
+  with pytest.raises(ValueError, match="does not support"):
+    StaticWorld(m, d, (0,))
