@@ -20,6 +20,7 @@ SCENE = """
     <geom name="rough" type="hfield" hfield="bumps" pos="3 0 0"/>
     <geom name="ramp" type="mesh" mesh="wedge" pos="-3 1 0" euler="0 0 30"/>
     <geom name="pillar" type="cylinder" size="0.3 0.8" pos="0 2.5 0.8"/>
+    <geom name="twin" type="cylinder" size="0.25 0.6" pos="0.5 2.6 0.6"/>
     <geom name="tilted" type="cylinder" size="0.2 0.5" pos="-2 -2 0.6" euler="40 10 0"/>
     <geom name="ball" type="sphere" size="0.4" pos="1.5 -2.5 0.4"/>
     <geom name="post" type="capsule" size="0.15 0.6" pos="-1 -3 0.75"/>
@@ -142,6 +143,24 @@ def test_primitives_match_mujoco_ray_per_geom():
     np.testing.assert_allclose(ours[hit], ref[hit], atol=1e-9)
 
 
+def test_mixed_pairs_equal_one_geom_at_a_time():
+  rng = np.random.default_rng(5)
+  types = np.array([2, 3, 5, 6, 5, 2])
+  sizes = np.abs(rng.normal(size=(6, 3))) + 0.1
+  pos = rng.normal(size=(6, 3))
+  rot = np.stack([np.linalg.qr(rng.normal(size=(3, 3)))[0] for _ in range(6)])
+  origin = np.array([0.0, 0.0, 3.0])
+  aim = pos - origin + rng.normal(size=(6, 3)) * 0.1
+  dirs = aim / np.linalg.norm(aim, axis=1, keepdims=True)
+  batch = rp.ray_geoms(types, sizes, pos, rot, origin, dirs)
+  one = [
+    rp.ray_geom(types[i], sizes[i], pos[i], rot[i], origin, dirs[i : i + 1])[0]
+    for i in range(6)
+  ]
+  np.testing.assert_allclose(batch, one)
+  assert np.isfinite(batch).sum() >= 4
+
+
 def test_heightfield_triangles_follow_mujoco(scene):
   m, d = scene
   verts, faces = hfield_triangles(m, 0, d.geom_xpos[1], d.geom_xmat[1].reshape(3, 3))
@@ -187,6 +206,7 @@ def test_world_from_above_matches_multiray(scene):
     "rough",
     "ramp",
     "pillar",
+    "twin",
     "ball",
     "post",
     "crate",
@@ -196,8 +216,13 @@ def test_world_from_above_matches_multiray(scene):
 
 
 def test_grazing_rays_between_pillars_match_multiray(scene):
-  """Near-horizontal rays from low down: the proxies' corners and the tilted pillar."""
+  """Near-horizontal rays from low down: the proxies' corners, two pillars whose
+  proxies overlap, and the tilted pillar."""
   m, d = scene
+  world = CpuRayCaster(m, GROUPS).static
+  twin = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "twin")
+  ball = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "ball")
+  assert world._overlapping[twin] and not world._overlapping[ball]
   rng = np.random.default_rng(2)
   az = rng.uniform(0, 2 * np.pi, 20000)
   el = rng.uniform(-0.15, 0.05, 20000)

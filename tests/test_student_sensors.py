@@ -28,11 +28,14 @@ def zero_action(env):
   return torch.zeros(env.num_envs, env.action_manager.total_action_dim)
 
 
-@pytest.fixture(scope="module")
-def sensor_env():
+@pytest.fixture(scope="module", params=["warp", "mujoco-c"])
+def sensor_env(request):
+  """The known scene on each backend: MuJoCo Warp casts the sensors on one, the CPU
+  caster (``focusnav.sim.mujoco_c.sensing``) on the other."""
   from conftest import known_scene_cfg
 
   cfg = known_scene_cfg(num_envs=2, num_obstacles=1, student=True)
+  cfg.sim.backend = request.param
   cfg.scene.sensors = (
     *cfg.scene.sensors,
     LidarSensorCfg(
@@ -52,6 +55,11 @@ def sensor_env():
   )
   env = ManagerBasedRlEnv(cfg, device="cpu")
   env.reset()
+  casting = getattr(env.sim, "_casting", None)
+  on_cpu = [
+    n for n in (LIDAR_SENSOR, DEPTH_SENSOR) if casting and casting.takes(env.scene[n])
+  ]
+  assert on_cpu == ([] if request.param == "warp" else [LIDAR_SENSOR, DEPTH_SENSOR])
   yield env
   env.close()
 

@@ -22,6 +22,8 @@ class SensorBenchConfig:
   ``mujoco-c`` (the student's LiDAR and depth cast on the backend's CPU workers)."""
   cast_repeats: int = 3
   """Timed casts of every LiDAR and depth ray of all envs, per path."""
+  compare_warp_sensors: bool = True
+  """On ``mujoco-c``, also time the student with its sensors on MuJoCo Warp."""
   multiray_envs: int = 4
   """Envs whose rays also go through ``mj_multiRay`` (one core, env by env)."""
   steps: int = 20
@@ -188,6 +190,15 @@ def _one_count(cfg: SensorBenchConfig, n: int, device: str) -> dict:
 
   student = TimedEnv(STUDENT_ROUGH, n, device, cfg.warmup, backend=cfg.backend)
   oracle = TimedEnv(ORACLE_ROUGH, n, device, cfg.warmup, backend=cfg.backend)
+  # On the C backend, the same student with its sensors on MuJoCo Warp: the baseline
+  # of the CPU casting path, timed in the same alternating windows.
+  casting = getattr(student.env.sim, "_casting", None)
+  on_warp = None
+  if casting is not None and cfg.compare_warp_sensors:
+    on_warp = TimedEnv(STUDENT_ROUGH, n, device, 0, backend=cfg.backend)
+    on_warp.env.sim._casting.enabled = False
+    for _ in range(cfg.warmup):
+      on_warp.env.step(on_warp.action)
   warp_rays = _warp_cast_rate(student.env, cfg.cast_repeats)
   cpu_rays = _cpu_cast_rate(student.env, cfg.cast_repeats)
   multiray = _multiray_rate(student.env, cfg.multiray_envs)
@@ -195,6 +206,8 @@ def _one_count(cfg: SensorBenchConfig, n: int, device: str) -> dict:
   for _ in range(cfg.rounds):
     oracle.window(cfg.steps)
     student.window(cfg.steps)
+    if on_warp is not None:
+      on_warp.window(cfg.steps)
   out = {
     "rays_per_s": round(cpu_rays if cpu_rays is not None else warp_rays),
     "sensor_path": "cpu-workers" if cpu_rays is not None else "warp",
@@ -209,6 +222,11 @@ def _one_count(cfg: SensorBenchConfig, n: int, device: str) -> dict:
     "student_step_ms": _breakdown(student, cfg.steps),
     "oracle_step_ms": _breakdown(oracle, cfg.steps),
   }
+  if on_warp is not None:
+    out["student_warp_sensors_env_steps_per_s"] = round(on_warp.median, 1)
+    out["cpu_over_warp_sensors"] = round(student.median / on_warp.median, 3)
+    out["student_warp_sensors_step_ms"] = _breakdown(on_warp, cfg.steps)
+    on_warp.close()
   student.close()
   oracle.close()
   return out

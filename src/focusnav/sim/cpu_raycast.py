@@ -142,6 +142,20 @@ def mesh_triangles(
   return pos + verts @ rot.T, m.mesh_face[fa : fa + fn].astype(np.int64)
 
 
+def box_exit(
+  half: np.ndarray, pos: np.ndarray, rot: np.ndarray, origin, dirs: np.ndarray
+) -> np.ndarray:
+  """[R] ray parameter where ray r leaves box r (half-sides [R, 3] in its frame, pose
+  [R, 3] / [R, 3, 3]); -inf where it never is inside."""
+  o = np.einsum("rj,rjk->rk", np.asarray(origin, dtype=np.float64) - pos, rot)
+  d = np.einsum("rj,rjk->rk", dirs, rot)
+  with np.errstate(divide="ignore", invalid="ignore"):
+    t1 = (-half - o) / d
+    t2 = (half - o) / d
+  far = np.where(d == 0, np.inf, np.maximum(t1, t2))
+  return far.min(axis=1)
+
+
 def proxy_half_extent(geom_type: int, size: np.ndarray) -> np.ndarray:
   """[3] half-sides of the box, in the geom's frame, that holds a curved geom."""
   r = size[0]
@@ -170,7 +184,7 @@ class _Exact:
 
 
 class StaticWorld:
-  """The static geoms of ``groups`` in one Embree BVH (see the module docstring).
+  """The static geoms of ``groups`` in two Embree BVHs (see the module docstring).
 
   Args:
     m: The model.
@@ -228,6 +242,21 @@ class StaticWorld:
       )
       self._scenes[part] = scene
       self._owner[part] = np.concatenate(owner)
+    self._proxy_half = np.zeros((m.ngeom, 3))
+    """[ngeom, 3] half-sides of each proxy box (geom frame); 0 for other geoms."""
+    self._overlapping = np.zeros(m.ngeom, dtype=bool)
+    """[ngeom] the proxy's box overlaps another proxy's box."""
+    if "proxy" in self._owner:
+      ids = np.unique(self._owner["proxy"])
+      for g in ids:
+        self._proxy_half[g] = proxy_half_extent(int(m.geom_type[g]), m.geom_size[g])
+      # World AABBs of the proxy boxes; any pair that overlaps marks both.
+      rot = self.pose[1][ids]
+      ext = np.einsum("kij,kj->ki", np.abs(rot), self._proxy_half[ids])
+      lo, hi = self.pose[0][ids] - ext, self.pose[0][ids] + ext
+      over = ((lo[:, None] <= hi[None]) & (lo[None] <= hi[:, None])).all(axis=-1)
+      np.fill_diagonal(over, False)
+      self._overlapping[ids] = over.any(axis=1)
     self.num_triangles = int(sum(o.size for o in self._owner.values()))
 
   def _trace(self, part: str, origins: np.ndarray, dirs: np.ndarray, tfar):
@@ -270,30 +299,31 @@ class StaticWorld:
     return self._cut(best, best_geom, cutoff)
 
   def _resolve_proxies(self, origin, dirs, best, best_geom) -> None:
-    """March through the proxies only, up to the best hit so far: every proxy face a
-    ray meets (entry or exit) has its geom intersected exactly. A proxy face that is
-    skipped by the march step is the entry of a proxy whose exit face comes next."""
+    """March through the proxies only, up to the best hit so far; each proxy a ray
+    meets has its geom intersected exactly. The march goes on from where the ray
+    leaves that proxy's box; where the proxy overlaps another (which the ray may
+    enter inside it), from just past the face it met instead. A ray whose exact hit
+    lies in a proxy that overlaps no other is done: nothing else can come first."""
     todo = np.arange(dirs.shape[0])
     offset = np.zeros(dirs.shape[0])
     for _ in range(MAX_MARCHES):
       if todo.size == 0:
         break
       reach = best[todo] - offset[todo]
-      live = np.isfinite(reach)
-      tfar = np.where(live, reach, 1.0e6)
+      tfar = np.where(np.isfinite(reach), reach, 1.0e6)
       start = origin + offset[todo, None] * dirs[todo]
       t, geom = self._trace("proxy", start, dirs[todo], tfar)
       met = np.isfinite(t)
-      t = t + offset[todo]
-      ids, g = todo[met], geom[met]
-      te = ray_geoms(
-        self._types[g], self._sizes[g], self.pose[0][g], self.pose[1][g], origin,
-        dirs[ids],
-      )  # fmt: skip
+      ids, g, t = todo[met], geom[met], t[met] + offset[todo[met]]
+      pos, rot = self.pose[0][g], self.pose[1][g]
+      te = ray_geoms(self._types[g], self._sizes[g], pos, rot, origin, dirs[ids])
       closer = te < best[ids]
       best[ids[closer]], best_geom[ids[closer]] = te[closer], g[closer]
-      offset[todo[met]] = t[met] + MARCH_STEP
-      todo = todo[met]
+      alone = ~self._overlapping[g]
+      done = alone & np.isfinite(te)
+      exit_t = box_exit(self._proxy_half[g], pos, rot, origin, dirs[ids])
+      offset[ids] = np.where(alone, np.maximum(exit_t, t), t) + MARCH_STEP
+      todo = ids[~done]
 
   @staticmethod
   def _cut(best, geom, cutoff):

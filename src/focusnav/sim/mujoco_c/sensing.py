@@ -44,9 +44,12 @@ class SensorCasting:
     self._worlds: dict[tuple[int, ...], object] = {}
     """geom groups -> StaticWorld (shared by sensors that see the same groups)."""
 
+  enabled: bool = True
+  """False sends every sensor to MuJoCo Warp (benchmarks compare the two paths)."""
+
   def takes(self, sensor) -> bool:
     """Whether ``sensor`` is cast here (else MuJoCo Warp casts it)."""
-    if not getattr(sensor, "shared_origin", False):
+    if not self.enabled or not getattr(sensor, "shared_origin", False):
       return False
     key = id(sensor)
     if key not in self._casters:
