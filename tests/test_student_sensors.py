@@ -1,6 +1,7 @@
 """Simulated LiDAR and depth camera on the known scene: analytic geometry, mj_multiRay,
 moving obstacles, own geoms, update rates, mounts, the fused cloud and the student task."""
 
+import math
 from dataclasses import replace
 
 import mujoco
@@ -432,3 +433,32 @@ def test_ground_truth_waypoints_feed_the_waypoint_loss(sensor_env):
     optim.step()
     losses.append(float(aux.waypoints.detach()))
   assert losses[-1] < 0.5 * losses[0]
+
+
+def test_a_reset_env_casts_on_its_next_step(sensor_env):
+  """On a step without a frame, an env whose sensors were reset casts from where it
+  is now, and the other env holds its frame bit for bit (both casting paths)."""
+  env = sensor_env
+  fresh(env)
+  lidar = env.scene[LIDAR_SENSOR]
+  per = lidar.cfg.rate_hz * lidar.cfg.policy_dt
+
+  def next_is_frame() -> bool:
+    k = lidar._sense_calls + 1
+    return math.floor(k * per + 1e-9) > math.floor((k - 1) * per + 1e-9)
+
+  while next_is_frame():
+    env.step(zero_action(env))
+  held = lidar.data.distances[0].clone()
+  before = lidar.data.sensor_pos_w[1].clone()
+  robot = env.scene["robot"]
+  pose = robot.data.root_link_pose_w[1:].clone()
+  pose[:, 1] += 0.5
+  robot.write_root_link_pose_to_sim(pose, torch.tensor([1]))
+  env.sim.forward()
+  lidar.reset(torch.tensor([1]))
+  env.sim.sense()
+  assert torch.equal(lidar.data.distances[0], held)
+  moved = lidar.data.sensor_pos_w[1] - before
+  assert abs(float(moved[1]) - 0.5) < 0.05 and abs(float(moved[0])) < 0.05
+  assert int((lidar.data.distances[1] >= 0).sum()) > 1000

@@ -29,14 +29,17 @@ their cached torch views) and replaces ``step``, ``forward`` and ``reset``:
   MuJoCo Warp.
 - The contact list is written into MuJoCo Warp's layout on demand
   (``sync_contacts``, called by ``GroupContactSensor``), not on every sub-step.
-- A scene BVH that holds static geoms only (the oracle's foot-height scan sees the
-  terrain alone) is fit once rather than refit every step.
+- The student's LiDAR and depth rays are cast on the same workers (``sensing``:
+  Embree for the static world, exact tests for what moves); the other ray sensors
+  stay on MuJoCo Warp, whose BVH is fit once rather than every step when they look
+  for static geoms only (the foot-height scan sees the terrain alone).
 
 How it plugs into mjlab: ``focusnav.sim.switch``.
 
 Modules: ``simulation`` (the class), ``state`` (the integration-state layout),
 ``fields`` (which fields travel, ``FieldBlock``), ``model_rows`` (randomised model
-fields), ``pool`` (the workers), ``contacts`` (the contact list).
+fields), ``pool`` (the workers), ``contacts`` (the contact list), ``sensing`` (the
+student's rays on the workers).
 
 Supports: the FocusNav tasks as configured (moving mocap obstacles, ray sensors,
 mjlab contact sensors via ``sensordata``, the contact-list sensor via the copied
