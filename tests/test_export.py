@@ -69,7 +69,7 @@ def test_export_cli(tmp_path, capsys):
   path = tmp_path / "wgsca.pt"
   policy = StudentPolicy(StudentModelCfg(method="wgsca_only"))
   save_student(policy, path)
-  main(["export", "--method", "wgsca_only", "--checkpoint", str(path)])
+  main(["export", "--method", "wgsca_only", "--checkpoint", str(path), "--task", ""])
   out = capsys.readouterr().out
   assert "wrote" in out and (tmp_path / "wgsca.onnx").is_file()
   diff = float(out.rsplit("diff", 1)[1])
@@ -78,3 +78,21 @@ def test_export_cli(tmp_path, capsys):
     main(["export", "--method", "pgca", "--checkpoint", str(path)])
   assert exc.value.code == 1
   assert "'wgsca_only' student, not 'pgca'" in capsys.readouterr().out
+
+
+@pytest.mark.slow  # builds the student's world once for its metadata
+def test_export_carries_the_deploy_metadata(tmp_path):
+  from focusnav.deploy.metadata import read_metadata
+  from focusnav.workflows.export import ExportConfig, run_export
+
+  path = tmp_path / "g.pt"
+  save_student(StudentPolicy(StudentModelCfg(method="gallant")), path)
+  out, diff = run_export(
+    ExportConfig(checkpoint=str(path), method="gallant", num_points=256)
+  )
+  assert diff <= 1e-4
+  meta = read_metadata(out)
+  assert meta.task == "FocusNav-Student-Rough-Unitree-G1" and meta.policy == "student"
+  assert len(meta.joint_names) == 29 and meta.lidar and meta.depth
+  with pytest.raises(ValueError, match="unknown task"):
+    run_export(ExportConfig(checkpoint=str(path), method="gallant", task="Nope"))

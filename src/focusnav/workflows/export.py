@@ -7,6 +7,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from focusnav.models.config import Method, StudentModelCfg
+from focusnav.workflows.common import task_ids
 
 
 @dataclass
@@ -23,6 +24,10 @@ class ExportConfig:
   """ONNX file to write; default: the checkpoint's path with ``.onnx``."""
   num_points: int = 4096
   """Points per cloud of the example input (the exported graph takes any P)."""
+  task: str = "FocusNav-Student-Rough-Unitree-G1"
+  """Task whose env the deploy metadata is read from (joints, gains, periods,
+  observation layout, sensors, grid; ``focusnav.deploy.metadata``); '' to leave it
+  out."""
 
 
 def run_export(cfg: ExportConfig) -> tuple[Path, float]:
@@ -37,6 +42,46 @@ def run_export(cfg: ExportConfig) -> tuple[Path, float]:
   from focusnav.models.checkpoint import load_student
 
   policy = load_student(cfg.checkpoint, replace(cfg.model, method=cfg.method))
+  meta = student_metadata(cfg.task, policy.cfg.grid) if cfg.task else None
   out = Path(cfg.out) if cfg.out else Path(cfg.checkpoint).with_suffix(".onnx")
   export_onnx(policy, out, cfg.num_points)
-  return out, check_onnx(policy, out, cfg.num_points)
+  diff = check_onnx(policy, out, cfg.num_points)
+  if meta is not None:
+    from focusnav.deploy.metadata import write_metadata
+
+    write_metadata(out, meta)
+  return out, diff
+
+
+def student_metadata(task: str, grid):
+  """The deploy metadata of ``task``'s student (a one-env build of its world);
+  refuses a task whose BEV grid differs from the policy's."""
+  import dataclasses
+
+  from mjlab.tasks.registry import load_env_cfg
+
+  from mjlab.envs import ManagerBasedRlEnv
+
+  import focusnav.tasks  # noqa: F401  (registers the tasks, the backend switch)
+  from focusnav.deploy.metadata import metadata_from_env
+  from focusnav.workflows.common import choose_backend, default_device
+
+  if task not in task_ids():
+    raise ValueError(f"unknown task {task!r}; choose one of {task_ids()}")
+  task = task.removesuffix("-Play")
+  env_cfg = load_env_cfg(task, play=True)
+  if dataclasses.asdict(env_cfg.grid) != dataclasses.asdict(grid):
+    raise ValueError(
+      f"task {task} uses grid {env_cfg.grid}, the checkpoint {grid}; "
+      "export with the task the student was trained on"
+    )
+  env_cfg.scene.num_envs = 1
+  env_cfg.scene.terrain.terrain_generator.num_rows = 1
+  device = default_device()
+  env_cfg.sim.backend = choose_backend(None, device)
+  env = ManagerBasedRlEnv(env_cfg, device=device)
+  try:
+    env.reset()
+    return metadata_from_env(env, task, "student")
+  finally:
+    env.close()
