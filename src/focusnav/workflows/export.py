@@ -58,9 +58,8 @@ def student_metadata(task: str, grid):
   refuses a task whose BEV grid differs from the policy's."""
   import dataclasses
 
-  from mjlab.tasks.registry import load_env_cfg
-
   from mjlab.envs import ManagerBasedRlEnv
+  from mjlab.tasks.registry import load_env_cfg
 
   import focusnav.tasks  # noqa: F401  (registers the tasks, the backend switch)
   from focusnav.deploy.metadata import metadata_from_env
