@@ -32,6 +32,7 @@ lint: $(STAMP)
 bench: $(STAMP)
 	$(BIN)/focusnav bench env --json runs/bench/env.json
 	$(BIN)/focusnav bench sensors --json runs/bench/sensors.json
+	$(BIN)/focusnav bench sensors --backend mujoco-c --num-envs '(16, 256)' --json runs/bench/sensors_c.json
 	$(BIN)/focusnav bench backend --json runs/bench/backend.json
 	$(BIN)/focusnav bench policy --json runs/bench/policy.json
 	$(BIN)/focusnav bench planner --json runs/bench/planner.json
