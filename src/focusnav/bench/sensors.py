@@ -9,7 +9,7 @@ import time
 from collections import defaultdict
 from dataclasses import dataclass
 
-from focusnav.bench.common import TimedEnv, finish, window_ratios
+from focusnav.bench.common import TimedEnv, finish, rate, window_ratios
 
 
 @dataclass
@@ -67,11 +67,8 @@ def _warp_cast_rate(env, repeats: int) -> float:
       s.postprocess_rays()
     wp.synchronize()
 
-  cast()
-  t = time.perf_counter()
-  for _ in range(repeats):
-    cast()
-  return rays * repeats / (time.perf_counter() - t)
+  cast()  # warm-up
+  return rate(cast, rays, repeats)
 
 
 def _cpu_cast_rate(env, repeats: int) -> float | None:
@@ -90,11 +87,8 @@ def _cpu_cast_rate(env, repeats: int) -> float | None:
     for s in sensors:
       s.postprocess_rays()
 
-  cast()
-  t = time.perf_counter()
-  for _ in range(repeats):
-    cast()
-  return rays * repeats / (time.perf_counter() - t)
+  cast()  # warm-up
+  return rate(cast, rays, repeats)
 
 
 def _multiray_rate(env, num_envs: int) -> float:

@@ -141,14 +141,17 @@ def ray_plane(o: np.ndarray, d: np.ndarray, size: np.ndarray) -> np.ndarray:
 def ray_local(
   geom_type: int, size: np.ndarray, o: np.ndarray, d: np.ndarray
 ) -> np.ndarray:
-  """``t`` [R] of rays in a geom's frame against its canonical shape."""
+  """``t`` [R] of rays in a geom's frame against its canonical shape; ``size`` is one
+  geom's [3] or one row per ray [R, 3]."""
   kind = SUPPORTED.get(int(geom_type))
+  size = np.asarray(size, dtype=np.float64)
+  r, h = size[..., 0], size[..., 1]
   if kind == "sphere":
-    return ray_sphere(o, d, size[0])
+    return ray_sphere(o, d, r)
   if kind == "capsule":
-    return ray_capsule(o, d, size[0], size[1])
+    return ray_capsule(o, d, r, h)
   if kind == "cylinder":
-    return ray_cylinder(o, d, size[0], size[1])
+    return ray_cylinder(o, d, r, h)
   if kind == "box":
     return ray_box(o, d, size)
   if kind == "plane":
@@ -210,19 +213,5 @@ def ray_geoms(
   out = np.full(dirs.shape[0], INF)
   for kind in np.unique(geom_types):
     rows = geom_types == kind
-    size = sizes[rows]
-    name = SUPPORTED.get(int(kind))
-    if name in ("sphere",):
-      t = ray_sphere(o[rows], d[rows], size[:, 0])
-    elif name == "capsule":
-      t = ray_capsule(o[rows], d[rows], size[:, 0], size[:, 1])
-    elif name == "cylinder":
-      t = ray_cylinder(o[rows], d[rows], size[:, 0], size[:, 1])
-    elif name == "box":
-      t = ray_box(o[rows], d[rows], size)
-    elif name == "plane":
-      t = ray_plane(o[rows], d[rows], size)
-    else:
-      raise ValueError(f"no exact ray intersection for MuJoCo geom type {kind}")
-    out[rows] = t
+    out[rows] = ray_local(kind, sizes[rows], o[rows], d[rows])
   return out
