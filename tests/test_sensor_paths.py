@@ -67,7 +67,8 @@ def cast_both(env, moving_in_view: bool = False):
     )
     ids = torch.arange(env.num_envs)
     ob = env.scene["obstacle_0"]
-    ob.set_trajectory(ids, ahead, ahead, torch.zeros(env.num_envs), ahead[:, 0] * 0)
+    ground = env.scene.env_origins[:, 2]
+    ob.set_trajectory(ids, ahead, ahead, torch.zeros(env.num_envs), ground)
     env.scene.write_data_to_sim()
   env.sim.forward()
   sensors = [env.scene[n] for n in SENSORS]
