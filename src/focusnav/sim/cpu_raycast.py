@@ -31,7 +31,13 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from focusnav.sim.ray_primitives import SUPPORTED, ray_geom, ray_geoms
+from focusnav.sim.ray_primitives import (
+  SUPPORTED,
+  box_span,
+  ray_geom,
+  ray_geoms,
+  to_local_rows,
+)
 
 PROXY_MARGIN = 1.0e-3
 """Proxy boxes are this much larger than the curved geom they stand for [m], so that
@@ -146,14 +152,9 @@ def box_exit(
   half: np.ndarray, pos: np.ndarray, rot: np.ndarray, origin, dirs: np.ndarray
 ) -> np.ndarray:
   """[R] ray parameter where ray r leaves box r (half-sides [R, 3] in its frame, pose
-  [R, 3] / [R, 3, 3]); -inf where it never is inside."""
-  o = np.einsum("rj,rjk->rk", np.asarray(origin, dtype=np.float64) - pos, rot)
-  d = np.einsum("rj,rjk->rk", dirs, rot)
-  with np.errstate(divide="ignore", invalid="ignore"):
-    t1 = (-half - o) / d
-    t2 = (half - o) / d
-  far = np.where(d == 0, np.inf, np.maximum(t1, t2))
-  return far.min(axis=1)
+  [R, 3] / [R, 3, 3]); below the entry where it never is inside."""
+  o, d = to_local_rows(pos, rot, origin, dirs)
+  return box_span(o, d, half)[1]
 
 
 def proxy_half_extent(geom_type: int, size: np.ndarray) -> np.ndarray:

@@ -105,8 +105,11 @@ def ray_capsule(o: np.ndarray, d: np.ndarray, radius: float, half: float) -> np.
   return _first_nonnegative(_side(o, d, radius, half), *ends)
 
 
-def ray_box(o: np.ndarray, d: np.ndarray, half: np.ndarray) -> np.ndarray:
-  """Axis-aligned box |x_i| <= half_i (slab method)."""
+def box_span(
+  o: np.ndarray, d: np.ndarray, half: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+  """Ray parameters [R] where rays enter and leave the axis-aligned box
+  |x_i| <= half_i (slab method); entry > exit where a ray never is inside."""
   half = np.asarray(half, dtype=np.float64)
   tmin = np.full(o.shape[0], -INF)
   tmax = np.full(o.shape[0], INF)
@@ -122,6 +125,12 @@ def ray_box(o: np.ndarray, d: np.ndarray, half: np.ndarray) -> np.ndarray:
     lo = np.where(outside, INF, lo)
     up = np.where(outside, -INF, up)
     tmin, tmax = np.maximum(tmin, lo), np.minimum(tmax, up)
+  return tmin, tmax
+
+
+def ray_box(o: np.ndarray, d: np.ndarray, half: np.ndarray) -> np.ndarray:
+  """Axis-aligned box |x_i| <= half_i."""
+  tmin, tmax = box_span(o, d, half)
   hit = tmax >= np.maximum(tmin, 0.0)
   t = np.where(tmin >= 0, tmin, tmax)
   return np.where(hit, t, INF)
@@ -186,6 +195,16 @@ def ray_geom(
   return ray_local(geom_type, size, o, d)
 
 
+def to_local_rows(
+  pos: np.ndarray, rot: np.ndarray, origin: np.ndarray, dirs: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+  """Ray r (origin [3] or [R, 3], direction [R, 3], world) in the frame of pose r
+  (pos [R, 3], rot [R, 3, 3]): origins and directions [R, 3]."""
+  o = np.einsum("rj,rjk->rk", np.asarray(origin, dtype=np.float64) - pos, rot)
+  d = np.einsum("rj,rjk->rk", np.asarray(dirs, dtype=np.float64), rot)
+  return o, d
+
+
 def ray_geoms(
   geom_types: np.ndarray,
   sizes: np.ndarray,
@@ -207,10 +226,8 @@ def ray_geoms(
   Returns:
     [R] ray parameter of the first hit (``inf`` on a miss).
   """
-  dirs = np.asarray(dirs, dtype=np.float64)
-  o = np.einsum("rj,rjk->rk", np.asarray(origin, dtype=np.float64) - pos, rot)
-  d = np.einsum("rj,rjk->rk", dirs, rot)
-  out = np.full(dirs.shape[0], INF)
+  o, d = to_local_rows(pos, rot, origin, dirs)
+  out = np.full(d.shape[0], INF)
   for kind in np.unique(geom_types):
     rows = geom_types == kind
     out[rows] = ray_local(kind, sizes[rows], o[rows], d[rows])
