@@ -117,3 +117,21 @@ def assert_nan_resets_only_that_env(env, warmup_steps: int = 2) -> dict:
     torch.isfinite(env.sim.data.qpos).all() and torch.isfinite(env.sim.data.qvel).all()
   )
   return log
+
+
+@pytest.fixture(scope="session")
+def focusnav_onnx(tmp_path_factory):
+  """A randomly initialised FocusNav student (seed 0), saved and exported once per
+  session (the exporter takes about 10 s): (policy, checkpoint path, ONNX path)."""
+  import torch
+
+  from focusnav.deploy.onnx_export import export_onnx
+  from focusnav.models import StudentModelCfg, StudentPolicy
+  from focusnav.models.checkpoint import save_student
+
+  folder = tmp_path_factory.mktemp("focusnav_student")
+  torch.manual_seed(0)
+  policy = StudentPolicy(StudentModelCfg(method="focusnav"))
+  save_student(policy, folder / "s.pt")
+  export_onnx(policy, folder / "s.onnx", num_points=512)
+  return policy, folder / "s.pt", folder / "s.onnx"

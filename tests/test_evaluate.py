@@ -236,17 +236,12 @@ def _student_obs(gen, cfg, num_points=200):
 
 
 @pytest.mark.slow  # runs the ONNX exporter (about 10 s)
-def test_onnx_and_torch_students_act_alike_and_reset_the_gru_of_finished_envs(tmp_path):
-  from focusnav.deploy.onnx_export import export_onnx
-  from focusnav.models import StudentModelCfg, StudentPolicy
-  from focusnav.models.checkpoint import save_student
-
-  torch.manual_seed(0)
-  model = StudentPolicy(StudentModelCfg(method="focusnav"))
-  save_student(model, tmp_path / "s.pt")
-  export_onnx(model, tmp_path / "s.onnx", num_points=256)
-  torch_policy = load_policy(str(tmp_path / "s.pt"))
-  onnx_policy = load_policy(str(tmp_path / "s.onnx"))
+def test_onnx_and_torch_students_act_alike_and_reset_the_gru_of_finished_envs(
+  focusnav_onnx,
+):
+  model, pt, onnx_path = focusnav_onnx
+  torch_policy = load_policy(str(pt))
+  onnx_policy = load_policy(str(onnx_path))
   assert isinstance(torch_policy, StudentTorchPolicy)
   assert isinstance(onnx_policy, OnnxStudentPolicy)
   gen = torch.Generator().manual_seed(1)

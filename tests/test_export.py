@@ -19,10 +19,13 @@ from focusnav.models.checkpoint import load_student, save_student
 
 @pytest.mark.slow  # runs the ONNX exporter (about 10 s per variant)
 @pytest.mark.parametrize("method", METHODS)
-def test_onnx_matches_torch_and_survives_an_empty_cloud(method, tmp_path):
-  torch.manual_seed(0)
-  policy = StudentPolicy(StudentModelCfg(method=method))
-  path = export_onnx(policy, tmp_path / f"{method}.onnx", num_points=512)
+def test_onnx_matches_torch_and_survives_an_empty_cloud(method, tmp_path, request):
+  if method == "focusnav":  # the session's export (seed 0, 512 points)
+    policy, _, path = request.getfixturevalue("focusnav_onnx")
+  else:
+    torch.manual_seed(0)
+    policy = StudentPolicy(StudentModelCfg(method=method))
+    path = export_onnx(policy, tmp_path / f"{method}.onnx", num_points=512)
   assert policy.training  # export leaves the caller's mode alone
   assert check_onnx(policy, path, num_points=300) <= 1e-4  # another P than exported
   session = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
@@ -66,18 +69,18 @@ def test_checkpoint_of_another_variant_or_size_is_refused(tmp_path):
 
 @pytest.mark.slow  # runs the ONNX exporter
 def test_export_cli(tmp_path, capsys):
-  path = tmp_path / "wgsca.pt"
-  policy = StudentPolicy(StudentModelCfg(method="wgsca_only"))
+  path = tmp_path / "gallant.pt"
+  policy = StudentPolicy(StudentModelCfg(method="gallant"))  # the quickest export
   save_student(policy, path)
-  main(["export", "--method", "wgsca_only", "--checkpoint", str(path), "--task", ""])
+  main(["export", "--method", "gallant", "--checkpoint", str(path), "--task", ""])
   out = capsys.readouterr().out
-  assert "wrote" in out and (tmp_path / "wgsca.onnx").is_file()
+  assert "wrote" in out and (tmp_path / "gallant.onnx").is_file()
   diff = float(out.rsplit("diff", 1)[1])
   assert diff <= 1e-4
   with pytest.raises(SystemExit) as exc:
     main(["export", "--method", "pgca", "--checkpoint", str(path)])
   assert exc.value.code == 1
-  assert "'wgsca_only' student, not 'pgca'" in capsys.readouterr().out
+  assert "'gallant' student, not 'pgca'" in capsys.readouterr().out
 
 
 @pytest.mark.slow  # builds the student's world once for its metadata

@@ -149,7 +149,8 @@ def slow_voxel_downsample(points: np.ndarray, valid: np.ndarray, voxel: float):
   groups: dict[tuple, list] = {}
   for p, ok in zip(points, valid, strict=True):
     if ok:
-      groups.setdefault(tuple(np.floor(p / voxel + 0.5).astype(int)), []).append(p)
+      key = tuple(np.floor(p / voxel + 0.5 + 1e-4).astype(int))
+      groups.setdefault(key, []).append(p)
   return sorted(tuple(np.mean(v, axis=0).round(5)) for v in groups.values())
 
 
@@ -187,6 +188,11 @@ def test_flat_ground_at_zero_is_one_layer_of_voxels_despite_rounding():
   # Cells centred on multiples of 0.1 m over [0, 2] m: 21 x 21 at most, one layer.
   assert int(mask.sum()) <= 21 * 21
   assert float(out[mask][:, 2].abs().max()) < 1e-6
+  # So is a step top at 0.15 m, half way between two voxel centres: float noise of
+  # 1e-6 m either way does not split it.
+  step = torch.cat([xy, 0.15 + z], dim=-1)
+  out, mask = voxel_downsample(step, torch.ones(1, 2000, dtype=torch.bool), 0.1, 4096)
+  assert int(mask.sum()) <= 21 * 21
 
 
 def test_empty_inputs_give_an_empty_fully_masked_cloud():

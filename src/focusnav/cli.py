@@ -27,6 +27,8 @@ verbs:
   demo                          small CPU run: train a few iterations, play 4 scenarios
   export --checkpoint PATH [--method M]
                                 ONNX of a student's inference step, checked in onnxruntime
+  sim2sim --onnx PATH [--scenario NAME] [--episodes N] [--compare CKPT] [--video F]
+                                the exported policy in plain MuJoCo (mj_multiRay sensors)
   view-sensors <task>           PNG of a student task's fused LiDAR + depth cloud
   view-scenario <name>          top-down PNG of an evaluation scenario's world
   dataset [--out DIR]           perception frames (student sensors + labels), resumable
@@ -208,6 +210,27 @@ def export_main(argv: list[str]) -> None:
   print(f"wrote {out} ({cfg.method}); onnxruntime vs torch max abs diff {diff:.2e}")
 
 
+def sim2sim_main(argv: list[str]) -> None:
+  import os
+
+  from focusnav.deploy.safety import SafetyStop
+  from focusnav.io import CheckpointMismatchError
+  from focusnav.workflows.sim2sim import Sim2SimConfig, format_summary, run_sim2sim
+
+  cfg = _parse(Sim2SimConfig, argv, "sim2sim")
+  if cfg.video and not os.environ.get("DISPLAY"):
+    os.environ.setdefault("MUJOCO_GL", "egl")  # offscreen rendering, headless
+  try:
+    summary = run_sim2sim(cfg)
+  except (CheckpointMismatchError, FileNotFoundError, ValueError, SafetyStop) as exc:
+    _fail(str(exc), code=1)
+  if cfg.export_only:
+    print(f"wrote {summary['scene']}")
+    return
+  print(format_summary(summary))
+  print(f"[focusnav] wrote {cfg.out}: episodes.jsonl, summary.json")
+
+
 def dataset_main(argv: list[str]) -> None:
   from focusnav.perception.dataset import DatasetError
   from focusnav.workflows.dataset import DatasetConfig, make_dataset
@@ -333,6 +356,7 @@ VERBS = {
   "view-scenario": view_scenario_main,
   "export": export_main,
   "dataset": dataset_main,
+  "sim2sim": sim2sim_main,
   "curves": curves_main,
   "pretrain": pretrain_main,
   "evaluate-perception": evaluate_perception_main,

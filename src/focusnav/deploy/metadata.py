@@ -17,6 +17,7 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -69,6 +70,9 @@ class DeployMetadata:
   """PD damping [N m s / rad], action order."""
   effort_limit: list[float]
   """[N m], action order."""
+  joint_lower: list[float]
+  """[rad], action order: targets are clipped to [joint_lower, joint_upper]."""
+  joint_upper: list[float]
   control_dt: float
   """Policy period [s]."""
   physics_dt: float
@@ -112,7 +116,9 @@ class DeployMetadata:
     raw["mounts"] = {k: SensorMount(**v) for k, v in raw.get("mounts", {}).items()}
     meta = DeployMetadata(**raw)
     n = len(meta.joint_names)
-    for name in ("default_joint_pos", "action_scale", "action_offset", "kp", "kd"):
+    per_joint = ("default_joint_pos", "action_scale", "action_offset", "kp", "kd",
+                 "joint_lower", "joint_upper")  # fmt: skip
+    for name in per_joint:
       if len(getattr(meta, name)) != n:
         raise ValueError(f"deploy metadata: {name} has {len(getattr(meta, name))} "
                          f"entries for {n} joints")  # fmt: skip
@@ -158,9 +164,12 @@ def metadata_from_env(env, task: str, policy: str = "student") -> DeployMetadata
   names = list(term.target_names)
   n = len(names)
   m = env.sim.mj_model
-  kp, kd, effort = [], [], []
+  kp, kd, effort, lower, upper = [], [], [], [], []
   for name in names:
     jid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, f"robot/{name}")
+    limited = bool(m.jnt_limited[jid])
+    lower.append(float(m.jnt_range[jid, 0]) if limited else -math.inf)
+    upper.append(float(m.jnt_range[jid, 1]) if limited else math.inf)
     acts = np.flatnonzero((m.actuator_trnid[:, 0] == jid) & (m.actuator_trntype == 0))
     if acts.size != 1:
       raise ValueError(f"joint {name}: expected one position actuator, found {acts}")
@@ -203,6 +212,8 @@ def metadata_from_env(env, task: str, policy: str = "student") -> DeployMetadata
     kp=kp,
     kd=kd,
     effort_limit=effort,
+    joint_lower=lower,
+    joint_upper=upper,
     control_dt=float(env.step_dt),
     physics_dt=float(env.physics_dt),
     observations=observations,
@@ -218,6 +229,8 @@ def metadata_from_env(env, task: str, policy: str = "student") -> DeployMetadata
       "min_range": lidar.cfg.min_range,
       "max_range": lidar.cfg.max_distance,
       "voxel_size": lidar.cfg.voxel_size,
+      "cloud_max_points": lidar.cfg.cloud_max_points,
+      "cloud_radius": lidar.cfg.cloud_radius,
       "pattern_sha256": pattern_hash(lidar.pattern.directions(0)),
     }
     meta.mounts["lidar"] = _mount(lidar.cfg)

@@ -38,6 +38,11 @@ class LidarScan:
   points: np.ndarray
   """[N, 3] returns in the LiDAR's own frame [m]."""
   stamp: float
+  sensor_pos: np.ndarray
+  """[3] the LiDAR's position at capture in the odometry frame [m] (on the G1:
+  Fast-LIO's LiDAR pose)."""
+  sensor_rot: np.ndarray
+  """[3, 3] its orientation at capture (columns: sensor axes in the odometry frame)."""
 
 
 @dataclass
@@ -45,6 +50,11 @@ class DepthImage:
   depth: np.ndarray
   """[H, W] z-depth [m], 0 where invalid."""
   stamp: float
+  cam_pos: np.ndarray
+  """[3] the camera's position at capture in the odometry frame [m] (on the G1: the
+  odometry pose, the waist's forward kinematics and the mount)."""
+  cam_rot: np.ndarray
+  """[3, 3] the camera *link* frame's axes (x forward, y left, z up) at capture."""
 
 
 @dataclass

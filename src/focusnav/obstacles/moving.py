@@ -27,15 +27,10 @@ import torch
 from mjlab.entity import Entity, EntityCfg
 
 from focusnav.geom_groups import MOVING_OBSTACLE_GROUP
+from focusnav.obstacles.trajectories import triangle_wave
 
 PARK_Z = -20.0
 """Height [m] at which inactive obstacles are parked, far below every terrain."""
-
-
-def triangle_wave(s: torch.Tensor) -> torch.Tensor:
-  """Back-and-forth fraction in [0, 1]: 0 -> 1 for s in [0, 1], 1 -> 0 for [1, 2]."""
-  s = torch.remainder(s, 2.0)
-  return torch.where(s <= 1.0, s, 2.0 - s)
 
 
 def _obstacle_spec(shape: str, size: tuple[float, ...], rgba) -> mujoco.MjSpec:
@@ -118,7 +113,7 @@ class MovingObstacle(Entity):
     (NaN: void), whether it is a static obstacle [B, N]); None keeps ``ground_z``."""
     self.lookahead = 1
     """Physics steps whose standing heights are found in one ``surface`` call."""
-    self._rim = _footprint_samples(self.cfg).to(device)  # [F, 2]
+    self._rim = footprint_samples(self.cfg).to(device)  # [F, 2]
     self._ahead = torch.zeros(n, 0, device=device)
     """[B, L] bottom z at this and the next L - 1 physics steps' positions [m]."""
     self._cursor = 0
@@ -214,7 +209,7 @@ class MovingObstacle(Entity):
     self.write_mocap_pose_to_sim(self._pose[env_ids], env_ids=env_ids)
 
 
-def _footprint_samples(cfg: MovingObstacleCfg, inset: float = 0.95) -> torch.Tensor:
+def footprint_samples(cfg: MovingObstacleCfg, inset: float = 0.95) -> torch.Tensor:
   """[F, 2] points of the footprint relative to its centre: the centre and eight
   points just inside the rim (circle or box outline)."""
   angles = torch.arange(8) * (math.pi / 4)

@@ -7,6 +7,12 @@ import math
 import torch
 
 
+def triangle_wave(s: torch.Tensor) -> torch.Tensor:
+  """Back-and-forth fraction in [0, 1]: 0 -> 1 for s in [0, 1], 1 -> 0 for [1, 2]."""
+  s = torch.remainder(s, 2.0)
+  return torch.where(s <= 1.0, s, 2.0 - s)
+
+
 def sample_segments(
   robot_xy: torch.Tensor,
   goal_xy: torch.Tensor,

@@ -103,3 +103,47 @@ def geodesic_distance(
       break
     before = dist_view.clone()
   return dist_view.clone()
+
+
+def distance_from_field(
+  field: torch.Tensor,
+  xy: torch.Tensor,
+  goal_xy: torch.Tensor,
+  tile_half: float,
+  cell_size: float,
+  clearance: float,
+) -> torch.Tensor:
+  """Geodesic distance to the goal from points off the grid's cell centres (the
+  traverse rate's remaining distance).
+
+  The smallest (distance of a nearby cell + straight line to its centre) over the
+  cells within ``clearance`` (+ one cell) of the point, which itself may be blocked;
+  the straight-line distance to the goal where no nearby cell reaches it.
+
+  Args:
+    field: [K, M, M] distance of every cell to the goal (``geodesic_distance``) over a
+      square tile, row = x index, column = y index [m].
+    xy: [K, 2] the points, relative to the tile's centre [m].
+    goal_xy: [K, 2] the goal, relative to the tile's centre [m].
+    tile_half: Half side of the tile [m] (M = 2 * tile_half / cell_size).
+    cell_size: [m].
+    clearance: The robot's footprint radius [m].
+
+  Returns:
+    [K] distance [m].
+  """
+  k, m = field.shape[0], field.shape[-1]
+  cell = ((xy + tile_half) / cell_size).floor().long().clamp(0, m - 1)
+  r = math.ceil(clearance / cell_size) + 1
+  d = torch.arange(-r, r + 1, device=field.device)
+  di, dj = torch.meshgrid(d, d, indexing="ij")
+  ii = (cell[:, 0, None] + di.reshape(1, -1)).clamp(0, m - 1)  # [K, W]
+  jj = (cell[:, 1, None] + dj.reshape(1, -1)).clamp(0, m - 1)
+  rows = torch.arange(k, device=field.device)[:, None]
+  centres = torch.stack([ii, jj], dim=-1).to(xy.dtype) * cell_size + (
+    0.5 * cell_size - tile_half
+  )
+  near = field[rows, ii, jj] + (centres - xy[:, None, :]).norm(dim=-1)
+  total = near.min(dim=-1).values
+  straight = (goal_xy - xy).norm(dim=-1)
+  return torch.where(torch.isfinite(total), total, straight)

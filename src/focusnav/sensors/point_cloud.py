@@ -44,6 +44,10 @@ def yaw_frame(
   return torch.stack([x, y, d[..., 2]], dim=-1)
 
 
+_BOUNDARY = 0.5 + 1e-4
+"""The cell of p is floor(p / voxel + _BOUNDARY) (see ``voxel_downsample``)."""
+
+
 def voxel_downsample(
   points: torch.Tensor,
   valid: torch.Tensor,
@@ -55,7 +59,10 @@ def voxel_downsample(
   the axes of ``points``' frame and centred on multiples of ``voxel``: the cell of a
   point p is round(p / voxel). Flat ground at z = 0 (and other surfaces at round
   coordinates) lies mid-voxel, not on a boundary, where float rounding of the hits
-  would split it into two layers of voxels at random.
+  would split it into two layers of voxels at random. The boundaries sit a further
+  1e-4 voxel below the odd multiples of voxel / 2, so a surface at such a round
+  height (a 0.15 m step top with 0.1 m voxels) also falls in one voxel, whatever
+  float error its hits carry (two ray casters of the same scene then agree).
 
   Args:
     points: [B, N, 3] [m], within +-200 m of the origin.
@@ -73,7 +80,7 @@ def voxel_downsample(
   span = 1 << 12  # voxel coordinates offset into [0, 4096) per axis
   if voxel * span / 2 < 200.0:
     raise ValueError(f"voxel {voxel} m too small for a +-200 m key range")
-  cell = torch.floor(torch.nan_to_num(points) / voxel + 0.5).long() + span // 2
+  cell = torch.floor(torch.nan_to_num(points) / voxel + _BOUNDARY).long() + span // 2
   inside = valid & ((cell >= 0) & (cell < span)).all(dim=-1)
   batch = torch.arange(b, device=dev).unsqueeze(-1).expand(b, n)
   key = ((batch * span + cell[..., 0]) * span + cell[..., 1]) * span + cell[..., 2]

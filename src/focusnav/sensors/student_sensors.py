@@ -36,6 +36,7 @@ from focusnav.grid import BevGridCfg
 from focusnav.robots.g1 import D435_MOUNT, MID360_MOUNT, TORSO_BODY
 from focusnav.sensors.delay_line import DelayLine, FrameField
 from focusnav.sensors.lidar_pattern import Mid360Pattern, Mid360PatternCfg
+from focusnav.sensors.mount import frame_due, urdf_rpy_matrix
 from focusnav.sensors.noise import (
   SensorNoiseCfg,
   jitter_directions,
@@ -47,23 +48,6 @@ from focusnav.sensors.point_cloud import voxel_downsample
 
 _IDLE_Z = 1.0e6
 """Idle rays start this high and point up: outside every bounding box."""
-
-
-def urdf_rpy_matrix(rpy: tuple[float, float, float]) -> torch.Tensor:
-  """[3, 3] rotation of a URDF ``rpy`` (fixed axes X, Y, Z): Rz(yaw) Ry(pitch) Rx(roll)."""
-  r, p, y = rpy
-  cr, sr, cp, sp, cy, sy = (
-    math.cos(r),
-    math.sin(r),
-    math.cos(p),
-    math.sin(p),
-    math.cos(y),
-    math.sin(y),
-  )
-  rx = torch.tensor([[1, 0, 0], [0, cr, -sr], [0, sr, cr]], dtype=torch.float32)
-  ry = torch.tensor([[cp, 0, sp], [0, 1, 0], [-sp, 0, cp]], dtype=torch.float32)
-  rz = torch.tensor([[cy, -sy, 0], [sy, cy, 0], [0, 0, 1]], dtype=torch.float32)
-  return rz @ ry @ rx
 
 
 @dataclass
@@ -175,9 +159,7 @@ class _ScanningSensor(RayCastSensor):
 
   def _global_frame_due(self) -> bool:
     """Whether the policy step of this ``sense()`` call starts a new sensor frame."""
-    k = self._sense_calls
-    per = self.cfg.rate_hz * self.cfg.policy_dt
-    return k == 1 or math.floor(k * per + 1e-9) > math.floor((k - 1) * per + 1e-9)
+    return frame_due(self._sense_calls, self.cfg.rate_hz, self.cfg.policy_dt)
 
   def reset(self, env_ids: torch.Tensor | slice | None = None) -> None:
     super().reset(env_ids)

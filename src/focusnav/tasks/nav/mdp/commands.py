@@ -392,6 +392,12 @@ class GoalCommand(CommandTerm):
       torch.isfinite(geo0), geo0, self.distance0[env_ids]
     ).clamp(min=1e-3)
 
+  def geodesic_field(self, env_ids: torch.Tensor) -> torch.Tensor:
+    """[K, M, M] geodesic distance to the episode's goal over each env's tile [m] (row
+    = x, column = y; ``focusnav.planning.geodesic.distance_from_field``)."""
+    assert self._field is not None, "no episode has started"
+    return self._field[env_ids]
+
   def _tile_cell(self, env_ids: torch.Tensor, xy_w: torch.Tensor) -> torch.Tensor:
     """[K, 2] long (row, col) of world points [K, 2] on their env's metric grid."""
     _, m = self._tile_cells()
@@ -405,19 +411,18 @@ class GoalCommand(CommandTerm):
     smallest (distance of a nearby cell + straight line to its centre) over the cells
     within the robot's clearance of the point (which itself may be blocked); the
     straight-line distance where no cell nearby reaches the goal."""
+    from focusnav.planning.geodesic import distance_from_field
+
     assert self._field is not None
-    offsets, m = self._tile_cells()
-    cell = self._tile_cell(env_ids, xy_w)
-    r = math.ceil(self.cfg.clearance / self.cfg.metric_cell) + 1
-    d = torch.arange(-r, r + 1, device=self.device)
-    di, dj = torch.meshgrid(d, d, indexing="ij")
-    ii = (cell[:, 0, None] + di.reshape(1, -1)).clamp(0, m - 1)  # [K, W]
-    jj = (cell[:, 1, None] + dj.reshape(1, -1)).clamp(0, m - 1)
-    field = self._field[env_ids[:, None], ii, jj]
-    centres = offsets[ii, jj] + self._env.scene.env_origins[env_ids, None, :2]
-    total = (field + (centres - xy_w[:, None, :]).norm(dim=-1)).min(dim=-1).values
-    straight = (self.goal_w[env_ids, :2] - xy_w).norm(dim=-1)
-    return torch.where(torch.isfinite(total), total, straight)
+    centre = self._env.scene.env_origins[env_ids, :2]
+    return distance_from_field(
+      self._field[env_ids],
+      xy_w - centre,
+      self.goal_w[env_ids, :2] - centre,
+      self.cfg.tile_half,
+      self.cfg.metric_cell,
+      self.cfg.clearance,
+    )
 
   def crowd_size(self, env_ids: torch.Tensor) -> torch.Tensor:
     """[K] people on the tiles of envs ``env_ids`` (0 off crowd tiles)."""
