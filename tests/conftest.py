@@ -2,7 +2,12 @@
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
+
+# Offscreen rendering (the sim2sim video) on a headless machine: chosen when mujoco
+# is first imported, so before that.
+os.environ.setdefault("MUJOCO_GL", "egl")
 
 import mujoco
 import numpy as np

@@ -229,6 +229,29 @@ def test_oracle_checkpoint_plays_in_the_student_world_on_the_c_backend(trained):
   assert cloud[..., VALID].sum() > 100  # the student's sensors were live
 
 
+def test_oracle_checkpoint_exports_with_its_metadata(trained, tmp_path):
+  from focusnav.deploy.metadata import read_metadata
+  from focusnav.workflows.export import ExportConfig, run_export
+
+  _, run_dir = trained
+  out, diff = run_export(
+    ExportConfig(
+      checkpoint=str(checkpoints_in(run_dir)[-1]),
+      oracle_task=ORACLE_FLAT,
+      out=str(tmp_path / "oracle.onnx"),
+    )
+  )
+  assert diff <= 1e-4
+  meta = read_metadata(out)
+  assert meta.policy == "oracle" and meta.task == ORACLE_FLAT
+  terms = [(t.group, t.name, t.shape) for t in meta.observations]
+  assert terms[0] == ("actor", "base_lin_vel", [3]) and terms[-1][:2] == (
+    "maps",
+    "maps",
+  )
+  assert not meta.lidar  # the oracle has no student sensors
+
+
 def test_distill_from_a_smoke_teacher_exports_and_resumes(trained, tmp_path):
   """A ``train --smoke`` checkpoint is the teacher; two DAgger iterations on the
   student task write checkpoints that ``focusnav export`` reads as they are

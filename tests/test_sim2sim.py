@@ -5,6 +5,7 @@ metrics on scripted episodes."""
 
 from __future__ import annotations
 
+import json
 import math
 import shutil
 
@@ -147,7 +148,11 @@ def test_onnx_in_the_loop_equals_torch_and_the_loop_stops_safely(world, focusnav
   robot = _robot(scene, onnx_path, ep)
   controller = Controller(onnx_path)
   controller.reset(Goal(np.asarray(ep.goal), ep.t_max))
-  policy = focusnav_onnx[0].eval()
+  from focusnav.models.checkpoint import load_student
+
+  policy = load_student(
+    focusnav_onnx[1]
+  ).eval()  # the same weights, not the shared object
   hidden = None
   worst = 0.0
   for _ in range(6):
@@ -247,3 +252,26 @@ def test_scene_files_round_trip_and_refuse_other_formats(tmp_path):
     read_scene_info(path)
   with pytest.raises(FileNotFoundError, match="no scene"):
     read_scene_info(tmp_path / "nothing")
+
+
+@pytest.mark.slow  # builds the student's world
+def test_sim2sim_cli_prints_the_metrics_and_writes_records_and_a_video(
+  world, tmp_path, capsys
+):
+  from focusnav.cli import main
+
+  _, scene, onnx_path = world
+  out = tmp_path / "run"
+  main(["sim2sim", "--onnx", str(onnx_path), "--scene", str(scene), "--episodes", "1",
+        "--max-steps", "4", "--out", str(out), "--video", str(out / "v.mp4")])  # fmt: skip
+  text = capsys.readouterr().out
+  assert "| traverse_rate |" in text and "real-time factor" in text
+  (record,) = [json.loads(x) for x in (out / "episodes.jsonl").open()]
+  assert record["steps"] == 4 and record["end"] == "max_steps"
+  assert 0.0 < record["stability"] <= 1.0
+  summary = json.loads((out / "summary.json").read_text())
+  assert summary["sim2sim"]["stability"] == record["stability"]
+  assert (out / "v.mp4").stat().st_size > 1000  # two frames
+  with pytest.raises(SystemExit) as exc:
+    main(["sim2sim", "--onnx", str(tmp_path / "none.onnx")])
+  assert exc.value.code == 1

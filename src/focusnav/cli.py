@@ -26,7 +26,8 @@ verbs:
                                 DAgger from an oracle checkpoint into a student (eq. 15)
   demo                          small CPU run: train a few iterations, play 4 scenarios
   export --checkpoint PATH [--method M]
-                                ONNX of a student's inference step, checked in onnxruntime
+                                ONNX of a student's (or the oracle's) inference step with
+                                its deploy metadata, checked in onnxruntime
   sim2sim --onnx PATH [--scenario NAME] [--episodes N] [--compare CKPT] [--video F]
                                 the exported policy in plain MuJoCo (mj_multiRay sensors)
   view-sensors <task>           PNG of a student task's fused LiDAR + depth cloud
@@ -207,7 +208,7 @@ def export_main(argv: list[str]) -> None:
     out, diff = run_export(cfg)
   except (FileNotFoundError, CheckpointMismatchError, ValueError) as exc:
     _fail(str(exc), code=1)
-  print(f"wrote {out} ({cfg.method}); onnxruntime vs torch max abs diff {diff:.2e}")
+  print(f"wrote {out}; onnxruntime vs torch max abs diff {diff:.2e}")
 
 
 def sim2sim_main(argv: list[str]) -> None:
@@ -217,7 +218,7 @@ def sim2sim_main(argv: list[str]) -> None:
   from focusnav.io import CheckpointMismatchError
   from focusnav.workflows.sim2sim import Sim2SimConfig, format_summary, run_sim2sim
 
-  cfg = _parse(Sim2SimConfig, argv, "sim2sim")
+  cfg = _parse_lists(Sim2SimConfig, argv, "sim2sim")
   if cfg.video and not os.environ.get("DISPLAY"):
     os.environ.setdefault("MUJOCO_GL", "egl")  # offscreen rendering, headless
   try:

@@ -28,6 +28,9 @@ class ExportConfig:
   """Task whose env the deploy metadata is read from (joints, gains, periods,
   observation layout, sensors, grid; ``focusnav.deploy.metadata``); '' to leave it
   out."""
+  oracle_task: str = "FocusNav-Oracle-Rough-Unitree-G1"
+  """For an oracle (``focusnav train``) checkpoint: the task it is built on and its
+  metadata read from (a one-env build; the oracle always needs it)."""
 
 
 def run_export(cfg: ExportConfig) -> tuple[Path, float]:
@@ -39,8 +42,14 @@ def run_export(cfg: ExportConfig) -> tuple[Path, float]:
       hold a student of ``cfg.method`` with ``cfg.model``'s sizes.
   """
   from focusnav.deploy.onnx_export import check_onnx, export_onnx
+  from focusnav.io import read_checkpoint_file
   from focusnav.models.checkpoint import load_student
 
+  if not Path(cfg.checkpoint).is_file():
+    raise FileNotFoundError(f"checkpoint not found: {cfg.checkpoint}")
+  data = read_checkpoint_file(cfg.checkpoint)
+  if isinstance(data, dict) and "actor_state_dict" in data:
+    return export_oracle(cfg)
   policy = load_student(cfg.checkpoint, replace(cfg.model, method=cfg.method))
   meta = student_metadata(cfg.task, policy.cfg.grid) if cfg.task else None
   out = Path(cfg.out) if cfg.out else Path(cfg.checkpoint).with_suffix(".onnx")
@@ -84,3 +93,48 @@ def student_metadata(task: str, grid):
     return metadata_from_env(env, task, "student")
   finally:
     env.close()
+
+
+def export_oracle(cfg: ExportConfig) -> tuple[Path, float]:
+  """An oracle checkpoint's deterministic actor (rsl_rl's ONNX wrapper: inputs
+  ``obs`` = the actor group [B, D] and ``maps`` [B, 2, H, W]) with its deploy
+  metadata; checked against torch on the env's observation."""
+  import dataclasses
+
+  import numpy as np
+  import onnxruntime as ort
+  import torch
+  from mjlab.tasks.registry import load_env_cfg
+
+  from focusnav.deploy.metadata import metadata_from_env, write_metadata
+  from focusnav.learning.runner import OracleRunner
+  from focusnav.tasks.nav.rl_cfg import oracle_ppo_runner_cfg
+  from focusnav.workflows.common import build_env, choose_backend
+
+  task = cfg.oracle_task
+  if task not in task_ids():
+    raise ValueError(f"unknown task {task!r}; choose one of {task_ids()}")
+  task = task.removesuffix("-Play")
+  env_cfg = load_env_cfg(task, play=True)
+  env_cfg.scene.num_envs = 1
+  env_cfg.scene.terrain.terrain_generator.num_rows = 1
+  env_cfg.sim.backend = choose_backend(None, "cpu")
+  env = build_env(env_cfg, "cpu")
+  out = Path(cfg.out) if cfg.out else Path(cfg.checkpoint).with_suffix(".onnx")
+  out.parent.mkdir(parents=True, exist_ok=True)
+  try:
+    runner = OracleRunner(env, dataclasses.asdict(oracle_ppo_runner_cfg()), None, "cpu")
+    runner.load(cfg.checkpoint, map_location="cpu")
+    tmp = out.with_name(out.name + ".tmp")
+    runner.export_policy_to_onnx(str(tmp.parent), tmp.name)
+    obs = env.get_observations()
+    with torch.inference_mode():
+      ref = runner.get_inference_policy("cpu")(obs).numpy()
+    session = ort.InferenceSession(str(tmp), providers=["CPUExecutionProvider"])
+    feeds = {"obs": obs["actor"].numpy(), "maps": obs["maps"].numpy()}
+    got = session.run(None, feeds)[0]
+    write_metadata(tmp, metadata_from_env(env.unwrapped, task, "oracle"))
+    tmp.replace(out)
+  finally:
+    env.close()
+  return out, float(np.abs(got - ref).max())

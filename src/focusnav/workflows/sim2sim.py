@@ -56,8 +56,9 @@ class Sim2SimConfig:
   video: str | None = None
   """Render the episodes offscreen into this .mp4 (needs an OpenGL: MUJOCO_GL=egl or
   osmesa on a headless machine)."""
-  video_size: tuple[int, int] = (480, 640)
-  """(height, width) of the video."""
+  video_size: tuple[int, int] = (240, 320)
+  """(height, width) of the video (software rendering costs about 0.1 s a frame at
+  this size on a CPU; frames are drawn at 25 Hz)."""
   viewer: bool = False
   """Show MuJoCo's passive viewer (needs a display)."""
   max_steps: int | None = None
@@ -247,13 +248,16 @@ def run_episode(robot, controller, episode, info, field, max_steps=None, on_step
   budget = int(math.ceil(episode.t_max / info.control_dt - 1e-6)) + 1
   steps = budget if max_steps is None else min(budget, max_steps)
   reason = "time_out"
+  wall = 0.0
   for k in range(1, steps + 1):
+    tick = time.perf_counter()
     try:
       controller.step(robot)
     except SafetyStop as stop:
       reason = f"safety: {stop}"
       break
     robot.step()
+    wall += time.perf_counter() - tick
     if on_step is not None:
       on_step(robot)
     d = robot.data
@@ -285,6 +289,7 @@ def run_episode(robot, controller, episode, info, field, max_steps=None, on_step
     "tile": episode.tile,
     "steps": k,
     "end": reason,
+    "wall_s": wall,
     **meter.finish(failed),
   }
 
@@ -300,13 +305,22 @@ def summarise(records: list[dict]) -> dict[str, float]:
 class _Frames:
   """Offscreen frames of the episodes, written as one mp4."""
 
-  def __init__(self, model, size: tuple[int, int], base_body: int) -> None:
+  def __init__(
+    self, model, size: tuple[int, int], base_body: int, every: int = 2
+  ) -> None:
     import mujoco
 
     h, w = size
     model.vis.global_.offwidth = max(model.vis.global_.offwidth, w)
     model.vis.global_.offheight = max(model.vis.global_.offheight, h)
-    self.renderer = mujoco.Renderer(model, h, w)
+    try:
+      self.renderer = mujoco.Renderer(model, h, w)
+    except Exception as err:  # no OpenGL context: glfw without a display, no EGL
+      raise RuntimeError(
+        f"cannot render offscreen ({err}); on a headless machine set MUJOCO_GL=egl "
+        "(or osmesa) before Python starts; focusnav sim2sim sets egl itself when "
+        "there is no DISPLAY"
+      ) from err
     self.camera = mujoco.MjvCamera()
     self.camera.type = mujoco.mjtCamera.mjCAMERA_TRACKING
     self.camera.trackbodyid = base_body
@@ -314,9 +328,27 @@ class _Frames:
     self.camera.elevation = -25.0
     self.camera.azimuth = 135.0
     self.frames: list[np.ndarray] = []
+    self.every = every
+    self.calls = 0
 
   def __call__(self, robot) -> None:
+    import mujoco
+
+    self.calls += 1
+    if self.calls % self.every:
+      return
     self.renderer.update_scene(robot.data, self.camera)
+    scn = self.renderer.scene
+    if robot.episode is not None and scn.ngeom < scn.maxgeom:  # the goal: a green disc
+      mujoco.mjv_initGeom(
+        scn.geoms[scn.ngeom],
+        mujoco.mjtGeom.mjGEOM_CYLINDER,
+        np.array([0.3, 0.01, 0.0]),
+        np.asarray(robot.episode.goal, dtype=np.float64) + [0.0, 0.0, 0.01],
+        np.eye(3).reshape(-1),
+        np.array([0.1, 0.8, 0.2, 0.8], dtype=np.float32),
+      )
+      scn.ngeom += 1
     self.frames.append(self.renderer.render().copy())
 
   def close(self) -> None:
@@ -387,17 +419,16 @@ def run_sim2sim(cfg: Sim2SimConfig) -> dict:
       viewer.sync()
 
   records = []
-  start = time.perf_counter()
-  sim_time = 0.0
+  sim_time = wall = 0.0
   with (out / RECORDS).open("w") as f, CountBar(cfg.episodes, "episodes") as bar:
     for ep in info.episodes[: cfg.episodes]:
       rec = run_episode(robot, controller, ep, info, fields[ep.episode],
                         cfg.max_steps, on_step)  # fmt: skip
       sim_time += rec["steps"] * info.control_dt
+      wall += rec["wall_s"]
       records.append(rec)
       f.write(json.dumps(rec, sort_keys=True) + "\n")
       bar.update_to(len(records))
-  wall = time.perf_counter() - start
   if viewer is not None:
     viewer.close()
   summary = {
@@ -406,9 +437,13 @@ def run_sim2sim(cfg: Sim2SimConfig) -> dict:
     **key,
     "sim2sim": summarise(records),
     "real_time_factor": sim_time / wall if wall > 0 else math.nan,
+    "real_time_factor_note": "simulated / wall time of the control loop (sensing, "
+    "inference, physics), rendering and the viewer left out",
   }
   if frames is not None:
-    summary["video"] = str(frames.write(cfg.video, 1.0 / info.control_dt))
+    summary["video"] = str(
+      frames.write(cfg.video, 1.0 / (frames.every * info.control_dt))
+    )
     frames.close()
   if cfg.compare:
     train = compare_in_training(cfg)
