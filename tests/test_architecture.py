@@ -158,3 +158,23 @@ def test_layers_point_one_way():
     if m.startswith("focusnav.models") and d.startswith("focusnav.learning")
   ]
   assert sensors_to_models == [] and models_to_learning == []
+
+
+def test_the_deploy_runtime_loads_without_mjlab_or_warp():
+  """The sim2sim runtime and the controller import mujoco, onnxruntime and the pure
+  modules only: checked in a fresh interpreter."""
+  import subprocess
+  import sys
+
+  code = (
+    "import sys\n"
+    "import focusnav.deploy.sim2sim, focusnav.deploy.controller\n"
+    "import focusnav.deploy.scene, focusnav.deploy.episode_metrics\n"
+    "bad = [m for m in sys.modules if m.split('.')[0] in ('mjlab', 'warp', 'mujoco_warp')"
+    " or m.startswith(('focusnav.sim', 'focusnav.tasks', 'focusnav.workflows'))]\n"
+    "print(bad)\n"
+  )
+  out = subprocess.run(
+    [sys.executable, "-c", code], capture_output=True, text=True, check=True
+  )
+  assert out.stdout.strip() == "[]"

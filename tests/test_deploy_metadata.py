@@ -103,7 +103,7 @@ def test_a_file_without_metadata_or_of_another_version_is_refused(tmp_path):
   with pytest.raises(ValueError, match="not JSON"):
     DeployMetadata.from_json("{")
   with pytest.raises(ValueError, match="missing"):
-    DeployMetadata.from_json('{"format_version": 1, "task": "t"}')
+    DeployMetadata.from_json('{"format_version": 2, "task": "t"}')
 
 
 def test_mismatched_lengths_are_refused(student_env):

@@ -39,5 +39,11 @@ BENCHES: dict[str, tuple[str, str, str, str]] = {
     "bench_distill",
     "DAgger roll-out env-steps/s and update samples/s next to the env alone",
   ),
+  "sim2sim": (
+    "focusnav.bench.sim2sim",
+    "Sim2SimBenchConfig",
+    "bench_sim2sim",
+    "real-time factors of the plain-MuJoCo runtime: mj_multiRay sensors, loop",
+  ),
 }
 """Name -> (module, config class, function, what it measures); imported when run."""

@@ -74,6 +74,7 @@ class Controller:
     safety: Limits of the safety checks (default ``SafetyCfg()``).
     check_stamps: Run the watchdog on reading stamps (off only for replaying
       recorded data).
+    threads: onnxruntime threads (None: its default, all cores).
   """
 
   def __init__(
@@ -81,6 +82,7 @@ class Controller:
     onnx_path: str | Path,
     safety: SafetyCfg | None = None,
     check_stamps: bool = True,
+    threads: int | None = None,
   ) -> None:
     import onnxruntime as ort
 
@@ -89,8 +91,12 @@ class Controller:
       raise ValueError(
         f"{onnx_path} is a {self.meta.policy} policy; the controller runs students"
       )
+    options = ort.SessionOptions()
+    if threads is not None:
+      options.intra_op_num_threads = threads
+      options.inter_op_num_threads = 1
     self.session = ort.InferenceSession(
-      str(onnx_path), providers=["CPUExecutionProvider"]
+      str(onnx_path), options, providers=["CPUExecutionProvider"]
     )
     inputs = {i.name: i for i in self.session.get_inputs()}
     self.hidden_size = int(inputs["hidden"].shape[1])

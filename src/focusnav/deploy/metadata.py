@@ -21,7 +21,8 @@ import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
+"""2: joint limits and the LiDAR frame's voxel budget and crop radius added."""
 METADATA_KEY = "focusnav"
 
 

@@ -29,6 +29,10 @@ class SafetyCfg:
   0.1, LiDAR 0.2, odometry 0.1."""
   max_tilt_deg: float = 60.0
   """A base tilted further from upright is a fall (the training fall limit)."""
+  clip_to_joint_limits: bool = True
+  """Clip targets to the joint limits. The training simulator does not (its
+  actuators take any target and the limit is a constraint), so a policy that aims
+  past a limit moves differently with the clip."""
 
 
 _DEFAULT_AGE = {
@@ -96,4 +100,6 @@ class SafetyMonitor:
     bad = np.flatnonzero(~np.isfinite(targets))
     if bad.size:
       raise SafetyStop(f"non-finite joint targets at joints {bad.tolist()}")
+    if not self.cfg.clip_to_joint_limits:
+      return targets
     return np.clip(targets, self.lower, self.upper)

@@ -15,6 +15,7 @@ reset.
 
 from __future__ import annotations
 
+import copy
 import math
 from dataclasses import dataclass, field
 
@@ -41,7 +42,7 @@ ROBOT_PREFIX = "robot/"
 IMU_GYRO = "robot/imu_ang_vel"
 """The G1's gyro (the training ``base_ang_vel`` term reads the same sensor)."""
 FAR_GROUP = 5
-"""Geom group of static geoms left out of the sensors' casts (``cast_radius``)."""
+"""Geom group of the static geoms a cast leaves out (``cull``)."""
 PARK_Z = -20.0
 
 
@@ -64,6 +65,8 @@ class _SensorModel:
   min_range: float
   max_range: float
   """Cast cutoff [m]."""
+  reach: float
+  """Horizontal distance from the sensor beyond which nothing it casts is used [m]."""
   frames: int = 0
   pos: np.ndarray = field(default_factory=lambda: np.zeros(3))
   rot: np.ndarray = field(default_factory=lambda: np.eye(3))
@@ -74,13 +77,18 @@ class SimRobot:
   """An exported scene as a robot (``focusnav.deploy.robot.RobotInterface``).
 
   Args:
-    model: The scene's ``MjModel`` (``focusnav.deploy.scene.load_scene``).
+    model: The scene's ``MjModel`` (``focusnav.deploy.scene.load_scene``); the robot
+      works on its own copy (episodes write randomised entries and cast groups).
     info: The scene's episodes and settings.
     meta: The policy's deploy metadata (joints, periods, sensors).
     fields: Geodesic fields by episode (``load_scene``), for the traverse rate.
-    cast_radius: Static geoms farther than this from the episode's tile [m] are left
-      out of the sensor casts (they cannot reach the cloud, which is cropped much
-      closer); None casts against the whole world.
+    cull: Leave out of each cast the static geoms that cannot matter to it: for the
+      LiDAR those wholly beyond the cloud's crop radius around the sensor
+      (horizontally; a ray's horizontal distance from its origin only grows, so such
+      a geom can only return or hide points that the crop drops), for the depth
+      camera those beyond its cast cutoff. The cloud is unchanged; the raw LiDAR scan
+      then holds no returns beyond the crop radius. False casts against the whole
+      world.
   """
 
   def __init__(
@@ -89,14 +97,15 @@ class SimRobot:
     info: SceneInfo,
     meta: DeployMetadata,
     fields: dict[int, np.ndarray] | None = None,
-    cast_radius: float | None = 8.0,
+    cull: bool = True,
   ) -> None:
+    model = copy.deepcopy(model)
     self.model = model
     self.data = mujoco.MjData(model)
     self.info = info
     self.meta = meta
     self.fields = fields or {}
-    self.cast_radius = cast_radius
+    self.cull = cull
     m = model
     self.decimation = int(round(meta.control_dt / m.opt.timestep))
     if abs(self.decimation * m.opt.timestep - meta.control_dt) > 1e-9:
@@ -145,6 +154,13 @@ class SimRobot:
     self._cast_mask = _geomgroup((TERRAIN_GROUP, *OBSTACLE_GROUPS))
     self._terrain_mask = _geomgroup((TERRAIN_GROUP,))
     self._group0 = m.geom_group.copy()
+    static = (m.body_weldid[m.geom_bodyid] == 0) & (m.body_mocapid[m.geom_bodyid] < 0)
+    self._cullable = np.flatnonzero(
+      static
+      & np.isin(self._group0, (TERRAIN_GROUP, PILLAR_GROUP))
+      & (m.geom_type != mujoco.mjtGeom.mjGEOM_PLANE)
+    )
+    """Static terrain and pillar geoms (planes are unbounded)."""
     self._model0 = {}
     """Field -> compiled values of the entries an episode randomised."""
     robot_bodies = [
@@ -191,6 +207,7 @@ class SimRobot:
         pattern = Mid360PatternCfg(**{k: v for k, v in cfg.items() if k in keys})
         self.lidar_pattern = Mid360Pattern(pattern)
         lo, hi = cfg["min_range"], cfg["max_range"]
+        reach = float(cfg.get("cloud_radius", hi))
       else:
         keys = {f for f in PinholeCfg.__dataclass_fields__}
         self.camera = PinholeCfg(**{k: v for k, v in cfg.items() if k in keys})
@@ -198,8 +215,9 @@ class SimRobot:
         self._depth_dirs = dirs.double().numpy()
         self._depth_scale = scale.double().numpy()
         lo, hi = 0.0, 2 * self.camera.max_range
+        reach = hi
       self._sensors[name] = _SensorModel(
-        name, float(cfg["rate_hz"]), np.array(mount.xyz, float), rot, lo, hi
+        name, float(cfg["rate_hz"]), np.array(mount.xyz, float), rot, lo, hi, reach
       )
     self._lidar_scan: LidarScan | None = None
     self._depth_image: DepthImage | None = None
@@ -236,7 +254,6 @@ class SimRobot:
       rim = np.asarray(ob.footprint, float)
       self._tracks.append((int(m.body_mocapid[body]), a, b, ob.speed / length,
                            ob.phase0, ob.ground_z, rim))  # fmt: skip
-    self._far_geoms(episode)
     self.episode = episode
     mujoco.mj_kinematics(m, d)  # the static geoms' poses, for the ground rays
     self._place_obstacles(0.0, standing=True)
@@ -245,22 +262,6 @@ class SimRobot:
       s.stamp = -math.inf
     self._sense_calls = 0
     self.sense(force=True)
-
-  def _far_geoms(self, episode: SceneEpisode) -> None:
-    """Leave static geoms far from the episode's tile out of the casts."""
-    m = self.model
-    m.geom_group[:] = self._group0
-    if self.cast_radius is None:
-      return
-    centre = np.asarray(episode.tile_center[:2])
-    static = (m.body_weldid[m.geom_bodyid] == 0) & (m.body_mocapid[m.geom_bodyid] < 0)
-    off = np.abs(m.geom_pos[:, :2] - centre) - self.info.tile_half
-    gap = np.linalg.norm(np.maximum(off, 0.0), axis=-1) - m.geom_rbound
-    far = (
-      static & (gap > self.cast_radius) & (m.geom_type != mujoco.mjtGeom.mjGEOM_PLANE)
-    )
-    far &= np.isin(self._group0, (TERRAIN_GROUP, PILLAR_GROUP))
-    m.geom_group[far] = FAR_GROUP
 
   def _place_obstacles(self, t: float, standing: bool) -> None:
     d = self.data
@@ -328,7 +329,10 @@ class SimRobot:
       dirs_s = self.lidar_pattern.directions(s.frames).double().numpy()
     else:
       dirs_s = self._depth_dirs
-    dist = self.cast(pos, dirs_s @ rot.T, s.max_range, self._mount_body[s.name])
+    dist = self.cast(
+      pos, dirs_s @ rot.T, s.max_range, self._mount_body[s.name],
+      s.reach if self.cull else None,
+    )  # fmt: skip
     s.frames += 1
     s.pos, s.rot, s.stamp = pos.copy(), rot.copy(), self.time
     if s.name == "lidar":
@@ -344,10 +348,29 @@ class SimRobot:
       )
 
   def cast(
-    self, origin: np.ndarray, dirs_w: np.ndarray, cutoff: float, exclude_body: int
+    self,
+    origin: np.ndarray,
+    dirs_w: np.ndarray,
+    cutoff: float,
+    exclude_body: int,
+    reach: float | None = None,
   ) -> np.ndarray:
     """[N] ranges of rays from ``origin`` along world ``dirs_w`` [N, 3] against the
-    terrain, the static and the moving obstacles (-1: no hit within ``cutoff``)."""
+    terrain, the static and the moving obstacles (-1: no hit within ``cutoff``);
+    static geoms wholly beyond ``reach`` horizontally are left out (see ``cull``)."""
+    m = self.model
+    if reach is not None:
+      ids = self._cullable
+      gap = np.linalg.norm(self.data.geom_xpos[ids, :2] - origin[:2], axis=-1)
+      far = ids[gap - m.geom_rbound[ids] > reach]
+      m.geom_group[far] = FAR_GROUP
+    try:
+      return self._multi_ray(origin, dirs_w, cutoff, exclude_body)
+    finally:
+      if reach is not None:
+        m.geom_group[far] = self._group0[far]
+
+  def _multi_ray(self, origin, dirs_w, cutoff, exclude_body) -> np.ndarray:
     n = dirs_w.shape[0]
     vec = np.ascontiguousarray(dirs_w, dtype=np.float64).reshape(-1)
     dist = np.empty(n, dtype=np.float64)

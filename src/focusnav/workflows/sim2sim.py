@@ -64,11 +64,15 @@ class Sim2SimConfig:
   max_steps: int | None = None
   """Stop each episode after this many control steps (quick checks); default: the
   episode's time budget."""
-  cast_radius: float | None = 8.0
-  """Static geoms farther than this from the episode's tile are left out of the
-  sensor casts [m] (they cannot reach the cropped cloud); None: the whole world."""
+  cull: bool = True
+  """Leave out of each cast the static geoms beyond the sensor's use (the cloud is
+  unchanged; ``focusnav.deploy.sim2sim.SimRobot``); False: the whole world."""
   export_only: bool = False
   """Export the scene and stop."""
+  clip_targets: bool = True
+  """The controller clips joint targets to the joint limits (a robot's safety
+  check); the training simulator does not, so ``--compare`` of a policy that aims
+  past its limits shows the clip's effect too. False: no clip."""
 
 
 def _scene_key(cfg: Sim2SimConfig) -> dict:
@@ -370,6 +374,7 @@ def run_sim2sim(cfg: Sim2SimConfig) -> dict:
   docstring); writes ``OUT/episodes.jsonl`` and ``OUT/summary.json``."""
   from focusnav.deploy.controller import Controller
   from focusnav.deploy.metadata import read_metadata
+  from focusnav.deploy.safety import SafetyCfg
   from focusnav.deploy.scene import load_scene
   from focusnav.deploy.sim2sim import SimRobot
   from focusnav.progress import CountBar
@@ -401,8 +406,8 @@ def run_sim2sim(cfg: Sim2SimConfig) -> dict:
   model, info, fields = load_scene(scene)
   if len(info.episodes) < cfg.episodes:
     raise ValueError(f"{scene} holds {len(info.episodes)} episodes, not {cfg.episodes}")
-  robot = SimRobot(model, info, meta, fields, cfg.cast_radius)
-  controller = Controller(cfg.onnx)
+  robot = SimRobot(model, info, meta, fields, cfg.cull)
+  controller = Controller(cfg.onnx, SafetyCfg(clip_to_joint_limits=cfg.clip_targets))
   frames = _Frames(model, cfg.video_size, robot.base_body) if cfg.video else None
   viewer = None
   if cfg.viewer:
@@ -436,6 +441,7 @@ def run_sim2sim(cfg: Sim2SimConfig) -> dict:
     "scene": str(scene),
     **key,
     "sim2sim": summarise(records),
+    "clip_targets": cfg.clip_targets,
     "real_time_factor": sim_time / wall if wall > 0 else math.nan,
     "real_time_factor_note": "simulated / wall time of the control loop (sensing, "
     "inference, physics), rendering and the viewer left out",
@@ -451,6 +457,18 @@ def run_sim2sim(cfg: Sim2SimConfig) -> dict:
     summary["gap"] = {
       m: summary["sim2sim"][m] - summary["training"][m] for m in TABLE_METRICS
     }
+    keep = (*TABLE_METRICS, "duration_s", "failed")
+    by_episode = {r["episode"]: r for r in train}
+    summary["episodes"] = [
+      {
+        "episode": r["episode"],
+        "sim2sim": {k: r[k] for k in keep},
+        "training": {k: by_episode[r["episode"]][k] for k in keep}
+        if r["episode"] in by_episode
+        else None,
+      }
+      for r in records
+    ]
   (out / SUMMARY).write_text(json.dumps(summary, indent=2))
   return summary
 
