@@ -329,6 +329,30 @@ def test_scripted_policies_give_their_known_metrics_on_identical_episodes(env2):
   assert other[0]["start_xy"] != stand[0]["start_xy"]
 
 
+class _TeleportHalfway(TeleportToGoal):
+  """Held over the midpoint of its start and goal from step 1 (flat ground)."""
+
+  def script(self, step: torch.Tensor) -> None:
+    from focusnav.tasks.nav.env_cfgs import GOAL
+
+    now = step == self.at_step
+    if bool(now.any()):
+      term = self.base.command_manager.get_term(GOAL)
+      self.pose[now, :2] = 0.5 * (term.goal_w[now, :2] + term.start_w[now, :2])
+
+
+@pytest_sim
+def test_half_way_is_half_the_traverse_on_every_tile(env2):
+  """Each episode's remaining distance is read on its own tile, also after the env
+  has moved on to the next episode's tile (three episodes per env, different tiles)."""
+  records = _run(env2, _TeleportHalfway(), episodes=6)
+  assert len({tuple(r["tile"]) for r in records}) > 1
+  for r in records:
+    # A straight line on open ground; around a pillar the planned path is longer
+    # than the straight one, and half of the line is less than half of the path.
+    assert 0.3 < r["traverse_rate"] <= 0.55, r
+
+
 @pytest_sim
 def test_the_result_does_not_depend_on_how_many_envs_run(env2):
   env4 = _env(4)

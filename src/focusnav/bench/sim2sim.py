@@ -141,6 +141,13 @@ def bench_sim2sim(cfg: Sim2SimBenchConfig, progress=print) -> dict:
         per[f"{key}_lidar_frame_ms"] = round(1e3 * t_l, 3)
         per[f"{key}_depth_frame_ms"] = round(1e3 * t_d, 3)
         per[f"{key}_lidar_rays_per_s"] = round(meta.lidar["rays_per_frame"] / t_l)
+        if cull:  # the same cast with the heightfields left out: what they cost
+          hf = robot.model.geom_type == mujoco.mjtGeom.mjGEOM_HFIELD
+          saved = robot.model.geom_group[hf].copy()
+          robot.model.geom_group[hf] = 5
+          t_h = median_seconds(lambda s=lidar, r=robot: r._cast(s), cfg.repeats)
+          robot.model.geom_group[hf] = saved
+          per["near_no_hfield_lidar_frame_ms"] = round(1e3 * t_h, 3)
         per[f"{key}_sensing_rtf"] = round(
           1.0 / (lidar.rate_hz * t_l + depth.rate_hz * t_d), 2
         )

@@ -23,7 +23,7 @@ import mujoco
 import numpy as np
 import torch
 
-from focusnav.deploy.metadata import DeployMetadata
+from focusnav.deploy.metadata import DeployMetadata, pattern_hash
 from focusnav.deploy.robot import (
   DepthImage,
   ImuReading,
@@ -118,11 +118,12 @@ class SimRobot:
         f"the policy was trained at physics step {meta.physics_dt} s, the scene "
         f"steps {m.opt.timestep} s"
       )
-    self._joint_q, self._joint_v, self._act = [], [], []
+    self._joint_q, self._joint_v, self._act, jids = [], [], [], []
     for name in meta.joint_names:
       jid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, ROBOT_PREFIX + name)
       if jid < 0:
         raise ValueError(f"the scene has no joint {ROBOT_PREFIX + name}")
+      jids.append(jid)
       self._joint_q.append(int(m.jnt_qposadr[jid]))
       self._joint_v.append(int(m.jnt_dofadr[jid]))
       acts = np.flatnonzero((m.actuator_trnid[:, 0] == jid) & (m.actuator_trntype == 0))
@@ -135,8 +136,9 @@ class SimRobot:
     kp = m.actuator_gainprm[self._act, 0]
     if not np.allclose(kp, meta.kp, rtol=1e-6):
       raise ValueError("the scene's actuator gains are not the policy's (kp)")
-    self.joint_lower = m.jnt_range[self._jid(meta), 0].copy()
-    self.joint_upper = m.jnt_range[self._jid(meta), 1].copy()
+    self.joint_lower = m.jnt_range[jids, 0].copy()
+    """[J] joint limits, action order [rad]."""
+    self.joint_upper = m.jnt_range[jids, 1].copy()
     base = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, ROBOT_PREFIX + "pelvis")
     free = [j for j in range(m.njnt) if m.jnt_bodyid[j] == base]
     if not free or m.jnt_type[free[0]] != mujoco.mjtJoint.mjJNT_FREE:
@@ -178,18 +180,9 @@ class SimRobot:
     self._terrain_geom = m.geom_group == TERRAIN_GROUP
     self.episode: SceneEpisode | None = None
     self._bias = np.zeros(len(meta.joint_names))
-    self._tracks: list[tuple[int, np.ndarray, np.ndarray, float, float, float]] = []
-    self.lidar_hits: np.ndarray | None = None
-    """[N, 3] the last LiDAR frame's returns in its frame, or None."""
-
-  def _jid(self, meta: DeployMetadata) -> np.ndarray:
-    m = self.model
-    return np.array(
-      [
-        mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, ROBOT_PREFIX + n)
-        for n in meta.joint_names
-      ]
-    )
+    self._tracks: list[tuple] = []
+    """Per moving obstacle: (mocap id, start [2], end [2], phase rate [1/s], phase at
+    the start, fallback bottom z, footprint [F, 2])."""
 
   def _setup_sensors(self, meta: DeployMetadata) -> None:
     m = self.model
@@ -206,6 +199,13 @@ class SimRobot:
         keys = {f for f in Mid360PatternCfg.__dataclass_fields__}
         pattern = Mid360PatternCfg(**{k: v for k, v in cfg.items() if k in keys})
         self.lidar_pattern = Mid360Pattern(pattern)
+        want = cfg.get("pattern_sha256")
+        if want and pattern_hash(self.lidar_pattern.directions(0)) != want:
+          raise ValueError(
+            "the LiDAR pattern built from the metadata is not the one the policy "
+            "was trained with (pattern_sha256 differs; a recorded pattern file "
+            "missing or changed?)"
+          )
         lo, hi = cfg["min_range"], cfg["max_range"]
         reach = float(cfg.get("cloud_radius", hi))
       else:

@@ -186,7 +186,7 @@ def record_episode(base, episode: int, episode_seed: int, tile) -> tuple:
     episode=int(episode),
     episode_seed=int(episode_seed),
     tile=[int(v) for v in tile],
-    tile_center=base.scene.env_origins[0].tolist(),
+    tile_center=[*term.tile_center_w[0].tolist(), float(base.scene.env_origins[0, 2])],
     qpos=sim.data.qpos[0].double().tolist(),
     qvel=sim.data.qvel[0].double().tolist(),
     goal=term.goal_w[0].tolist(),

@@ -157,6 +157,10 @@ class GoalCommand(CommandTerm):
     (``distance0`` where no path exists)."""
     self._field: torch.Tensor | None = None
     """[B, M, M] geodesic distance to this episode's goal over the env's tile [m]."""
+    self.tile_center_w = torch.zeros(n, 2, device=dev)
+    """[B, 2] centre of the tile ``_field`` covers, world frame [m]: the env's origin
+    when its episode started (an evaluation moves the origin to the next episode's
+    tile before the finished episode's metrics are read)."""
     self._metric_grid = None
     for key in METRIC_KEYS:
       self.metrics[key] = torch.zeros(n, device=dev)
@@ -373,6 +377,7 @@ class GoalCommand(CommandTerm):
     if self._field is None:
       self._field = torch.full((self.num_envs, m, m), math.inf, device=self.device)
     centre = self._env.scene.env_origins[env_ids, :2]
+    self.tile_center_w[env_ids] = centre
     xy = centre[:, None, None, :] + offsets  # [K, M, M, 2] world
     top, obstacle = self._static_surface(xy)
     _, traversable = elevation_and_traversability(
@@ -401,7 +406,7 @@ class GoalCommand(CommandTerm):
   def _tile_cell(self, env_ids: torch.Tensor, xy_w: torch.Tensor) -> torch.Tensor:
     """[K, 2] long (row, col) of world points [K, 2] on their env's metric grid."""
     _, m = self._tile_cells()
-    rel = xy_w - self._env.scene.env_origins[env_ids, :2] + self.cfg.tile_half
+    rel = xy_w - self.tile_center_w[env_ids] + self.cfg.tile_half
     return (rel / self.cfg.metric_cell).floor().long().clamp(0, m - 1)
 
   def _geodesic_to_goal(
@@ -414,7 +419,7 @@ class GoalCommand(CommandTerm):
     from focusnav.planning.geodesic import distance_from_field
 
     assert self._field is not None
-    centre = self._env.scene.env_origins[env_ids, :2]
+    centre = self.tile_center_w[env_ids]
     return distance_from_field(
       self._field[env_ids],
       xy_w - centre,
