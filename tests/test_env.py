@@ -342,7 +342,7 @@ def test_moving_obstacles_stand_on_the_ground_of_every_sub_terrain():
   their footprints (the centre and eight rim points) as they move: within 3 cm of the
   terrain found by plain MuJoCo's ``mj_ray`` at those points, at every env step, on
   every tile (the obstacles cast MuJoCo Warp's rays, a different code path)."""
-  from focusnav.obstacles.moving import _footprint_samples
+  from focusnav.obstacles.moving import footprint_samples
   from focusnav.tasks.nav.env_cfgs import oracle_env_cfg
   from focusnav.terrains.presets import unstructured_sub_terrains
 
@@ -376,7 +376,7 @@ def test_moving_obstacles_stand_on_the_ground_of_every_sub_terrain():
       return max(tops)
 
     names = ("obstacle_0", "obstacle_1")
-    rims = {n: _footprint_samples(env.scene[n].cfg).numpy() for n in names}
+    rims = {n: footprint_samples(env.scene[n].cfg).numpy() for n in names}
     col = env.scene.terrain.terrain_types.cpu()
     seen = {list(gen.sub_terrains)[int(c)] for c in col}
     errors, heights = [], []

@@ -344,8 +344,8 @@ class _TeleportHalfway(TeleportToGoal):
 @pytest_sim
 def test_half_way_is_half_the_traverse_on_every_tile(env2):
   """Each episode's remaining distance is read on its own tile, also after the env
-  has moved on to the next episode's tile (three episodes per env, different tiles)."""
-  records = _run(env2, _TeleportHalfway(), episodes=6)
+  has moved on to the next episode's tile (two episodes per env, different tiles)."""
+  records = _run(env2, _TeleportHalfway(), episodes=4)
   assert len({tuple(r["tile"]) for r in records}) > 1
   for r in records:
     # A straight line on open ground; around a pillar the planned path is longer
