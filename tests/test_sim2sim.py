@@ -275,3 +275,35 @@ def test_sim2sim_cli_prints_the_metrics_and_writes_records_and_a_video(
   with pytest.raises(SystemExit) as exc:
     main(["sim2sim", "--onnx", str(tmp_path / "none.onnx")])
   assert exc.value.code == 1
+
+
+@pytest.mark.slow  # exports a scenario and runs it in both simulators
+def test_compare_with_the_training_simulator_on_one_env_agrees(world, focusnav_onnx):
+  """One episode with one env on each side, where the sensor frames also fall on
+  the same steps: the exported scene and the runtime give the training simulator's
+  metrics (the clip off, as training has none)."""
+  from focusnav.workflows.sim2sim import Sim2SimConfig, run_sim2sim
+
+  _, scene, onnx_path = world
+  out = scene.parent / "compare"
+  summary = run_sim2sim(
+    Sim2SimConfig(
+      onnx=str(onnx_path),
+      scenario="flat-static",
+      episodes=1,
+      num_rows=1,
+      goal_distance=(1.0, 1.2),
+      out=str(out),
+      compare=str(focusnav_onnx[1]),
+      clip_targets=False,
+    )
+  )
+  (episode,) = summary["episodes"]
+  assert episode["training"]["duration_s"] == pytest.approx(
+    episode["sim2sim"]["duration_s"]
+  )
+  assert episode["sim2sim"]["duration_s"] > 0.5  # a trajectory worth comparing
+  for metric, gap in summary["gap"].items():
+    assert abs(gap) < 1e-4, (metric, summary)
+  assert summary["training"]["stability"] > 0.1
+  assert (out / "scene" / "scene.mjb").is_file()
