@@ -72,6 +72,17 @@ def _robot(scene, onnx_path, ep):
   return robot
 
 
+def _controller_on_a_fresh_episode(world):
+  """(training observation, episode, runtime robot, controller) at a fresh reset."""
+  env, scene, onnx_path = world
+  with torch.inference_mode():
+    obs, ep = _fresh(env)
+  robot = _robot(scene, onnx_path, ep)
+  controller = Controller(onnx_path)
+  controller.reset(Goal(np.asarray(ep.goal), ep.t_max))
+  return obs, ep, robot, controller
+
+
 @pytest.mark.slow  # builds the student's world
 def test_sim2sim_reproduces_the_training_physics_for_ten_steps(world):
   env, scene, onnx_path = world
@@ -104,12 +115,7 @@ def test_runtime_cloud_and_inputs_equal_the_training_observation(world):
   from focusnav.cloud_layout import unpack_cloud
   from focusnav.tasks.nav.env_cfgs import PROPRIO_TERMS
 
-  env, scene, onnx_path = world
-  with torch.inference_mode():
-    obs, ep = _fresh(env)
-  robot = _robot(scene, onnx_path, ep)
-  controller = Controller(onnx_path)
-  controller.reset(Goal(np.asarray(ep.goal), ep.t_max))
+  obs, _, robot, controller = _controller_on_a_fresh_episode(world)
   got = controller.inputs(robot)
   student = obs["student"]
   points, mask, source = (t[0].numpy() for t in unpack_cloud(student["cloud"]))
@@ -140,19 +146,11 @@ def test_runtime_cloud_and_inputs_equal_the_training_observation(world):
 
 @pytest.mark.slow  # builds the student's world
 def test_onnx_in_the_loop_equals_torch_and_the_loop_stops_safely(world, focusnav_onnx):
+  from focusnav.models.checkpoint import load_student
   from focusnav.models.policy import StudentInput
 
-  env, scene, onnx_path = world
-  with torch.inference_mode():
-    _, ep = _fresh(env)
-  robot = _robot(scene, onnx_path, ep)
-  controller = Controller(onnx_path)
-  controller.reset(Goal(np.asarray(ep.goal), ep.t_max))
-  from focusnav.models.checkpoint import load_student
-
-  policy = load_student(
-    focusnav_onnx[1]
-  ).eval()  # the same weights, not the shared object
+  _, _, robot, controller = _controller_on_a_fresh_episode(world)
+  policy = load_student(focusnav_onnx[1]).eval()  # the same weights, not the object
   hidden = None
   worst = 0.0
   for _ in range(6):
