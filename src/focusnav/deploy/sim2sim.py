@@ -17,12 +17,14 @@ from __future__ import annotations
 
 import copy
 import math
+import time
 from dataclasses import dataclass, field
 
 import mujoco
 import numpy as np
 import torch
 
+from focusnav.deploy.episode_metrics import EpisodeMeter
 from focusnav.deploy.metadata import DeployMetadata, pattern_hash
 from focusnav.deploy.robot import (
   DepthImage,
@@ -31,6 +33,7 @@ from focusnav.deploy.robot import (
   LidarScan,
   Odometry,
 )
+from focusnav.deploy.safety import SafetyStop, tilt_deg
 from focusnav.deploy.scene import SceneEpisode, SceneInfo
 from focusnav.geom_groups import OBSTACLE_GROUPS, PILLAR_GROUP, TERRAIN_GROUP
 from focusnav.obstacles.trajectories import triangle_wave
@@ -442,3 +445,77 @@ class SimRobot:
       self._illegal_geom[g2] & self._terrain_geom[g1]
     )
     return bool(obstacle.any()), bool(illegal.any())
+
+
+def run_episode(
+  robot: SimRobot,
+  controller,
+  episode: SceneEpisode,
+  field: np.ndarray,
+  max_steps: int | None = None,
+  on_step=None,
+) -> dict:
+  """One episode of ``controller`` (``focusnav.deploy.controller.Controller``) on
+  ``robot``; returns its record (the metrics, how it ended, steps, wall time of the
+  loop without ``on_step``).
+
+  Ends as the training task ends it: a fall (base tilt past the limit), an illegal
+  contact (pelvis or torso on the terrain), a blown-up or non-finite state, a safety
+  stop of the controller, or the time budget spent (a time-out).
+  """
+  from focusnav.deploy.controller import Goal, quat_rotate_inverse
+
+  info = robot.info
+  robot.start_episode(episode)
+  controller.reset(Goal(np.asarray(episode.goal), episode.t_max))
+  meter = EpisodeMeter(
+    episode.goal, episode.tile_center, field, episode.geodesic0, info.control_dt,
+    info.success_radius, info.tile_half, info.metric_cell, info.clearance,
+  )  # fmt: skip
+  budget = int(math.ceil(episode.t_max / info.control_dt - 1e-6)) + 1
+  steps = budget if max_steps is None else min(budget, max_steps)
+  reason = "time_out"
+  wall = 0.0
+  for k in range(1, steps + 1):
+    tick = time.perf_counter()
+    try:
+      controller.step(robot)
+    except SafetyStop as stop:
+      reason = f"safety: {stop}"
+      break
+    robot.step()
+    wall += time.perf_counter() - tick
+    if on_step is not None:
+      on_step(robot)
+    d = robot.data
+    if not (np.isfinite(d.qpos).all() and np.isfinite(d.qvel).all()):
+      reason = "nan"
+      break
+    if np.abs(d.qvel).max() > 1.0e3:
+      reason = "blow_up"
+      break
+    quat = robot.imu().orientation
+    obstacle, illegal = robot.contacts()
+    if math.radians(tilt_deg(quat)) > info.fall_angle:
+      reason = "fell_over"
+      break
+    if illegal:
+      reason = "illegal_contact"
+      break
+    if episode.t_max - (k - 1) * info.control_dt <= 1e-6:
+      break
+    _, ang = robot.base_velocity()
+    gravity = quat_rotate_inverse(quat, np.array([0.0, 0.0, -1.0]))
+    meter.add(robot.odometry().position, gravity, ang, obstacle)
+  else:
+    reason = "time_out" if max_steps is None or steps == budget else "max_steps"
+  failed = reason not in ("time_out", "max_steps")
+  return {
+    "episode": episode.episode,
+    "episode_seed": episode.episode_seed,
+    "tile": episode.tile,
+    "steps": k,
+    "end": reason,
+    "wall_s": wall,
+    **meter.finish(failed),
+  }

@@ -14,13 +14,11 @@ from __future__ import annotations
 import json
 import math
 import os
-import time
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from focusnav.deploy.episode_metrics import EpisodeMeter
 from focusnav.deploy.scene import SceneInfo
 from focusnav.evaluation.table import TABLE_METRICS
 
@@ -233,71 +231,6 @@ def _randomised_rows(sim) -> dict[str, list[list[float]]]:
   return rows
 
 
-def run_episode(robot, controller, episode, info, field, max_steps=None, on_step=None):
-  """One episode of ``controller`` on ``robot`` (a ``SimRobot``); returns its record.
-
-  Ends as the training task ends it: a fall (base tilt past the limit), an illegal
-  contact (pelvis or torso on the terrain), a blown-up or non-finite state, a safety
-  stop of the controller, or the time budget spent (a time-out).
-  """
-  from focusnav.deploy.controller import Goal, quat_rotate_inverse
-  from focusnav.deploy.safety import SafetyStop, tilt_deg
-
-  robot.start_episode(episode)
-  controller.reset(Goal(np.asarray(episode.goal), episode.t_max))
-  meter = EpisodeMeter(
-    episode.goal, episode.tile_center, field, episode.geodesic0, info.control_dt,
-    info.success_radius, info.tile_half, info.metric_cell, info.clearance,
-  )  # fmt: skip
-  budget = int(math.ceil(episode.t_max / info.control_dt - 1e-6)) + 1
-  steps = budget if max_steps is None else min(budget, max_steps)
-  reason = "time_out"
-  wall = 0.0
-  for k in range(1, steps + 1):
-    tick = time.perf_counter()
-    try:
-      controller.step(robot)
-    except SafetyStop as stop:
-      reason = f"safety: {stop}"
-      break
-    robot.step()
-    wall += time.perf_counter() - tick
-    if on_step is not None:
-      on_step(robot)
-    d = robot.data
-    if not (np.isfinite(d.qpos).all() and np.isfinite(d.qvel).all()):
-      reason = "nan"
-      break
-    if np.abs(d.qvel).max() > 1.0e3:
-      reason = "blow_up"
-      break
-    quat = robot.imu().orientation
-    obstacle, illegal = robot.contacts()
-    if math.radians(tilt_deg(quat)) > info.fall_angle:
-      reason = "fell_over"
-      break
-    if illegal:
-      reason = "illegal_contact"
-      break
-    if episode.t_max - (k - 1) * info.control_dt <= 1e-6:
-      break
-    _, ang = robot.base_velocity()
-    gravity = quat_rotate_inverse(quat, np.array([0.0, 0.0, -1.0]))
-    meter.add(robot.odometry().position, gravity, ang, obstacle)
-  else:
-    reason = "time_out" if max_steps is None or steps == budget else "max_steps"
-  failed = reason not in ("time_out", "max_steps")
-  return {
-    "episode": episode.episode,
-    "episode_seed": episode.episode_seed,
-    "tile": episode.tile,
-    "steps": k,
-    "end": reason,
-    "wall_s": wall,
-    **meter.finish(failed),
-  }
-
-
 def summarise(records: list[dict]) -> dict[str, float]:
   """Mean of each table metric over the records."""
   return {
@@ -376,7 +309,7 @@ def run_sim2sim(cfg: Sim2SimConfig) -> dict:
   from focusnav.deploy.metadata import read_metadata
   from focusnav.deploy.safety import SafetyCfg
   from focusnav.deploy.scene import load_scene
-  from focusnav.deploy.sim2sim import SimRobot
+  from focusnav.deploy.sim2sim import SimRobot, run_episode
   from focusnav.progress import CountBar
   from focusnav.terrains.presets import SCENARIOS
 
@@ -427,7 +360,7 @@ def run_sim2sim(cfg: Sim2SimConfig) -> dict:
   sim_time = wall = 0.0
   with (out / RECORDS).open("w") as f, CountBar(cfg.episodes, "episodes") as bar:
     for ep in info.episodes[: cfg.episodes]:
-      rec = run_episode(robot, controller, ep, info, fields[ep.episode],
+      rec = run_episode(robot, controller, ep, fields[ep.episode],
                         cfg.max_steps, on_step)  # fmt: skip
       sim_time += rec["steps"] * info.control_dt
       wall += rec["wall_s"]
