@@ -137,10 +137,12 @@ def focusnav(*args: str) -> subprocess.CompletedProcess:
   )
 
 
-def test_the_entry_point_lists_tasks():
-  out = focusnav("tasks")  # the installed module as a user runs it
-  assert out.returncode == 0
-  assert ORACLE_FLAT in out.stdout and ORACLE_ROUGH + "-Play" in out.stdout
+def test_the_entry_point_runs_and_lists_tasks(capsys):
+  out = focusnav("--help")  # the installed module as a user runs it
+  assert out.returncode == 0 and "sim2sim --onnx PATH" in out.stdout
+  # The task list in this process (a fresh one spends 10 s importing mjlab's tasks).
+  code, text = run_main(capsys, "tasks")
+  assert code == 0 and ORACLE_FLAT in text and ORACLE_ROUGH + "-Play" in text
 
 
 def run_main(capsys, *args: str) -> tuple[int, str]:
