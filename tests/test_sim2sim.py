@@ -83,31 +83,60 @@ def _controller_on_a_fresh_episode(world):
   return obs, ep, robot, controller
 
 
+def _ten_steps(env, robot, ep) -> float:
+  """The same 10 random actions in the training env and the runtime (from the same
+  state); the largest joint-position difference [rad] over the steps."""
+  base = env.unwrapped
+  np.testing.assert_allclose(robot.data.qpos, base.sim.data.qpos[0].numpy(), atol=1e-6)
+  term = base.action_manager.get_term("joint_pos")
+  ids = term.target_ids
+  scale, offset = term.scale.reshape(-1).numpy(), term.offset.reshape(-1).numpy()
+  gen = torch.Generator().manual_seed(3)
+  worst = 0.0
+  for _ in range(10):
+    a = 0.5 * torch.randn(1, 29, generator=gen)
+    env.step(a)
+    robot.write_joint_targets(a[0].numpy() * scale + offset)
+    robot.step()
+    train = base.scene["robot"].data.joint_pos[0, ids].numpy()
+    worst = max(worst, float(np.abs(robot.joint_state().position - train).max()))
+  # The robot moved: the comparison is not of two standing robots.
+  assert np.abs(robot.joint_state().position - ep.qpos[7:36]).max() > 0.05
+  return worst
+
+
 @pytest.mark.slow  # builds the student's world
 def test_sim2sim_reproduces_the_training_physics_for_ten_steps(world):
   env, scene, onnx_path = world
-  base = env.unwrapped
   with torch.inference_mode():
     _, ep = _fresh(env)
     robot = _robot(scene, onnx_path, ep)
-    np.testing.assert_allclose(
-      robot.data.qpos, base.sim.data.qpos[0].numpy(), atol=1e-6
-    )
-    term = base.action_manager.get_term("joint_pos")
-    ids = term.target_ids
-    scale, offset = term.scale.reshape(-1).numpy(), term.offset.reshape(-1).numpy()
-    gen = torch.Generator().manual_seed(3)
-    worst = 0.0
-    for _ in range(10):
-      a = 0.5 * torch.randn(1, 29, generator=gen)
-      env.step(a)
-      robot.write_joint_targets(a[0].numpy() * scale + offset)
-      robot.step()
-      train = base.scene["robot"].data.joint_pos[0, ids].numpy()
-      worst = max(worst, float(np.abs(robot.joint_state().position - train).max()))
-  assert worst < 1e-3
-  # The robot moved: the comparison is not of two standing robots.
-  assert np.abs(robot.joint_state().position - ep.qpos[7:36]).max() > 0.05
+    assert _ten_steps(env, robot, ep) < 1e-3
+
+
+@pytest.mark.slow  # builds the known scene on MuJoCo Warp
+def test_sim2sim_reproduces_mujoco_warp_for_ten_steps(tmp_path):
+  """The training simulator of a GPU run (MuJoCo Warp, here on the CPU)."""
+  from focusnav.workflows.common import build_env
+  from focusnav.workflows.sim2sim import model_bytes, record_episode, scene_info
+
+  cfg = known_scene_cfg(num_envs=1, num_obstacles=1, student=True)
+  cfg.sim.backend = "warp"
+  env = build_env(cfg, "cpu")
+  try:
+    base = env.unwrapped
+    with torch.inference_mode():
+      env.reset()
+      meta = metadata_from_env(base, TASK)
+      ep, field = record_episode(base, 0, 0, (0, 0))
+      info = scene_info(base, "known", 0, [ep])
+      path = write_scene(tmp_path / "scene", model_bytes(base.sim), info, [field])
+      model, info, fields = load_scene(path)
+      robot = SimRobot(model, info, meta, fields)
+      robot.start_episode(ep)
+      assert _ten_steps(env, robot, ep) < 1e-3
+  finally:
+    env.close()
 
 
 @pytest.mark.slow  # builds the student's world
