@@ -90,9 +90,7 @@ def _cast_set(robot, sensor, cull: bool) -> tuple[int, int]:
   use = np.isin(m.geom_group, (0, 1, 4))
   if cull:
     pos, _ = robot._sensor_pose(sensor)
-    ids = robot._cullable
-    gap = np.linalg.norm(robot.data.geom_xpos[ids, :2] - pos[:2], axis=-1)
-    use[ids[gap - m.geom_rbound[ids] > sensor.reach]] = False
+    use[robot.beyond(pos, sensor.reach)] = False
   hfield = use & (m.geom_type == mujoco.mjtGeom.mjGEOM_HFIELD)
   return int(use.sum()), int(hfield.sum())
 

@@ -23,8 +23,8 @@ from focusnav.deploy.metadata import DeployMetadata, read_metadata
 from focusnav.deploy.robot import RobotInterface
 from focusnav.deploy.safety import SafetyCfg, SafetyMonitor
 from focusnav.grid import BevGridCfg
-from focusnav.sensors.pinhole import OPTICAL_TO_LINK, backproject
-from focusnav.sensors.point_cloud import fuse_point_cloud, voxel_downsample
+from focusnav.sensors.pinhole import depth_to_world
+from focusnav.sensors.point_cloud import fuse_point_cloud, lidar_frame_cloud
 
 STUDENT_PROPRIO = ("base_ang_vel", "projected_gravity", "joint_pos", "joint_vel",
                    "actions")  # fmt: skip
@@ -157,13 +157,13 @@ class Controller:
     rot = torch.as_tensor(np.asarray(scan.sensor_rot), dtype=torch.float32)
     pos = torch.as_tensor(np.asarray(scan.sensor_pos), dtype=torch.float32)
     hits = pos + pts @ rot.T
-    near = (hits[:, :2] - pos[:2]).norm(dim=-1)
-    cloud = voxel_downsample(
+    cloud = lidar_frame_cloud(
       hits[None],
-      (near < lidar["cloud_radius"])[None],
+      torch.ones(1, hits.shape[0], dtype=torch.bool),
+      pos[None],
+      lidar["cloud_radius"],
       lidar["voxel_size"],
       lidar["cloud_max_points"],
-      center=pos[None],
     )
     self._lidar_key, self._lidar_cloud = scan.stamp, cloud
     return cloud
@@ -194,14 +194,13 @@ class Controller:
     )
     lidar_w, lidar_ok = self._lidar_world(scan)
     img = torch.as_tensor(np.asarray(depth.depth), dtype=torch.float32)[None]
-    pts_opt = backproject(img, self.k).flatten(1, 2)
     cam_rot = torch.as_tensor(np.asarray(depth.cam_rot), dtype=torch.float32)
     cam_pos = torch.as_tensor(np.asarray(depth.cam_pos), dtype=torch.float32)
-    depth_w = cam_pos + pts_opt @ (cam_rot @ OPTICAL_TO_LINK).T
+    depth_w, depth_ok = depth_to_world(img, self.k, cam_pos[None], cam_rot[None])
     base = torch.as_tensor(np.asarray(odom.position), dtype=torch.float32)[None]
     yaw = torch.tensor([yaw_of(np.asarray(odom.orientation))], dtype=torch.float32)
     cloud = fuse_point_cloud(
-      lidar_w, lidar_ok, depth_w, img.flatten(1) > 0, base, yaw, self.grid,
+      lidar_w, lidar_ok, depth_w, depth_ok, base, yaw, self.grid,
       self.lidar_max_points,
     )  # fmt: skip
     return {

@@ -363,15 +363,20 @@ class SimRobot:
     static geoms wholly beyond ``reach`` horizontally are left out (see ``cull``)."""
     m = self.model
     if reach is not None:
-      ids = self._cullable
-      gap = np.linalg.norm(self.data.geom_xpos[ids, :2] - origin[:2], axis=-1)
-      far = ids[gap - m.geom_rbound[ids] > reach]
+      far = self.beyond(origin, reach)
       m.geom_group[far] = FAR_GROUP
     try:
       return self._multi_ray(origin, dirs_w, cutoff, exclude_body)
     finally:
       if reach is not None:
         m.geom_group[far] = self._group0[far]
+
+  def beyond(self, origin: np.ndarray, reach: float) -> np.ndarray:
+    """Ids of the static terrain and pillar geoms wholly beyond ``reach`` of
+    ``origin`` horizontally [m] (what a cast with that reach leaves out)."""
+    ids = self._cullable
+    gap = np.linalg.norm(self.data.geom_xpos[ids, :2] - origin[:2], axis=-1)
+    return ids[gap - self.model.geom_rbound[ids] > reach]
 
   def _multi_ray(self, origin, dirs_w, cutoff, exclude_body) -> np.ndarray:
     n = dirs_w.shape[0]

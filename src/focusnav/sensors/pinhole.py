@@ -81,6 +81,26 @@ def backproject(depth: torch.Tensor, k: torch.Tensor) -> torch.Tensor:
   return depth.unsqueeze(-1) * rays
 
 
+def depth_to_world(
+  depth: torch.Tensor, k: torch.Tensor, cam_pos: torch.Tensor, cam_rot: torch.Tensor
+) -> tuple[torch.Tensor, torch.Tensor]:
+  """Back-project depth frames (eq. 5) into the world.
+
+  Args:
+    depth: [B, H, W] z-depth [m] (0 = invalid).
+    k: [3, 3] intrinsics.
+    cam_pos: [B, 3] camera position at capture, world frame [m].
+    cam_rot: [B, 3, 3] camera *link* orientation at capture (x forward, y left, z up).
+
+  Returns:
+    [B, H*W, 3] points, world frame [m], and valid [B, H*W].
+  """
+  pts_opt = backproject(depth, k).flatten(1, 2)  # [B, HW, 3]
+  rot = cam_rot @ OPTICAL_TO_LINK.to(device=depth.device, dtype=depth.dtype)
+  pts = cam_pos.unsqueeze(1) + torch.einsum("bij,bnj->bni", rot, pts_opt)
+  return pts, depth.flatten(1) > 0
+
+
 def project(points: torch.Tensor, k: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
   """Optical-frame points [..., 3] -> pixel coordinates (u, v) [..., 2] and depth [...]."""
   z = points[..., 2]

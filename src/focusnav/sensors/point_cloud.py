@@ -110,6 +110,33 @@ def voxel_downsample(
   return out, mask
 
 
+def lidar_frame_cloud(
+  hits_w: torch.Tensor,
+  valid: torch.Tensor,
+  sensor_pos_w: torch.Tensor,
+  radius: float,
+  voxel: float,
+  max_points: int,
+) -> tuple[torch.Tensor, torch.Tensor]:
+  """One LiDAR frame's returns as the cloud keeps them: those within ``radius`` of
+  the sensor horizontally, voxel-downsampled (``voxel_downsample``, nearest the
+  sensor first). The simulated LiDAR and the deploy controller both call this.
+
+  Args:
+    hits_w: [B, N, 3] returns, world (or odometry) frame [m].
+    valid: [B, N] bool.
+    sensor_pos_w: [B, 3] sensor position at capture [m].
+    radius, voxel, max_points: Crop radius [m], voxel side [m], output size M.
+
+  Returns:
+    centroids [B, M, 3] and mask [B, M].
+  """
+  near = (hits_w[..., :2] - sensor_pos_w[:, None, :2]).norm(dim=-1)
+  return voxel_downsample(
+    hits_w, valid & (near < radius), voxel, max_points, center=sensor_pos_w
+  )
+
+
 def nearest_first(
   points: torch.Tensor, valid: torch.Tensor, max_points: int
 ) -> tuple[torch.Tensor, torch.Tensor]:

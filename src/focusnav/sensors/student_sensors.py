@@ -44,7 +44,7 @@ from focusnav.sensors.noise import (
   small_rotation,
 )
 from focusnav.sensors.pinhole import PinholeCfg, intrinsics, ray_directions
-from focusnav.sensors.point_cloud import voxel_downsample
+from focusnav.sensors.point_cloud import lidar_frame_cloud
 
 _IDLE_Z = 1.0e6
 """Idle rays start this high and point up: outside every bounding box."""
@@ -330,13 +330,13 @@ class LidarSensor(_ScanningSensor):
       hits = self._nominal_pos.unsqueeze(1) + torch.einsum(
         "bij,bnj->bni", self._nominal_rot, rel
       )
-      near = (hits[..., :2] - self._nominal_pos[:, None, :2]).norm(dim=-1)
-      cloud, cloud_ok = voxel_downsample(
+      cloud, cloud_ok = lidar_frame_cloud(
         hits[due],
-        (valid & (near < self.cfg.cloud_radius))[due],
+        valid[due],
+        self._nominal_pos[due],
+        self.cfg.cloud_radius,
         self.cfg.voxel_size,
         self.cfg.cloud_max_points,
-        center=self._nominal_pos[due],
       )
       self._frames.push(
         due,
@@ -442,9 +442,6 @@ class DepthCameraSensor(_ScanningSensor):
 
 def depth_points_w(data: DepthData) -> tuple[torch.Tensor, torch.Tensor]:
   """Back-project a depth frame (eq. 5) into the world: [B, H*W, 3] and valid [B, H*W]."""
-  from focusnav.sensors.pinhole import OPTICAL_TO_LINK, backproject
+  from focusnav.sensors.pinhole import depth_to_world
 
-  pts_opt = backproject(data.depth, data.intrinsics).flatten(1, 2)  # [B, HW, 3]
-  rot = data.cam_rot_w @ OPTICAL_TO_LINK.to(data.depth.device)
-  pts = data.cam_pos_w.unsqueeze(1) + torch.einsum("bij,bnj->bni", rot, pts_opt)
-  return pts, data.depth.flatten(1) > 0
+  return depth_to_world(data.depth, data.intrinsics, data.cam_pos_w, data.cam_rot_w)
