@@ -132,8 +132,9 @@ def test_gru_gradient_spans_steps_and_stops_at_a_done():
       model.detach_hidden_state(done)
   g = torch.autograd.grad(outs[3][:, 0].sum(), inputs[2], retain_graph=True)[0]
   assert g.abs().sum() > 0  # step 3 depends on step 2 through the GRU
-  g0 = torch.autograd.grad(outs[3][:, 0].sum(), inputs[0], allow_unused=True)[0]
-  assert g0 is None or g0.abs().sum() == 0  # ... and not across the cut at the done
+  g0 = torch.autograd.grad(outs[3][:, 0].sum(), inputs[0])[0].abs().sum(-1)
+  assert float(g0[0]) == 0.0  # ... and not across the cut at env 0's done
+  assert bool((g0[1:] > 0).all())  # the envs that went on keep their history
 
 
 def test_relative_imitation_error_by_hand():
@@ -156,3 +157,81 @@ def test_storage_keeps_nested_groups_and_counts_its_bytes():
     t[0].numel() * t.element_size() for t in stored["student"].values(True, True)
   )
   assert sizes["teacher"] == 12 * 4
+
+
+def _recording(alg):
+  """Wrap the update's L_bc and optimiser step: each step's (actions, L_bc), and at
+  every optimiser step d(L_bc of the window's last step)/d(stored S_p input)."""
+  stored = alg.storage.observations["student"]["joint_pos"]
+  stored.requires_grad_(True)
+  steps, grads = [], []
+  loss_fn, step = alg.loss_fn, alg._step
+
+  def bc(actions, target):
+    value = loss_fn(actions, target)
+    steps.append((actions.detach().clone(), value))
+    return value
+
+  def optimiser_step(loss):
+    g = torch.autograd.grad(steps[-1][1], stored, retain_graph=True)[0]
+    grads.append((len(steps) - 1, g.abs().sum(-1)))  # [T, B] per stored step, env
+    step(loss)
+
+  alg.loss_fn, alg._step = bc, optimiser_step
+  return steps, grads
+
+
+def test_update_backpropagates_through_time_within_a_window_only():
+  alg, obs = _algorithm(method="gallant", steps=6, gradient_length=3)
+  _rollout(alg, obs, 6, dones_at=(3,))  # env 0 finishes at step 3
+  _, grads = _recording(alg)
+  alg.update()
+  (t0, g0), (t1, g1) = grads
+  assert (t0, t1) == (2, 5)
+  # Step 2's loss reaches steps 0 and 1 of every env through the GRU ...
+  assert bool((g0[0] > 0).all()) and bool((g0[1] > 0).all())
+  assert float(g0[3:].abs().sum()) == 0.0  # ... and nothing after it
+  # Step 5's loss: back to step 3 for envs 1-3; env 0's done at step 3 cuts it there.
+  assert bool((g1[4] > 0).all())
+  assert bool((g1[3, 1:] > 0).all()) and float(g1[3, 0]) == 0.0
+  assert float(g1[:3].abs().sum()) == 0.0  # nothing across the optimiser step
+
+
+def test_ground_truth_waypoints_feed_l_p_only():
+  results = []
+  for shift in (0.0, 1.0):
+    alg, obs = _algorithm(method="focusnav", steps=4, gradient_length=10)
+    _rollout(alg, obs, 4)
+    alg.storage.observations["ground_truth"]["waypoints"] += shift
+    steps, _ = _recording(alg)
+    torch.manual_seed(3)  # the update's Gumbel samples
+    losses = alg.update()
+    results.append((steps, losses))
+  (a, la), (b, lb) = results
+  for (act_a, bc_a), (act_b, bc_b) in zip(a, b, strict=True):
+    assert torch.equal(act_a, act_b)
+    assert float(bc_a) == float(bc_b)
+  assert la["behavior"] == lb["behavior"]
+  assert abs(la["waypoints"] - lb["waypoints"]) > 1e-3
+
+
+def test_rollout_thresholds_the_gate():
+  alg, obs = _algorithm(method="focusnav")
+  for _ in range(10):
+    alg.act(obs)
+    out = alg.student.last_output
+    threshold = (out.gate_logits[:, 1] > out.gate_logits[:, 0]).float()
+    assert torch.equal(out.gate, threshold)
+
+
+def test_mixing_draws_resume_from_the_checkpoint():
+  alg, obs = _algorithm(beta=0.5)
+  alg.act(obs)
+  saved = alg.save()
+  expected = torch.rand(8, generator=alg._gen)
+  other, _ = _algorithm(beta=0.5)
+  other.load(saved, None, True)
+  assert torch.equal(torch.rand(8, generator=other._gen), expected)
+  assert other.beta == saved["dagger_beta"]
+  fresh, _ = _algorithm(beta=0.5)
+  assert not torch.equal(torch.rand(8, generator=fresh._gen), expected)

@@ -438,3 +438,65 @@ def test_a_failure_costs_the_termination_penalty_and_ends_the_alive_reward(known
   term = rates[:, names.index("termination")].tolist()
   assert alive == [ALIVE_WEIGHT, 0.0]
   assert term == [0.0, TERMINATION_WEIGHT]
+
+
+def _rates(env, names):
+  active = env.reward_manager.active_terms
+  rates = env.reward_manager._step_reward
+  return {n: rates[:, active.index(n)] for n in names}
+
+
+def test_gait_rewards_act_while_the_goal_is_far_and_stand_at_it(known_env):
+  """mjlab's gait terms on the goal command: a sliding robot (feet in contact,
+  moving) pays foot slip and clearance while its goal is far (env 0) and not once
+  it stands at its goal (env 1); the posture term holds it to its standing pose
+  there (tighter std, lower value for the same bent pose)."""
+  env = known_env
+  ids = torch.arange(env.num_envs)
+  env.reset()
+  env.scene["obstacle_0"].park(ids)
+  robot = env.scene["robot"]
+  here = robot.data.root_link_pos_w[:, :2].clone()
+  term = env.command_manager.get_term(GOAL)
+  term.set_goal(ids, here + torch.tensor([[3.0, 0.0], [0.1, 0.0]]))
+  gait = env.command_manager.get_command("gait")
+  assert float(gait[0, 0]) > 0.05 and float(gait[1, 0]) == 0.0
+  joints = robot.data.default_joint_pos.clone() + 0.2
+  robot.write_joint_state_to_sim(joints, torch.zeros_like(joints), env_ids=ids)
+  vel = torch.zeros(env.num_envs, 6)
+  vel[:, 0] = 1.0
+  robot.write_root_link_velocity_to_sim(vel, env_ids=ids)
+  env.step(zero_action(env))
+  r = _rates(env, ("foot_slip", "foot_clearance", "pose"))
+  assert float(r["foot_slip"][0]) < 0.0 and float(r["foot_slip"][1]) == 0.0
+  assert float(r["foot_clearance"][0]) < 0.0 and float(r["foot_clearance"][1]) == 0.0
+  assert float(r["pose"][1]) < float(r["pose"][0])
+
+
+def test_eq3_reads_e_yaw_and_the_yaw_rate_at_one_step(known_env):
+  """The orientation reward reads e_yaw at the state the step led to, as omega_yaw:
+  a robot spun in place at 3 rad/s with its goal to its left (the command's e_yaw,
+  a step older, is 0.06 rad off)."""
+  from focusnav.tasks.nav.mdp.commands import goal_in_yaw_frame, heading_error
+
+  env = known_env
+  ids = torch.arange(env.num_envs)
+  env.reset()
+  env.scene["obstacle_0"].park(ids)
+  robot = env.scene["robot"]
+  term = env.command_manager.get_term(GOAL)
+  here = robot.data.root_link_pos_w[:, :2].clone()
+  term.set_goal(ids, here + torch.tensor([0.0, 2.0]))
+  vel = torch.zeros(env.num_envs, 6)
+  vel[:, 5] = 3.0  # yaw rate [rad/s]
+  robot.write_root_link_velocity_to_sim(vel, env_ids=ids)
+  old_e = term.command[:, 2].clone()
+  env.step(zero_action(env))
+  data = robot.data
+  p_now = goal_in_yaw_frame(term.goal_w, data.root_link_pos_w, data.root_link_quat_w)
+  w = data.root_link_ang_vel_b[:, 2]
+  got = -torch.log(_rates(env, ("orientation",))["orientation"] / 0.5)  # |e - w|
+  now = (heading_error(p_now) - w).abs()
+  stale = (old_e - w).abs()
+  assert (got - now).abs().max() < 0.02
+  assert (stale - now).abs().min() > 0.04

@@ -44,6 +44,31 @@ def test_eq3_orientation_reward_hand_values():
   assert r.tolist() == pytest.approx([1.0, math.exp(-2.0), math.exp(-4.0)])
 
 
+def test_eq3_is_at_its_maximum_inside_the_success_radius():
+  e = torch.tensor([3.0, 3.0, 0.5])  # e_yaw flips near the goal
+  w = torch.tensor([0.0, 0.0, 0.0])
+  dist = torch.tensor([0.1, 0.5, 0.29])
+  r = orientation_reward(e, w, 1.0, dist, success_radius=0.3)
+  assert r.tolist() == pytest.approx([1.0, math.exp(-3.0), 1.0])
+
+
+def test_gait_twist_walks_while_the_goal_is_far_and_stands_at_it():
+  from focusnav.tasks.nav.mdp.gait_command import gait_twist
+
+  c = torch.tensor(
+    [
+      [3.0, 4.0, 0.9, 10.0],  # 5 m in 10 s: 0.5 m/s
+      [3.0, 4.0, 0.9, 2.0],  # 2.5 m/s asked: clipped to the top speed
+      [0.5, 0.0, 0.0, 60.0],  # a generous budget still walks (0.1 m/s)
+      [0.2, 0.1, 2.0, 5.0],  # inside the success radius: stand
+      [0.2, 0.1, 2.0, 0.0],  # ... even with no time left
+    ]
+  )
+  out = gait_twist(c, success_radius=0.3, max_speed=1.0)
+  assert out[:, 0].tolist() == pytest.approx([0.5, 1.0, 0.1, 0.0, 0.0])
+  assert out[:, 1:].abs().sum() == 0.0
+
+
 def test_eq13_stability_metric_hand_values():
   tilt = math.radians(15.0)
   g = torch.tensor(

@@ -117,11 +117,34 @@ def test_the_spread_is_over_training_seeds_when_there_are_several():
   s = summarize(records)
   ours = s["focusnav"]["flat-static"]
   assert ours["spread_over"] == "training seeds" and ours["checkpoints"] == 2
-  assert ours["success"] == {"mean": 75.0, "std": 25.0, "n": 2}
+  # The sample std over seeds (ddof 1): sqrt(((100-75)^2 + (50-75)^2) / 1).
+  assert ours["success"]["mean"] == 75.0 and ours["success"]["n"] == 2
+  assert ours["success"]["std"] == pytest.approx(25.0 * 2**0.5)
   theirs = s["gallant"]["flat-static"]
   assert theirs["spread_over"] == "evaluation seeds"
   assert theirs["stability"]["mean"] == pytest.approx(0.4)
-  assert theirs["stability"]["std"] == pytest.approx(0.2)
+  assert theirs["stability"]["std"] == pytest.approx(0.2 * 2**0.5)
+
+
+def test_collision_frequency_is_pooled_over_the_episodes_of_a_seed():
+  def ep(seed, collisions, duration):
+    return _rec(
+      "pgca", "flat-dynamic", 0, seed,
+      collisions=collisions, duration_s=duration,
+      collision_frequency=100.0 * collisions / duration,
+    )  # fmt: skip
+
+  # Seed 0: a 0.5 s episode with one contact and a 9.5 s one with none: 1 onset in
+  # 10 s -> 10 per 100 s (the mean of the per-episode rates would say 100).
+  # Seed 1: 3 onsets in 20 s -> 15 per 100 s.
+  records = [ep(0, 1, 0.5), ep(0, 0, 9.5), ep(1, 2, 10.0), ep(1, 1, 10.0)]
+  entry = summarize(records)["pgca"]["flat-dynamic"]["collision_frequency"]
+  assert entry["mean"] == pytest.approx(12.5)
+  assert entry["std"] == pytest.approx(2.5 * 2**0.5)
+  # Records without the count (older files): recovered from the rate and duration.
+  legacy = [{k: v for k, v in r.items() if k != "collisions"} for r in records]
+  again = summarize(legacy)["pgca"]["flat-dynamic"]["collision_frequency"]
+  assert again["mean"] == pytest.approx(12.5)
 
 
 HAND = {
@@ -158,7 +181,10 @@ def test_table_writers_reproduce_a_hand_made_summary():
     "| - | - | - | - |"
   )
   assert md[5].startswith("| **Dynamic obstacles** |")
-  assert md[-1] == "mean ± std over training seeds."
+  assert md[-1] == (
+    "mean ± sample std (ddof 1) over training seeds; E_collision: contact onsets "
+    "per 100 s pooled over each one's episodes."
+  )
   csv = table_csv(HAND).splitlines()
   assert csv[0] == "method,scenario,metric,mean,std,n,spread_over"
   assert csv[1] == "Gallant,flat-static,success,80.0000,3.0000,3,training seeds"
@@ -316,11 +342,12 @@ def test_scripted_policies_give_their_known_metrics_on_identical_episodes(env2):
     assert s["success"] == 0.0 and s["failed"] == 0.0
     assert s["traverse_rate"] == pytest.approx(0.0, abs=1e-6)
     assert s["stability"] > 0.999 and s["collision_frequency"] == 0.0
-    # Moved onto the goal at step 1: success, traverse 1, same duration.
+    # Moved onto the goal at step 1: success, traverse 1, over at arrival (two
+    # steps seen: the reset's and the first).
     assert t["success"] == 1.0 and t["success_collision_free"] == 1.0
-    assert t["traverse_rate"] == 1.0 and t["duration_s"] == pytest.approx(
-      s["duration_s"]
-    )
+    assert t["traverse_rate"] == 1.0
+    assert t["duration_s"] == pytest.approx(2 * step_dt)
+    assert s["duration_s"] > 10 * step_dt
     # Laid down at step 5: the episode ends on the next step as a fall.
     assert f["failed"] == 1.0 and f["success"] == 0.0
     assert f["duration_s"] == pytest.approx(6 * step_dt)

@@ -110,11 +110,32 @@ def test_halfway_along_a_detour_around_the_pillar_scores_the_geodesic_progress(
   assert straight < want - 0.1
 
 
-def test_a_fall_is_no_success(known_env):
-  # Upright within the success radius, then lying on the ground: a fall ends it.
+def test_a_fall_before_arrival_is_no_success(known_env):
+  # Upright short of the goal, then lying on the ground: a fall ends it.
   path, tilts = [(0.1, 0.0), (0.1, 0.0)], [0.0, math.pi / 2]
-  ep = episode(known_env, (0.0, 0.0), (0.3, 0.0), path, tilt=tilts)
+  ep = episode(known_env, (0.0, 0.0), (1.5, 0.0), path, tilt=tilts)
   assert ep["success"] == 0.0 and ep["failed"] == 1.0
+
+
+def test_a_fall_after_arrival_is_a_success(known_env):
+  # Upright within the success radius, then lying on the ground: the metrics were
+  # final at arrival, and the episode ended there (a time-out, not a failure).
+  path, tilts = [(0.1, 0.0), (0.1, 0.0), (0.1, 0.0)], [0.0, math.pi / 2, math.pi / 2]
+  ep = episode(known_env, (0.0, 0.0), (0.3, 0.0), path, tilt=tilts)
+  assert ep["success"] == 1.0 and ep["failed"] == 0.0
+  assert ep["duration_s"] == pytest.approx(known_env.step_dt, rel=1e-5)
+
+
+def test_stability_and_duration_stop_at_arrival(known_env):
+  # Three steps at 15 degrees (S_m = 0.5), the fourth upright at the goal (S_m = 1),
+  # then tilted again: S_m covers the four steps up to arrival only.
+  tilt15 = math.radians(15)
+  path = [(0.0, 0.0)] * 3 + [(0.0, 0.8)] * 3  # flat ground (the step is at x >= 1)
+  tilts = [tilt15] * 3 + [0.0] + [tilt15] * 2
+  ep = episode(known_env, (0.0, 0.0), (0.0, 0.8), path, tilt=tilts)
+  assert ep["success"] == 1.0
+  assert ep["stability"] == pytest.approx((3 * 0.5 + 1.0) / 4, abs=0.04)
+  assert ep["duration_s"] == pytest.approx(4 * known_env.step_dt, rel=1e-5)
 
 
 def test_stability_is_the_mean_of_s_m(known_env):
@@ -144,3 +165,4 @@ def test_collision_events_per_second_on_a_scripted_contact(known_env):
   ep = episode(env, (0.0, 0.0), (2.0, 0.0), path, on_step=contact_on_step_one)
   assert ep["success_collision_free"] == 0.0
   assert ep["collision_frequency"] == pytest.approx(100.0 / ep["duration_s"], rel=1e-4)
+  assert ep["collisions"] == 1.0

@@ -2,6 +2,7 @@
 stages skipped on a rerun, an interrupted one continued (the stages themselves are
 tested with their workflows; ``--preset smoke`` runs them all, see docs/results.md)."""
 
+import dataclasses
 import json
 
 import pytest
@@ -35,12 +36,18 @@ def fake_stages(monkeypatch, tmp_path):
     lambda p, out, cfg, d: record("pretrain", {"checkpoint": "P.pt"}),
   )
 
-  def distill(p, out, cfg, method, teacher, init, b, d):
+  def distill(p, out, cfg, method, teacher, init, b, d, k=0):
     assert (teacher, init) == ("T.pt", "P.pt")
-    return record(f"distill_{method}", {"checkpoint": f"{method}.pt"})
+    name = f"distill_{method}" + (f"_seed{k}" if p.training_seeds > 1 else "")
+    return record(name, {"checkpoint": f"{method}{k}.pt"})
 
   def evaluate(p, out, cfg, policies, b, d):
-    assert policies == {"oracle": "T.pt", "gallant": "gallant.pt", "pgca": "pgca.pt"}
+    n = p.training_seeds
+    assert policies == {
+      "oracle": ["T.pt"],
+      "gallant": [f"gallant{k}.pt" for k in range(n)],
+      "pgca": [f"pgca{k}.pt" for k in range(n)],
+    }
     return record("evaluate", {"folder": "E", "report": "E/report.html"})
 
   monkeypatch.setattr(pipeline, "_distill", distill)
@@ -85,3 +92,24 @@ def test_bad_pipeline_input_is_refused(tmp_path, fake_stages):
   )
   with pytest.raises(ValueError, match="preset 'smoke', not 'cpu'"):
     run_pipeline(PipelineConfig(preset="cpu", out=str(tmp_path), device="cpu"))
+
+
+def test_the_paper_preset_distils_three_training_seeds_per_method(
+  fake_stages, tmp_path, monkeypatch
+):
+  calls, _ = fake_stages
+  assert pipeline.PRESETS["paper"].training_seeds == 3
+  assert pipeline.PRESETS["paper"].eval_seeds == 3
+  monkeypatch.setitem(
+    pipeline.PRESETS,
+    "smoke",
+    dataclasses.replace(pipeline.PRESETS["smoke"], training_seeds=3),
+  )
+  run_pipeline(
+    PipelineConfig(out=str(tmp_path), methods=("gallant", "pgca"), device="cpu")
+  )
+  assert calls[3:] == [
+    *(f"distill_gallant_seed{k}" for k in range(3)),
+    *(f"distill_pgca_seed{k}" for k in range(3)),
+    "evaluate",
+  ]

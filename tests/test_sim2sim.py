@@ -239,21 +239,26 @@ def test_episode_metrics_of_scripted_episodes():
   r = meter.finish(failed=False)
   assert r["success"] == 0 and r["traverse_rate"] == pytest.approx(0.5, abs=0.03)
   assert r["stability"] == pytest.approx(1.0) and r["duration_s"] == pytest.approx(1.02)
-  # Reaches the goal, touching an obstacle twice (two onsets over 4 steps): success,
-  # traverse 1, collision frequency 100 * 2 / ((4 + 1) * 0.02 s) = 2000.
+  # Reaches the goal at the 4th step, touching an obstacle twice (two onsets), then
+  # touches again after arrival (ignored: final at arrival): success, traverse 1,
+  # collision frequency 100 * 2 / (4 * 0.02 s) = 2500 (the arrival step was seen).
   meter = _open_tile_meter()
-  for x, touch in ((0.5, True), (1.0, True), (1.5, False), (1.9, True)):
+  for x, touch in ((0.5, True), (1.0, True), (1.5, False), (1.9, True), (2.0, False)):
     meter.add((x, 0.0), upright, still, touch)
-  r = meter.finish(failed=False)
+  meter.add((2.0, 0.0), upright, still, True)
+  r = meter.finish(failed=True)  # a fall after arrival is still a success
   assert r["success"] == 1 and r["traverse_rate"] == 1.0
   assert r["success_collision_free"] == 0
-  assert r["collision_frequency"] == pytest.approx(2000.0)
-  # The same episode ending in a fall is no success; S_m of a 15 deg tilt is 0.5.
+  assert r["collisions"] == 2
+  assert r["duration_s"] == pytest.approx(4 * 0.02)
+  assert r["collision_frequency"] == pytest.approx(2500.0)
+  # A fall 0.4 m short of the goal is no success; S_m of a 15 deg tilt is 0.5.
   meter = _open_tile_meter()
   tilt = math.radians(15.0)
-  meter.add((1.9, 0.0), np.array([math.sin(tilt), 0.0, -math.cos(tilt)]), still, False)
+  meter.add((1.6, 0.0), np.array([math.sin(tilt), 0.0, -math.cos(tilt)]), still, False)
   r = meter.finish(failed=True)
-  assert r["success"] == 0 and r["traverse_rate"] == pytest.approx(0.95, abs=0.03)
+  assert r["success"] == 0 and r["failed"] == 1.0
+  assert r["traverse_rate"] == pytest.approx(0.8, abs=0.03)
   assert r["stability"] == pytest.approx(0.5, abs=1e-4)
 
 

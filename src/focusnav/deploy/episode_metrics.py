@@ -2,8 +2,9 @@
 (``focusnav.tasks.nav.mdp.commands.GoalCommand``, ``docs/evaluation.md``), for the
 sim2sim runtime. Pure numpy and torch.
 
-- success: the base came within ``success_radius`` of the goal and the episode did not
-  end in a failure (fall, illegal contact, simulator blow-up);
+- success: the base came within ``success_radius`` of the goal before any failure
+  (fall, illegal contact, simulator blow-up); the metrics are final at arrival, as
+  the evaluation's (``GoalCommandCfg.end_at_arrival``), and later steps are ignored;
 - traverse rate: 1 on success, else 1 - (geodesic distance left / at the start),
   clipped to [0, 1];
 - collision frequency: obstacle contact onsets per second, x 100;
@@ -60,6 +61,8 @@ class EpisodeMeter:
   def add(self, base_xy, projected_gravity, ang_vel_b, obstacle_contact: bool) -> None:
     """One step's state: base position [2] (world), gravity [3] and angular velocity
     [3] in the base frame, and whether the robot touches an obstacle."""
+    if self.reached:  # final at arrival
+      return
     xy = np.asarray(base_xy, dtype=np.float64)[:2]
     self.last_xy = xy
     self.reached |= bool(np.linalg.norm(self.goal - xy) < self.radius)
@@ -80,15 +83,17 @@ class EpisodeMeter:
     return float(distance_from_field(self.field, rel[None], goal[None], *self.geo)[0])
 
   def finish(self, failed: bool) -> dict[str, float]:
-    """The episode's metrics (the training task counts the terminal step in the
-    duration, as here)."""
-    success = self.reached and not failed
+    """The episode's metrics (the training task counts the unseen terminal step of
+    a failure or time-out in the duration, as here; an arrival step was seen).
+    ``failed``: the episode ended in a failure (one after arrival does not count)."""
+    failed = bool(failed) and not self.reached
+    success = self.reached
     if self.last_xy is None:
       progress = 0.0
     else:
       progress = 1.0 - self.remaining(self.last_xy) / self.geodesic0
     traverse = 1.0 if success else min(max(progress, 0.0), 1.0)
-    duration = (self.steps + 1) * self.dt
+    duration = (self.steps + (0 if self.reached else 1)) * self.dt
     return {
       "success": float(success),
       "success_collision_free": float(success and self.collisions == 0),
@@ -96,5 +101,6 @@ class EpisodeMeter:
       "collision_frequency": 100.0 * self.collisions / duration,
       "stability": self.stability_sum / max(self.steps, 1),
       "duration_s": duration,
+      "collisions": float(self.collisions),
       "failed": float(failed),
     }

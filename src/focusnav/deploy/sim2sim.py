@@ -466,7 +466,8 @@ def run_episode(
 
   Ends as the training task ends it: a fall (base tilt past the limit), an illegal
   contact (pelvis or torso on the terrain), a blown-up or non-finite state, a safety
-  stop of the controller, or the time budget spent (a time-out).
+  stop of the controller, the time budget spent (a time-out), or, as the
+  evaluation's, the goal reached.
   """
   from focusnav.deploy.controller import Goal, quat_rotate_inverse
 
@@ -512,9 +513,12 @@ def run_episode(
     _, ang = robot.base_velocity()
     gravity = quat_rotate_inverse(quat, np.array([0.0, 0.0, -1.0]))
     meter.add(robot.odometry().position, gravity, ang, obstacle)
+    if meter.reached:  # the evaluation's episodes end at arrival
+      reason = "arrived"
+      break
   else:
     reason = "time_out" if max_steps is None or steps == budget else "max_steps"
-  failed = reason not in ("time_out", "max_steps")
+  failed = reason not in ("time_out", "max_steps", "arrived")
   return {
     "episode": episode.episode,
     "episode_seed": episode.episode_seed,

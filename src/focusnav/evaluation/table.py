@@ -1,9 +1,14 @@
 """Episode records -> the paper's numbers: per-method summaries and Table 1 (pure).
 
 A method's value for a metric is the mean over its training seeds (checkpoints) of the
-per-checkpoint mean over episodes, and its spread the standard deviation over those
+per-checkpoint value, and its spread the sample standard deviation (ddof 1) over those
 checkpoints, as the paper reports. With one checkpoint the spread is over evaluation
 seeds instead, and the summary says so (``spread_over``).
+
+A checkpoint's value is the mean over its episodes, except for the collision
+frequency: contact onsets per 100 s pooled over the episodes (100 · Σ events /
+Σ duration), so that a short episode weighs by its length and not as much as a
+long one (``pooled_collision_frequency``; the per-episode rate stays in each record).
 """
 
 from __future__ import annotations
@@ -93,6 +98,33 @@ def _scale(metric: str) -> float:
   return 100.0 if metric in PERCENT else 1.0
 
 
+POOLED = "collision_frequency"
+"""The metric that is pooled over episodes (a rate per unit time), not averaged."""
+
+
+def episode_collisions(record: dict) -> float:
+  """Contact onsets of one episode record (``collisions``, or recovered from its
+  per-episode rate and duration for records written before that key)."""
+  if "collisions" in record:
+    return float(record["collisions"])
+  return float(record["collision_frequency"]) * float(record["duration_s"]) / 100.0
+
+
+def pooled_collision_frequency(records: Iterable[dict]) -> float:
+  """100 · Σ contact onsets / Σ duration [s] over episode records: onsets per 100 s
+  (the unit of Table 1's E_collision)."""
+  rows = list(records)
+  time = sum(float(r["duration_s"]) for r in rows)
+  return 100.0 * sum(episode_collisions(r) for r in rows) / max(time, 1e-9)
+
+
+def _value(rows: list[dict], metric: str) -> float:
+  """One group's (checkpoint's, seed's) value of ``metric``, in the table's units."""
+  if metric == POOLED and all("duration_s" in r for r in rows):
+    return pooled_collision_frequency(rows)
+  return float(np.mean([r[metric] for r in rows])) * _scale(metric)
+
+
 def summarize(
   records: Iterable[dict],
   metrics: tuple[str, ...] = (*TABLE_METRICS, "success_collision_free"),
@@ -123,18 +155,15 @@ def summarize(
       "spread_over": spread,
     }
     for m in metrics:
-      scale = _scale(m)
-      if by is None:
-        vals = np.array([r[m] for r in rows], dtype=float) * scale
+      if by is None and m == POOLED:
+        vals = np.array([_value(rows, m)])
+      elif by is None:
+        vals = np.array([r[m] for r in rows], dtype=float) * _scale(m)
       else:
         keys = sorted({r[by] for r in rows})
-        vals = (
-          np.array(
-            [np.mean([r[m] for r in rows if r[by] == k]) for k in keys], dtype=float
-          )
-          * scale
-        )
-      entry[m] = {"mean": float(vals.mean()), "std": float(vals.std()), "n": len(vals)}
+        vals = np.array([_value([r for r in rows if r[by] == k], m) for k in keys])
+      std = float(vals.std(ddof=1)) if len(vals) > 1 else 0.0
+      entry[m] = {"mean": float(vals.mean()), "std": std, "n": len(vals)}
     out[method][scenario] = entry
   return dict(out)
 
@@ -213,7 +242,13 @@ def spread_note(summary: dict) -> str:
     }
     - {""}
   )
-  return "mean ± std over " + " / ".join(spreads) if spreads else ""
+  return (
+    "mean ± sample std (ddof 1) over "
+    + " / ".join(spreads)
+    + "; E_collision: contact onsets per 100 s pooled over each one's episodes"
+    if spreads
+    else ""
+  )
 
 
 def table_markdown(summary: dict) -> str:

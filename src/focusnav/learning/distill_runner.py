@@ -26,8 +26,9 @@ class DistillRunner(MjlabOnPolicyRunner):
 
   def save(self, path: str, infos=None) -> None:
     """rsl_rl's checkpoint plus the student as ``save_student`` writes it, so that
-    ``focusnav export``, ``play`` and the evaluation read the file as it is; beta too,
-    so a resumed run continues its schedule. Written atomically."""
+    ``focusnav export``, ``play`` and the evaluation read the file as it is (beta
+    and the mixing generator come with the algorithm's state, so a resumed run
+    continues its schedule). Written atomically."""
     from focusnav.models.checkpoint import FORMAT, cfg_to_dict
 
     policy = self.alg.student.policy
@@ -39,7 +40,6 @@ class DistillRunner(MjlabOnPolicyRunner):
         method=policy.cfg.method,
         model_cfg=cfg_to_dict(policy.cfg),
         model_state_dict=policy.state_dict(),
-        dagger_beta=self.alg.beta,
       )
       torch.save(data, tmp)
 
@@ -74,7 +74,6 @@ class DistillRunner(MjlabOnPolicyRunner):
     )
     if self.alg.load(data, load_cfg, strict):
       self.current_learning_iteration = data["iter"]
-    self.alg.beta = data.get("dagger_beta", self.alg.beta)
     infos = data.get("infos")
     if infos and "env_state" in infos:
       self.env.unwrapped.common_step_counter = infos["env_state"]["common_step_counter"]

@@ -2,17 +2,25 @@
 
 ``StudentModel`` wraps ``focusnav.models.StudentPolicy`` (any variant) in the model
 interface rsl_rl's distillation drives: observation groups in, actions out, the GRU
-state kept per env, reset on done, detached at truncation boundaries.
+state kept per env, reset on done. In the update the gradient flows back through the
+GRU state over up to ``gradient_length`` steps (truncated BPTT): the state is cut
+only for the envs that finished and, for all envs, after each optimiser step.
 
 ``StudentDistillation`` is rsl_rl's algorithm with two additions:
 
 - eq. 15, L_total = L_bc + lambda_1 L_t + lambda_2 L_p + lambda_3 L_g, the labels I_t,
   q_k and S_m read from the ``ground_truth`` observation group stored with the
-  roll-out (never an input of the student); L_p is teacher-forced in the update only;
-  each term is logged on its own;
+  roll-out (never an input of the student); L_p reads a second, teacher-forced
+  decoding of the waypoints, while WGSCA, the gate, the GRU and L_bc read the
+  free-running one, as in a roll-out; each term is logged on its own;
 - DAgger's mixing: each env executes the teacher's action with probability beta,
   which starts at ``beta_start`` and is multiplied by ``beta_decay`` after every
-  update (a fresh student that falls at once visits no useful states).
+  update (a fresh student that falls at once visits no useful states). The mixing
+  draws come from a generator seeded by the run's seed and rank, saved with the
+  checkpoint so that a resumed run draws what the uninterrupted one would have.
+
+The SASG gate is thresholded in the roll-out (as in evaluation) and sampled
+(Gumbel, eq. 11) in the update only.
 
 The teacher is rsl_rl's model of the oracle's PPO actor, frozen: it is never in the
 optimiser, runs in eval mode, and its observation normaliser is not updated.
@@ -129,8 +137,9 @@ class StudentModel(nn.Module):
     self.policy = StudentPolicy(cfg)
     self.hidden: torch.Tensor | None = None
     """[B, H] GRU state of the roll-out (None: zeros)."""
-    self.teacher_forcing = False
-    """Feed q_k to the waypoint decoder (the update sets it; never in a roll-out)."""
+    self.in_update = False
+    """Set by the update: decode the waypoints a second time teacher-forced on q_k
+    (for L_p only) and sample the gate; never in a roll-out."""
     self.last_output: StudentOutput | None = None
 
   def forward(self, obs, masks=None, hidden_state=None, stochastic_output=False):
@@ -141,10 +150,10 @@ class StudentModel(nn.Module):
     group = {k: v.float() for k, v in _group(obs, self.group).items()}  # float16 cloud
     inp = StudentInput.from_observation(group, self.proprio_terms)
     teacher = None
-    if self.teacher_forcing and self.policy.cfg.uses_waypoints:
+    if self.in_update and self.policy.cfg.uses_waypoints:
       teacher = _group(obs, GROUND_TRUTH)["waypoints"]
     h = hidden_state if hidden_state is not None else self.hidden
-    out = self.policy(inp, h, teacher_waypoints=teacher)
+    out = self.policy(inp, h, teacher_waypoints=teacher, sample_gate=self.in_update)
     self.hidden = out.hidden
     self.last_output = out
     return out.actions
@@ -164,9 +173,17 @@ class StudentModel(nn.Module):
     return self.hidden
 
   def detach_hidden_state(self, dones: torch.Tensor | None = None) -> None:
-    """Cut the gradient through the GRU state (truncated backpropagation)."""
-    if self.hidden is not None:
+    """Cut the gradient through the GRU state: of the envs in ``dones`` [B] (a
+    finished episode), or of every env when ``dones`` is None (after an optimiser
+    step). The other envs keep their graph, so the next step's loss reaches back
+    through the GRU (rsl_rl's recurrent modules do the same)."""
+    if self.hidden is None:
+      return
+    if dones is None:
       self.hidden = self.hidden.detach()
+    else:
+      cut = dones.bool().view(-1, 1)
+      self.hidden = torch.where(cut, self.hidden.detach(), self.hidden)
 
   def update_normalization(self, obs) -> None:
     """No normaliser: the student's inputs are in metres, radians and seconds."""
@@ -197,7 +214,9 @@ class StudentDistillation(Distillation):
       raise ValueError(f"beta_start must be in [0, 1], got {beta_start}")
     self.beta = beta_start
     self.beta_decay = beta_decay
-    self._gen = torch.Generator(device=self.device).manual_seed(seed)
+    self._gen = torch.Generator(device=self.device).manual_seed(
+      mixing_seed(seed, self.gpu_global_rank)
+    )
     for p in self.teacher.parameters():
       p.requires_grad_(False)
 
@@ -225,7 +244,7 @@ class StudentDistillation(Distillation):
     loss = 0
     cnt = 0
     policy = self.student.policy
-    self.student.teacher_forcing = True
+    self.student.in_update = True
     try:
       for _ in range(self.num_learning_epochs):
         self.student.reset(hidden_state=self.last_hidden_states[0])
@@ -257,12 +276,27 @@ class StudentDistillation(Distillation):
           self._step(loss)
           loss = 0
     finally:
-      self.student.teacher_forcing = False
+      self.student.in_update = False
     self.storage.clear()
     self.last_hidden_states = (self.student.get_hidden_state(), None)
     self.student.detach_hidden_state()
     self.beta *= self.beta_decay
     return {k: v / max(cnt, 1) for k, v in totals.items()}
+
+  def save(self) -> dict:
+    """rsl_rl's models and optimiser, plus beta and the mixing generator's state."""
+    data = super().save()
+    data["dagger_beta"] = self.beta
+    data["dagger_generator"] = self._gen.get_state()
+    return data
+
+  def load(self, loaded_dict: dict, load_cfg: dict | None, strict: bool) -> bool:
+    load_iteration = super().load(loaded_dict, load_cfg, strict)
+    if "dagger_beta" in loaded_dict:
+      self.beta = float(loaded_dict["dagger_beta"])
+    if "dagger_generator" in loaded_dict:
+      self._gen.set_state(loaded_dict["dagger_generator"])
+    return load_iteration
 
   @staticmethod
   def construct_algorithm(obs, env, cfg: dict, device: str) -> StudentDistillation:
@@ -316,6 +350,12 @@ class StudentDistillation(Distillation):
       nn.utils.clip_grad_norm_(self.student.parameters(), self.max_grad_norm)
     self.optimizer.step()
     self.student.detach_hidden_state()
+
+
+def mixing_seed(seed: int, rank: int) -> int:
+  """The seed of DAgger's mixing draws for a run seed and a process rank: distinct
+  for every (seed, rank) pair of a multi-GPU run, reproducible across runs."""
+  return (int(seed) * 1_000_003 + int(rank) * 7919) % (2**63 - 1)
 
 
 def relative_imitation_error(student: torch.Tensor, teacher: torch.Tensor) -> float:

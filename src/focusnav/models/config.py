@@ -38,7 +38,9 @@ class StudentModelCfg:
   bev_channels: int = 32
   """C of F_bev."""
   patch: int = 2
-  """F_bev cells per BEV patch side (F_bev is half the voxel grid; 2 -> 10 x 10 patches)."""
+  """F_bev cells per BEV patch side. F_bev is half the voxel grid: the default grid
+  (5 m x 4 m at 0.125 m, 40 x 32 voxels) gives a 20 x 16 F_bev and, with 2, 10 x 8
+  patches (``patch_grid``)."""
   d_model: int = 64
   """Width of tokens, waypoint latents and map embeddings m_k."""
   num_heads: int = 4

@@ -64,9 +64,15 @@ class StabilityAwareGate(nn.Module):
       nn.Linear(cfg.gate_hidden, 2),
     )
 
-  def forward(self, proprio: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-    """S_p [B, S] -> (g [B] in {0, 1}, logits V^g [B, 2])."""
+  def forward(
+    self, proprio: torch.Tensor, sample: bool | None = None
+  ) -> tuple[torch.Tensor, torch.Tensor]:
+    """S_p [B, S] -> (g [B] in {0, 1}, logits V^g [B, 2]).
+
+    ``sample``: a Gumbel sample (True) or p_1 > p_0 (False); None: sample in train
+    mode only. DAgger's roll-outs threshold, as evaluation does; its update samples.
+    """
     logits = self.mlp(proprio)
-    if self.training:
+    if self.training if sample is None else sample:
       return gumbel_hard_gate(logits, self.tau), logits
     return (logits[:, 1] > logits[:, 0]).to(logits.dtype), logits

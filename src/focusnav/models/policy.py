@@ -82,13 +82,17 @@ class StudentOutput:
   traversability_logits: torch.Tensor
   """[B, H_t, W_t] logits of Î_t on the privileged map's grid."""
   waypoints: WaypointPrediction | None
-  """q̂_k, x̂_k (focusnav, wgsca_only)."""
+  """q̂_k, x̂_k decoded free-running from g_n (focusnav, wgsca_only): what WGSCA, the
+  gate and the GRU read, in a roll-out and in an update alike."""
   gate: torch.Tensor | None
   """[B] g (focusnav; exactly 0 or 1)."""
   gate_logits: torch.Tensor | None
   """[B, 2] V^g (focusnav)."""
   attention: torch.Tensor | None
   """[B, Q, T] attention over BEV patches (Q = N for WGSCA, 1 for PGCA)."""
+  waypoints_forced: WaypointPrediction | None = None
+  """The decoder teacher-forced on the ground-truth q_k (only when ``forward`` is
+  given them): the input of L_p (eq. 9) and of nothing else."""
 
 
 @dataclass
@@ -179,25 +183,35 @@ class StudentPolicy(nn.Module):
     inp: StudentInput,
     hidden: torch.Tensor | None = None,
     teacher_waypoints: torch.Tensor | None = None,
+    sample_gate: bool | None = None,
   ) -> StudentOutput:
     """One student step.
+
+    The action path (WGSCA, the gate, the GRU) always reads the free-running
+    decoder, as in a roll-out: ground-truth waypoints are privileged (planned
+    through occluded cells and around moving obstacles) and must not reach it.
 
     Args:
       inp: Observation of this step.
       hidden: [B, H] GRU state (None = zeros).
-      teacher_waypoints: [B, N, 2] ground-truth waypoints (index 0 = q_1) for teacher
-        forcing the waypoint decoder; needed for L_p.
+      teacher_waypoints: [B, N, 2] ground-truth waypoints (index 0 = q_1): adds a
+        second, teacher-forced decoding (``waypoints_forced``) for L_p only.
+      sample_gate: Sample the Gumbel gate (True) or threshold it (False); None
+        follows the module's train / eval mode.
     """
     bev = self.bev(inp.points, inp.mask, inp.source)
     trav = self.traversability(bev)
     tokens = self.tokens(bev)
-    pred = gate = gate_logits = attention = None
+    pred = gate = gate_logits = attention = forced = None
     if self.waypoint_predictor is not None and self.wgsca is not None:
       memory = self.waypoint_predictor.encode(tokens, self.centres, inp.proprio)
-      pred = self.waypoint_predictor(memory, inp.command[:, :2], teacher_waypoints)
+      goal = inp.command[:, :2]
+      pred = self.waypoint_predictor(memory, goal)
+      if teacher_waypoints is not None:
+        forced = self.waypoint_predictor(memory, goal, teacher_waypoints)
       m, attention = self.wgsca(pred.latents, pred.waypoints, tokens, self.centres)
       if self.gate is not None:
-        gate, gate_logits = self.gate(inp.proprio)
+        gate, gate_logits = self.gate(inp.proprio, sample_gate)
         m_h = hybrid_map_embedding(m, gate)
       else:
         m_h = hybrid_map_embedding(m, m.new_ones(m.shape[0]))
@@ -207,7 +221,7 @@ class StudentPolicy(nn.Module):
       assert self.flatten is not None
       m_h = self.flatten(tokens)
     actions, h = self.policy(torch.cat([m_h, inp.proprio, inp.command], dim=-1), hidden)
-    return StudentOutput(actions, h, trav, pred, gate, gate_logits, attention)
+    return StudentOutput(actions, h, trav, pred, gate, gate_logits, attention, forced)
 
   @torch.no_grad()
   def act(self, inp: StudentInput) -> torch.Tensor:
@@ -230,7 +244,8 @@ class StudentPolicy(nn.Module):
     """L_t, L_p, L_g and their weighted sum (eq. 15 less L_bc).
 
     Args:
-      out: ``forward`` output (teacher-forced when the variant predicts waypoints).
+      out: ``forward`` output, given ``teacher_waypoints`` when the variant
+        predicts waypoints (L_p reads its ``waypoints_forced``).
       traversability: [B, H_t, W_t] I_t in {0, 1}.
       waypoints: [B, N, 2] ground-truth q_k (variants with waypoints).
       stability: [B] S_m (the focusnav variant).
@@ -242,7 +257,11 @@ class StudentPolicy(nn.Module):
     if out.waypoints is not None:
       if waypoints is None:
         raise ValueError(f"method {cfg.method!r} needs ground-truth waypoints for L_p")
-      l_p = waypoint_loss(out.waypoints, waypoints, cfg.lambda_reg)
+      if out.waypoints_forced is None:
+        raise ValueError(
+          "L_p needs the teacher-forced decoding: call forward(..., teacher_waypoints=q)"
+        )
+      l_p = waypoint_loss(out.waypoints_forced, waypoints, cfg.lambda_reg)
     if out.gate_logits is not None:
       if stability is None:
         raise ValueError(f"method {cfg.method!r} needs the stability metric for L_g")

@@ -68,6 +68,7 @@ def run_distill(task: str, cfg: DistillConfig) -> Path:
     device,
     cfg.save_interval,
   )
+  agent["algorithm"]["seed"] = cfg.seed  # DAgger's mixing draws
   cfg.env.seed = cfg.seed
   log_dir = (
     Path(cfg.log_root)

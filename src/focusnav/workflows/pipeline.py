@@ -40,6 +40,11 @@ class PipelinePreset:
   eval_envs: int
   goal_distance: tuple[float, float] | None = None
   num_rows: int = 5
+  training_seeds: int = 1
+  """Students distilled per method (seeds ``seed``, ``seed + 1``, ...): Table 1's
+  spread is over training seeds."""
+  eval_seeds: int = 1
+  """Evaluation seeds (``seed``, ``seed + 1``, ...)."""
   smoke: bool = False
   """Smoke sizes of PPO and DAgger iterations (short rollouts, one epoch)."""
   expected_hours: str = ""
@@ -94,6 +99,8 @@ PRESETS: dict[str, PipelinePreset] = {
     scenarios=(*TABLE1_SCENARIOS, *FIG11_SCENES),
     episodes=100,
     eval_envs=100,
+    training_seeds=3,
+    eval_seeds=3,
     expected_hours="unmeasured: no GPU has run these stages for this project yet",
   ),
 }
@@ -228,12 +235,16 @@ def _distill(
   init,
   backend,
   device,
+  k: int = 0,
 ):
+  """Distil training seed ``k`` of ``method`` (run seed ``cfg.seed + k``)."""
   from focusnav.tasks.nav import STUDENT_ROUGH
   from focusnav.workflows.common import student_task_cfg
   from focusnav.workflows.distill import DistillConfig, run_distill
 
   root = out / "distill" / method
+  if p.training_seeds > 1:
+    root = root / f"seed{k}"
   last, it = _last_checkpoint(root)
   target = 2 if p.smoke else p.distill_iterations
   if last is not None and it >= target:
@@ -248,7 +259,7 @@ def _distill(
     log_root=str(root),
     resume=str(last) if last else None,
     smoke=p.smoke and last is None,
-    seed=cfg.seed,
+    seed=cfg.seed + k,
     device=device,
   )
   if p.smoke and last is not None:
@@ -265,10 +276,10 @@ def _evaluate(
 
   result = run_evaluate(
     EvaluateConfig(
-      policy=tuple(f"{m}={path}" for m, path in policies.items()),
+      policy=tuple(f"{m}={','.join(paths)}" for m, paths in policies.items()),
       scenarios=p.scenarios,
       episodes=p.episodes,
-      seeds=(cfg.seed,),
+      seeds=tuple(cfg.seed + i for i in range(p.eval_seeds)),
       num_envs=p.eval_envs,
       num_rows=p.num_rows,
       goal_distance=p.goal_distance,
@@ -320,11 +331,16 @@ def run_pipeline(cfg: PipelineConfig) -> dict:
   ]
   stage("dataset", lambda: _dataset(p, out, cfg, backend, device))
   init = stage("pretrain", lambda: _pretrain(p, out, cfg, device))["checkpoint"]
-  policies = {"oracle": teacher}
+  policies = {"oracle": [teacher]}
   for m in cfg.methods:
-    policies[m] = stage(
-      f"distill_{m}",
-      lambda m=m: _distill(p, out, cfg, m, teacher, init, backend, device),
-    )["checkpoint"]
+    policies[m] = []
+    for k in range(p.training_seeds):
+      name = f"distill_{m}" if p.training_seeds == 1 else f"distill_{m}_seed{k}"
+      policies[m].append(
+        stage(
+          name,
+          lambda m=m, k=k: _distill(p, out, cfg, m, teacher, init, backend, device, k),
+        )["checkpoint"]
+      )
   stage("evaluate", lambda: _evaluate(p, out, cfg, policies, backend, device))
   return state

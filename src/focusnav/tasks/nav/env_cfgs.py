@@ -1,9 +1,13 @@
 """GuideOracle env configs (paper §III), built on mjlab's G1 rough velocity config.
 
 The velocity-tracking rewards and the twist command are replaced by the goal command,
-eq. 2 / eq. 3 rewards and an obstacle-collision penalty; the humanoid regularisers of
-mjlab's G1 task are kept (weights below). Everything is a plain override of a fresh
-config, so CLI flags are never overwritten.
+eq. 2 / eq. 3 rewards and an obstacle-collision penalty. The rest of mjlab's G1
+reward is kept with its weights: the regularisers, and the gait terms (``pose``,
+``air_time``, ``foot_clearance``, ``foot_swing_height``, ``foot_slip``,
+``soft_landing``), which read the ``gait`` command (``focusnav.tasks.nav.mdp.
+gait_command``): walking while the goal is farther than the success radius,
+standing once it is reached. Everything is a plain override of a fresh config, so
+CLI flags are never overwritten.
 """
 
 from __future__ import annotations
@@ -19,7 +23,6 @@ from mjlab.envs import mdp as envs_mdp
 from mjlab.managers.curriculum_manager import CurriculumTermCfg
 from mjlab.managers.observation_manager import ObservationGroupCfg, ObservationTermCfg
 from mjlab.managers.reward_manager import RewardTermCfg
-from mjlab.managers.scene_entity_config import SceneEntityCfg
 from mjlab.managers.termination_manager import TerminationTermCfg
 from mjlab.sensor import ObjRef
 from mjlab.tasks.velocity import mdp as velocity_mdp
@@ -88,9 +91,11 @@ TERMINATION_WEIGHT = -200.0
 """Reward rate of a failure's step (mjlab's ``is_terminated``: not a time-out); with
 the env step's dt (0.02 s) a fall costs 4."""
 
-_VELOCITY_ONLY_REWARDS = (
-  "track_linear_velocity",
-  "track_angular_velocity",
+_VELOCITY_ONLY_REWARDS = ("track_linear_velocity", "track_angular_velocity")
+"""mjlab's G1 rewards that only make sense for a twist command: dropped."""
+
+GAIT = "gait"
+GAIT_REWARDS = (
   "pose",
   "air_time",
   "foot_clearance",
@@ -98,6 +103,8 @@ _VELOCITY_ONLY_REWARDS = (
   "foot_slip",
   "soft_landing",
 )
+"""mjlab's G1 gait rewards, kept with their weights and rewired to the ``gait``
+command (a twist derived from the goal)."""
 
 
 def _map_sensor(grid: BevGridCfg) -> MapRayCastSensorCfg:
@@ -175,8 +182,10 @@ def oracle_env_cfg(
       tile_half=TILE_SIZE / 2,
       obstacle_names=tuple(obstacles),
       collision_sensor_names=tuple(contact_names),
-    )
+    ),
+    GAIT: mdp.GaitCommandCfg(goal_command_name=GOAL),
   }
+  cfg.commands[GAIT].success_radius = cfg.commands[GOAL].success_radius
 
   # Observations: proprioception + c_t (1D) and the two maps (2D, [B, 2, H, W]).
   for group in ("actor", "critic"):
@@ -204,6 +213,8 @@ def oracle_env_cfg(
   # Rewards.
   for name in _VELOCITY_ONLY_REWARDS:
     cfg.rewards.pop(name, None)
+  for name in GAIT_REWARDS:
+    cfg.rewards[name].params["command_name"] = GAIT
   cfg.rewards["task"] = RewardTermCfg(
     func=mdp.track_target_position,
     weight=10.0,
@@ -225,14 +236,6 @@ def oracle_env_cfg(
   cfg.rewards["alive"] = RewardTermCfg(func=envs_mdp.is_alive, weight=ALIVE_WEIGHT)
   cfg.rewards["termination"] = RewardTermCfg(
     func=envs_mdp.is_terminated, weight=TERMINATION_WEIGHT
-  )
-  cfg.rewards["posture"] = RewardTermCfg(
-    func=envs_mdp.posture,
-    weight=0.5,
-    params={
-      "std": {".*": 0.3},
-      "asset_cfg": SceneEntityCfg("robot", joint_names=(".*",)),
-    },
   )
 
   # Terminations: fall (orientation, illegal contact), NaN or blow-up, time budget.
@@ -256,6 +259,10 @@ def oracle_env_cfg(
 
   if play:
     cfg.commands[GOAL].record_episodes = True
+    cfg.commands[GOAL].end_at_arrival = True
+    cfg.terminations["goal_reached"] = TerminationTermCfg(
+      func=mdp.goal_reached, params={"command_name": GOAL}, time_out=True
+    )
     cfg.observations["actor"].enable_corruption = False
     cfg.events.pop("push_robot", None)
     cfg.curriculum = {}

@@ -1,6 +1,7 @@
 """MDP terms of the navigation tasks."""
 
 from focusnav.tasks.nav.mdp.commands import GoalCommand, GoalCommandCfg
+from focusnav.tasks.nav.mdp.gait_command import GaitCommand, GaitCommandCfg
 from focusnav.tasks.nav.mdp.observations import (
   fused_point_cloud,
   ground_truth_waypoints,
@@ -13,11 +14,18 @@ from focusnav.tasks.nav.mdp.rewards import (
   track_target_orientation,
   track_target_position,
 )
-from focusnav.tasks.nav.mdp.terminations import goal_time_out, state_blow_up
+from focusnav.tasks.nav.mdp.terminations import (
+  goal_reached,
+  goal_time_out,
+  state_blow_up,
+)
 
 __all__ = [
+  "GaitCommand",
+  "GaitCommandCfg",
   "GoalCommand",
   "GoalCommandCfg",
+  "goal_reached",
   "goal_time_out",
   "obstacle_collision",
   "fused_point_cloud",

@@ -71,6 +71,12 @@ class GoalCommandCfg(CommandTermCfg):
   entity_name: str = "robot"
   distance_range: tuple[float, float] = (1.5, 6.0)
   """Goal distance from the robot at episode start [m]."""
+  min_goal_distance: float = 1.0
+  """A goal closer than this to the start after the reachability projection is
+  drawn again [m] (a goal projected onto its start would succeed at once); capped at
+  ``distance_range[0]``."""
+  goal_redraws: int = 8
+  """Redraws of such a goal before the last draw is kept."""
   heading_range: tuple[float, float] = (-math.pi, math.pi)
   """Goal bearing in the robot yaw frame [rad]."""
   speed_range: tuple[float, float] = (0.4, 1.0)
@@ -109,6 +115,11 @@ class GoalCommandCfg(CommandTermCfg):
   planned [m] (100 x 100 cells per tile, planned at every reset)."""
   stability_k: tuple[float, float] | None = None
   """(k1, k2) of eq. 13; None uses the defaults of ``focusnav.stability``."""
+  end_at_arrival: bool = False
+  """Evaluation: an episode's metrics are final at arrival (success then; S_m, the
+  collisions and the duration up to that step), and the ``goal_reached``
+  termination (a time-out, not a failure) ends it on the next step. Training keeps
+  eq. 2's final window and runs to T_max."""
   record_episodes: bool = False
   """Keep every finished episode's metrics in ``episode_log`` (evaluation; costs a
   device-to-host copy per reset, so it is off for training)."""
@@ -220,14 +231,30 @@ class GoalCommand(CommandTerm):
     start = pose[:, :3]
     yaw_q = yaw_quat(pose[:, 3:7])
     yaw = 2.0 * torch.atan2(yaw_q[:, 3], yaw_q[:, 0])
-    dist = torch.empty(k, device=self.device).uniform_(*cfg.distance_range)
-    bearing = yaw + torch.empty(k, device=self.device).uniform_(*cfg.heading_range)
-    direction = torch.stack([torch.cos(bearing), torch.sin(bearing)], dim=-1)
     center = self._env.scene.env_origins[env_ids, :2]
-    dist = torch.minimum(
-      dist, self._distance_to_tile_edge(start[:, :2], direction, center)
-    )
-    goal_xy, goal_z, projected = self._reachable_goal(start, direction, dist, env_ids)
+    goal_xy = torch.zeros(k, 2, device=self.device)
+    goal_z = torch.zeros(k, device=self.device)
+    projected = torch.zeros(k, dtype=torch.bool, device=self.device)
+    todo = torch.arange(k, device=self.device)
+    # A goal that projects (nearly) onto its start would succeed at once: draw again
+    # (up to ``goal_redraws`` times; the last draw stands).
+    min_dist = min(cfg.min_goal_distance, cfg.distance_range[0])
+    for attempt in range(cfg.goal_redraws + 1):
+      n = len(todo)
+      dist = torch.empty(n, device=self.device).uniform_(*cfg.distance_range)
+      bearing = yaw[todo] + torch.empty(n, device=self.device).uniform_(
+        *cfg.heading_range
+      )
+      direction = torch.stack([torch.cos(bearing), torch.sin(bearing)], dim=-1)
+      dist = torch.minimum(
+        dist, self._distance_to_tile_edge(start[todo, :2], direction, center[todo])
+      )
+      xy, z, moved = self._reachable_goal(start[todo], direction, dist, env_ids[todo])
+      goal_xy[todo], goal_z[todo], projected[todo] = xy, z, moved
+      short = (xy - start[todo, :2]).norm(dim=-1) < min_dist
+      todo = todo[short]
+      if len(todo) == 0 or attempt == cfg.goal_redraws:
+        break
 
     self.start_w[env_ids] = start
     self.goal_w[env_ids, :2] = goal_xy
@@ -483,7 +510,10 @@ class GoalCommand(CommandTerm):
     """Unused: metrics accumulate in ``_accumulate``, called from ``compute``."""
 
   def _accumulate(self, mask: torch.Tensor) -> None:
-    """Add this step's state to the episode metrics of envs in ``mask`` [B] bool."""
+    """Add this step's state to the episode metrics of envs in ``mask`` [B] bool
+    (with ``end_at_arrival``, not of envs that arrived at an earlier step)."""
+    if self.cfg.end_at_arrival:
+      mask = mask & ~self.reached
     data = self.robot.data
     dist = (self.goal_w[:, :2] - data.root_link_pos_w[:, :2]).norm(dim=-1)
     self.last_distance = torch.where(mask, dist, self.last_distance)
@@ -513,13 +543,18 @@ class GoalCommand(CommandTerm):
 
   def _finish_episodes(self, ids: torch.Tensor) -> None:
     failed = self._env.termination_manager.terminated[ids]
-    success = self.reached[ids] & ~failed
+    reached = self.reached[ids]
+    if self.cfg.end_at_arrival:  # what happens after arrival does not count
+      failed = failed & ~reached
+    success = reached & ~failed
     remaining = self._geodesic_to_goal(ids, self.last_xy[ids])
     progress = (1.0 - remaining / self.geodesic0[ids]).clamp(0.0, 1.0)
     traverse = torch.where(success, torch.ones_like(progress), progress)
     # mjlab resets a finished env before commands update, so the command never sees the
-    # terminal step's state; the step itself still counts towards the duration.
-    duration = (self._steps[ids] + 1) * self._env.step_dt
+    # terminal step's state; the step itself still counts towards the duration. An
+    # episode final at arrival lasted up to its arrival step, which was seen.
+    seen_end = reached & torch.as_tensor(self.cfg.end_at_arrival, device=self.device)
+    duration = (self._steps[ids] + (~seen_end).float()) * self._env.step_dt
     collision = 100.0 * self._collision_events[ids] / duration
     stability = self._stability_sum[ids] / self._steps[ids].clamp(min=1)
     values = {
@@ -537,13 +572,14 @@ class GoalCommand(CommandTerm):
       [
         *values.values(),
         duration,
+        self._collision_events[ids],
         self.distance0[ids],
         self.geodesic0[ids],
         failed.float(),
       ],
       dim=-1,
     ).tolist()
-    keys = [*values, "duration_s", "distance0_m", "geodesic0_m", "failed"]
+    keys = [*values, "duration_s", "collisions", "distance0_m", "geodesic0_m", "failed"]
     for row in rows:
       self.episode_log.append(dict(zip(keys, row, strict=True)))
     del self.episode_log[: -self.cfg.episode_log_size]

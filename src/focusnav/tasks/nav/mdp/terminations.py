@@ -1,4 +1,5 @@
-"""Terminations: time budget T_max spent (a time-out), simulator blow-up."""
+"""Terminations: time budget T_max spent (a time-out), goal reached (evaluation, a
+time-out too), simulator blow-up."""
 
 from __future__ import annotations
 
@@ -13,6 +14,12 @@ if TYPE_CHECKING:
 def goal_time_out(env: ManagerBasedRlEnv, command_name: str) -> torch.Tensor:
   """[B] True once t >= T_max of the episode's goal."""
   return env.command_manager.get_term(command_name).time_left <= 1e-6
+
+
+def goal_reached(env: ManagerBasedRlEnv, command_name: str) -> torch.Tensor:
+  """[B] True once the episode's goal was reached (``GoalCommand.reached``, set at
+  the previous step): evaluation ends its episodes at arrival."""
+  return env.command_manager.get_term(command_name).reached.clone()
 
 
 def state_blow_up(
