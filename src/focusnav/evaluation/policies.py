@@ -1,9 +1,10 @@
 """What ``focusnav evaluate`` can run, behind one small protocol.
 
 A policy is an oracle (PPO) checkpoint, a student checkpoint of any variant (written by
-``focusnav distill`` or ``focusnav pretrain``), an exported ONNX student, or a scripted
-policy with a known outcome (``scripted:stand``, ``scripted:teleport``,
-``scripted:fall@N``) for checking the harness and its metrics.
+``focusnav distill`` or ``focusnav pretrain``), an exported ONNX student, the
+privileged pilot (``pilot``), the locomotion prior with a constant command
+(``loco:VX,VY,WZ``), or a scripted policy with a known outcome (``scripted:stand``,
+``scripted:teleport``, ``scripted:fall@N``) for checking the harness and its metrics.
 """
 
 from __future__ import annotations
@@ -285,6 +286,16 @@ class FallAtStep(ScriptedPolicy):
 SCRIPTED = ("stand", "teleport", "fall@N")
 """Scripted policy names after ``scripted:``."""
 
+PILOT = "pilot"
+"""The privileged pilot (``focusnav.locomotion``): a local planner driving the
+pretrained locomotion prior; ``loco:VX,VY,WZ`` drives the prior with a constant
+command."""
+
+
+def is_builtin(spec: str) -> bool:
+  """Whether a ``--policy`` path names a built-in policy rather than a file."""
+  return spec == PILOT or spec.startswith(("loco:", "scripted:"))
+
 
 def load_policy(spec: str, device: str = "cpu") -> EvalPolicy:
   """The policy a ``--policy`` path names: ``scripted:NAME``, an ``.onnx`` file, a
@@ -295,6 +306,14 @@ def load_policy(spec: str, device: str = "cpu") -> EvalPolicy:
     CheckpointMismatchError: A file that is none of these.
     ValueError: An unknown scripted policy.
   """
+  if spec == PILOT:
+    from focusnav.locomotion.env_pilot import PilotPolicy
+
+    return PilotPolicy()
+  if spec.startswith("loco:"):
+    from focusnav.locomotion.env_pilot import LocoCommandPolicy
+
+    return LocoCommandPolicy.parse(spec)
   if spec.startswith("scripted:"):
     name = spec.split(":", 1)[1]
     if name == "stand":

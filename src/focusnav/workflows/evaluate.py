@@ -29,8 +29,9 @@ class EvaluateConfig:
 
   policy: tuple[str, ...] = ()
   """``METHOD=PATH[,PATH...]``, one or more: several paths are the method's training
-  seeds. PATH is an oracle or student checkpoint, an ``.onnx`` student, or
-  ``scripted:stand|teleport|fall@N``."""
+  seeds. PATH is an oracle or student checkpoint, an ``.onnx`` student, ``pilot``
+  (the privileged pilot on the locomotion prior), ``loco:VX,VY,WZ`` (the prior with
+  a constant command) or ``scripted:stand|teleport|fall@N``."""
   scenarios: tuple[str, ...] = TABLE1_SCENARIOS
   """Scenario names (``focusnav view-scenario`` lists them); the six Fig. 11 scenes
   are slope-22 stairs-16cm flat-boxes slope-dynamic slope-boxes stairs-boxes."""
@@ -70,7 +71,7 @@ class PolicySpec:
 def parse_policies(specs: tuple[str, ...]) -> list[PolicySpec]:
   """``METHOD=PATH[,PATH...]`` -> specs; a clear error for a malformed one or a file
   that does not exist."""
-  from focusnav.evaluation.policies import SCRIPTED
+  from focusnav.evaluation.policies import SCRIPTED, is_builtin
 
   if not specs:
     raise ValueError("no --policy given: pass METHOD=PATH[,PATH...] at least once")
@@ -84,7 +85,11 @@ def parse_policies(specs: tuple[str, ...]) -> list[PolicySpec]:
     seen.add(method)
     items = [p for p in paths.split(",") if p]
     for p in items:
-      if not p.startswith("scripted:") and not Path(p).is_file():
+      if p.startswith("loco:"):
+        from focusnav.locomotion.env_pilot import LocoCommandPolicy
+
+        LocoCommandPolicy.parse(p)  # a malformed command fails here, not minutes on
+      if not is_builtin(p) and not Path(p).is_file():
         raise FileNotFoundError(f"--policy {method}: no such file {p}")
       if p.startswith("scripted:") and not any(
         p[9:] == s or (s == "fall@N" and p[9:].startswith("fall@")) for s in SCRIPTED

@@ -573,13 +573,17 @@ class GoalCommand(CommandTerm):
         *values.values(),
         duration,
         self._collision_events[ids],
+        self.t_max[ids],
         self.distance0[ids],
         self.geodesic0[ids],
         failed.float(),
       ],
       dim=-1,
     ).tolist()
-    keys = [*values, "duration_s", "collisions", "distance0_m", "geodesic0_m", "failed"]
+    keys = [
+      *values,
+      *("duration_s", "collisions", "t_max_s", "distance0_m", "geodesic0_m", "failed"),
+    ]
     for row in rows:
       self.episode_log.append(dict(zip(keys, row, strict=True)))
     del self.episode_log[: -self.cfg.episode_log_size]

@@ -1,0 +1,230 @@
+"""The locomotion prior and the pilot in a navigation env (mjlab side).
+
+``PriorDriver`` binds ``LocoPrior`` to an env: it refuses a robot whose joints, PD
+gains or default pose are not the prior's, reads the robot's state from the
+simulator (what the IMU and encoders give, without noise) and turns the prior's
+joint targets into the env's actions (mjlab's joint-position action: target =
+offset + scale x action).
+
+``PilotPolicy`` (``--policy pilot``) plans with ``focusnav.locomotion.pilot`` from
+privileged state only (the goal command's geodesic field and goal, the moving
+obstacles' trajectories, the robot's pose) and drives the prior; it never reads the
+student's observation group. ``LocoCommandPolicy`` (``loco:VX,VY,WZ``) drives the
+prior with a constant command, for debugging.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import torch
+
+from focusnav.locomotion.pilot import PilotCfg, candidate_commands, plan_command
+from focusnav.locomotion.prior import DEFAULT_PRIOR, LocoPrior, PriorMismatchError
+
+PARKED_BELOW = -10.0
+"""An obstacle whose bottom is below this is parked [m]."""
+
+
+def actuator_gains(mj_model, joint_names) -> tuple[np.ndarray, np.ndarray]:
+  """(kp, kd) [J] of the position actuators driving ``joint_names`` (matched through
+  the actuators' joints, in the given order; names may carry an entity prefix)."""
+  import mujoco
+
+  by_joint = {}
+  for a in range(mj_model.nu):
+    j = int(mj_model.actuator_trnid[a, 0])
+    name = mujoco.mj_id2name(mj_model, mujoco.mjtObj.mjOBJ_JOINT, j) or ""
+    by_joint[name.rsplit("/", 1)[-1]] = a
+  kp, kd = [], []
+  for name in joint_names:
+    a = by_joint.get(name.rsplit("/", 1)[-1])
+    if a is None:
+      raise PriorMismatchError(f"no actuator drives joint {name!r}")
+    kp.append(float(mj_model.actuator_gainprm[a, 0]))
+    kd.append(float(-mj_model.actuator_biasprm[a, 2]))
+  return np.asarray(kp), np.asarray(kd)
+
+
+def yaw_of(quat_wxyz: torch.Tensor) -> torch.Tensor:
+  """[B] heading of quaternions [B, 4] (w, x, y, z) [rad]."""
+  w, x, y, z = quat_wxyz.unbind(-1)
+  return torch.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+
+
+class PriorDriver:
+  """``LocoPrior`` on an mjlab env (``ManagerBasedRlEnv``)."""
+
+  def __init__(self, base_env, prior: str = DEFAULT_PRIOR) -> None:
+    self.env = base_env
+    self.robot = base_env.scene["robot"]
+    joints = tuple(self.robot.joint_names)
+    self.prior = LocoPrior(base_env.num_envs, prior, device=str(base_env.device))
+    kp, kd = actuator_gains(base_env.sim.mj_model, joints)
+    default = self.robot.data.default_joint_pos[0].cpu().numpy()
+    self.prior.check_robot(joints, kp, kd, default)
+    self.action = base_env.action_manager.get_term("joint_pos")
+    if self.action.action_dim != len(joints):
+      raise PriorMismatchError(
+        f"the env's joint-position action has {self.action.action_dim} joints, "
+        f"the robot {len(joints)}"
+      )
+
+  def actions(self, command: torch.Tensor) -> torch.Tensor:
+    """[B, A] env actions that make the prior track ``command`` [B, 3]."""
+    d = self.robot.data
+    # The encoders' reading (mjlab's encoder bias included); the action subtracts
+    # the same bias from the target, as a robot's joint controller would.
+    target = self.prior.act(
+      command,
+      d.root_link_ang_vel_b,
+      d.projected_gravity_b,
+      d.joint_pos_biased,
+      d.joint_vel,
+    )
+    return (
+      target.to(self.action.offset.device) - self.action.offset
+    ) / self.action.scale
+
+  def reset(self, dones: torch.Tensor) -> None:
+    ids = dones.nonzero().squeeze(-1)
+    if len(ids):
+      self.prior.reset(ids.to(self.prior.device))
+
+
+class LocoCommandPolicy:
+  """The prior with a constant (v_x, v_y, w_z) for every env (``loco:VX,VY,WZ``)."""
+
+  world = "oracle"
+
+  def __init__(self, command: tuple[float, float, float]) -> None:
+    self.command = tuple(float(c) for c in command)
+    self.driver: PriorDriver | None = None
+
+  @classmethod
+  def parse(cls, spec: str) -> LocoCommandPolicy:
+    """``loco:VX,VY,WZ`` -> a policy; a clear error otherwise."""
+    body = spec.partition(":")[2]
+    try:
+      values = tuple(float(v) for v in body.split(","))
+    except ValueError:
+      values = ()
+    if len(values) != 3 or not all(math.isfinite(v) for v in values):
+      raise ValueError(f"{spec!r}: expected loco:VX,VY,WZ (three numbers)")
+    if any(abs(v) > 1.0 for v in values):
+      raise ValueError(f"{spec!r}: the prior's command range is [-1, 1] each")
+    return cls(values)
+
+  def bind(self, env) -> None:
+    base = env.unwrapped
+    self.driver = PriorDriver(base)
+    self._cmd = torch.tensor([self.command], device=base.device).expand(
+      base.num_envs, 3
+    )
+
+  def act(self, obs) -> torch.Tensor:
+    del obs
+    assert self.driver is not None, "bind(env) first"
+    return self.driver.actions(self._cmd)
+
+  def reset(self, dones: torch.Tensor) -> None:
+    if self.driver is not None:
+      self.driver.reset(dones)
+
+  __call__ = act
+
+
+class PilotPolicy:
+  """The privileged pilot: local planner + locomotion prior (``--policy pilot``).
+
+  ``last_command`` holds the step's (v_x, v_y, w_z) [B, 3] for plots and logs.
+  """
+
+  world = "oracle"
+
+  def __init__(self, cfg: PilotCfg | None = None, prior: str = DEFAULT_PRIOR) -> None:
+    self.cfg = cfg or PilotCfg()
+    self.prior_name = prior
+    self.driver: PriorDriver | None = None
+    self.last_command: torch.Tensor | None = None
+
+  def bind(self, env) -> None:
+    from focusnav.tasks.nav.env_cfgs import GOAL
+
+    base = env.unwrapped
+    self.base = base
+    self.driver = PriorDriver(base, self.prior_name)
+    self.goal = base.command_manager.get_term(GOAL)
+    self.obstacles = [base.scene[n] for n in self.goal.cfg.obstacle_names]
+    dev = base.device
+    self.radius = torch.tensor(
+      [[o.cfg.radius for o in self.obstacles]], device=dev
+    ).expand(base.num_envs, len(self.obstacles))
+    self.candidates = candidate_commands(self.cfg, dev)
+    self.prev = torch.zeros(base.num_envs, 3, device=dev)
+    steps = int(round(self.cfg.horizon / self.cfg.rollout_dt))
+    self.times = (
+      torch.arange(1, steps + 1, device=dev, dtype=torch.float32) * self.cfg.rollout_dt
+    )
+
+  def obstacle_tracks(self) -> torch.Tensor:
+    """[B, O, T, 2] the moving obstacles' centres at the roll-out times, relative to
+    each env's tile centre (exact: their segments, speeds and phases); parked ones
+    far away."""
+    from focusnav.obstacles.trajectories import triangle_wave
+
+    centre = self.goal.tile_center_w
+    b, t = self.base.num_envs, len(self.times)
+    if not self.obstacles:
+      return torch.zeros(b, 0, t, 2, device=self.base.device)
+    out = []
+    for o in self.obstacles:
+      length = (o.end_w - o.start_w).norm(dim=-1).clamp(min=1e-6)
+      phase = o.phase[:, None] + o.speed[:, None] * self.times / length[:, None]
+      frac = triangle_wave(phase).unsqueeze(-1)  # [B, T, 1]
+      xy = o.start_w[:, None] + frac * (o.end_w - o.start_w)[:, None]
+      parked = (o.ground_z < PARKED_BELOW)[:, None, None]
+      xy = torch.where(parked, torch.full_like(xy, 1e3), xy - centre[:, None])
+      out.append(xy)
+    return torch.stack(out, dim=1)
+
+  def plan(self) -> torch.Tensor:
+    """[B, 3] this step's command."""
+    g = self.goal
+    data = self.driver.robot.data
+    centre = g.tile_center_w
+    all_ids = torch.arange(self.base.num_envs, device=self.base.device)
+    cmd = plan_command(
+      self.cfg,
+      data.root_link_pos_w[:, :2] - centre,
+      yaw_of(data.root_link_quat_w),
+      g.goal_w[:, :2] - centre,
+      g.geodesic_field(all_ids),
+      g.cfg.tile_half,
+      g.cfg.metric_cell,
+      self.obstacle_tracks(),
+      self.radius,
+      g.time_remaining,
+      self.prev,
+      self.base.step_dt,
+      self.candidates,
+    )
+    self.prev = cmd
+    self.last_command = cmd
+    return cmd
+
+  @torch.no_grad()
+  def act(self, obs) -> torch.Tensor:
+    del obs  # privileged state only, read from the simulator and the goal command
+    assert self.driver is not None, "bind(env) first"
+    return self.driver.actions(self.plan())
+
+  def reset(self, dones: torch.Tensor) -> None:
+    if self.driver is not None:
+      self.driver.reset(dones)
+      self.prev = torch.where(
+        dones.bool()[:, None], torch.zeros_like(self.prev), self.prev
+      )
+
+  __call__ = act

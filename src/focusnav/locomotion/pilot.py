@@ -1,0 +1,323 @@
+"""The pilot's local planner: a privileged navigator that turns the goal into a
+velocity command for the locomotion prior (pure torch, batched over envs).
+
+This is the hierarchical velocity-command paradigm: a planner picks (v_x, v_y, w_z),
+a blind locomotion policy tracks it. It sees what no student sees:
+
+- the static world as the geodesic distance to the goal over the env's tile
+  (``GoalCommand.geodesic_field``: terrain, pillars, gaps and void, blocked cells
+  dilated by the robot's clearance, 0.1 m cells), planned once per episode;
+- the moving obstacles' exact future positions (their segments, speeds and phases);
+- the goal command c_t and the robot's pose.
+
+Each control step it scores a fan of constant commands (a dynamic-window search) by
+rolling a unicycle model forward over ``horizon`` seconds:
+
+- progress: the geodesic distance left at the end of the roll-out (the field, so
+  pillars and dead ends are gone round, not into);
+- static safety: a roll-out that enters a blocked cell is discarded;
+- dynamic safety: the clearance to every moving obstacle at its predicted position
+  at each roll-out time; closer than ``obstacle_margin`` costs, a contact discards;
+- smoothness: a small cost on the change from the last command.
+
+The chosen command is then rate-limited (the prior is tracked better without jumps)
+and clipped to the prior's command range. Near the goal it slows down (the end of
+the roll-out must not overshoot) and inside ``stop_radius`` it stands (a zero
+command). When the heading error to the path is large, forward speed is capped so
+that it turns in place. The top speed follows the time budget: the geodesic
+distance left over the time left, with a margin, between ``min_speed`` and the
+prior's top speed.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import torch
+
+
+@dataclass
+class PilotCfg:
+  """The local planner's settings (where the issue of the pilot is silent: chosen
+  on flat-static / flat-dynamic episodes)."""
+
+  horizon: float = 1.6
+  """Roll-out length [s]."""
+  rollout_dt: float = 0.2
+  """Roll-out step [s]."""
+  speeds: tuple[float, ...] = (0.0, 0.15, 0.3, 0.45, 0.6, 0.75, 0.9, 1.0)
+  """Forward speeds tried [m/s]."""
+  yaw_rates: tuple[float, ...] = (-1.0, -0.6, -0.3, -0.1, 0.0, 0.1, 0.3, 0.6, 1.0)
+  """Yaw rates tried [rad/s]."""
+  lateral: tuple[float, ...] = (-0.25, 0.0, 0.25)
+  """Lateral speeds tried [m/s] (side steps past an obstacle)."""
+  min_speed: float = 1.0
+  """Lowest top speed the time budget sets [m/s]."""
+  max_speed: float = 1.0
+  """Highest forward speed [m/s] (the prior's range ends at 1)."""
+  budget_margin: float = 1.25
+  """Top speed = margin x geodesic distance left / time left (clipped)."""
+  robot_radius: float = 0.3
+  """The robot's footprint against moving obstacles [m]."""
+  obstacle_margin: float = 0.3
+  """Clearance beyond contact below which an obstacle costs [m]."""
+  obstacle_weight: float = 4.0
+  contact_horizon: float = 0.8
+  """Roll-out time within which a predicted contact costs 20 [s] (later ones cost
+  through the margin only: there is time to react)."""
+  """Cost per metre of intrusion into the margin (squared, summed over time)."""
+  turn_in_place: float = 1.0
+  """Heading error to the path beyond which forward speed is capped at 0.15 [rad]."""
+  heading_weight: float = 1.5
+  """Cost per radian of heading error to the path left at the roll-out's end."""
+  lateral_weight: float = 1.0
+  """Cost per m/s of lateral speed (side steps only where they buy clearance)."""
+  smooth_weight: float = 0.15
+  """Cost per unit change of the command."""
+  accel: float = 1.0
+  """Forward / lateral acceleration limit of the issued command [m/s^2]."""
+  yaw_accel: float = 2.0
+  """Yaw acceleration limit of the issued command [rad/s^2]."""
+  tracking: tuple[float, float, float] = (0.7, 0.5, 0.95)
+  """How much of each commanded component the prior achieves on flat ground
+  (measured: 0.71 m/s at v_x = 1, 0.13 m/s at v_y = 0.25, 1.0 rad/s at w_z = 1 in
+  place); the roll-outs model the robot with it."""
+  turn_speed_coupling: float = 0.5
+  """|w_z| <= 1 - coupling x v_x / max_speed: no hard turns at speed."""
+  time_weight: float = 0.15
+  """Cost per second of roll-out time at which the best point is reached [m/s]."""
+  approach_radius: float = 0.8
+  """Within this distance of the goal the speed is capped at ``approach_speed`` [m]."""
+  approach_speed: float = 0.5
+  arrive_radius: float = 0.25
+  """A roll-out that comes this close to the goal arrives [m]."""
+  stop_radius: float = 0.3
+  """Stand (zero command) within this distance of the goal [m]."""
+  lookahead: float = 0.6
+  """Distance down the field at which the path's heading is read [m]."""
+
+
+def candidate_commands(cfg: PilotCfg, device=None) -> torch.Tensor:
+  """[K, 3] (v_x, v_y, w_z) of the search fan."""
+  v = torch.tensor(cfg.speeds, device=device)
+  vy = torch.tensor(cfg.lateral, device=device)
+  w = torch.tensor(cfg.yaw_rates, device=device)
+  gv, gy, gw = torch.meshgrid(v, vy, w, indexing="ij")
+  return torch.stack([gv, gy, gw], dim=-1).reshape(-1, 3)
+
+
+def unicycle_rollout(
+  pos: torch.Tensor, yaw: torch.Tensor, cmd: torch.Tensor, dt: float, steps: int
+) -> torch.Tensor:
+  """Positions of constant commands (exact arcs on each step's midpoint heading).
+
+  Args:
+    pos: [B, 2] start, world frame [m].
+    yaw: [B] start heading [rad].
+    cmd: [B, K, 3] (v_x, v_y, w_z) in the yaw frame.
+    dt: step [s]; steps: how many.
+
+  Returns:
+    [B, K, steps, 2] positions after each step.
+  """
+  t = torch.arange(1, steps + 1, device=pos.device, dtype=pos.dtype) * dt  # [T]
+  mid = yaw[:, None, None] + cmd[..., 2:3] * (t - 0.5 * dt)  # [B, K, T]
+  c, s = mid.cos(), mid.sin()
+  vx, vy = cmd[..., 0:1], cmd[..., 1:2]
+  dx = (vx * c - vy * s) * dt
+  dy = (vx * s + vy * c) * dt
+  return pos[:, None, None, :] + torch.stack([dx.cumsum(-1), dy.cumsum(-1)], dim=-1)
+
+
+def field_lookup(
+  field: torch.Tensor, xy_rel: torch.Tensor, tile_half: float, cell: float
+) -> torch.Tensor:
+  """Geodesic field [B, M, M] at points [B, ..., 2] relative to the tile's centre:
+  bilinear between the finite cell values around each point; inf where all four are
+  blocked and outside the tile."""
+  b, m = field.shape[0], field.shape[-1]
+  shape = xy_rel.shape[:-1]
+  pts = xy_rel.reshape(b, -1, 2)
+  u = (pts + tile_half) / cell - 0.5  # continuous cell index of the centres
+  i0 = u.floor()
+  f = u - i0
+  i0 = i0.long()
+  rows = torch.arange(b, device=field.device)[:, None]
+  out = torch.zeros(pts.shape[:2], device=field.device, dtype=field.dtype)
+  weight = torch.zeros_like(out)
+  inside = ((u >= -0.5) & (u <= m - 0.5)).all(dim=-1)
+  for di in (0, 1):
+    for dj in (0, 1):
+      ii = (i0[..., 0] + di).clamp(0, m - 1)
+      jj = (i0[..., 1] + dj).clamp(0, m - 1)
+      w = (f[..., 0] if di else 1 - f[..., 0]) * (f[..., 1] if dj else 1 - f[..., 1])
+      v = field[rows, ii, jj]
+      ok = torch.isfinite(v)
+      out = out + torch.where(ok, v * w, torch.zeros_like(v))
+      weight = weight + torch.where(ok, w, torch.zeros_like(w))
+  value = out / weight.clamp(min=1e-9)
+  value = torch.where((weight > 1e-6) & inside, value, torch.full_like(value, math.inf))
+  return value.reshape(*shape)
+
+
+def blocked_lookup(
+  field: torch.Tensor, xy_rel: torch.Tensor, tile_half: float, cell: float
+) -> torch.Tensor:
+  """[B, ...] bool: the cell containing each point is blocked (inf) or off the tile."""
+  b, m = field.shape[0], field.shape[-1]
+  shape = xy_rel.shape[:-1]
+  pts = xy_rel.reshape(b, -1, 2)
+  idx = ((pts + tile_half) / cell).floor().long()
+  off = ((idx < 0) | (idx >= m)).any(dim=-1)
+  idx = idx.clamp(0, m - 1)
+  rows = torch.arange(b, device=field.device)[:, None]
+  v = field[rows, idx[..., 0], idx[..., 1]]
+  return (~torch.isfinite(v) | off).reshape(*shape)
+
+
+def path_heading(
+  field: torch.Tensor,
+  pos_rel: torch.Tensor,
+  goal_rel: torch.Tensor,
+  tile_half: float,
+  cell: float,
+  lookahead: float,
+) -> torch.Tensor:
+  """[B] world heading of the path at the robot [rad]: towards the lowest field value
+  on a ring of radius ``lookahead`` around it (the goal itself when nearer)."""
+  angles = torch.linspace(-math.pi, math.pi, 33, device=field.device)[:-1]
+  ring = torch.stack([angles.cos(), angles.sin()], dim=-1) * lookahead  # [R, 2]
+  pts = pos_rel[:, None, :] + ring  # [B, R, 2]
+  value = field_lookup(field, pts, tile_half, cell)
+  best = value.argmin(dim=-1)
+  ahead = pts[torch.arange(len(best), device=field.device), best]
+  to_goal = goal_rel - pos_rel
+  near = to_goal.norm(dim=-1) < lookahead
+  target = torch.where(near[:, None], goal_rel, ahead)
+  d = target - pos_rel
+  return torch.atan2(d[:, 1], d[:, 0])
+
+
+def wrap(a: torch.Tensor) -> torch.Tensor:
+  """Angle to [-pi, pi)."""
+  return torch.remainder(a + math.pi, 2 * math.pi) - math.pi
+
+
+def plan_command(
+  cfg: PilotCfg,
+  pos_rel: torch.Tensor,
+  yaw: torch.Tensor,
+  goal_rel: torch.Tensor,
+  field: torch.Tensor,
+  tile_half: float,
+  cell: float,
+  obstacles: torch.Tensor,
+  obstacle_radius: torch.Tensor,
+  time_left: torch.Tensor,
+  prev_cmd: torch.Tensor,
+  control_dt: float,
+  candidates: torch.Tensor | None = None,
+) -> torch.Tensor:
+  """The pilot's command for every env.
+
+  Args:
+    cfg: Settings.
+    pos_rel: [B, 2] robot position relative to its tile's centre [m].
+    yaw: [B] robot heading, world frame [rad].
+    goal_rel: [B, 2] goal relative to the tile's centre [m].
+    field: [B, M, M] geodesic distance to the goal over the tile [m] (inf: blocked).
+    tile_half, cell: The field's half side and cell [m].
+    obstacles: [B, O, T, 2] moving obstacles' centres relative to the tile's centre
+      at the roll-out times (``rollout_dt``, 2 ``rollout_dt``, ...; T steps) [m];
+      far away when parked. O may be 0.
+    obstacle_radius: [B, O] their footprint radii [m].
+    time_left: [B] time budget left [s].
+    prev_cmd: [B, 3] the last issued command.
+    control_dt: The policy period [s] (for the rate limits).
+    candidates: [K, 3] the fan (``candidate_commands``), to reuse across calls.
+
+  Returns:
+    [B, 3] (v_x, v_y, w_z), inside [-1, 1] each.
+  """
+  dev = pos_rel.device
+  b = pos_rel.shape[0]
+  steps = int(round(cfg.horizon / cfg.rollout_dt))
+  cand = candidate_commands(cfg, dev) if candidates is None else candidates
+  k = cand.shape[0]
+  remaining = field_lookup(field, pos_rel[:, None, :], tile_half, cell)[:, 0]
+  to_goal = (goal_rel - pos_rel).norm(dim=-1)
+  remaining = torch.where(torch.isfinite(remaining), remaining, to_goal)
+
+  # Top speed from the budget; forward speed capped while the path is behind.
+  top = (cfg.budget_margin * remaining / time_left.clamp(min=0.5)).clamp(
+    cfg.min_speed, cfg.max_speed
+  )
+  heading = path_heading(field, pos_rel, goal_rel, tile_half, cell, cfg.lookahead)
+  err = wrap(heading - yaw)
+  turning = err.abs() > cfg.turn_in_place
+  cap = torch.where(turning, torch.full_like(top, 0.15), top)  # [B]
+  # Slow on the approach, so that the last turn onto the goal fits in its radius.
+  cap = torch.where(to_goal < cfg.approach_radius, cap.clamp(max=cfg.approach_speed), cap)
+
+  cmd = cand.unsqueeze(0).expand(b, k, 3)
+  track = torch.tensor(cfg.tracking, device=dev, dtype=cmd.dtype)
+  traj = unicycle_rollout(pos_rel, yaw, cmd * track, cfg.rollout_dt, steps)
+  # Progress: the best geodesic distance left along the roll-out (passing the goal
+  # is not penalised for what comes after), a little worse the later it comes; a
+  # roll-out that comes within ``arrive_radius`` of the goal arrives.
+  value = field_lookup(field, traj, tile_half, cell)  # [B, K, T]
+  value = torch.where(torch.isfinite(value), value, torch.full_like(value, 1e3))
+  near = (traj - goal_rel[:, None, None]).norm(dim=-1)
+  value = torch.where(near < cfg.arrive_radius, torch.zeros_like(value), value)
+  t = torch.arange(1, steps + 1, device=dev, dtype=value.dtype) * cfg.rollout_dt
+  cost = (value + cfg.time_weight * t).min(dim=-1).values
+  bad = blocked_lookup(field, traj, tile_half, cell).any(dim=-1)
+  # Leaving a blocked cell one stands in (pushed there) is allowed: only entering
+  # new blocked ground is refused.
+  here_blocked = blocked_lookup(field, pos_rel[:, None], tile_half, cell)[:, 0]
+  bad = bad & ~here_blocked[:, None]
+
+  if obstacles.shape[1] > 0:
+    gap = (traj[:, :, None] - obstacles[:, None]).norm(dim=-1)  # [B, K, O, T]
+    gap = gap - obstacle_radius[:, None, :, None] - cfg.robot_radius
+    intrude = (cfg.obstacle_margin - gap).clamp(min=0.0)
+    decay = torch.linspace(1.0, 0.2, steps, device=dev)  # the far future may change
+    cost = cost + cfg.obstacle_weight * (intrude.square() * decay).sum(dim=(-1, -2))
+    soon = t <= cfg.contact_horizon + 1e-6
+    contact = (gap[..., soon] < 0).any(dim=-1).any(dim=-1)
+    # A contact that the robot is already in at the first step cannot be avoided by
+    # any command: penalise it, do not discard every candidate.
+    cost = cost + 20.0 * contact.float()
+
+  # Heading: face along the path by the end of the roll-out; side steps cost.
+  left = wrap(err[:, None] - cmd[..., 2] * cfg.tracking[2] * cfg.horizon)
+  cost = cost + cfg.heading_weight * left.abs()
+  cost = cost + cfg.lateral_weight * cmd[..., 1].abs()
+  cost = cost + cfg.smooth_weight * (cmd - prev_cmd[:, None]).abs().sum(dim=-1)
+  over = cand[:, 0].unsqueeze(0) > cap[:, None] + 1e-6
+  # Fast and turning hard together topples the prior (measured: 4 falls in 8 envs
+  # at (1, 0, 1) in 6 s, none at (0, 0, 1) or (0.5, 0, 0.6)).
+  turn_limit = 1.0 - cfg.turn_speed_coupling * cand[:, 0] / cfg.max_speed
+  over = over | (cand[:, 2].abs() > turn_limit + 1e-6).unsqueeze(0)
+  cost = torch.where(bad | over, torch.full_like(cost, math.inf), cost)
+  # Everything refused (boxed in): stand and turn towards the path.
+  best = cost.argmin(dim=-1)
+  chosen = cand[best].clone()
+  stuck = ~torch.isfinite(cost.min(dim=-1).values)
+  turn = torch.zeros_like(chosen)
+  turn[:, 2] = err.clamp(-0.6, 0.6)
+  chosen = torch.where(stuck[:, None], turn, chosen)
+  # Stand at the goal.
+  chosen = torch.where(
+    (to_goal < cfg.stop_radius)[:, None], torch.zeros_like(chosen), chosen
+  )
+
+  # Rate limits, then the prior's range.
+  lim = (
+    torch.tensor([cfg.accel, cfg.accel, cfg.yaw_accel], device=dev, dtype=chosen.dtype)
+    * control_dt
+  )
+  out = prev_cmd + (chosen - prev_cmd).clamp(-lim, lim)
+  out = torch.where((to_goal < cfg.stop_radius)[:, None], torch.zeros_like(out), out)
+  return out.clamp(-1.0, 1.0)

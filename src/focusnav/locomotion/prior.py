@@ -1,0 +1,373 @@
+"""A pretrained G1 locomotion prior: holosoma's velocity-tracking policy in onnxruntime.
+
+The ``holosoma-inference`` wheel (Amazon FAR's holosoma, Apache-2.0) ships two G1
+29-DoF velocity-tracking policies as ONNX files. Only those files are used: the
+package is never imported, its file is found through the installed distribution's
+record and checked against a pinned SHA-256 (``locate_prior``).
+
+The policy's contract, as holosoma's G1 locomotion config defines it:
+
+- Observation, 100 floats: nine terms concatenated in sorted name order
+  (``OBS_TERMS``): the previous raw output (29), the base angular velocity in the
+  body frame x 0.25 (3), the yaw-rate command (1), the planar velocity command (2),
+  cos of the two feet's phases (2), joint positions minus the default pose (29),
+  joint velocities x 0.05 (29), gravity in the body frame (3), sin of the phases (2).
+- Phase clock: the feet start at (0, pi) and advance 2 pi / 50 per 50 Hz step (gait
+  period 1 s), wrapped to [-pi, pi). While the command is zero (both norms below
+  0.01) both phases are held at pi; when it becomes non-zero again they restart at
+  (0, pi). The clock advances before the observation is built.
+- Action: joint target = default pose + 0.25 x output (one scalar scale for all
+  joints), the output clipped to +-100; PD gains kp, kd of the ONNX metadata.
+
+``LocoPrior`` runs it for B envs at once (the graph's batch dimension, fixed at 1 in
+the file, is made dynamic when loading: one session call per step for all envs).
+Pure: numpy, onnx, onnxruntime and torch; no mjlab, so the plain-MuJoCo runtime
+uses it too.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+DISTRIBUTION = "holosoma-inference"
+VERSION = "0.1.3"
+INSTALL = f"pip install --no-deps {DISTRIBUTION}=={VERSION}"
+"""The install command (``make install`` runs it)."""
+
+PRIORS = {
+  "fastsac": (
+    "holosoma_inference/models/loco/g1_29dof/fastsac_g1_29dof.onnx",
+    "8346fd90778439395922a8c7256f24125ae84b8dea949128bac9e23c02bc7717",
+  ),
+  "ppo": (
+    "holosoma_inference/models/loco/g1_29dof/ppo_g1_29dof.onnx",
+    "c9d310f479c2da1e86f468de24f64e102a2a275c14eed0fa341473612d942294",
+  ),
+}
+"""Name -> (path inside the wheel, SHA-256) of the G1 29-DoF locomotion policies."""
+
+DEFAULT_PRIOR = "fastsac"
+
+OBS_TERMS = (
+  ("actions", 29),
+  ("base_ang_vel", 3),
+  ("command_ang_vel", 1),
+  ("command_lin_vel", 2),
+  ("cos_phase", 2),
+  ("dof_pos", 29),
+  ("dof_vel", 29),
+  ("projected_gravity", 3),
+  ("sin_phase", 2),
+)
+"""The observation's terms and sizes, in their (sorted) order: 100 floats."""
+
+OBS_SCALES = {"base_ang_vel": 0.25, "dof_vel": 0.05}
+"""Scales of the terms; the others are 1."""
+
+DEFAULT_POSE = (
+  *(-0.312, 0.0, 0.0, 0.669, -0.363, 0.0),  # left leg
+  *(-0.312, 0.0, 0.0, 0.669, -0.363, 0.0),  # right leg
+  *(0.0, 0.0, 0.0),  # waist
+  *(0.2, 0.2, 0.0, 0.6, 0.0, 0.0, 0.0),  # left arm
+  *(0.2, -0.2, 0.0, 0.6, 0.0, 0.0, 0.0),  # right arm
+)
+"""The default joint pose the policy was trained around (holosoma's G1 29-DoF
+config), in the metadata's joint order [rad]."""
+
+ACTION_SCALE = 0.25
+ACTION_CLIP = 100.0
+POLICY_DT = 0.02
+GAIT_PERIOD = 1.0
+STAND_THRESHOLD = 0.01
+"""Below this command norm (planar and yaw alike) the robot stands."""
+
+
+class PriorFileError(RuntimeError):
+  """The prior's ONNX file is missing or not the pinned one."""
+
+
+class PriorMismatchError(ValueError):
+  """A robot whose joints, gains or default pose are not the prior's."""
+
+
+def locate_prior(name: str = DEFAULT_PRIOR) -> Path:
+  """Path of the installed prior ``name`` (``PRIORS``), checked against its SHA-256.
+
+  The file is found through the distribution's metadata (the package itself is not
+  imported). Raises ``PriorFileError`` naming the install command when the wheel is
+  missing or its file differs from the pinned one.
+  """
+  from importlib import metadata
+
+  if name not in PRIORS:
+    raise ValueError(f"unknown locomotion prior {name!r}; valid: {', '.join(PRIORS)}")
+  rel, sha = PRIORS[name]
+  try:
+    dist = metadata.distribution(DISTRIBUTION)
+  except metadata.PackageNotFoundError:
+    raise PriorFileError(
+      f"the locomotion prior needs {DISTRIBUTION} {VERSION}, which is not installed: "
+      f"run `{INSTALL}` (or `make install`)"
+    ) from None
+  path = Path(str(dist.locate_file(rel)))
+  if not path.is_file():
+    raise PriorFileError(f"{DISTRIBUTION} {dist.version} has no {rel}: run `{INSTALL}`")
+  check_sha256(path, sha)
+  return path
+
+
+def check_sha256(path: str | Path, expected: str) -> None:
+  """Refuse a file whose SHA-256 is not ``expected`` (``PriorFileError``)."""
+  digest = hashlib.sha256(Path(path).read_bytes()).hexdigest()
+  if digest != expected:
+    raise PriorFileError(
+      f"{path} has SHA-256 {digest}, not the pinned {expected}: the file was "
+      f"altered or is another version; reinstall with `{INSTALL}`"
+    )
+
+
+@dataclass(frozen=True)
+class PriorSpec:
+  """What the prior expects of the robot (from the ONNX metadata)."""
+
+  joint_names: tuple[str, ...]
+  kp: np.ndarray
+  """[29] position gains, in ``joint_names`` order."""
+  kd: np.ndarray
+  """[29] damping gains."""
+  default_pose: np.ndarray
+  """[29] default joint positions [rad]."""
+  command_ranges: dict
+  """``lin_vel_x``, ``lin_vel_y``, ``ang_vel_yaw`` -> [low, high] (m/s, rad/s)."""
+
+
+def read_spec(model) -> PriorSpec:
+  """The ``PriorSpec`` of a loaded ONNX model (``onnx.ModelProto``)."""
+  meta = {p.key: p.value for p in model.metadata_props}
+  missing = {"dof_names", "kp", "kd"} - set(meta)
+  if missing:
+    raise PriorFileError(f"the prior's metadata lacks {sorted(missing)}")
+  names = tuple(json.loads(meta["dof_names"]))
+  return PriorSpec(
+    joint_names=names,
+    kp=np.asarray(json.loads(meta["kp"]), dtype=np.float64),
+    kd=np.asarray(json.loads(meta["kd"]), dtype=np.float64),
+    default_pose=np.asarray(DEFAULT_POSE, dtype=np.float64),
+    command_ranges=json.loads(meta.get("command_ranges", "{}")),
+  )
+
+
+def check_robot(
+  spec: PriorSpec,
+  joint_names,
+  kp,
+  kd,
+  default_pose,
+  rtol: float = 1e-4,
+  atol: float = 1e-6,
+) -> None:
+  """Refuse a robot whose joint order, gains or default pose differ from the prior's,
+  naming the first joint that differs and both values."""
+  names = tuple(joint_names)
+  if names != spec.joint_names:
+    if len(names) != len(spec.joint_names):
+      raise PriorMismatchError(
+        f"the robot has {len(names)} joints, the prior {len(spec.joint_names)}"
+      )
+    i = next(
+      k for k, (a, b) in enumerate(zip(names, spec.joint_names, strict=True)) if a != b
+    )
+    raise PriorMismatchError(
+      f"joint {i} of the robot is {names[i]!r}, of the prior {spec.joint_names[i]!r}"
+    )
+  for what, mine, theirs in (
+    ("kp", kp, spec.kp),
+    ("kd", kd, spec.kd),
+    ("default pose", default_pose, spec.default_pose),
+  ):
+    mine = np.asarray(mine, dtype=np.float64).reshape(-1)
+    bad = ~np.isclose(mine, theirs, rtol=rtol, atol=atol)
+    if bad.any():
+      i = int(np.flatnonzero(bad)[0])
+      raise PriorMismatchError(
+        f"{what} of {names[i]}: the robot has {mine[i]:.6g}, the prior {theirs[i]:.6g}"
+      )
+
+
+def build_observation(
+  last_output: torch.Tensor,
+  base_ang_vel: torch.Tensor,
+  command: torch.Tensor,
+  phase: torch.Tensor,
+  joint_pos_rel: torch.Tensor,
+  joint_vel: torch.Tensor,
+  projected_gravity: torch.Tensor,
+) -> torch.Tensor:
+  """The prior's [B, 100] observation (``OBS_TERMS`` order and ``OBS_SCALES``).
+
+  Args:
+    last_output: [B, 29] the prior's previous raw output.
+    base_ang_vel: [B, 3] base angular velocity, body frame [rad/s].
+    command: [B, 3] (v_x, v_y, w_z) [m/s, rad/s].
+    phase: [B, 2] the feet's phases [rad].
+    joint_pos_rel: [B, 29] joint positions minus the default pose [rad].
+    joint_vel: [B, 29] [rad/s].
+    projected_gravity: [B, 3] unit gravity in the body frame.
+  """
+  terms = {
+    "actions": last_output,
+    "base_ang_vel": base_ang_vel,
+    "command_ang_vel": command[:, 2:3],
+    "command_lin_vel": command[:, :2],
+    "cos_phase": phase.cos(),
+    "dof_pos": joint_pos_rel,
+    "dof_vel": joint_vel,
+    "projected_gravity": projected_gravity,
+    "sin_phase": phase.sin(),
+  }
+  return torch.cat(
+    [terms[name].float() * OBS_SCALES.get(name, 1.0) for name, _ in OBS_TERMS], dim=-1
+  )
+
+
+def advance_phase(
+  phase: torch.Tensor, standing: torch.Tensor, command: torch.Tensor
+) -> tuple[torch.Tensor, torch.Tensor]:
+  """One step of the phase clock (module docstring): (phase [B, 2], standing [B])."""
+  dt = 2.0 * np.pi * POLICY_DT / GAIT_PERIOD
+  nxt = torch.fmod(phase + dt + np.pi, 2.0 * np.pi) - np.pi
+  stand = (command[:, :2].norm(dim=-1) < STAND_THRESHOLD) & (
+    command[:, 2].abs() < STAND_THRESHOLD
+  )
+  start = ~stand & standing
+  pi = torch.full_like(nxt, np.pi)
+  restart = torch.tensor([0.0, np.pi], device=phase.device, dtype=phase.dtype)
+  nxt = torch.where(stand[:, None], pi, nxt)
+  nxt = torch.where(start[:, None], restart.expand_as(nxt), nxt)
+  return nxt, stand
+
+
+class LocoPrior:
+  """Batched inference of the locomotion prior for B envs.
+
+  Args:
+    num_envs: B.
+    name: Which prior (``PRIORS``); ``path`` overrides the file (then
+      ``sha256`` checks it, or nothing when None).
+    device: Where the tensors live (inference runs on the CPU).
+  """
+
+  def __init__(
+    self,
+    num_envs: int,
+    name: str = DEFAULT_PRIOR,
+    path: str | Path | None = None,
+    sha256: str | None = None,
+    device: str = "cpu",
+  ) -> None:
+    import onnx
+    import onnxruntime as ort
+
+    if path is None:
+      path = locate_prior(name)
+    elif sha256 is not None:
+      check_sha256(path, sha256)
+    self.path = Path(path)
+    model = onnx.load(str(self.path))
+    self.spec = read_spec(model)
+    for value in (model.graph.input[0], model.graph.output[0]):
+      value.type.tensor_type.shape.dim[0].dim_param = "batch"
+    del model.graph.value_info[:]
+    opts = ort.SessionOptions()
+    opts.intra_op_num_threads = 1
+    opts.inter_op_num_threads = 1
+    self.session = ort.InferenceSession(
+      model.SerializeToString(), opts, providers=["CPUExecutionProvider"]
+    )
+    self.input_name = self.session.get_inputs()[0].name
+    self.num_envs = num_envs
+    self.device = device
+    n = len(self.spec.joint_names)
+    self.default_pose = torch.as_tensor(
+      self.spec.default_pose, dtype=torch.float32, device=device
+    )
+    self.last_output = torch.zeros(num_envs, n, device=device)
+    """[B, 29] previous raw output."""
+    self.phase = torch.zeros(num_envs, 2, device=device)
+    """[B, 2] the feet's phases [rad]."""
+    self.standing = torch.zeros(num_envs, dtype=torch.bool, device=device)
+    self.reset()
+
+  @property
+  def command_low(self) -> torch.Tensor:
+    """[3] lower ends of (v_x, v_y, w_z) the prior was trained on."""
+    r = self.spec.command_ranges
+    return torch.tensor(
+      [r["lin_vel_x"][0], r["lin_vel_y"][0], r["ang_vel_yaw"][0]], device=self.device
+    )
+
+  @property
+  def command_high(self) -> torch.Tensor:
+    """[3] upper ends of (v_x, v_y, w_z)."""
+    r = self.spec.command_ranges
+    return torch.tensor(
+      [r["lin_vel_x"][1], r["lin_vel_y"][1], r["ang_vel_yaw"][1]], device=self.device
+    )
+
+  def check_robot(self, joint_names, kp, kd, default_pose) -> None:
+    """``check_robot`` against this prior's spec."""
+    check_robot(self.spec, joint_names, kp, kd, default_pose)
+
+  def reset(self, env_ids: torch.Tensor | None = None) -> None:
+    """Phase (0, pi) and a zero last output for envs ``env_ids`` [K] (all if None)."""
+    ids = slice(None) if env_ids is None else env_ids
+    self.last_output[ids] = 0.0
+    self.phase[ids, 0] = 0.0
+    self.phase[ids, 1] = np.pi
+    self.standing[ids] = False
+
+  def observation(self, command, base_ang_vel, projected_gravity, joint_pos, joint_vel):
+    """Advance the phase clock and build the [B, 100] observation (see ``act``)."""
+    command = command.to(self.device).float()
+    self.phase, self.standing = advance_phase(self.phase, self.standing, command)
+    return build_observation(
+      self.last_output,
+      base_ang_vel.to(self.device),
+      command,
+      self.phase,
+      joint_pos.to(self.device) - self.default_pose,
+      joint_vel.to(self.device),
+      projected_gravity.to(self.device),
+    )
+
+  @torch.no_grad()
+  def act(
+    self,
+    command: torch.Tensor,
+    base_ang_vel: torch.Tensor,
+    projected_gravity: torch.Tensor,
+    joint_pos: torch.Tensor,
+    joint_vel: torch.Tensor,
+  ) -> torch.Tensor:
+    """One 50 Hz step for every env: [B, 29] joint position targets [rad].
+
+    Args:
+      command: [B, 3] (v_x, v_y, w_z) [m/s, rad/s] in the yaw frame.
+      base_ang_vel: [B, 3] body frame [rad/s].
+      projected_gravity: [B, 3] unit gravity in the body frame.
+      joint_pos: [B, 29] absolute joint positions, the prior's joint order [rad].
+      joint_vel: [B, 29] [rad/s].
+    """
+    obs = self.observation(
+      command, base_ang_vel, projected_gravity, joint_pos, joint_vel
+    )
+    out = self.session.run(None, {self.input_name: obs.cpu().numpy()})[0]
+    raw = torch.as_tensor(out, device=self.device).clamp(-ACTION_CLIP, ACTION_CLIP)
+    self.last_output = raw
+    return self.default_pose + ACTION_SCALE * raw
