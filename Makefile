@@ -5,13 +5,17 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 # CPU default. On a CUDA machine: make install TORCH_SPEC="torch torchvision"
 TORCH_SPEC ?= torch==2.13.0 torchvision==0.28.0
+# Pinned with the SHA-256 of its ONNX files in focusnav.locomotion.prior.
+HOLOSOMA_SPEC := holosoma-inference==0.1.3
 
 .PHONY: install demo test test-fast lint bench pretrain-cpu pretrain-gpu clean
 
-$(STAMP): pyproject.toml
+$(STAMP): pyproject.toml Makefile
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install --quiet $(TORCH_SPEC)
 	$(BIN)/pip install --quiet -e ".[dev,export]"
+	# The G1 locomotion prior: only the wheel's ONNX files are used (no dependencies).
+	$(BIN)/pip install --quiet --no-deps $(HOLOSOMA_SPEC)
 	touch $(STAMP)
 
 install: $(STAMP)

@@ -29,7 +29,10 @@ PILLAR_TOP = 2.0
 
 @dataclass(kw_only=True)
 class KnownSceneCfg(PillarForestTerrainCfg):
-  """Flat ground, a 0.15 m step at x >= 1 m and one box pillar at (2, -1) m."""
+  """Flat ground, a 0.15 m step at x >= 1 m (unless ``step`` is False) and one box
+  pillar at (2, -1) m."""
+
+  step: bool = True
 
   def function(self, difficulty, spec, rng) -> TerrainOutput:
     del difficulty, rng
@@ -40,12 +43,15 @@ class KnownSceneCfg(PillarForestTerrainCfg):
       body.add_geom(
         type=mujoco.mjtGeom.mjGEOM_BOX, size=(cx, cy, 0.5), pos=(cx, cy, -0.5)
       ),
-      body.add_geom(
-        type=mujoco.mjtGeom.mjGEOM_BOX,
-        size=((cx - STEP_X) / 2, cy, 0.5),
-        pos=(cx + STEP_X + (cx - STEP_X) / 2, cy, STEP_HEIGHT - 0.5),
-      ),
     ]
+    if self.step:
+      geoms.append(
+        body.add_geom(
+          type=mujoco.mjtGeom.mjGEOM_BOX,
+          size=((cx - STEP_X) / 2, cy, 0.5),
+          pos=(cx + STEP_X + (cx - STEP_X) / 2, cy, STEP_HEIGHT - 0.5),
+        )
+      )
     hz = (PILLAR_TOP + 0.5) / 2
     pillar = pillars.add_geom(
       type=mujoco.mjtGeom.mjGEOM_BOX,
@@ -63,6 +69,7 @@ def known_scene_cfg(
   num_obstacles: int = 1,
   student: bool = False,
   map_source: str = "cache",
+  step: bool = True,
 ):
   """Oracle (or student, exact sensors) env config on the known scene, robots at the
   spawn facing +x; ``map_source="rays"`` adds the per-step map ray sensor."""
@@ -75,7 +82,7 @@ def known_scene_cfg(
       "flat", num_obstacles=num_obstacles, play=True, num_rows=1, map_source=map_source
     )
   gen = cfg.scene.terrain.terrain_generator
-  gen.sub_terrains = {"known": KnownSceneCfg()}
+  gen.sub_terrains = {"known": KnownSceneCfg(step=step)}
   gen.num_cols = 1
   gen.curriculum = False
   cfg.scene.num_envs = num_envs

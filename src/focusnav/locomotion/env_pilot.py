@@ -20,7 +20,12 @@ import math
 import numpy as np
 import torch
 
-from focusnav.locomotion.pilot import PilotCfg, candidate_commands, plan_command
+from focusnav.locomotion.pilot import (
+  PilotCfg,
+  candidate_commands,
+  plan_command,
+  planning_field,
+)
 from focusnav.locomotion.prior import DEFAULT_PRIOR, LocoPrior, PriorMismatchError
 
 PARKED_BELOW = -10.0
@@ -167,6 +172,13 @@ class PilotPolicy:
     self.times = (
       torch.arange(1, steps + 1, device=dev, dtype=torch.float32) * self.cfg.rollout_dt
     )
+    n = base.num_envs
+    self._dirty = torch.ones(n, dtype=torch.bool, device=dev)
+    """[B] envs whose episode changed since their fields were built."""
+    self._field: torch.Tensor | None = None
+    """[B, M, M] the planning field (``planning_field``)."""
+    self._blocked: torch.Tensor | None = None
+    """[B, M, M] the goal command's blocked cells (never entered)."""
 
   def obstacle_tracks(self) -> torch.Tensor:
     """[B, O, T, 2] the moving obstacles' centres at the roll-out times, relative to
@@ -189,18 +201,36 @@ class PilotPolicy:
       out.append(xy)
     return torch.stack(out, dim=1)
 
+  def _rebuild(self, ids: torch.Tensor) -> None:
+    """The planning fields of envs ``ids`` (``planning_field`` on the goal
+    command's geodesic field of their episode)."""
+    g = self.goal
+    field = g.geodesic_field(ids)
+    goal_cell = g._tile_cell(ids, g.goal_w[ids, :2])
+    plan = planning_field(field, goal_cell, self.cfg.extra_clearance, g.cfg.metric_cell)
+    if self._field is None:
+      self._field = torch.empty(
+        self.base.num_envs, *field.shape[1:], device=field.device
+      )
+      self._blocked = torch.ones_like(self._field, dtype=torch.bool)
+    self._field[ids] = plan
+    self._blocked[ids] = ~torch.isfinite(field)
+    self._dirty[ids] = False
+
   def plan(self) -> torch.Tensor:
     """[B, 3] this step's command."""
     g = self.goal
     data = self.driver.robot.data
     centre = g.tile_center_w
-    all_ids = torch.arange(self.base.num_envs, device=self.base.device)
+    if bool(self._dirty.any()):
+      self._rebuild(self._dirty.nonzero().squeeze(-1))
+    field = self._field
     cmd = plan_command(
       self.cfg,
       data.root_link_pos_w[:, :2] - centre,
       yaw_of(data.root_link_quat_w),
       g.goal_w[:, :2] - centre,
-      g.geodesic_field(all_ids),
+      field,
       g.cfg.tile_half,
       g.cfg.metric_cell,
       self.obstacle_tracks(),
@@ -209,6 +239,7 @@ class PilotPolicy:
       self.prev,
       self.base.step_dt,
       self.candidates,
+      self._blocked,
     )
     self.prev = cmd
     self.last_command = cmd
@@ -226,5 +257,6 @@ class PilotPolicy:
       self.prev = torch.where(
         dones.bool()[:, None], torch.zeros_like(self.prev), self.prev
       )
+      self._dirty |= dones.bool().to(self._dirty.device)  # new goals, new fields
 
   __call__ = act

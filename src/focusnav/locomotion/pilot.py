@@ -58,6 +58,9 @@ class PilotCfg:
   """Highest forward speed [m/s] (the prior's range ends at 1)."""
   budget_margin: float = 1.25
   """Top speed = margin x geodesic distance left / time left (clipped)."""
+  extra_clearance: float = 0.2
+  """Static obstacles are kept this much farther than the field's clearance where
+  there is room (``planning_field``) [m]."""
   robot_radius: float = 0.3
   """The robot's footprint against moving obstacles [m]."""
   obstacle_margin: float = 0.3
@@ -162,18 +165,41 @@ def field_lookup(
 
 
 def blocked_lookup(
-  field: torch.Tensor, xy_rel: torch.Tensor, tile_half: float, cell: float
+  blocked: torch.Tensor, xy_rel: torch.Tensor, tile_half: float, cell: float
 ) -> torch.Tensor:
-  """[B, ...] bool: the cell containing each point is blocked (inf) or off the tile."""
-  b, m = field.shape[0], field.shape[-1]
+  """[B, ...] bool: the cell of ``blocked`` [B, M, M] containing each point [B, ..., 2]
+  (relative to the tile's centre) is blocked, or the point is off the tile."""
+  b, m = blocked.shape[0], blocked.shape[-1]
   shape = xy_rel.shape[:-1]
   pts = xy_rel.reshape(b, -1, 2)
   idx = ((pts + tile_half) / cell).floor().long()
   off = ((idx < 0) | (idx >= m)).any(dim=-1)
   idx = idx.clamp(0, m - 1)
-  rows = torch.arange(b, device=field.device)[:, None]
-  v = field[rows, idx[..., 0], idx[..., 1]]
-  return (~torch.isfinite(v) | off).reshape(*shape)
+  rows = torch.arange(b, device=blocked.device)[:, None]
+  return (blocked[rows, idx[..., 0], idx[..., 1]] | off).reshape(*shape)
+
+
+MARGIN_PENALTY = 10.0
+"""Metres added to the field inside the extra margin (``planning_field``)."""
+
+
+def planning_field(
+  field: torch.Tensor, goal_cell: torch.Tensor, extra: float, cell: float
+) -> torch.Tensor:
+  """[K, M, M] the field the pilot plans on: the geodesic distance to the goal with
+  the blocked cells (inf in ``field``, already dilated by the robot's clearance)
+  grown by ``extra`` metres more, since the prior's steps wander off the planned arc
+  and the arms swing wider than the clearance. Cells only ``field`` reaches (inside
+  the extra margin, or cut off by it) keep ``field`` plus ``MARGIN_PENALTY``:
+  usable, never preferred. ``goal_cell`` [K, 2] (row, col) stays free."""
+  from focusnav.planning.geodesic import geodesic_distance
+  from focusnav.planning.waypoints import dilate
+
+  blocked = dilate(~torch.isfinite(field), extra / cell)
+  rows = torch.arange(field.shape[0], device=field.device)
+  blocked[rows, goal_cell[:, 0], goal_cell[:, 1]] = False
+  wide = geodesic_distance(blocked, goal_cell, cell)
+  return torch.where(torch.isfinite(wide), wide, field + MARGIN_PENALTY)
 
 
 def path_heading(
@@ -218,6 +244,7 @@ def plan_command(
   prev_cmd: torch.Tensor,
   control_dt: float,
   candidates: torch.Tensor | None = None,
+  blocked: torch.Tensor | None = None,
 ) -> torch.Tensor:
   """The pilot's command for every env.
 
@@ -236,6 +263,7 @@ def plan_command(
     prev_cmd: [B, 3] the last issued command.
     control_dt: The policy period [s] (for the rate limits).
     candidates: [K, 3] the fan (``candidate_commands``), to reuse across calls.
+    blocked: [B, M, M] where never to step (default: where ``field`` is inf).
 
   Returns:
     [B, 3] (v_x, v_y, w_z), inside [-1, 1] each.
@@ -258,7 +286,9 @@ def plan_command(
   turning = err.abs() > cfg.turn_in_place
   cap = torch.where(turning, torch.full_like(top, 0.15), top)  # [B]
   # Slow on the approach, so that the last turn onto the goal fits in its radius.
-  cap = torch.where(to_goal < cfg.approach_radius, cap.clamp(max=cfg.approach_speed), cap)
+  cap = torch.where(
+    to_goal < cfg.approach_radius, cap.clamp(max=cfg.approach_speed), cap
+  )
 
   cmd = cand.unsqueeze(0).expand(b, k, 3)
   track = torch.tensor(cfg.tracking, device=dev, dtype=cmd.dtype)
@@ -272,10 +302,12 @@ def plan_command(
   value = torch.where(near < cfg.arrive_radius, torch.zeros_like(value), value)
   t = torch.arange(1, steps + 1, device=dev, dtype=value.dtype) * cfg.rollout_dt
   cost = (value + cfg.time_weight * t).min(dim=-1).values
-  bad = blocked_lookup(field, traj, tile_half, cell).any(dim=-1)
+  if blocked is None:
+    blocked = ~torch.isfinite(field)
+  bad = blocked_lookup(blocked, traj, tile_half, cell).any(dim=-1)
   # Leaving a blocked cell one stands in (pushed there) is allowed: only entering
   # new blocked ground is refused.
-  here_blocked = blocked_lookup(field, pos_rel[:, None], tile_half, cell)[:, 0]
+  here_blocked = blocked_lookup(blocked, pos_rel[:, None], tile_half, cell)[:, 0]
   bad = bad & ~here_blocked[:, None]
 
   if obstacles.shape[1] > 0:

@@ -1,0 +1,313 @@
+"""The locomotion prior (holosoma's G1 policy) and the pilot: the observation and
+phase clock by hand, the refusals, batched inference, a walk on a plane, and the
+pilot round a pillar of the known scene."""
+
+import math
+import shutil
+
+import numpy as np
+import pytest
+import torch
+
+from focusnav.locomotion import prior as prior_mod
+from focusnav.locomotion.pilot import (
+  PilotCfg,
+  field_lookup,
+  plan_command,
+  unicycle_rollout,
+)
+from focusnav.locomotion.prior import (
+  DEFAULT_PRIOR,
+  PRIORS,
+  LocoPrior,
+  PriorFileError,
+  PriorMismatchError,
+  advance_phase,
+  build_observation,
+  locate_prior,
+)
+
+DT_PHASE = 2 * math.pi * 0.02  # one 50 Hz step of a 1 s gait period
+
+
+@pytest.fixture(scope="module")
+def loco():
+  return LocoPrior(3)
+
+
+def test_observation_is_the_sorted_terms_with_their_scales():
+  b = 2
+  g = torch.Generator().manual_seed(0)
+  last = torch.randn(b, 29, generator=g)
+  ang = torch.randn(b, 3, generator=g)
+  cmd = torch.tensor([[0.5, -0.1, 0.3], [0.0, 0.0, 0.0]])
+  phase = torch.tensor([[0.1, -3.0], [math.pi, math.pi]])
+  q = torch.randn(b, 29, generator=g)
+  qd = torch.randn(b, 29, generator=g)
+  grav = torch.tensor([[0.0, 0.1, -0.99], [0.0, 0.0, -1.0]])
+  obs = build_observation(last, ang, cmd, phase, q, qd, grav)
+  assert obs.shape == (b, 100)
+  # By hand, in the order: actions, base_ang_vel, command_ang_vel, command_lin_vel,
+  # cos_phase, dof_pos, dof_vel, projected_gravity, sin_phase.
+  want = np.concatenate(
+    [
+      last.numpy(),
+      0.25 * ang.numpy(),
+      cmd[:, 2:3].numpy(),
+      cmd[:, :2].numpy(),
+      np.cos(phase.numpy()),
+      q.numpy(),
+      0.05 * qd.numpy(),
+      grav.numpy(),
+      np.sin(phase.numpy()),
+    ],
+    axis=1,
+  )
+  np.testing.assert_allclose(obs.numpy(), want, rtol=0, atol=1e-6)
+  assert obs[0, 29 + 3] == pytest.approx(0.3)  # w_z right after the angular rate
+  assert obs[0, 97] == pytest.approx(-0.99)  # gravity's z, then the two sines
+
+
+def test_phase_clock_advances_holds_at_pi_while_standing_and_restarts():
+  phase = torch.tensor([[0.0, math.pi]])
+  standing = torch.tensor([False])
+  walk = torch.tensor([[0.5, 0.0, 0.0]])
+  stop = torch.zeros(1, 3)
+  p1, s1 = advance_phase(phase, standing, walk)
+  assert p1[0].tolist() == pytest.approx([DT_PHASE, -math.pi + DT_PHASE], abs=1e-6)
+  assert not bool(s1[0])
+  p2, s2 = advance_phase(p1, s1, stop)
+  assert p2[0].tolist() == pytest.approx([math.pi, math.pi]) and bool(s2[0])
+  p3, s3 = advance_phase(p2, s2, stop)
+  assert p3[0].tolist() == pytest.approx([math.pi, math.pi])
+  p4, s4 = advance_phase(p3, s3, walk)  # moving again: back to (0, pi)
+  assert p4[0].tolist() == pytest.approx([0.0, math.pi]) and not bool(s4[0])
+  # 50 steps of walking are one gait period: back where it started (wrapped).
+  p, s = torch.tensor([[0.0, math.pi]]), torch.tensor([False])
+  for _ in range(50):
+    p, s = advance_phase(p, s, walk)
+  assert torch.remainder(p[0, 0], 2 * math.pi).item() == pytest.approx(0.0, abs=1e-4)
+
+
+def test_batched_inference_equals_one_env_at_a_time(loco):
+  import onnxruntime as ort
+
+  g = torch.Generator().manual_seed(1)
+  obs = torch.randn(3, 100, generator=g).numpy()
+  batched = loco.session.run(None, {loco.input_name: obs})[0]
+  single = ort.InferenceSession(str(loco.path), providers=["CPUExecutionProvider"])
+  name = single.get_inputs()[0].name
+  rows = [single.run(None, {name: obs[i : i + 1]})[0] for i in range(3)]
+  np.testing.assert_allclose(batched, np.concatenate(rows), atol=1e-6)
+
+
+def test_act_gives_default_plus_a_quarter_of_the_output_and_resets_per_env(loco):
+  loco.reset()
+  n = 3
+  cmd = torch.tensor([[0.5, 0.0, 0.0]]).repeat(n, 1)
+  q = loco.default_pose.repeat(n, 1)
+  target = loco.act(cmd, torch.zeros(n, 3), torch.tensor([[0, 0, -1.0]] * n), q, q * 0)
+  np.testing.assert_allclose(
+    target.numpy(), (loco.default_pose + 0.25 * loco.last_output).numpy(), atol=1e-6
+  )
+  assert loco.last_output.abs().sum() > 0
+  loco.reset(torch.tensor([1]))
+  assert loco.last_output[1].abs().sum() == 0 and loco.last_output[0].abs().sum() > 0
+  assert loco.phase[1].tolist() == pytest.approx([0.0, math.pi])
+
+
+def test_refusals_name_the_install_command_the_file_and_the_joint(
+  loco, tmp_path, monkeypatch
+):
+  from importlib import metadata
+
+  # Missing wheel.
+  def missing(name):
+    raise metadata.PackageNotFoundError(name)
+
+  with monkeypatch.context() as m:
+    m.setattr(metadata, "distribution", missing)
+    with pytest.raises(PriorFileError, match="pip install --no-deps holosoma"):
+      locate_prior()
+  # Altered file.
+  bad = tmp_path / "altered.onnx"
+  shutil.copy(locate_prior(), bad)
+  data = bytearray(bad.read_bytes())
+  data[-10] ^= 0xFF
+  bad.write_bytes(bytes(data))
+  with pytest.raises(PriorFileError, match="not the pinned"):
+    LocoPrior(1, path=bad, sha256=PRIORS[DEFAULT_PRIOR][1])
+  with pytest.raises(ValueError, match="unknown locomotion prior"):
+    locate_prior("dance")
+  # Another joint order, gain or default pose: named with both values.
+  spec = loco.spec
+  names = list(spec.joint_names)
+  swapped = [names[1], names[0], *names[2:]]
+  with pytest.raises(
+    PriorMismatchError, match="joint 0 of the robot is 'left_hip_roll"
+  ):
+    loco.check_robot(swapped, spec.kp, spec.kd, spec.default_pose)
+  kp = spec.kp.copy()
+  kp[3] = 50.0
+  with pytest.raises(
+    PriorMismatchError, match="kp of left_knee_joint: the robot has 50"
+  ):
+    loco.check_robot(names, kp, spec.kd, spec.default_pose)
+  pose = spec.default_pose.copy()
+  pose[15] = 0.0
+  with pytest.raises(PriorMismatchError, match="default pose of left_shoulder_pitch"):
+    loco.check_robot(names, spec.kp, spec.kd, pose)
+  with pytest.raises(PriorMismatchError, match="28 joints"):
+    loco.check_robot(names[:28], spec.kp[:28], spec.kd[:28], spec.default_pose[:28])
+  loco.check_robot(names, spec.kp, spec.kd, spec.default_pose)  # the G1 passes
+  assert prior_mod.VERSION in prior_mod.INSTALL
+
+
+# --- the pilot's planner (pure) ---------------------------------------------------
+
+
+def test_unicycle_rollout_by_hand():
+  pos, yaw = torch.zeros(1, 2), torch.zeros(1)
+  cmd = torch.tensor([[[1.0, 0.0, 0.0], [0.0, 0.5, 0.0], [1.0, 0.0, math.pi / 2]]])
+  traj = unicycle_rollout(pos, yaw, cmd, 0.5, 2)
+  assert traj[0, 0, -1].tolist() == pytest.approx([1.0, 0.0])
+  assert traj[0, 1, -1].tolist() == pytest.approx([0.0, 0.5])
+  # A quarter turn at 1 m/s over 1 s (midpoint headings pi/8, 3 pi/8 per half).
+  x = 0.5 * (math.cos(math.pi / 8) + math.cos(3 * math.pi / 8))
+  y = 0.5 * (math.sin(math.pi / 8) + math.sin(3 * math.pi / 8))
+  assert traj[0, 2, -1].tolist() == pytest.approx([x, y], abs=1e-6)
+
+
+def test_field_lookup_is_bilinear_and_inf_where_blocked():
+  field = torch.tensor([[[0.0, 1.0], [2.0, 3.0]]])  # 2 x 2 cells of 1 m, half 1 m
+  pts = torch.tensor([[[-0.5, -0.5], [0.0, 0.0], [0.5, 0.0]]])
+  v = field_lookup(field, pts, 1.0, 1.0)
+  assert v[0].tolist() == pytest.approx([0.0, 1.5, 2.5])
+  field[0, 1, 1] = math.inf
+  v = field_lookup(field, pts, 1.0, 1.0)
+  assert v[0, 0] == 0.0 and v[0, 1] == pytest.approx(1.0)  # the finite three
+  assert math.isinf(field_lookup(field, torch.tensor([[[3.0, 0.0]]]), 1.0, 1.0)[0, 0])
+
+
+def _open_field(goal_rel, m=100, cell=0.1):
+  from focusnav.planning.geodesic import geodesic_distance
+
+  half = m * cell / 2
+  g = torch.tensor(
+    [[int((goal_rel[0] + half) / cell), int((goal_rel[1] + half) / cell)]]
+  )
+  return geodesic_distance(torch.zeros(1, m, m, dtype=torch.bool), g, cell), half
+
+
+def test_the_planner_walks_at_the_goal_stands_at_it_and_turns_to_one_behind():
+  cfg = PilotCfg()
+  field, half = _open_field((3.0, 0.0))
+  kw = dict(
+    cfg=cfg, field=field, tile_half=half, cell=0.1,
+    obstacles=torch.zeros(1, 0, 8, 2), obstacle_radius=torch.zeros(1, 0),
+    time_left=torch.tensor([6.0]), control_dt=0.02,
+  )  # fmt: skip
+  goal = torch.tensor([[3.0, 0.0]])
+  ahead = torch.tensor([[0.8, 0.0, 0.0]])
+  cmd = plan_command(
+    pos_rel=torch.zeros(1, 2), yaw=torch.zeros(1), goal_rel=goal, prev_cmd=ahead, **kw
+  )
+  assert cmd[0, 0] > 0.8 and abs(cmd[0, 2]) < 0.05  # straight on, speeding up
+  # At the goal: stand.
+  at = plan_command(
+    pos_rel=torch.tensor([[2.9, 0.0]]), yaw=torch.zeros(1), goal_rel=goal,
+    prev_cmd=ahead, **kw,
+  )  # fmt: skip
+  assert at.abs().sum() == 0
+  # Goal behind: turn (in place), never faster than the prior's range.
+  behind = plan_command(
+    pos_rel=torch.zeros(1, 2), yaw=torch.tensor([math.pi]), goal_rel=goal,
+    prev_cmd=torch.zeros(1, 3), **kw,
+  )  # fmt: skip
+  assert behind[0, 0] <= 0.15 + 1e-6 and behind[0, 2].abs() > 0.0
+  assert behind.abs().max() <= 1.0
+
+
+def test_the_planner_lets_a_crossing_obstacle_pass():
+  cfg = PilotCfg()
+  field, half = _open_field((3.0, 0.0))
+  t = torch.arange(1, 9) * cfg.rollout_dt
+  # A person crossing 1 m ahead, right to left at 1 m/s, now 0.6 m to the right.
+  person = torch.stack([torch.full_like(t, 1.0), -0.6 + 1.0 * t], dim=-1)
+  cmd = plan_command(
+    cfg, torch.zeros(1, 2), torch.zeros(1), torch.tensor([[3.0, 0.0]]), field, half,
+    0.1, person[None, None], torch.tensor([[0.25]]), torch.tensor([6.0]),
+    torch.tensor([[0.6, 0.0, 0.0]]), 0.02,
+  )  # fmt: skip
+  free = plan_command(
+    cfg, torch.zeros(1, 2), torch.zeros(1), torch.tensor([[3.0, 0.0]]), field, half,
+    0.1, torch.zeros(1, 0, 8, 2), torch.zeros(1, 0), torch.tensor([6.0]),
+    torch.tensor([[0.6, 0.0, 0.0]]), 0.02,
+  )  # fmt: skip
+  assert cmd[0, 0] < free[0, 0]  # it slows (or turns away) for the person
+
+
+# --- in the simulator ---------------------------------------------------------------
+
+
+@pytest.mark.slow
+def test_the_prior_walks_on_a_plane():
+  from mjlab.envs import ManagerBasedRlEnv
+  from mjlab.tasks.velocity.config.g1.env_cfgs import unitree_g1_flat_env_cfg
+
+  from focusnav.locomotion.env_pilot import PriorDriver, yaw_of
+
+  cfg = unitree_g1_flat_env_cfg(play=True)
+  cfg.scene.num_envs = 4
+  env = ManagerBasedRlEnv(cfg, device="cpu")
+  try:
+    env.reset()
+    driver = PriorDriver(env)
+    robot = env.scene["robot"]
+    start = robot.data.root_link_pos_w[:, :2].clone()
+    yaw = yaw_of(robot.data.root_link_quat_w)
+    heading = torch.stack([yaw.cos(), yaw.sin()], dim=-1)  # each robot's own forward
+    cmd = torch.tensor([[0.5, 0.0, 0.0]]).repeat(4, 1)
+    for _ in range(250):  # 5 s
+      _, _, terminated, _, _ = env.step(driver.actions(cmd))
+      assert not terminated.any()
+    forward = ((robot.data.root_link_pos_w[:, :2] - start) * heading).sum(dim=-1)
+    assert bool((forward > 1.5).all()), forward
+  finally:
+    env.close()
+
+
+@pytest.mark.slow
+def test_the_pilot_goes_round_the_pillar_to_a_goal_behind_it():
+  from conftest import PILLAR_XY, known_scene_cfg
+
+  from focusnav.locomotion.env_pilot import PilotPolicy
+  from focusnav.tasks.nav.env_cfgs import GOAL
+  from focusnav.workflows.common import build_env
+
+  cfg = known_scene_cfg(num_envs=1, num_obstacles=0, step=False)
+  cfg.sim.backend = "mujoco-c"
+  env = build_env(cfg, "cpu")
+  try:
+    base = env.unwrapped
+    term = base.command_manager.get_term(GOAL)
+    ids = torch.arange(1)
+    origin = base.scene.env_origins[:, :2]
+    # The goal 3.35 m away; the straight line runs through the pillar's centre.
+    goal = origin + torch.tensor([PILLAR_XY[0] * 1.5, PILLAR_XY[1] * 1.5])
+    term.set_goal(ids, goal)
+    term.t_max[:] = 15.0
+    term.time_left[:] = 15.0
+    n_log = len(term.episode_log)
+    policy = PilotPolicy()
+    policy.bind(env)
+    obs = env.get_observations()
+    for _ in range(750):
+      obs, _, dones, _ = env.step(policy.act(obs))
+      if dones.any():
+        break
+    ep = term.episode_log[n_log:][0]
+    assert ep["success"] == 1.0 and ep["failed"] == 0.0
+    assert ep["collisions"] == 0.0 and ep["success_collision_free"] == 1.0
+  finally:
+    env.close()
