@@ -42,6 +42,7 @@ bench: $(STAMP)
 	$(BIN)/focusnav bench planner --json runs/bench/planner.json
 	$(BIN)/focusnav bench distill --json runs/bench/distill.json
 	$(BIN)/focusnav bench sim2sim --json runs/bench/sim2sim.json
+	$(BIN)/focusnav bench pilot --json runs/bench/pilot.json
 
 # The CPU preset of perception pretraining (docs/perception.md): about 10 min of frames,
 # then the same step budget for each source setting (about 13 min each on 2 idle cores),

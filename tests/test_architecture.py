@@ -36,6 +36,8 @@ PURE = (
   "focusnav.evaluation.analysis",
   "focusnav.evaluation.fig11",
   "focusnav.evaluation.report",
+  "focusnav.locomotion.prior",
+  "focusnav.locomotion.pilot",
 )
 """Modules (and packages) that must not import the simulator layers."""
 

@@ -147,6 +147,23 @@ def test_collision_frequency_is_pooled_over_the_episodes_of_a_seed():
   assert again["mean"] == pytest.approx(12.5)
 
 
+def test_over_budget_share_counts_each_episode_once():
+  from focusnav.evaluation.table import over_budget_share
+
+  def ep(method, seed, episode, geo, t_max):
+    return {"method": method, "scenario": "flat-static", "seed": seed,
+            "episode": episode, "geodesic0_m": geo, "t_max_s": t_max}  # fmt: skip
+
+  records = [
+    ep("pilot", 0, 0, 4.0, 5.0),  # needs 0.8 m/s: over 0.7
+    ep("pilot", 0, 1, 3.0, 5.0),  # 0.6: within
+    ep("other", 0, 0, 4.0, 5.0),  # the same episode for another method
+    ep("pilot", 1, 0, 7.2, 10.0),  # 0.72: over
+  ]
+  assert over_budget_share(records, 0.7) == {"flat-static": pytest.approx(2 / 3)}
+  assert over_budget_share([{"scenario": "x"}], 0.7) == {}
+
+
 HAND = {
   "focusnav": {
     "flat-static": {
@@ -216,6 +233,15 @@ def test_bad_policy_specs_and_files_are_clear_errors(tmp_path):
     parse_policies((f"focusnav={tmp_path / 'missing.pt'}",))
   with pytest.raises(ValueError, match="unknown scripted:dance"):
     parse_policies(("x=scripted:dance",))
+  # The pilot and the prior are built in: no file; a bad command is named at once.
+  specs = parse_policies(("pilot=pilot", "walk=loco:0.5,0,0.2"))
+  assert [s.paths for s in specs] == [["pilot"], ["loco:0.5,0,0.2"]]
+  with pytest.raises(ValueError, match="loco:VX,VY,WZ"):
+    parse_policies(("walk=loco:0.5,0",))
+  with pytest.raises(ValueError, match=r"range is \[-1, 1\]"):
+    parse_policies(("walk=loco:2,0,0",))
+  assert load_policy("loco:0.5,0,0").command == (0.5, 0.0, 0.0)
+  assert load_policy("pilot").world == "oracle"
   junk = tmp_path / "junk.pt"
   torch.save({"weights": 1}, junk)
   with pytest.raises(CheckpointMismatchError, match="neither"):

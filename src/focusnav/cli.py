@@ -21,7 +21,8 @@ USAGE = (
 verbs:
   tasks                         list task ids
   train <task> [config flags]   train with PPO (see `focusnav train <task> --help`)
-  play <task> --checkpoint PATH roll the policy out and report episode metrics
+  play <task> --checkpoint PATH | --policy pilot|loco:VX,VY,WZ [--video F.mp4] [--viewer True]
+                                roll a policy out and report episode metrics
   distill <student task> --teacher PATH [--method M]
                                 DAgger from an oracle checkpoint into a student (eq. 15)
   demo                          small CPU run: train a few iterations, play 4 scenarios
@@ -116,6 +117,10 @@ def train_main(argv: list[str]) -> None:
 
 
 def play_main(argv: list[str]) -> None:
+  import os
+
+  if any(a.startswith("--video") for a in argv) and not os.environ.get("DISPLAY"):
+    os.environ.setdefault("MUJOCO_GL", "egl")  # before mujoco is first imported
   from focusnav.evaluation.rollout import format_table
   from focusnav.io import CheckpointMismatchError
   from focusnav.workflows.play import PlayConfig, run_play
@@ -123,7 +128,7 @@ def play_main(argv: list[str]) -> None:
   task, cfg = _parse_task_config(argv, "play", PlayConfig, play=True)
   try:
     result = run_play(task, cfg)
-  except (CheckpointMismatchError, FileNotFoundError, ValueError) as exc:
+  except (CheckpointMismatchError, FileNotFoundError, ValueError, RuntimeError) as exc:
     _fail(str(exc))
   print(format_table({task: result["summary"]}))
 
@@ -151,6 +156,10 @@ def distill_main(argv: list[str]) -> None:
 
 
 def demo_main(argv: list[str]) -> None:
+  import os
+
+  if not os.environ.get("DISPLAY"):
+    os.environ.setdefault("MUJOCO_GL", "egl")  # the pilot's MP4, before mujoco loads
   from focusnav.workflows.demo import DemoConfig, run_demo
 
   run_demo(_parse(DemoConfig, argv, "demo"))
@@ -280,7 +289,7 @@ def evaluate_main(argv: list[str]) -> None:
   cfg = _parse_lists(EvaluateConfig, argv, "evaluate")
   try:
     result = run_evaluate(cfg)
-  except (CheckpointMismatchError, FileNotFoundError, ValueError) as exc:
+  except (CheckpointMismatchError, FileNotFoundError, ValueError, RuntimeError) as exc:
     _fail(str(exc), code=1)
   print(format_summary(result["summary"]))
   print(f"[focusnav] wrote {cfg.out}: episodes.jsonl, summary.json, table.md/.csv/.tex")

@@ -39,6 +39,12 @@ BENCHES: dict[str, tuple[str, str, str, str]] = {
     "bench_distill",
     "DAgger roll-out env-steps/s and update samples/s next to the env alone",
   ),
+  "pilot": (
+    "focusnav.bench.pilot",
+    "PilotBenchConfig",
+    "bench_pilot",
+    "the pilot's share of the oracle env step (C backend); the prior's top speed",
+  ),
   "sim2sim": (
     "focusnav.bench.sim2sim",
     "Sim2SimBenchConfig",

@@ -36,8 +36,10 @@ def rollout(
   num_episodes: int,
   max_steps: int = 100_000,
   progress: Callable[[int, int], None] | None = None,
+  on_step: Callable[[], None] | None = None,
 ) -> tuple[list[dict[str, float]], Track]:
-  """Step ``env`` (an ``RslRlVecEnvWrapper``) until ``num_episodes`` episodes finished.
+  """Step ``env`` (an ``RslRlVecEnvWrapper``) until ``num_episodes`` episodes finished
+  (``on_step`` is called after every step: video frames, a viewer).
 
   Returns the finished episodes' metrics (from the goal command's episode log) and the
   track of env 0's first episode.
@@ -62,6 +64,8 @@ def rollout(
       reset = getattr(policy, "reset", None)
       if callable(reset):  # a recurrent policy (the student) forgets finished envs
         reset(dones)
+    if on_step is not None:
+      on_step()
     if recording and bool(dones[0]):
       recording = False
     done_count = len(term.episode_log) - log_start

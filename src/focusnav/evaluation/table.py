@@ -168,6 +168,20 @@ def summarize(
   return dict(out)
 
 
+def over_budget_share(records: Iterable[dict], top_speed: float) -> dict[str, float]:
+  """Per scenario, the share of episodes whose geodesic length over their time budget
+  (``geodesic0_m / t_max_s``) exceeds ``top_speed`` [m/s]: a ceiling on the success
+  of any policy that walks no faster (each episode counted once, whatever the
+  method; records without ``t_max_s`` are skipped)."""
+  seen: dict[str, dict[tuple, bool]] = defaultdict(dict)
+  for r in records:
+    if "t_max_s" not in r or "geodesic0_m" not in r:
+      continue
+    key = (r.get("seed"), r.get("episode"))
+    seen[r["scenario"]][key] = r["geodesic0_m"] / max(r["t_max_s"], 1e-9) > top_speed
+  return {sc: sum(v.values()) / len(v) for sc, v in sorted(seen.items()) if v}
+
+
 def with_paper_reference(summary: dict) -> dict:
   """``summary`` plus the paper's Table 1 rows, named ``<Method> (paper)``."""
   out = dict(summary)

@@ -18,6 +18,15 @@ DISCLAIMER = (
 )
 
 
+PILOT_NOTE = (
+  "What walks: the pilot, a privileged planner (the goal's geodesic field, the moving "
+  "obstacles' exact tracks) driving holosoma's pretrained G1 locomotion prior with "
+  "velocity commands: the hierarchical velocity-command baseline the paper argues "
+  "against, not a FocusNav result. The PPO oracle of this demo (a few CPU "
+  "iterations) does not walk."
+)
+
+
 @dataclass
 class DemoConfig:
   """Small CPU demo: train the oracle briefly, then evaluate one episode per scenario
@@ -40,6 +49,12 @@ class DemoConfig:
       "unstructured-dynamic",
     )
   )
+  pilot_scenarios: tuple[str, ...] = ("flat-static", "flat-dynamic")
+  """Where the pilot (which walks) is evaluated; () skips it."""
+  pilot_episodes: int = 8
+  """Pilot episodes per scenario."""
+  video_tries: int = 4
+  """Episodes tried for the MP4 of a successful pilot episode (0: no video)."""
 
 
 def run_demo(cfg: DemoConfig) -> Path:
@@ -93,6 +108,7 @@ def run_demo(cfg: DemoConfig) -> Path:
     )
   )
   write_outputs(out / "evaluate", note=DISCLAIMER.replace("\n", " "))
+  pilot = _pilot_stage(cfg, out, backend, device) if cfg.pilot_scenarios else None
   metrics = {
     "note": DISCLAIMER,
     "checkpoint": str(checkpoint),
@@ -101,10 +117,103 @@ def run_demo(cfg: DemoConfig) -> Path:
     "device": device,
     "summary": evaluation["summary"],
     "report": str(out / "evaluate" / "report.html"),
+    "pilot": pilot,
     "wall_time_s": round(time.time() - t0, 1),
   }
   write_json(metrics, out / "metrics.json")
   print(format_summary(evaluation["summary"]))
+  if pilot is not None:
+    print(format_summary(pilot["summary"]))
+    print(PILOT_NOTE)
   print(DISCLAIMER)
   print(f"[demo] wrote {out} ({metrics['wall_time_s']} s); open {metrics['report']}")
   return out
+
+
+def _pilot_stage(cfg: DemoConfig, out: Path, backend: str, device: str) -> dict:
+  """The pilot on ``cfg.pilot_scenarios`` (top-down tracks in its report) and an MP4
+  of its first successful episode on the first of them."""
+  from focusnav.workflows.evaluate import EvaluateConfig, run_evaluate, write_outputs
+
+  folder = out / "pilot"
+  print(f"[demo] 3/3 the pilot on {', '.join(cfg.pilot_scenarios)}")
+  result = run_evaluate(
+    EvaluateConfig(
+      policy=("pilot=pilot",),
+      scenarios=tuple(cfg.pilot_scenarios),
+      episodes=cfg.pilot_episodes,
+      num_envs=cfg.pilot_episodes,
+      num_rows=2,
+      record_envs=2,
+      record_cloud=False,
+      out=str(folder),
+      backend=backend,
+      device=device,
+    )
+  )
+  summary = result["summary"]
+  walked = [
+    f"{sc}: success {e['success']['mean']:.0f} %, traverse "
+    f"{e['traverse_rate']['mean']:.0f} % over {e['episodes']} episodes"
+    for sc, e in summary.get("pilot", {}).items()
+  ]
+  note = PILOT_NOTE + " Measured here: " + "; ".join(walked) + "."
+  write_outputs(folder, note=note)
+  video = None
+  if cfg.video_tries > 0:
+    video = pilot_video(
+      cfg.pilot_scenarios[0], folder / "pilot_success.mp4", cfg.video_tries,
+      backend, device,
+    )  # fmt: skip
+  return {
+    "summary": summary,
+    "report": str(folder / "report.html"),
+    "video": None if video is None else str(video),
+    "note": note,
+  }
+
+
+def pilot_video(
+  scenario: str, path: Path, tries: int, backend: str, device: str
+) -> Path | None:
+  """An MP4 of the first of ``tries`` pilot episodes on ``scenario`` that succeeds
+  (one env, offscreen); None when none does."""
+  import torch
+
+  from focusnav.evaluation.video import OffscreenVideo
+  from focusnav.locomotion.env_pilot import PilotPolicy
+  from focusnav.tasks.nav.env_cfgs import GOAL
+  from focusnav.workflows.common import build_env
+  from focusnav.workflows.evaluate import EvaluateConfig, scenario_cfg
+  from focusnav.workflows.play import EnvZeroView
+
+  env = build_env(scenario_cfg(EvaluateConfig(num_envs=1, num_rows=2), scenario,
+                               False, backend), device)  # fmt: skip
+  try:
+    base = env.unwrapped
+    pilot = PilotPolicy()
+    pilot.bind(env)
+    view = EnvZeroView(base)
+    goal = base.command_manager.get_term(GOAL)
+    obs = env.get_observations()
+    for _ in range(tries):
+      frames = OffscreenVideo(view.model, (240, 320), view.base_body)
+      n_log = len(goal.episode_log)
+      with torch.inference_mode():
+        while len(goal.episode_log) == n_log:
+          target = goal.goal_w[0].cpu().numpy()
+          obs, _, dones, _ = env.step(pilot.act(obs))
+          pilot.reset(dones)
+          if not bool(dones[0]):
+            view.sync()
+            frames.add(view.data, target)
+      if goal.episode_log[-1]["success"]:
+        out = frames.write(path, 1.0 / (frames.every * base.step_dt))
+        frames.close()
+        print(f"[demo] wrote {out}")
+        return out
+      frames.close()
+    print(f"[demo] no pilot episode of {tries} succeeded: no video")
+    return None
+  finally:
+    env.close()

@@ -83,7 +83,8 @@ def parse_policies(specs: tuple[str, ...]) -> list[PolicySpec]:
     if method in seen:
       raise ValueError(f"--policy: method {method!r} given twice")
     seen.add(method)
-    items = [p for p in paths.split(",") if p]
+    # ``loco:VX,VY,WZ`` holds commas of its own: it is one policy, not three paths.
+    items = [paths] if paths.startswith("loco:") else [p for p in paths.split(",") if p]
     for p in items:
       if p.startswith("loco:"):
         from focusnav.locomotion.env_pilot import LocoCommandPolicy

@@ -240,66 +240,26 @@ def summarise(records: list[dict]) -> dict[str, float]:
 
 
 class _Frames:
-  """Offscreen frames of the episodes, written as one mp4."""
+  """Offscreen frames of the episodes (``OffscreenVideo``), as ``run_episode``'s
+  ``on_step`` calls them."""
 
   def __init__(
     self, model, size: tuple[int, int], base_body: int, every: int = 2
   ) -> None:
-    import mujoco
+    from focusnav.evaluation.video import OffscreenVideo
 
-    h, w = size
-    model.vis.global_.offwidth = max(model.vis.global_.offwidth, w)
-    model.vis.global_.offheight = max(model.vis.global_.offheight, h)
-    try:
-      self.renderer = mujoco.Renderer(model, h, w)
-    except Exception as err:  # no OpenGL context: glfw without a display, no EGL
-      raise RuntimeError(
-        f"cannot render offscreen ({err}); on a headless machine set MUJOCO_GL=egl "
-        "(or osmesa) before Python starts; focusnav sim2sim sets egl itself when "
-        "there is no DISPLAY"
-      ) from err
-    self.camera = mujoco.MjvCamera()
-    self.camera.type = mujoco.mjtCamera.mjCAMERA_TRACKING
-    self.camera.trackbodyid = base_body
-    self.camera.distance = 4.0
-    self.camera.elevation = -25.0
-    self.camera.azimuth = 135.0
-    self.frames: list[np.ndarray] = []
+    self.video = OffscreenVideo(model, size, base_body, every)
     self.every = every
-    self.calls = 0
 
   def __call__(self, robot) -> None:
-    import mujoco
-
-    self.calls += 1
-    if self.calls % self.every:
-      return
-    self.renderer.update_scene(robot.data, self.camera)
-    scn = self.renderer.scene
-    if robot.episode is not None and scn.ngeom < scn.maxgeom:  # the goal: a green disc
-      mujoco.mjv_initGeom(
-        scn.geoms[scn.ngeom],
-        mujoco.mjtGeom.mjGEOM_CYLINDER,
-        np.array([0.3, 0.01, 0.0]),
-        np.asarray(robot.episode.goal, dtype=np.float64) + [0.0, 0.0, 0.01],
-        np.eye(3).reshape(-1),
-        np.array([0.1, 0.8, 0.2, 0.8], dtype=np.float32),
-      )
-      scn.ngeom += 1
-    self.frames.append(self.renderer.render().copy())
+    goal = None if robot.episode is None else robot.episode.goal
+    self.video.add(robot.data, goal)
 
   def close(self) -> None:
-    self.renderer.close()
+    self.video.close()
 
   def write(self, path: str | Path, fps: float) -> Path:
-    import imageio.v2 as imageio
-
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.stem + ".tmp" + path.suffix)
-    imageio.mimwrite(tmp, self.frames, fps=fps, macro_block_size=1)
-    tmp.replace(path)
-    return path
+    return self.video.write(path, fps)
 
 
 def run_sim2sim(cfg: Sim2SimConfig) -> dict:
