@@ -336,3 +336,33 @@ def test_distill_from_a_smoke_teacher_exports_and_resumes(trained, tmp_path):
   atomic_torch_save(bad, tmp_path / "bad.pt")
   with pytest.raises(CheckpointMismatchError, match="teacher: tensor"):
     run_distill(STUDENT_ROUGH, cfg(teacher=str(tmp_path / "bad.pt")))
+
+
+def test_distill_from_the_pilot_and_resume_its_schedule(tmp_path):
+  """``--teacher pilot``: a smoke distillation from the walking pilot; its checkpoint
+  says so, and a resume (no ``--teacher`` needed) continues the iteration count and
+  beta where they stopped."""
+  from focusnav.tasks.nav import STUDENT_ROUGH
+  from focusnav.workflows.distill import DistillConfig, run_distill
+
+  def cfg(**kw):
+    env = load_env_cfg(STUDENT_ROUGH)
+    env.scene.num_envs = 2
+    env.scene.terrain.terrain_generator.num_rows = 1
+    env.scene.terrain.max_init_terrain_level = 0
+    env.sim.backend = "mujoco-c"
+    return DistillConfig(
+      env=env, method="gallant", log_root=str(tmp_path), smoke=True,
+      beta_start=0.5, beta_decay=0.5, **kw,
+    )  # fmt: skip
+
+  out = run_distill(STUDENT_ROUGH, cfg(teacher="pilot"))
+  last = torch.load(checkpoints_in(out)[-1], map_location="cpu", weights_only=False)
+  assert last["iter"] == 1 and last["teacher_kind"] == "pilot"
+  assert last["dagger_beta"] == pytest.approx(0.5 * 0.5**2)
+  assert last["teacher_state_dict"] == {}  # the pilot has no weights
+  again = run_distill(STUDENT_ROUGH, cfg(resume=str(checkpoints_in(out)[-1])))
+  resumed = torch.load(checkpoints_in(again)[-1], weights_only=False)
+  assert resumed["iter"] == 2 and resumed["teacher_kind"] == "pilot"
+  # Two more updates (the smoke preset's two iterations) from where beta stopped.
+  assert resumed["dagger_beta"] == pytest.approx(last["dagger_beta"] * 0.5**2)

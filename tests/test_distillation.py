@@ -235,3 +235,54 @@ def test_mixing_draws_resume_from_the_checkpoint():
   assert other.beta == saved["dagger_beta"]
   fresh, _ = _algorithm(beta=0.5)
   assert not torch.equal(torch.rand(8, generator=fresh._gen), expected)
+
+
+def test_the_student_reads_only_its_own_group():
+  """Privileged groups (the teacher's, the labels) never reach the student's action:
+  changing them leaves its actions and GRU state as they were."""
+  alg, obs = _algorithm(method="focusnav")
+  model = alg.student
+  other = obs.clone()
+  other["teacher"] = other["teacher"] + 5.0
+  for key in ("traversability", "waypoints", "stability"):
+    other["ground_truth"][key] = other["ground_truth"][key] * 0 + 3.0
+  model.reset()
+  a = model(obs).detach()
+  h = model.get_hidden_state().detach()
+  model.reset()
+  b = model(other).detach()
+  assert torch.equal(a, b) and torch.equal(h, model.get_hidden_state())
+  # ... and the update's action path does not read them either (same Gumbel draws).
+  model.in_update = True
+  outs = []
+  for o in (obs, other):
+    torch.manual_seed(5)
+    model.reset()
+    outs.append(model(o).detach())
+  model.in_update = False
+  assert torch.equal(outs[0], outs[1])
+
+
+class _StatefulTeacher(torch.nn.Module):
+  """A teacher with a state of its own, told what was executed (as the pilot is)."""
+
+  def __init__(self):
+    super().__init__()
+    self.seen = None
+
+  def forward(self, obs):
+    return torch.ones(obs.batch_size[0], A)
+
+  def executed(self, actions):
+    self.seen = actions.clone()
+
+  def reset(self, dones=None, hidden_state=None):
+    pass
+
+
+def test_a_teacher_with_state_is_told_the_executed_actions():
+  alg, obs = _algorithm(beta=0.5)
+  alg.use_teacher(_StatefulTeacher())
+  executed = alg.act(obs)
+  assert torch.equal(alg.teacher.seen, executed)
+  assert alg.teacher_loaded

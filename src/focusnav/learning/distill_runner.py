@@ -40,8 +40,16 @@ class DistillRunner(MjlabOnPolicyRunner):
         method=policy.cfg.method,
         model_cfg=cfg_to_dict(policy.cfg),
         model_state_dict=policy.state_dict(),
+        teacher_kind=self.teacher_kind,
       )
       torch.save(data, tmp)
+
+  @property
+  def teacher_kind(self) -> str:
+    """``pilot`` or ``oracle``: which teacher this run distils from."""
+    from focusnav.learning.pilot_teacher import PILOT_TEACHER, PilotTeacher
+
+    return PILOT_TEACHER if isinstance(self.alg.teacher, PilotTeacher) else "oracle"
 
   def load_teacher(self, path: str | Path) -> None:
     """The actor of a ``focusnav train`` checkpoint as the frozen teacher."""
@@ -78,3 +86,15 @@ class DistillRunner(MjlabOnPolicyRunner):
     if infos and "env_state" in infos:
       self.env.unwrapped.common_step_counter = infos["env_state"]["common_step_counter"]
     return infos
+
+
+def teacher_kind(path: str | Path) -> str:
+  """Which teacher a distillation checkpoint was distilled from (``pilot`` or
+  ``oracle``; ``oracle`` for checkpoints written before the key existed)."""
+  path = Path(path)
+  if not path.is_file():
+    raise FileNotFoundError(f"checkpoint not found: {path}")
+  data = torch.load(
+    io.BytesIO(path.read_bytes()), map_location="cpu", weights_only=False
+  )
+  return str(data.get("teacher_kind", "oracle")) if isinstance(data, dict) else "oracle"

@@ -229,9 +229,21 @@ class StudentDistillation(Distillation):
     self.transition.privileged_actions = teacher
     self.transition.observations = obs
     if self.beta <= 0.0:
-      return student
-    pick = torch.rand(student.shape[0], 1, device=student.device, generator=self._gen)
-    return torch.where(pick < self.beta, teacher, student)
+      executed = student
+    else:
+      pick = torch.rand(student.shape[0], 1, device=student.device, generator=self._gen)
+      executed = torch.where(pick < self.beta, teacher, student)
+    told = getattr(self.teacher, "executed", None)
+    if callable(told):  # a teacher with state of its own (the pilot's prior)
+      told(executed)
+    return executed
+
+  def use_teacher(self, teacher: nn.Module) -> None:
+    """Replace the teacher (the pilot instead of an oracle's actor)."""
+    self.teacher = self._raw_teacher = teacher.to(self.device)
+    for p in self.teacher.parameters():
+      p.requires_grad_(False)
+    self.teacher_loaded = True
 
   def process_env_step(self, obs, rewards, dones, extras) -> None:
     # The teacher's normaliser stays as trained: only the student's is updated (none).
@@ -291,6 +303,15 @@ class StudentDistillation(Distillation):
     return data
 
   def load(self, loaded_dict: dict, load_cfg: dict | None, strict: bool) -> bool:
+    if load_cfg is None and loaded_dict.get("teacher_state_dict") == {}:
+      # A teacher without weights (the pilot): nothing of it to load, and rsl_rl
+      # would take the empty dict for a missing one.
+      load_cfg = {
+        "student": True,
+        "teacher": False,
+        "optimizer": True,
+        "iteration": True,
+      }
     load_iteration = super().load(loaded_dict, load_cfg, strict)
     if "dagger_beta" in loaded_dict:
       self.beta = float(loaded_dict["dagger_beta"])

@@ -17,7 +17,8 @@ class DistillConfig:
   env: NavEnvCfg
   """Environment config of the student task."""
   teacher: str = ""
-  """Oracle checkpoint written by ``focusnav train``."""
+  """Oracle checkpoint written by ``focusnav train``, or ``pilot`` (the privileged
+  pilot on the locomotion prior: a teacher that walks on a CPU)."""
   method: str = "focusnav"
   """focusnav, wgsca_only, pgca or gallant."""
   init: str | None = None
@@ -44,8 +45,9 @@ class DistillConfig:
 def run_distill(task: str, cfg: DistillConfig) -> Path:
   """Distil; returns the run directory (``model_<it>.pt``, ``params/``, tensorboard)."""
   from focusnav.io import write_json, write_yaml
-  from focusnav.learning.distill_runner import DistillRunner
+  from focusnav.learning.distill_runner import DistillRunner, teacher_kind
   from focusnav.learning.distillation import NestedRolloutStorage
+  from focusnav.learning.pilot_teacher import PILOT_TEACHER, PilotTeacher
   from focusnav.tasks.nav.rl_cfg import student_distillation_cfg
 
   if not cfg.teacher and not cfg.resume:
@@ -88,10 +90,16 @@ def run_distill(task: str, cfg: DistillConfig) -> Path:
       {"bytes_per_env_step": sizes, "total": sum(sizes.values())},
       log_dir / "params" / "storage.json",
     )
+    pilot = cfg.teacher == PILOT_TEACHER or (
+      bool(cfg.resume) and teacher_kind(cfg.resume) == PILOT_TEACHER
+    )
+    if pilot:
+      runner.alg.use_teacher(PilotTeacher(env))
     if cfg.resume:
       runner.load(cfg.resume)
     else:
-      runner.load_teacher(cfg.teacher)
+      if not pilot:
+        runner.load_teacher(cfg.teacher)
       if cfg.init:
         from focusnav.perception.pretrain import (
           load_perception,

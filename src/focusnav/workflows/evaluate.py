@@ -353,5 +353,24 @@ def write_outputs(out: str | Path, reference: str = "none", note: str = "") -> d
     figures["fig11"] = [str(plot_fig11(summary, out / "fig11.png"))]
   if (out / ROLLOUTS).is_dir():
     figures.update(draw_all(out / ROLLOUTS, out / FIGURES))
+  if any(_is_pilot_row(result, m) for m in summary):
+    note = (note + " " if note else "") + PILOT_ROW_NOTE
   write_report(out, table, figures, result.get("config", {}), note=note)
   return figures
+
+
+PILOT_ROW_NOTE = (
+  "The pilot's row is the hierarchical velocity-command baseline: a privileged "
+  "planner (the goal's geodesic field, the moving obstacles' exact tracks) driving "
+  "holosoma's pretrained G1 locomotion prior. It is the paradigm the paper argues "
+  "against; no peer reports it."
+)
+
+
+def _is_pilot_row(result: dict, method: str) -> bool:
+  """Whether ``method`` of an evaluation ran the built-in pilot."""
+  for spec in result.get("config", {}).get("policy", []):
+    name, _, paths = str(spec).partition("=")
+    if name == method and paths == "pilot":
+      return True
+  return False

@@ -1,0 +1,64 @@
+"""The pilot as the frozen teacher of ``focusnav distill --teacher pilot``.
+
+rsl_rl's distillation asks its teacher for an action per observation. The pilot
+(``focusnav.locomotion.env_pilot.PilotPolicy``) reads privileged state from the env,
+never the observation groups, so this wrapper binds it to the env and ignores the
+observation it is given; the student still reads only its own group.
+
+DAgger executes the student's action in a share of the envs. The prior's observation
+holds its previous raw output; it is set to the action that was executed, so that
+the teacher labels the state the robot is really in (the executed joint targets)
+rather than the one its own action would have led to.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+PILOT_TEACHER = "pilot"
+"""The ``--teacher`` value that selects the pilot."""
+
+
+class PilotTeacher(nn.Module):
+  """rsl_rl's model interface over the pilot (no parameters, nothing to train)."""
+
+  is_recurrent = False
+
+  def __init__(self, env) -> None:
+    super().__init__()
+    from focusnav.locomotion.env_pilot import PilotPolicy
+
+    self.pilot = PilotPolicy()
+    self.pilot.bind(env)
+
+  def forward(self, obs, masks=None, hidden_state=None, stochastic_output=False):
+    del obs, masks, hidden_state, stochastic_output  # privileged state, from the env
+    with torch.no_grad():
+      return self.pilot.act(None)
+
+  def executed(self, actions: torch.Tensor) -> None:
+    """The env actions [B, A] that were executed this step (DAgger's mix): the
+    prior's next observation holds them as its previous output."""
+    driver = self.pilot.driver
+    if driver is None:
+      return
+    action = driver.action
+    target = action.offset + action.scale * actions.to(action.offset.device)
+    prior = driver.prior
+    raw = (target.to(prior.device) - prior.default_pose) / 0.25
+    prior.last_output = raw.clamp(-100.0, 100.0)
+
+  def reset(self, dones=None, hidden_state=None) -> None:
+    del hidden_state
+    if dones is not None:
+      self.pilot.reset(dones.bool())
+
+  def get_hidden_state(self):
+    return None
+
+  def detach_hidden_state(self, dones=None) -> None:
+    del dones
+
+  def update_normalization(self, obs) -> None:
+    del obs
