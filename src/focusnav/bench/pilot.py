@@ -99,7 +99,8 @@ def _one(cfg: PilotBenchConfig, n: int) -> dict:
 
 def prior_top_speed(num_envs: int, seconds: float) -> dict:
   """Mean and min planar speed [m/s] of the prior at (1, 0, 0) on mjlab's G1 flat
-  plane, after 2 s of acceleration, and the falls."""
+  plane (randomised feet), after 2 s of acceleration, over the envs that did not
+  fall, and the falls."""
   import torch
   from mjlab.envs import ManagerBasedRlEnv
   from mjlab.tasks.velocity.config.g1.env_cfgs import unitree_g1_flat_env_cfg
@@ -115,6 +116,7 @@ def prior_top_speed(num_envs: int, seconds: float) -> dict:
     robot = env.scene["robot"]
     cmd = torch.tensor([[1.0, 0.0, 0.0]]).repeat(num_envs, 1)
     falls = 0
+    fell = torch.zeros(num_envs, dtype=torch.bool)
     warm = int(round(2.0 / env.step_dt))
     steps = int(round(seconds / env.step_dt))
     for k in range(warm + steps):
@@ -122,13 +124,17 @@ def prior_top_speed(num_envs: int, seconds: float) -> dict:
         start = robot.data.root_link_pos_w[:, :2].clone()
       _, _, terminated, timed_out, _ = env.step(driver.actions(cmd))
       falls += int(terminated.sum())
+      fell |= terminated.cpu()
       driver.reset(terminated | timed_out)
-    speed = (robot.data.root_link_pos_w[:, :2] - start).norm(dim=-1) / seconds
+    speed = (robot.data.root_link_pos_w[:, :2] - start).norm(dim=-1).cpu() / seconds
+    up = speed[~fell] if bool((~fell).any()) else speed
     return {
       "command": [1.0, 0.0, 0.0],
-      "mean_m_per_s": round(float(speed.mean()), 3),
-      "min_m_per_s": round(float(speed.min()), 3),
+      "mean_m_per_s": round(float(up.mean()), 3),
+      "min_m_per_s": round(float(up.min()), 3),
+      "over": "the envs that did not fall",
       "falls": falls,
+      "envs_that_fell": int(fell.sum()),
       "envs": num_envs,
       "seconds": seconds,
     }
