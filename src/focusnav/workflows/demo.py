@@ -90,11 +90,11 @@ def run_demo(cfg: DemoConfig) -> Path:
   train = TrainConfig(
     env=env_cfg, agent=agent, log_root=str(out / "train"), smoke=True, device=device
   )
-  print(f"[demo] 1/2 training {ORACLE_ROUGH} for {cfg.iterations} PPO iterations")
+  print(f"[demo] 1/3 training {ORACLE_ROUGH} for {cfg.iterations} PPO iterations")
   run_dir = run_train(ORACLE_ROUGH, train)
   checkpoint = checkpoints_in(run_dir)[-1]
 
-  print(f"[demo] 2/2 evaluating it on {len(cfg.scenarios)} scenarios (1 episode each)")
+  print(f"[demo] 2/3 evaluating it on {len(cfg.scenarios)} scenarios (1 episode each)")
   evaluation = run_evaluate(
     EvaluateConfig(
       policy=(f"oracle={checkpoint}", "stand=scripted:stand"),
