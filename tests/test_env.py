@@ -500,3 +500,28 @@ def test_eq3_reads_e_yaw_and_the_yaw_rate_at_one_step(known_env):
   stale = (old_e - w).abs()
   assert (got - now).abs().max() < 0.02
   assert (stale - now).abs().min() > 0.04
+
+
+def test_a_goal_projected_onto_its_start_is_drawn_again(known_env, monkeypatch):
+  """A goal that the reachability projection leaves within 1 m of the start would
+  succeed at once: it is drawn again (here the first draw is forced onto the start)."""
+  env = known_env
+  env.reset()
+  term = env.command_manager.get_term(GOAL)
+  real = term._reachable_goal
+  calls = []
+
+  def first_onto_the_start(start, direction, dist, env_ids):
+    calls.append(len(env_ids))
+    xy, z, moved = real(start, direction, dist, env_ids)
+    if len(calls) == 1:
+      xy = start[:, :2].clone()
+    return xy, z, moved
+
+  monkeypatch.setattr(term, "_reachable_goal", first_onto_the_start)
+  ids = torch.arange(env.num_envs)
+  term._resample_command(ids)
+  assert calls[0] == env.num_envs and len(calls) >= 2
+  assert calls[1] == env.num_envs  # every env's first goal fell on its start
+  away = (term.goal_w[:, :2] - term.start_w[:, :2]).norm(dim=-1)
+  assert bool((away >= term.cfg.min_goal_distance).all()), away

@@ -17,7 +17,7 @@ import torch
 from focusnav.deploy.controller import Controller, Goal, command_from_goal
 from focusnav.deploy.episode_metrics import EpisodeMeter
 from focusnav.deploy.metadata import metadata_from_env, write_metadata
-from focusnav.deploy.safety import SafetyStop
+from focusnav.deploy.safety import SafetyStop, tilt_deg
 from focusnav.deploy.scene import load_scene, read_scene_info, write_scene
 from focusnav.deploy.sim2sim import SimRobot
 from focusnav.planning import geodesic_distance
@@ -339,3 +339,37 @@ def test_compare_with_the_training_simulator_on_one_env_agrees(world, focusnav_o
     assert abs(gap) < 1e-4, (metric, summary)
   assert summary["training"]["stability"] > 0.1
   assert (out / "scene" / "scene.mjb").is_file()
+
+
+def test_the_locomotion_prior_runs_in_the_plain_mujoco_runtime(world):
+  """``LocoPrior`` (no mjlab) on ``SimRobot``: standing, then turning in place at
+  0.8 rad/s for 3 s, the robot stays up and turns (the observation's frames, joint
+  order and units are the runtime's)."""
+  from focusnav.deploy.controller import quat_rotate_inverse
+  from focusnav.locomotion.env_pilot import yaw_of
+  from focusnav.locomotion.prior import LocoPrior
+
+  _, scene, onnx_path = world
+  _, info, _ = load_scene(scene)
+  robot = _robot(scene, onnx_path, info.episodes[0])
+  prior = LocoPrior(1)
+  yaw0 = float(yaw_of(torch.as_tensor(robot.imu().orientation)[None])[0])
+  turned = 0.0
+  for k in range(200):
+    cmd = torch.tensor([[0.0, 0.0, 0.0 if k < 50 else 0.8]])
+    js, imu = robot.joint_state(), robot.imu()
+    gravity = quat_rotate_inverse(imu.orientation, np.array([0.0, 0.0, -1.0]))
+    target = prior.act(
+      cmd,
+      torch.as_tensor(imu.angular_velocity, dtype=torch.float32)[None],
+      torch.as_tensor(gravity, dtype=torch.float32)[None],
+      torch.as_tensor(js.position, dtype=torch.float32)[None],
+      torch.as_tensor(js.velocity, dtype=torch.float32)[None],
+    )
+    robot.write_joint_targets(target[0].numpy().astype(np.float64))
+    robot.step()
+    assert tilt_deg(robot.imu().orientation) < 30.0, k
+    yaw = float(yaw_of(torch.as_tensor(robot.imu().orientation)[None])[0])
+    turned += math.remainder(yaw - yaw0, 2 * math.pi)
+    yaw0 = yaw
+  assert turned > 1.2  # about 0.8 rad/s x 3 s, less the spin-up

@@ -46,10 +46,9 @@ class DistillRunner(MjlabOnPolicyRunner):
 
   @property
   def teacher_kind(self) -> str:
-    """``pilot`` or ``oracle``: which teacher this run distils from."""
-    from focusnav.learning.pilot_teacher import PILOT_TEACHER, PilotTeacher
-
-    return PILOT_TEACHER if isinstance(self.alg.teacher, PilotTeacher) else "oracle"
+    """``pilot`` or ``oracle``: which teacher this run distils from (a teacher
+    that says its ``kind``, as the pilot's does; else an oracle's actor)."""
+    return str(getattr(self.alg.teacher, "kind", "oracle"))
 
   def load_teacher(self, path: str | Path) -> None:
     """The actor of a ``focusnav train`` checkpoint as the frozen teacher."""

@@ -47,7 +47,7 @@ def run_distill(task: str, cfg: DistillConfig) -> Path:
   from focusnav.io import write_json, write_yaml
   from focusnav.learning.distill_runner import DistillRunner, teacher_kind
   from focusnav.learning.distillation import NestedRolloutStorage
-  from focusnav.learning.pilot_teacher import PILOT_TEACHER, PilotTeacher
+  from focusnav.locomotion.teacher import PILOT_TEACHER, PilotTeacher
   from focusnav.tasks.nav.rl_cfg import student_distillation_cfg
 
   if not cfg.teacher and not cfg.resume:

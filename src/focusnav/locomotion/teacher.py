@@ -24,6 +24,8 @@ class PilotTeacher(nn.Module):
   """rsl_rl's model interface over the pilot (no parameters, nothing to train)."""
 
   is_recurrent = False
+  kind = PILOT_TEACHER
+  """What the distillation runner records as the run's teacher."""
 
   def __init__(self, env) -> None:
     super().__init__()
