@@ -257,8 +257,11 @@ def test_the_prior_walks_on_a_plane():
 
   from focusnav.locomotion.env_pilot import PriorDriver, yaw_of
 
+  import focusnav.tasks  # noqa: F401  (the physics backend switch)
+
   cfg = unitree_g1_flat_env_cfg(play=True)
   cfg.scene.num_envs = 4
+  cfg.sim.backend = "mujoco-c"
   env = ManagerBasedRlEnv(cfg, device="cpu")
   try:
     env.reset()
