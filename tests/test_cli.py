@@ -254,13 +254,29 @@ def test_oracle_checkpoint_exports_with_its_metadata(trained, tmp_path):
   assert not meta.lidar  # the oracle has no student sensors
 
 
+def _smoke_distill_cfg(log_root, **kw):
+  """A smoke ``focusnav distill`` of the gallant student: 2 envs, one terrain row, the
+  C backend."""
+  from focusnav.tasks.nav import STUDENT_ROUGH
+  from focusnav.workflows.distill import DistillConfig
+
+  env = load_env_cfg(STUDENT_ROUGH)
+  env.scene.num_envs = 2
+  env.scene.terrain.terrain_generator.num_rows = 1
+  env.scene.terrain.max_init_terrain_level = 0
+  env.sim.backend = "mujoco-c"
+  return DistillConfig(
+    env=env, method="gallant", log_root=str(log_root), smoke=True, **kw
+  )
+
+
 def test_distill_from_a_smoke_teacher_exports_and_resumes(trained, tmp_path):
   """A ``train --smoke`` checkpoint is the teacher; two DAgger iterations on the
   student task write checkpoints that ``focusnav export`` reads as they are
   (onnxruntime parity), and a resume continues the iteration count; a teacher of
   another shape is refused by name."""
   from focusnav.tasks.nav import STUDENT_ROUGH
-  from focusnav.workflows.distill import DistillConfig, run_distill
+  from focusnav.workflows.distill import run_distill
   from focusnav.workflows.evaluate import EvaluateConfig, run_evaluate
   from focusnav.workflows.export import ExportConfig, run_export
 
@@ -268,14 +284,7 @@ def test_distill_from_a_smoke_teacher_exports_and_resumes(trained, tmp_path):
   teacher = checkpoints_in(run_dir)[-1]
 
   def cfg(**kw):
-    env = load_env_cfg(STUDENT_ROUGH)
-    env.scene.num_envs = 2
-    env.scene.terrain.terrain_generator.num_rows = 1
-    env.scene.terrain.max_init_terrain_level = 0
-    env.sim.backend = "mujoco-c"
-    return DistillConfig(
-      env=env, method="gallant", log_root=str(tmp_path), smoke=True, **kw
-    )
+    return _smoke_distill_cfg(tmp_path, **kw)
 
   out = run_distill(STUDENT_ROUGH, cfg(teacher=str(teacher)))
   ckpts = checkpoints_in(out)
@@ -343,18 +352,10 @@ def test_distill_from_the_pilot_and_resume_its_schedule(tmp_path):
   says so, and a resume (no ``--teacher`` needed) continues the iteration count and
   beta where they stopped."""
   from focusnav.tasks.nav import STUDENT_ROUGH
-  from focusnav.workflows.distill import DistillConfig, run_distill
+  from focusnav.workflows.distill import run_distill
 
   def cfg(**kw):
-    env = load_env_cfg(STUDENT_ROUGH)
-    env.scene.num_envs = 2
-    env.scene.terrain.terrain_generator.num_rows = 1
-    env.scene.terrain.max_init_terrain_level = 0
-    env.sim.backend = "mujoco-c"
-    return DistillConfig(
-      env=env, method="gallant", log_root=str(tmp_path), smoke=True,
-      beta_start=0.5, beta_decay=0.5, **kw,
-    )  # fmt: skip
+    return _smoke_distill_cfg(tmp_path, beta_start=0.5, beta_decay=0.5, **kw)
 
   out = run_distill(STUDENT_ROUGH, cfg(teacher="pilot"))
   last = torch.load(checkpoints_in(out)[-1], map_location="cpu", weights_only=False)

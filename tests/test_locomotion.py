@@ -255,9 +255,8 @@ def test_the_prior_walks_on_a_plane():
   from mjlab.envs import ManagerBasedRlEnv
   from mjlab.tasks.velocity.config.g1.env_cfgs import unitree_g1_flat_env_cfg
 
-  from focusnav.locomotion.env_pilot import PriorDriver, yaw_of
-
   import focusnav.tasks  # noqa: F401  (the physics backend switch)
+  from focusnav.locomotion.env_pilot import PriorDriver, yaw_of
 
   cfg = unitree_g1_flat_env_cfg(play=True)
   cfg.scene.num_envs = 4
