@@ -13,20 +13,22 @@ a blind locomotion policy tracks it. It sees what no student sees:
 Each control step it scores a fan of constant commands (a dynamic-window search) by
 rolling a unicycle model forward over ``horizon`` seconds:
 
-- progress: the geodesic distance left at the end of the roll-out (the field, so
-  pillars and dead ends are gone round, not into);
+- progress: the best geodesic distance left along the roll-out, a little worse the
+  later it comes (the field, so pillars and dead ends are gone round, not into);
+- heading: the heading error to the path left at the roll-out's end; side steps;
 - static safety: a roll-out that enters a blocked cell is discarded;
 - dynamic safety: the clearance to every moving obstacle at its predicted position
-  at each roll-out time; closer than ``obstacle_margin`` costs, a contact discards;
+  at each roll-out time; closer than ``obstacle_margin`` costs, an early contact
+  costs more;
 - smoothness: a small cost on the change from the last command.
 
-The chosen command is then rate-limited (the prior is tracked better without jumps)
-and clipped to the prior's command range. Near the goal it slows down (the end of
-the roll-out must not overshoot) and inside ``stop_radius`` it stands (a zero
-command). When the heading error to the path is large, forward speed is capped so
-that it turns in place. The top speed follows the time budget: the geodesic
-distance left over the time left, with a margin, between ``min_speed`` and the
-prior's top speed.
+Commands that turn hard at speed are refused (the prior topples), and forward speed
+is capped: low while the path is behind (it turns in place), ``approach_speed`` near
+the goal, else the top speed (a time-budget rule clipped to [``min_speed``, 1], with
+``min_speed`` 1 by default: the prior walks slower than most budgets ask). The
+chosen command is then rate-limited (the prior is tracked better without jumps) and
+clipped to the prior's command range; inside ``stop_radius`` it stands (a zero
+command).
 """
 
 from __future__ import annotations
