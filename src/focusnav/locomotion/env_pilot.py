@@ -27,6 +27,7 @@ from focusnav.locomotion.pilot import (
   planning_field,
 )
 from focusnav.locomotion.prior import DEFAULT_PRIOR, LocoPrior, PriorMismatchError
+from focusnav.tasks.nav.mdp.observations import base_yaw as yaw_of
 
 PARKED_BELOW = -10.0
 """An obstacle whose bottom is below this is parked [m]."""
@@ -50,12 +51,6 @@ def actuator_gains(mj_model, joint_names) -> tuple[np.ndarray, np.ndarray]:
     kp.append(float(mj_model.actuator_gainprm[a, 0]))
     kd.append(float(-mj_model.actuator_biasprm[a, 2]))
   return np.asarray(kp), np.asarray(kd)
-
-
-def yaw_of(quat_wxyz: torch.Tensor) -> torch.Tensor:
-  """[B] heading of quaternions [B, 4] (w, x, y, z) [rad]."""
-  w, x, y, z = quat_wxyz.unbind(-1)
-  return torch.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
 
 
 class PriorDriver:
@@ -91,6 +86,14 @@ class PriorDriver:
     return (
       target.to(self.action.offset.device) - self.action.offset
     ) / self.action.scale
+
+  def executed(self, actions: torch.Tensor) -> None:
+    """The env actions [B, A] that were executed this step instead of the prior's
+    (DAgger's mix): the prior's next observation holds them as its previous output."""
+    target = self.action.offset + self.action.scale * actions.to(
+      self.action.offset.device
+    )
+    self.prior.set_previous_targets(target)
 
   def reset(self, dones: torch.Tensor) -> None:
     ids = dones.nonzero().squeeze(-1)
@@ -184,18 +187,13 @@ class PilotPolicy:
     """[B, O, T, 2] the moving obstacles' centres at the roll-out times, relative to
     each env's tile centre (exact: their segments, speeds and phases); parked ones
     far away."""
-    from focusnav.obstacles.trajectories import triangle_wave
-
     centre = self.goal.tile_center_w
     b, t = self.base.num_envs, len(self.times)
     if not self.obstacles:
       return torch.zeros(b, 0, t, 2, device=self.base.device)
     out = []
     for o in self.obstacles:
-      length = (o.end_w - o.start_w).norm(dim=-1).clamp(min=1e-6)
-      phase = o.phase[:, None] + o.speed[:, None] * self.times / length[:, None]
-      frac = triangle_wave(phase).unsqueeze(-1)  # [B, T, 1]
-      xy = o.start_w[:, None] + frac * (o.end_w - o.start_w)[:, None]
+      xy = o.xy_at_phase(o.phase_after(self.times))  # [B, T, 2]
       parked = (o.ground_z < PARKED_BELOW)[:, None, None]
       xy = torch.where(parked, torch.full_like(xy, 1e3), xy - centre[:, None])
       out.append(xy)

@@ -332,6 +332,12 @@ class LocoPrior:
     self.phase[ids, 1] = np.pi
     self.standing[ids] = False
 
+  def set_previous_targets(self, target: torch.Tensor) -> None:
+    """Make joint targets [B, 29] [rad] that were executed instead of the prior's
+    its previous output: the inverse of ``act``'s default + 0.25 x output."""
+    raw = (target.to(self.device) - self.default_pose) / ACTION_SCALE
+    self.last_output = raw.clamp(-ACTION_CLIP, ACTION_CLIP)
+
   def observation(self, command, base_ang_vel, projected_gravity, joint_pos, joint_vel):
     """Advance the phase clock and build the [B, 100] observation (see ``act``)."""
     command = command.to(self.device).float()

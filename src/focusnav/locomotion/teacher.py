@@ -42,14 +42,8 @@ class PilotTeacher(nn.Module):
   def executed(self, actions: torch.Tensor) -> None:
     """The env actions [B, A] that were executed this step (DAgger's mix): the
     prior's next observation holds them as its previous output."""
-    driver = self.pilot.driver
-    if driver is None:
-      return
-    action = driver.action
-    target = action.offset + action.scale * actions.to(action.offset.device)
-    prior = driver.prior
-    raw = (target.to(prior.device) - prior.default_pose) / 0.25
-    prior.last_output = raw.clamp(-100.0, 100.0)
+    if self.pilot.driver is not None:
+      self.pilot.driver.executed(actions)
 
   def reset(self, dones=None, hidden_state=None) -> None:
     del hidden_state

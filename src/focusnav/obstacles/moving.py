@@ -167,6 +167,15 @@ class MovingObstacle(Entity):
       self._cursor += 1
     self.write_mocap_pose_to_sim(self._pose, env_ids=self._all_ids)
 
+  def xy_at_phase(self, phase: torch.Tensor) -> torch.Tensor:
+    """[B, L, 2] centres (world frame) at phases [B, L] of each env's motion."""
+    frac = triangle_wave(phase).unsqueeze(-1)  # [B, L, 1]
+    return self.start_w[:, None, :] + frac * self._delta[:, None, :]
+
+  def phase_after(self, seconds: torch.Tensor) -> torch.Tensor:
+    """[B, T] each env's phase ``seconds`` [T] from now."""
+    return self.phase[:, None] + self.speed[:, None] * seconds / self._length[:, None]
+
   def _look_ahead(self, dt: float) -> None:
     """Standing heights at the current position and the next ``lookahead - 1``
     physics steps' positions along the trajectory, all envs."""
@@ -174,9 +183,7 @@ class MovingObstacle(Entity):
       self.lookahead, device=self.phase.device, dtype=self.phase.dtype
     )
     phase = self.phase[:, None] + steps * (self.speed * dt / self._length)[:, None]
-    frac = triangle_wave(phase).unsqueeze(-1)  # [B, L, 1]
-    xy = self.start_w[:, None, :] + frac * self._delta[:, None, :]
-    self._ahead = self._standing_z(xy, self.ground_z)
+    self._ahead = self._standing_z(self.xy_at_phase(phase), self.ground_z)
     self._cursor = 0
 
   def _standing_z(self, xy: torch.Tensor, fallback: torch.Tensor) -> torch.Tensor:

@@ -81,7 +81,7 @@ def _surface_cache(sim, resolution: float):
   return cache
 
 
-def _base_yaw(quat: torch.Tensor) -> torch.Tensor:
+def base_yaw(quat: torch.Tensor) -> torch.Tensor:
   """[B] yaw [rad] of base orientations [B, 4] (w, x, y, z)."""
   return torch.atan2(
     2 * (quat[:, 0] * quat[:, 3] + quat[:, 1] * quat[:, 2]),
@@ -160,7 +160,7 @@ class privileged_maps:
       self._centres = grid.cell_centers(env.device)  # [H, W, 2] yaw frame
     robot = env.scene["robot"].data
     pos = robot.root_link_pos_w
-    yaw = _base_yaw(robot.root_link_quat_w)
+    yaw = base_yaw(robot.root_link_quat_w)
     c, s = yaw.cos()[:, None, None], yaw.sin()[:, None, None]
     cx, cy = self._centres[..., 0], self._centres[..., 1]
     xy = torch.stack(
@@ -299,7 +299,7 @@ def fused_point_cloud(
     depth_w,
     depth_ok,
     robot.root_link_pos_w,
-    _base_yaw(robot.root_link_quat_w),
+    base_yaw(robot.root_link_quat_w),
     env.cfg.grid,
     lidar_max_points,
   )
