@@ -3,15 +3,16 @@
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass, field
 from datetime import datetime
 from pathlib import Path
 
 from mjlab.rl import RslRlOnPolicyRunnerCfg
 
 from focusnav.io import write_yaml
+from focusnav.learning.kickstart import KickstartCfg
 from focusnav.tasks.nav.env_cfgs import NavEnvCfg
-from focusnav.workflows.common import build_env, build_runner, default_device
+from focusnav.workflows.common import build_env, default_device, runner_class
 
 
 @dataclass
@@ -30,6 +31,47 @@ class TrainConfig:
   """CPU smoke preset: at most 3 short PPO iterations (checks the pipeline, learns nothing)."""
   device: str | None = None
   """Torch/Warp device; default cuda:LOCAL_RANK when CUDA is available, else cpu."""
+  kickstart: str | None = None
+  """``pilot``: warm-start the actor on the pilot, then PPO with a decaying
+  kickstarting term (``focusnav.learning.kickstart``; schedule in ``--kick.*``).
+  A resumed kickstarted run continues its own schedule without this flag."""
+  kick: KickstartCfg = field(default_factory=KickstartCfg)
+  """The kickstart's schedule (used with ``--kickstart``)."""
+
+
+KICKSTART_TEACHERS = ("pilot",)
+KICKSTART_ALGORITHM = "focusnav.learning.kickstart:KickstartPPO"
+
+
+def saved_kickstart(path: str | os.PathLike) -> KickstartCfg | None:
+  """The kickstart schedule a ``focusnav train`` checkpoint was trained with (None
+  for a plain PPO checkpoint)."""
+  from focusnav.learning.checkpoint import load_checkpoint
+
+  state = load_checkpoint(path).get("kickstart")
+  if state is None:
+    return None
+  saved = dict(state["cfg"])
+  saved["warm_start_beta"] = tuple(saved["warm_start_beta"])
+  return KickstartCfg(**saved)
+
+
+def agent_dict(cfg: TrainConfig) -> dict:
+  """The runner config as rsl_rl reads it; with ``kickstart``, the algorithm is
+  ``KickstartPPO`` with the schedule, and the actor starts at ``kick.init_std``."""
+  agent = asdict(cfg.agent)
+  if cfg.kickstart is None:
+    return agent
+  if cfg.kickstart not in KICKSTART_TEACHERS:
+    raise ValueError(
+      f"unknown --kickstart {cfg.kickstart!r}; use one of {KICKSTART_TEACHERS}"
+    )
+  agent["algorithm"]["class_name"] = KICKSTART_ALGORITHM
+  agent["algorithm"]["kickstart"] = asdict(cfg.kick)
+  distribution = agent["actor"].get("distribution_cfg") or {}
+  distribution["init_std"] = cfg.kick.init_std
+  agent["actor"]["distribution_cfg"] = distribution
+  return agent
 
 
 def run_train(task: str, cfg: TrainConfig) -> Path:
@@ -39,6 +81,13 @@ def run_train(task: str, cfg: TrainConfig) -> Path:
 
   if cfg.smoke:
     cpu_smoke(cfg.agent)
+  if cfg.resume:
+    saved = saved_kickstart(cfg.resume)
+    if saved is not None:
+      cfg.kickstart, cfg.kick = cfg.kickstart or "pilot", saved
+  if cfg.kickstart is not None:
+    cfg.kick.seed = cfg.agent.seed
+  agent = agent_dict(cfg)  # refuses an unknown teacher before the env is built
   device = cfg.device or default_device()
   rank = int(os.environ.get("RANK", "0"))
   cfg.agent.seed += rank  # torchrun: each process samples different episodes
@@ -55,7 +104,9 @@ def run_train(task: str, cfg: TrainConfig) -> Path:
   try:
     write_yaml(cfg.env, log_dir / "params" / "env.yaml")
     write_yaml(cfg.agent, log_dir / "params" / "agent.yaml")
-    runner = build_runner(task, env, cfg.agent, str(log_dir), device)
+    if cfg.kickstart is not None:
+      write_yaml(cfg.kick, log_dir / "params" / "kickstart.yaml")
+    runner = runner_class(task)(env, agent, str(log_dir), device)
     if cfg.resume:
       runner.load(cfg.resume)
       print(
