@@ -50,3 +50,40 @@ def test_a_distillation_run_draws_the_terms_of_eq_15(tmp_path, monkeypatch):
   assert drawn[0] == wanted and len(drawn) == 1
   # L_bc, L_t, L_g and the episode length (no L_p and no success were logged).
   assert panels == [4]
+
+
+def test_a_kickstarted_run_draws_its_schedule_and_rewards(tmp_path, monkeypatch):
+  from torch.utils.tensorboard import SummaryWriter
+
+  from focusnav.evaluation import curves
+
+  writer = SummaryWriter(str(tmp_path / "run"))
+  for it in range(6):
+    writer.add_scalar("Loss/kickstart_weight", 0.0 if it < 3 else 1.0 - 0.2 * it, it)
+    writer.add_scalar("Loss/warm_start_beta", max(0.0, 1.0 - 0.5 * it), it)
+    writer.add_scalar("Loss/warm_start_bc" if it < 3 else "Loss/kickstart", 0.1, it)
+    for term in ("task", "alive", "pose"):
+      writer.add_scalar(f"Episode_Reward/{term}", float(it), it)
+    writer.add_scalar("Train/mean_episode_length", 10.0 * it, it)
+    writer.add_scalar("Metrics/goal/success", 0.1 * it, it)
+  writer.close()
+  import matplotlib.pyplot as plt
+
+  lines = []
+  real_subplots = plt.subplots
+
+  def subplots(n, m, **kw):
+    fig, axes = real_subplots(n, m, **kw)
+    lines.append(axes)
+    return fig, axes
+
+  monkeypatch.setattr(plt, "subplots", subplots)
+  png = curves.plot_curves(tmp_path / "run", tmp_path / "k.png")
+  assert png.stat().st_size > 5_000
+  (axes,) = lines
+  titles = [ax.get_title() for ax in axes]
+  # No terrain level was logged: five panels, the reward terms one line each.
+  assert titles == [t for t, _, _ in curves.KICKSTART_PANELS if "terrain" not in t]
+  assert len(axes[0].get_lines()) == 3
+  weight = axes[3].get_lines()[0].get_ydata()
+  assert list(weight) == pytest.approx([0.0, 0.0, 0.0, 0.4, 0.2, 0.0], abs=1e-6)

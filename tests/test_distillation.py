@@ -314,3 +314,20 @@ def test_a_window_encoded_in_one_batch_equals_step_by_step(method):
     alg.student.named_parameters(), other.student.named_parameters(), strict=True
   ):
     torch.testing.assert_close(a, b, rtol=1e-5, atol=1e-6, msg=name)
+
+
+def test_more_epochs_take_more_optimiser_steps_per_roll_out():
+  from focusnav.tasks.nav.rl_cfg import student_distillation_cfg
+
+  assert student_distillation_cfg(num_learning_epochs=3)["algorithm"][
+    "num_learning_epochs"
+  ] == 3
+  steps = []
+  for epochs in (1, 3):
+    alg, obs = _algorithm(method="gallant", steps=4, gradient_length=2)
+    alg.num_learning_epochs = epochs
+    _rollout(alg, obs, 4)
+    alg.update()
+    state = next(iter(alg.optimizer.state.values()))
+    steps.append(int(state["step"]))
+  assert steps == [2, 6]  # 4 steps in windows of 2, once or three times

@@ -113,3 +113,27 @@ def test_the_paper_preset_distils_three_training_seeds_per_method(
     *(f"distill_pgca_seed{k}" for k in range(3)),
     "evaluate",
   ]
+
+
+
+def test_kickstart_reaches_the_teacher_stage(tmp_path, monkeypatch):
+  import focusnav.workflows.train as train
+
+  seen = []
+  monkeypatch.setattr(train, "run_train", lambda task, cfg: seen.append((task, cfg)))
+  monkeypatch.setattr(pipeline, "_last_checkpoint", lambda root: (None, 0))
+  p = pipeline.PRESETS["smoke"]
+  cfg = PipelineConfig(out=str(tmp_path), kickstart="pilot", device="cpu")
+  pipeline._teacher(p, tmp_path, cfg, "mujoco-c", "cpu")
+  ((task, train_cfg),) = seen
+  assert task == p.teacher_task and train_cfg.kickstart == "pilot"
+  assert train_cfg.kick == p.kick and train_cfg.kick is not p.kick  # a copy
+  assert pipeline.PRESETS["paper"].kick.replay_iterations == 2
+
+
+def test_a_rerun_keeps_the_kickstart_flag(tmp_path, fake_stages):
+  run_pipeline(
+    PipelineConfig(out=str(tmp_path), methods=("gallant", "pgca"), device="cpu")
+  )
+  with pytest.raises(ValueError, match="with --kickstart None, not pilot"):
+    run_pipeline(PipelineConfig(out=str(tmp_path), kickstart="pilot", device="cpu"))

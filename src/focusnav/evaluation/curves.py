@@ -21,6 +21,16 @@ DISTILL_PROGRESS = (
   ("Metrics/goal/success", "success (episodes ended on the step)"),
 )
 """Whether the distilled student walks: drawn beside the losses, on linear axes."""
+KICKSTART_PANELS = (
+  ("reward terms (per episode)", ("Episode_Reward/",), False),
+  ("mean episode length [steps]", ("Train/mean_episode_length",), False),
+  ("success (episodes ended on the step)", ("Metrics/goal/success",), False),
+  ("terrain level (curriculum)", ("Curriculum/terrain_levels/mean_level",), False),
+  ("kickstart weight, warm-start beta", ("Loss/kickstart_weight", "Loss/warm_start_beta"), False),
+  ("distance to the pilot (MSE)", ("Loss/warm_start_bc", "Loss/kickstart"), True),
+)
+"""Panels of a kickstarted oracle run: (title, tags or a tag prefix ending in '/',
+log axis)."""
 
 
 def read_scalars(run_dir: str | Path, tags=tuple(t for t, _ in CURVES)) -> dict:
@@ -42,9 +52,62 @@ def read_scalars(run_dir: str | Path, tags=tuple(t for t, _ in CURVES)) -> dict:
   return out
 
 
+def scalar_tags(run_dir: str | Path) -> list[str]:
+  """Every scalar tag of the event files under ``run_dir``."""
+  from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+  tags: set[str] = set()
+  for f in sorted(Path(run_dir).glob("**/events.out.tfevents.*")):
+    acc = EventAccumulator(str(f), size_guidance={"scalars": 1})
+    acc.Reload()
+    tags.update(acc.Tags().get("scalars", []))
+  return sorted(tags)
+
+
+def plot_kickstart_curves(run_dir: str | Path, path: str | Path, title: str = "") -> Path:
+  """``KICKSTART_PANELS`` of a ``focusnav train --kickstart`` run; returns the PNG."""
+  import matplotlib
+
+  matplotlib.use("Agg")
+  import matplotlib.pyplot as plt
+
+  tags = scalar_tags(run_dir)
+  panels = []
+  for label, wanted, log in KICKSTART_PANELS:
+    chosen = [t for t in tags for w in wanted if (t.startswith(w) if w.endswith("/") else t == w)]
+    if chosen:
+      panels.append((label, chosen, log))
+  data = read_scalars(run_dir, tuple(t for _, chosen, _ in panels for t in chosen))
+  fig, axes = plt.subplots(1, len(panels), figsize=(4.6 * len(panels), 3.8))
+  for ax, (label, chosen, log) in zip(axes, panels, strict=True):
+    for tag in chosen:
+      steps, values = data[tag]
+      if log:
+        steps, values = zip(*[(s, v) for s, v in zip(steps, values) if v > 0]) or ((), ())
+      ax.plot(steps, values, lw=1.0, label=tag.rsplit("/", 1)[-1])
+    if log:
+      ax.set_yscale("log")
+    if len(chosen) > 1:
+      ax.legend(fontsize=6 if len(chosen) > 4 else 8, ncol=2 if len(chosen) > 8 else 1)
+    ax.set_xlabel("iteration")
+    ax.set_title(label, fontsize=10)
+    ax.grid(alpha=0.3)
+  if title:
+    fig.suptitle(title, fontsize=10)
+  fig.tight_layout()
+  path = Path(path)
+  path.parent.mkdir(parents=True, exist_ok=True)
+  fig.savefig(path, dpi=110)
+  plt.close(fig)
+  return path
+
+
 def plot_curves(run_dir: str | Path, path: str | Path, title: str = "") -> Path:
   """One panel per ``CURVES`` tag against the iteration, or per eq. 15 term
-  (``DISTILL_CURVES``) for a distillation run; returns the PNG path."""
+  (``DISTILL_CURVES``) for a distillation run, or ``KICKSTART_PANELS`` for a
+  kickstarted oracle; returns the PNG path."""
+  if "Loss/kickstart_weight" in scalar_tags(run_dir):
+    return plot_kickstart_curves(run_dir, path, title)
   import matplotlib
 
   matplotlib.use("Agg")

@@ -32,6 +32,9 @@ class DistillConfig:
   gradient_length: int = 15
   """Env steps per truncated-backpropagation window of the GRU."""
   learning_rate: float = 3e-4
+  num_learning_epochs: int = 1
+  """Passes over each roll-out per update (more gradient steps per env-step; the
+  update's cost grows with it)."""
   save_interval: int = 50
   log_root: str = "logs"
   resume: str | None = None
@@ -52,6 +55,8 @@ def run_distill(task: str, cfg: DistillConfig) -> Path:
 
   if not cfg.teacher and not cfg.resume:
     raise ValueError("--teacher is required (an oracle checkpoint of focusnav train)")
+  if cfg.num_learning_epochs < 1:
+    raise ValueError(f"--num-learning-epochs must be >= 1, got {cfg.num_learning_epochs}")
   if cfg.smoke:
     cfg.iterations, cfg.num_steps_per_env, cfg.save_interval = 2, 8, 1
   device = cfg.device or default_device()
@@ -64,6 +69,7 @@ def run_distill(task: str, cfg: DistillConfig) -> Path:
     gradient_length=cfg.gradient_length,
     learning_rate=cfg.learning_rate,
     model_overrides={"grid": cfg.env.grid},
+    num_learning_epochs=cfg.num_learning_epochs,
   )
   agent["seed"], agent["device"], agent["save_interval"] = (
     cfg.seed,

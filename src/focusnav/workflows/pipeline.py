@@ -12,11 +12,12 @@ from __future__ import annotations
 
 import json
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Literal
 
 from focusnav.evaluation.table import FIG11_SCENES, TABLE1_SCENARIOS
+from focusnav.learning.kickstart import KickstartCfg
 from focusnav.workflows.common import choose_backend, default_device
 
 STATE = "pipeline.json"
@@ -49,6 +50,8 @@ class PipelinePreset:
   """Smoke sizes of PPO and DAgger iterations (short rollouts, one epoch)."""
   expected_hours: str = ""
   """What is known of the time it takes."""
+  kick: KickstartCfg = field(default_factory=KickstartCfg)
+  """The teacher's kickstart schedule, used with ``--kickstart``."""
 
 
 PRESETS: dict[str, PipelinePreset] = {
@@ -68,6 +71,7 @@ PRESETS: dict[str, PipelinePreset] = {
     num_rows=1,
     smoke=True,
     expected_hours="a few minutes on 2 CPU cores; learns nothing, checks the stages",
+    kick=KickstartCfg(warm_start_iterations=1, critic_iterations=0, decay_iterations=2),
   ),
   "cpu": PipelinePreset(
     teacher_task="FocusNav-Oracle-Flat-Unitree-G1",
@@ -102,6 +106,13 @@ PRESETS: dict[str, PipelinePreset] = {
     training_seeds=3,
     eval_seeds=3,
     expected_hours="unmeasured: no GPU has run these stages for this project yet",
+    # 4096 envs x 24 steps: 98k samples a roll-out; two replayed (about 2 GB).
+    kick=KickstartCfg(
+      warm_start_iterations=100,
+      replay_iterations=2,
+      critic_iterations=20,
+      decay_iterations=2000,
+    ),
   ),
 }
 
@@ -120,6 +131,9 @@ class PipelineConfig:
   backend: str | None = None
   """Physics backend; default mujoco-c on a CPU, warp on a GPU."""
   device: str | None = None
+  kickstart: str | None = None
+  """``pilot``: the teacher is kickstarted from the pilot (``focusnav train
+  --kickstart``, with the preset's schedule)."""
 
 
 def _load_state(out: Path, cfg: PipelineConfig) -> dict:
@@ -130,6 +144,12 @@ def _load_state(out: Path, cfg: PipelineConfig) -> dict:
       raise ValueError(
         f"{out} holds a pipeline of preset {state.get('preset')!r}, not "
         f"{cfg.preset!r}; use another --out"
+      )
+    held = state.get("config", {}).get("kickstart")
+    if held != cfg.kickstart:
+      raise ValueError(
+        f"{out} holds a pipeline with --kickstart {held}, not {cfg.kickstart}; "
+        "use the same flag or another --out"
       )
     return state
   return {"preset": cfg.preset, "config": asdict(cfg), "stages": {}}
@@ -181,6 +201,8 @@ def _teacher(p: PipelinePreset, out: Path, cfg: PipelineConfig, backend, device)
     resume=str(last) if last else None,
     smoke=p.smoke,
     device=device,
+    kickstart=cfg.kickstart,
+    kick=KickstartCfg(**asdict(p.kick)),
   )
   run_train(p.teacher_task, train)
   last, it = _last_checkpoint(root)

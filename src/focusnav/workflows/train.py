@@ -85,6 +85,11 @@ def run_train(task: str, cfg: TrainConfig) -> Path:
     saved = saved_kickstart(cfg.resume)
     if saved is not None:
       cfg.kickstart, cfg.kick = cfg.kickstart or "pilot", saved
+    elif cfg.kickstart is not None:
+      raise ValueError(
+        f"{cfg.resume} was trained without --kickstart; resume it without the flag "
+        "or start a new run"
+      )
   if cfg.kickstart is not None:
     cfg.kick.seed = cfg.agent.seed
   agent = agent_dict(cfg)  # refuses an unknown teacher before the env is built

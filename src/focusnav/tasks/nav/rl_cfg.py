@@ -95,6 +95,7 @@ def student_distillation_cfg(
   gradient_length: int = 15,
   learning_rate: float = 3e-4,
   model_overrides: dict | None = None,
+  num_learning_epochs: int = 1,
 ) -> dict:
   """rsl_rl runner config (a plain dict) of DAgger from the oracle to a student.
 
@@ -131,7 +132,7 @@ def student_distillation_cfg(
     "teacher": teacher,
     "algorithm": {
       "class_name": "focusnav.learning.distillation:StudentDistillation",
-      "num_learning_epochs": 1,
+      "num_learning_epochs": num_learning_epochs,
       "gradient_length": gradient_length,
       "learning_rate": learning_rate,
       "max_grad_norm": 1.0,
