@@ -61,7 +61,7 @@ def make_alg(cfg: KickstartCfg, seed: int = 0) -> KickstartPPO:
     actor, critic, storage, num_learning_epochs=2, num_mini_batches=2,
     learning_rate=1e-3, kickstart=cfg,
   )
-  alg.teacher = LinearTeacher()
+  alg.use_teacher(LinearTeacher())
   return alg
 
 

@@ -158,8 +158,8 @@ class _KickstartLoss:
 
 class KickstartPPO(PPO):
   """rsl_rl's PPO with the warm start, the critic warm-up and the kickstarting term
-  of ``KickstartCfg``. The pilot is bound by ``construct_algorithm`` (it reads the
-  env's privileged state)."""
+  of ``KickstartCfg``. The pilot is bound with ``use_teacher`` after the runner is
+  built (it reads the env's privileged state)."""
 
   def __init__(self, *args, kickstart: dict | KickstartCfg | None = None, **kwargs):
     super().__init__(*args, **kwargs)
@@ -206,7 +206,7 @@ class KickstartPPO(PPO):
     ``kickstart``; in the warm start the executed action is the pilot's (with
     probability beta per env) or the actor's mean."""
     if self.teacher is None:
-      raise RuntimeError("no teacher bound: KickstartPPO.construct_algorithm binds the pilot")
+      raise RuntimeError("no teacher bound: call KickstartPPO.use_teacher first")
     obs = obs.copy()
     if self.needs_teacher:
       teacher = self.teacher(obs).detach().to(self.device)
@@ -339,16 +339,20 @@ class KickstartPPO(PPO):
       self._actor_optimizer.load_state_dict(state["actor_optimizer"])
     return result
 
+  def use_teacher(self, teacher) -> None:
+    """The teacher whose actions the warm start clones and the kickstarting term
+    pulls towards: the pilot (``focusnav.locomotion.teacher.PilotTeacher``) or any
+    module mapping an observation to actions [B, A]; its ``executed(actions)`` and
+    ``reset(dones)`` are called when it has them."""
+    self.teacher = teacher
+
   @staticmethod
   def construct_algorithm(obs: TensorDict, env, cfg: dict, device: str) -> KickstartPPO:
-    """PPO's construction with room for ``kickstart`` in the stored observations,
-    then the pilot bound to ``env``."""
-    from focusnav.locomotion.teacher import PilotTeacher
-
+    """PPO's construction with room for ``kickstart`` in the stored observations;
+    the caller then binds the teacher (``use_teacher``)."""
     obs = obs.copy()
     obs[KICKSTART_KEY] = torch.zeros(obs.batch_size[0], env.num_actions, device=obs.device)
     alg = PPO.construct_algorithm(obs, env, cfg, device)
     if not isinstance(alg, KickstartPPO):
       raise TypeError(f"{type(alg).__name__} is not KickstartPPO")
-    alg.teacher = PilotTeacher(env)
     return alg

@@ -112,6 +112,10 @@ def run_train(task: str, cfg: TrainConfig) -> Path:
     if cfg.kickstart is not None:
       write_yaml(cfg.kick, log_dir / "params" / "kickstart.yaml")
     runner = runner_class(task)(env, agent, str(log_dir), device)
+    if cfg.kickstart is not None:
+      from focusnav.locomotion.teacher import PilotTeacher
+
+      runner.alg.use_teacher(PilotTeacher(env))
     if cfg.resume:
       runner.load(cfg.resume)
       print(
