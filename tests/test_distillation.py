@@ -53,7 +53,7 @@ def _obs(seed=0):
   )
 
 
-def _algorithm(method="focusnav", steps=4, gradient_length=2, beta=0.0):
+def _algorithm(method="focusnav", steps=4, gradient_length=2, beta=0.0, **kw):
   torch.manual_seed(0)
   obs = _obs()
   groups = {"student": ["student"], "teacher": ["teacher"]}
@@ -74,6 +74,7 @@ def _algorithm(method="focusnav", steps=4, gradient_length=2, beta=0.0):
     beta_start=beta,
     gradient_length=gradient_length,
     learning_rate=3e-3,
+    **kw,
   )
   return alg, obs
 
@@ -331,3 +332,23 @@ def test_more_epochs_take_more_optimiser_steps_per_roll_out():
     state = next(iter(alg.optimizer.state.values()))
     steps.append(int(state["step"]))
   assert steps == [2, 6]  # 4 steps in windows of 2, once or three times
+
+
+def test_frozen_perception_stays_put_while_the_rest_learns():
+  from focusnav.learning.distillation import FROZEN_PERCEPTION
+
+  alg, obs = _algorithm(freeze_perception=True)
+  policy = alg.student.policy
+  before = {k: v.clone() for k, v in policy.state_dict().items()}
+  history = []
+  for _ in range(3):
+    _rollout(alg, obs, 4)
+    history.append(alg.update())
+  after = policy.state_dict()
+  frozen = [k for k in before if k.startswith(FROZEN_PERCEPTION)]
+  assert frozen and all(torch.equal(before[k], after[k]) for k in frozen)
+  moved = [k for k in before if not k.startswith(FROZEN_PERCEPTION)
+           and not torch.equal(before[k], after[k])]
+  assert any(k.startswith("policy.") for k in moved)
+  assert any(k.startswith("waypoint_predictor.") for k in moved)
+  assert history[-1]["behavior"] < history[0]["behavior"]

@@ -52,6 +52,13 @@ def _group(obs, name: str) -> dict[str, torch.Tensor]:
   return {k: value[k] for k in value.keys()} if hasattr(value, "keys") else value
 
 
+FROZEN_PERCEPTION = ("bev.", "traversability.")
+"""``StudentPolicy`` parameters that ``freeze_perception`` holds fixed: the BEV
+encoder and the traversability decoder (the pretrained part whose backward pass is
+the update's largest cost). The tokens' projection, the waypoint predictor, WGSCA,
+the gate and the GRU keep learning."""
+
+
 HALF_PRECISION = ("cloud",)
 """Observation terms the roll-out stores in float16: the cloud is most of a step's
 bytes, and float16 keeps its coordinates (within the BEV grid, |x| < 8 m) to better
@@ -223,11 +230,18 @@ class StudentDistillation(Distillation):
     beta_start: float = 0.0,
     beta_decay: float = 0.9,
     seed: int = 0,
+    freeze_perception: bool = False,
     **kwargs,
   ) -> None:
     super().__init__(student, teacher, storage, **kwargs)
     if not 0.0 <= beta_start <= 1.0:
       raise ValueError(f"beta_start must be in [0, 1], got {beta_start}")
+    self.freeze_perception = freeze_perception
+    """Hold ``FROZEN_PERCEPTION`` fixed (L_t is then logged, not learned)."""
+    if freeze_perception:
+      for name, p in self.student.policy.named_parameters():
+        if name.startswith(FROZEN_PERCEPTION):
+          p.requires_grad_(False)
     self.beta = beta_start
     self.beta_decay = beta_decay
     self.window_steps = WINDOW_STEPS

@@ -35,6 +35,9 @@ class DistillConfig:
   num_learning_epochs: int = 1
   """Passes over each roll-out per update (more gradient steps per env-step; the
   update's cost grows with it)."""
+  freeze_perception: bool = False
+  """Hold the BEV encoder and traversability decoder fixed (pretrained with
+  ``--init``) while the rest learns to walk; the update runs faster."""
   save_interval: int = 50
   log_root: str = "logs"
   resume: str | None = None
@@ -55,6 +58,8 @@ def run_distill(task: str, cfg: DistillConfig) -> Path:
 
   if not cfg.teacher and not cfg.resume:
     raise ValueError("--teacher is required (an oracle checkpoint of focusnav train)")
+  if cfg.freeze_perception and not (cfg.init or cfg.resume):
+    raise ValueError("--freeze-perception needs a pretrained perception: pass --init")
   if cfg.num_learning_epochs < 1:
     raise ValueError(f"--num-learning-epochs must be >= 1, got {cfg.num_learning_epochs}")
   if cfg.smoke:
@@ -70,6 +75,7 @@ def run_distill(task: str, cfg: DistillConfig) -> Path:
     learning_rate=cfg.learning_rate,
     model_overrides={"grid": cfg.env.grid},
     num_learning_epochs=cfg.num_learning_epochs,
+    freeze_perception=cfg.freeze_perception,
   )
   agent["seed"], agent["device"], agent["save_interval"] = (
     cfg.seed,

@@ -96,6 +96,7 @@ def student_distillation_cfg(
   learning_rate: float = 3e-4,
   model_overrides: dict | None = None,
   num_learning_epochs: int = 1,
+  freeze_perception: bool = False,
 ) -> dict:
   """rsl_rl runner config (a plain dict) of DAgger from the oracle to a student.
 
@@ -139,6 +140,7 @@ def student_distillation_cfg(
       "loss_type": "mse",
       "beta_start": beta_start,
       "beta_decay": beta_decay,
+      "freeze_perception": freeze_perception,
     },
     "check_for_nan": True,
     "upload_model": False,
