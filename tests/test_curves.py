@@ -87,3 +87,23 @@ def test_a_kickstarted_run_draws_its_schedule_and_rewards(tmp_path, monkeypatch)
   assert len(axes[0].get_lines()) == 3
   weight = axes[3].get_lines()[0].get_ydata()
   assert list(weight) == pytest.approx([0.0, 0.0, 0.0, 0.4, 0.2, 0.0], abs=1e-6)
+
+
+def test_a_resumed_run_replaces_the_steps_it_redid(tmp_path):
+  import time
+
+  from torch.utils.tensorboard import SummaryWriter
+
+  from focusnav.evaluation.curves import read_scalars
+
+  first = SummaryWriter(str(tmp_path / "run" / "a"))
+  for it in range(6):
+    first.add_scalar("Train/mean_reward", float(it), it)
+  first.close()
+  time.sleep(1.1)  # the event file's name holds its start in seconds
+  resumed = SummaryWriter(str(tmp_path / "run" / "b"))  # from the checkpoint of it 3
+  for it in range(3, 5):
+    resumed.add_scalar("Train/mean_reward", 10.0 * it, it)
+  resumed.close()
+  steps, values = read_scalars(tmp_path / "run")["Train/mean_reward"]
+  assert steps == [0, 1, 2, 3, 4] and values == [0.0, 1.0, 2.0, 30.0, 40.0]

@@ -97,6 +97,11 @@ def test_schedule_by_hand():
   phases = [kickstart_phase(i, cfg) for i in range(7)]
   assert phases == ["warm_start"] * 3 + ["critic"] * 2 + ["ppo"] * 2
   assert [warm_start_beta(i, cfg) for i in range(4)] == [1.0, 0.5, 0.0, 0.0]
+  held = KickstartCfg(
+    warm_start_iterations=5, warm_start_beta=(0.8, 0.2), warm_start_beta_iterations=3
+  )
+  betas = [warm_start_beta(i, held) for i in range(6)]
+  assert betas == pytest.approx([0.8, 0.5, 0.2, 0.2, 0.2, 0.0])  # held, then PPO
   weights = [kickstart_weight(i, cfg) for i in range(12)]
   # 0 before PPO; 0.5 (1 - k/4) for the k-th PPO update; exactly 0 from k = 4 on.
   assert weights == [0.0] * 5 + [0.5, 0.375, 0.25, 0.125] + [0.0] * 3
@@ -177,6 +182,19 @@ def test_kickstart_term_pulls_ppo_towards_the_teacher_then_the_teacher_stops():
   assert losses["kickstart_weight"] == 0.0 and "kickstart" not in losses
   assert alg.teacher.calls == calls
   assert not alg.storage.observations[KICKSTART_KEY].any()
+
+
+def test_ppo_starts_at_its_own_learning_rate():
+  cfg = KickstartCfg(warm_start_iterations=1, critic_iterations=1, ppo_learning_rate=2e-5)
+  alg = make_alg(cfg)
+  alg.schedule = "fixed"  # no adaptive change: the rate PPO was given stays
+  gen = torch.Generator().manual_seed(6)
+  rates = []
+  for _ in range(3):
+    rollout(alg, gen)
+    alg.update()
+    rates.append(alg.optimizer.param_groups[0]["lr"])
+  assert rates == [1e-3, 1e-3, 2e-5]  # warm start and critic leave PPO's rate alone
 
 
 def test_critic_warm_up_fits_the_critic_and_leaves_the_actor_alone():

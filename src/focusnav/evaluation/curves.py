@@ -33,11 +33,26 @@ KICKSTART_PANELS = (
 log axis)."""
 
 
+def _event_files(run_dir: str | Path) -> list[Path]:
+  """Event files under ``run_dir``, oldest first (by the time in their names)."""
+
+  def started(path: Path) -> float:
+    try:
+      return float(path.name.split("tfevents.")[1].split(".")[0])
+    except (IndexError, ValueError):
+      return 0.0
+
+  return sorted(Path(run_dir).glob("**/events.out.tfevents.*"), key=started)
+
+
 def read_scalars(run_dir: str | Path, tags=tuple(t for t, _ in CURVES)) -> dict:
-  """tag -> (steps, values) from every event file under ``run_dir``."""
+  """tag -> (steps, values) from every event file under ``run_dir``. A resumed
+  run's file replaces what it redid: from its first step of a tag on, the older
+  files' points of that tag are dropped (a run resumed from an earlier checkpoint
+  than the last one leaves no stale tail)."""
   from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
-  files = sorted(Path(run_dir).glob("**/events.out.tfevents.*"))
+  files = _event_files(run_dir)
   if not files:
     raise FileNotFoundError(f"no tensorboard event files under {run_dir}")
   out: dict = {t: ([], []) for t in tags}
@@ -46,9 +61,13 @@ def read_scalars(run_dir: str | Path, tags=tuple(t for t, _ in CURVES)) -> dict:
     acc.Reload()
     for t in tags:
       if t in acc.Tags().get("scalars", []):
-        for e in acc.Scalars(t):
-          out[t][0].append(e.step)
-          out[t][1].append(e.value)
+        events = acc.Scalars(t)
+        if not events:
+          continue
+        first = min(e.step for e in events)
+        kept = [(s, v) for s, v in zip(*out[t], strict=True) if s < first]
+        kept += [(e.step, e.value) for e in events]
+        out[t] = ([s for s, _ in kept], [v for _, v in kept])
   return out
 
 
@@ -57,7 +76,7 @@ def scalar_tags(run_dir: str | Path) -> list[str]:
   from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
   tags: set[str] = set()
-  for f in sorted(Path(run_dir).glob("**/events.out.tfevents.*")):
+  for f in _event_files(run_dir):
     acc = EventAccumulator(str(f), size_guidance={"scalars": 1})
     acc.Reload()
     tags.update(acc.Tags().get("scalars", []))

@@ -55,8 +55,12 @@ class KickstartCfg:
   warm_start_iterations: int = 100
   """Updates of DAgger on the pilot before PPO (0: none)."""
   warm_start_beta: tuple[float, float] = (1.0, 0.0)
-  """Probability that an env executes the pilot's action, at the first and the last
-  warm-start iteration (linear in between)."""
+  """Probability that an env executes the pilot's action, at the first warm-start
+  iteration and from ``warm_start_beta_iterations`` on (linear in between)."""
+  warm_start_beta_iterations: int | None = None
+  """Warm-start iterations over which beta moves from its first value to its last;
+  it then stays there (DAgger on the actor's own states). None: the whole warm
+  start."""
   warm_start_epochs: int = 4
   """Roll-outs' worth of samples drawn from the replay per warm-start update (the
   update's cost does not grow with the replay)."""
@@ -72,6 +76,10 @@ class KickstartCfg:
   """Weight of the kickstarting term when PPO starts."""
   decay_iterations: int = 500
   """PPO updates over which the weight falls linearly to 0."""
+  ppo_learning_rate: float = 1e-4
+  """PPO's learning rate at its first update (its adaptive schedule moves it from
+  there). PPO's Adam starts fresh for the actor, and at rsl_rl's 1e-3 its first
+  steps undid the warm start's gait within 5 updates (CPU run of 2026-12-17)."""
   init_std: float = 0.2
   """The actor's action noise (std, action units) when PPO starts from the warm
   start; rsl_rl's default of 1.0 would bury the gait in noise."""
@@ -95,7 +103,14 @@ class KickstartCfg:
       raise ValueError(
         f"warm_start_beta must be two probabilities, got {self.warm_start_beta}"
       )
-    if self.weight < 0 or self.init_std <= 0 or self.warm_start_learning_rate <= 0:
+    if self.warm_start_beta_iterations is not None and self.warm_start_beta_iterations < 1:
+      raise ValueError("warm_start_beta_iterations must be >= 1 (or None)")
+    if (
+      self.weight < 0
+      or self.init_std <= 0
+      or self.warm_start_learning_rate <= 0
+      or self.ppo_learning_rate <= 0
+    ):
       raise ValueError("kickstart weight >= 0, init_std > 0 and a positive rate, please")
     self.warm_start_beta = tuple(float(b) for b in self.warm_start_beta)
 
@@ -111,12 +126,14 @@ def kickstart_phase(iteration: int, cfg: KickstartCfg) -> Phase:
 
 def warm_start_beta(iteration: int, cfg: KickstartCfg) -> float:
   """beta of warm-start iteration ``iteration``: linear from ``warm_start_beta[0]``
-  (first) to ``[1]`` (last); 0 after the warm start."""
+  (first) to ``[1]`` (at ``warm_start_beta_iterations - 1``, or the last), then
+  held; 0 after the warm start."""
   if kickstart_phase(iteration, cfg) != "warm_start":
     return 0.0
   b0, b1 = cfg.warm_start_beta
-  span = max(cfg.warm_start_iterations - 1, 1)
-  return b0 + (b1 - b0) * iteration / span
+  length = cfg.warm_start_beta_iterations or cfg.warm_start_iterations
+  span = max(length - 1, 1)
+  return b0 + (b1 - b0) * min(1.0, iteration / span)
 
 
 def kickstart_weight(iteration: int, cfg: KickstartCfg) -> float:
@@ -242,6 +259,10 @@ class KickstartPPO(PPO):
     elif phase == "critic":
       losses = self._critic_update()
     else:
+      if self.iteration == self.kick.warm_start_iterations + self.kick.critic_iterations:
+        self.learning_rate = self.kick.ppo_learning_rate  # PPO's first update
+        for group in self.optimizer.param_groups:
+          group["lr"] = self.learning_rate
       self.symmetry = self._kick_loss if weight > 0.0 else None
       self._kick_loss.mirror_loss_coeff = weight
       try:
