@@ -283,8 +283,12 @@ def test_train_with_the_pilot_runs_every_phase_and_resumes_without_the_flag(tmp_
     resume=str(last),
   )
   resumed.agent.max_iterations = 1
+  resumed.reset_learning_rate = True  # not the checkpoint's rate: this one, kept
+  resumed.agent.algorithm.learning_rate = 3.5e-5
+  resumed.agent.algorithm.schedule = "fixed"
   new_dir = run_train(ORACLE_FLAT, resumed)
   again = torch.load(checkpoints_in(new_dir)[-1], weights_only=False)
   assert again["kickstart"]["iteration"] == 4
+  assert again["optimizer_state_dict"]["param_groups"][0]["lr"] == 3.5e-5
   with pytest.raises(ValueError, match="unknown --kickstart 'oracle'"):
     agent_dict(TrainConfig(env=env, agent=load_rl_cfg(ORACLE_FLAT), kickstart="oracle"))

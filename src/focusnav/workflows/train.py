@@ -37,6 +37,9 @@ class TrainConfig:
   A resumed kickstarted run continues its own schedule without this flag."""
   kick: KickstartCfg = field(default_factory=KickstartCfg)
   """The kickstart's schedule (used with ``--kickstart``)."""
+  reset_learning_rate: bool = False
+  """With ``--resume``: continue at ``--agent.algorithm.learning-rate`` instead of
+  the checkpoint's (which an adaptive schedule may have pinned at its floor)."""
 
 
 KICKSTART_TEACHERS = ("pilot",)
@@ -122,6 +125,11 @@ def run_train(task: str, cfg: TrainConfig) -> Path:
         f"[focusnav] resumed from {cfg.resume} at iteration "
         f"{runner.current_learning_iteration}"
       )
+      if cfg.reset_learning_rate:
+        runner.alg.learning_rate = cfg.agent.algorithm.learning_rate
+        for group in runner.alg.optimizer.param_groups:
+          group["lr"] = runner.alg.learning_rate
+        print(f"[focusnav] learning rate reset to {runner.alg.learning_rate:g}")
     runner.learn(cfg.agent.max_iterations, init_at_random_ep_len=cfg.resume is None)
   finally:
     env.close()
