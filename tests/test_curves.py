@@ -107,3 +107,21 @@ def test_a_resumed_run_replaces_the_steps_it_redid(tmp_path):
   resumed.close()
   steps, values = read_scalars(tmp_path / "run")["Train/mean_reward"]
   assert steps == [0, 1, 2, 3, 4] and values == [0.0, 1.0, 2.0, 30.0, 40.0]
+
+
+def test_the_curves_verb_takes_out_as_a_flag_or_a_word(tmp_path, capsys):
+  from torch.utils.tensorboard import SummaryWriter
+
+  from focusnav.cli import curves_main
+
+  writer = SummaryWriter(str(tmp_path / "run"))
+  writer.add_scalar("Train/mean_reward", 1.0, 0)
+  writer.close()
+  curves_main([str(tmp_path / "run"), "--out", str(tmp_path / "a.png")])
+  curves_main([str(tmp_path / "run"), str(tmp_path / "b.png")])
+  assert (tmp_path / "a.png").is_file() and (tmp_path / "b.png").is_file()
+  for bad in ([str(tmp_path / "run"), "--dpi", "3"], [str(tmp_path / "run"), "--out"]):
+    with pytest.raises(SystemExit) as exc:
+      curves_main(bad)
+    assert exc.value.code == 2
+  assert not list(tmp_path.glob("-*"))  # no file named after a flag

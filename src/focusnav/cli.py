@@ -385,12 +385,16 @@ def analyze_main(argv: list[str]) -> None:
 def curves_main(argv: list[str]) -> None:
   from focusnav.evaluation.curves import plot_curves
 
-  if len(argv) < 1 or argv[0].startswith("-"):
-    print("usage: focusnav curves RUN_DIR [OUT.png]")
+  usage = "usage: focusnav curves RUN_DIR [OUT.png | --out OUT.png]"
+  args = list(argv)
+  if len(args) >= 3 and args[1] == "--out":
+    args = [args[0], args[2], *args[3:]]
+  if not 1 <= len(args) <= 2 or any(a.startswith("-") for a in args):
+    print(usage)
     raise SystemExit(2)
-  out = argv[1] if len(argv) > 1 else str(Path(argv[0]) / "curves.png")
+  out = args[1] if len(args) > 1 else str(Path(args[0]) / "curves.png")
   try:
-    print(f"wrote {plot_curves(argv[0], out, title=str(argv[0]))}")
+    print(f"wrote {plot_curves(args[0], out, title=str(args[0]))}")
   except FileNotFoundError as exc:
     _fail(str(exc), code=1)
 
