@@ -60,6 +60,13 @@ from focusnav.deploy.unitree import (
 SDK_INSTALL = "pip install far-unitree-sdk==0.1.8 (or make install)"
 
 
+def never_destroy(obj) -> None:
+  """Keep ``obj`` alive until the process ends, interpreter shutdown included."""
+  import ctypes
+
+  ctypes.pythonapi.Py_IncRef(ctypes.py_object(obj))
+
+
 def unitree_sdk():
   """The ``unitree_interface`` module, or an error saying how to install it."""
   try:
@@ -225,8 +232,18 @@ class G1Robot:
     return frame
 
   def close(self) -> None:
-    """Leave the DDS domain (the SDK's readers and writers go); after ``stop``."""
+    """Leave the DDS domain (the SDK's readers and writers go); after ``stop``.
+
+    An interface that never wrote a command is kept alive instead
+    (``never_destroy``): destroying one aborted the process once ("Fatal Python
+    error: Aborted" in this method, after a refused robot, in a test run of
+    2026-12-17), and one that never wrote publishes nothing. An interface that
+    wrote is destroyed, which ends its writer thread: kept alive, it goes on
+    publishing its last command (a later robot on the same network then gets two
+    writers; the simulated G1 fell from that)."""
     self.stopped = True
+    if self.sdk is not None and not self.written:
+      never_destroy(self.sdk)
     self.sdk = None
 
   # -- the hand-over -------------------------------------------------------------
