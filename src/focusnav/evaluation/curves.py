@@ -83,14 +83,37 @@ def scalar_tags(run_dir: str | Path) -> list[str]:
   return sorted(tags)
 
 
-def plot_kickstart_curves(run_dir: str | Path, path: str | Path, title: str = "") -> Path:
-  """``KICKSTART_PANELS`` of a ``focusnav train --kickstart`` run; returns the PNG."""
+def _style(ax, label: str) -> None:
+  ax.set_xlabel("iteration")
+  ax.set_title(label, fontsize=10)
+  ax.grid(alpha=0.3)
+
+
+def _save(fig, path: str | Path, title: str) -> Path:
+  """Title, lay out, write (folders made) and close ``fig``; returns the path."""
+  import matplotlib.pyplot as plt
+
+  if title:
+    fig.suptitle(title, fontsize=10)
+  fig.tight_layout()
+  path = Path(path)
+  path.parent.mkdir(parents=True, exist_ok=True)
+  fig.savefig(path, dpi=110)
+  plt.close(fig)
+  return path
+
+
+def plot_kickstart_curves(
+  run_dir: str | Path, path: str | Path, title: str = "", tags: list[str] | None = None
+) -> Path:
+  """``KICKSTART_PANELS`` of a ``focusnav train --kickstart`` run; returns the PNG.
+  ``tags``: the run's scalar tags when the caller has read them already."""
   import matplotlib
 
   matplotlib.use("Agg")
   import matplotlib.pyplot as plt
 
-  tags = scalar_tags(run_dir)
+  tags = scalar_tags(run_dir) if tags is None else tags
   panels = []
   for label, wanted, log in KICKSTART_PANELS:
     chosen = [t for t in tags for w in wanted if (t.startswith(w) if w.endswith("/") else t == w)]
@@ -108,25 +131,17 @@ def plot_kickstart_curves(run_dir: str | Path, path: str | Path, title: str = ""
       ax.set_yscale("log")
     if len(chosen) > 1:
       ax.legend(fontsize=6 if len(chosen) > 4 else 8, ncol=2 if len(chosen) > 8 else 1)
-    ax.set_xlabel("iteration")
-    ax.set_title(label, fontsize=10)
-    ax.grid(alpha=0.3)
-  if title:
-    fig.suptitle(title, fontsize=10)
-  fig.tight_layout()
-  path = Path(path)
-  path.parent.mkdir(parents=True, exist_ok=True)
-  fig.savefig(path, dpi=110)
-  plt.close(fig)
-  return path
+    _style(ax, label)
+  return _save(fig, path, title)
 
 
 def plot_curves(run_dir: str | Path, path: str | Path, title: str = "") -> Path:
   """One panel per ``CURVES`` tag against the iteration, or per eq. 15 term
   (``DISTILL_CURVES``) for a distillation run, or ``KICKSTART_PANELS`` for a
   kickstarted oracle; returns the PNG path."""
-  if "Loss/kickstart_weight" in scalar_tags(run_dir):
-    return plot_kickstart_curves(run_dir, path, title)
+  tags = scalar_tags(run_dir)
+  if "Loss/kickstart_weight" in tags:
+    return plot_kickstart_curves(run_dir, path, title, tags)
   import matplotlib
 
   matplotlib.use("Agg")
@@ -150,14 +165,5 @@ def plot_curves(run_dir: str | Path, path: str | Path, title: str = "") -> Path:
     ax.plot(steps, values, lw=1.2)
     if data is distill and tag.startswith("Loss/"):
       ax.set_yscale("log")
-    ax.set_xlabel("iteration")
-    ax.set_title(label, fontsize=10)
-    ax.grid(alpha=0.3)
-  if title:
-    fig.suptitle(title, fontsize=10)
-  fig.tight_layout()
-  path = Path(path)
-  path.parent.mkdir(parents=True, exist_ok=True)
-  fig.savefig(path, dpi=110)
-  plt.close(fig)
-  return path
+    _style(ax, label)
+  return _save(fig, path, title)

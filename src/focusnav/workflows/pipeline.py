@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import json
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Literal
 
@@ -202,7 +202,7 @@ def _teacher(p: PipelinePreset, out: Path, cfg: PipelineConfig, backend, device)
     smoke=p.smoke,
     device=device,
     kickstart=cfg.kickstart,
-    kick=KickstartCfg(**asdict(p.kick)),
+    kick=replace(p.kick),  # a copy: the run sets its seed
   )
   run_train(p.teacher_task, train)
   last, it = _last_checkpoint(root)

@@ -93,12 +93,11 @@ def run_train(task: str, cfg: TrainConfig) -> Path:
         f"{cfg.resume} was trained without --kickstart; resume it without the flag "
         "or start a new run"
       )
-  agent_dict(cfg)  # refuses an unknown teacher before the env is built
   device = cfg.device or default_device()
   rank = int(os.environ.get("RANK", "0"))
   cfg.agent.seed += rank  # torchrun: each process samples different episodes
   cfg.kick.seed = cfg.agent.seed
-  agent = agent_dict(cfg)
+  agent = agent_dict(cfg)  # refuses an unknown teacher before the env is built
   cfg.env.seed = cfg.agent.seed
   log_dir = (
     Path(cfg.log_root)
