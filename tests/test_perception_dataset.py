@@ -153,6 +153,18 @@ def test_stored_dtypes_are_compact():
   assert torch.allclose(back["cloud"], frames["cloud"], atol=2e-3 * 4)
 
 
+def test_a_subset_of_the_training_split_is_its_first_frames(dataset):
+  whole = load_split(dataset, "train")
+  for n in (1, 2, 3, 4):
+    part = load_split(dataset, "train", max_frames=n)
+    assert len(part) == n
+    for key, value in part.tensors.items():
+      assert torch.equal(value, whole.tensors[key][:n]), key
+  for bad in (0, 5):
+    with pytest.raises(DatasetError, match="the split holds 4"):
+      load_split(dataset, "train", max_frames=bad)
+
+
 @pytest.mark.slow
 def test_pretrain_writes_a_checkpoint_and_resumes(dataset, tmp_path):
   from focusnav.io import read_checkpoint_file
@@ -179,6 +191,10 @@ def test_pretrain_writes_a_checkpoint_and_resumes(dataset, tmp_path):
     run_pretrain(
       PretrainConfig(dataset=str(dataset), out=str(tmp_path / "none"), resume=True)
     )
+  # A resumed run keeps its data: another subset or source set is refused.
+  cfg.steps, cfg.train_frames = 6, 2
+  with pytest.raises(ValueError, match="train_frames"):
+    run_pretrain(cfg)
   # The rare-class recipe runs end to end: focal loss, rotations, dropout, jitter.
   recipe = PretrainConfig(
     dataset=str(dataset), out=str(tmp_path / "focal"), steps=2, batch_size=2,
@@ -248,3 +264,32 @@ def test_frames_along_pilot_roll_outs_resume_and_refuse_another_config(tmp_path)
     _make(out, **{**kw, "frame_every": 5})
   with pytest.raises(ValueError, match="unknown driver 'teleport'"):
     _make(tmp_path / "x", driver="teleport")
+
+
+@pytest.mark.slow  # a 2-step pretraining, then held-out frames along pilot roll-outs
+def test_evaluate_perception_on_held_out_frames_from_walking(dataset, tmp_path):
+  from focusnav.workflows.evaluate_perception import (
+    EvaluatePerceptionConfig,
+    evaluate_perception,
+  )
+  from focusnav.workflows.pretrain import PretrainConfig, run_pretrain
+
+  run = tmp_path / "run"
+  run_pretrain(
+    PretrainConfig(dataset=str(dataset), out=str(run), steps=2, batch_size=2)
+  )
+  cfg = EvaluatePerceptionConfig(
+    checkpoint=str(run / "checkpoint.pt"),
+    scenarios=("flat-dynamic",),
+    samples=4,
+    num_envs=2,
+    driver="pilot",
+  )
+  report = evaluate_perception(cfg)
+  assert report["driver"] == "pilot"
+  metrics = report["scenarios"]["flat-dynamic"]
+  assert metrics["frames"] == 4
+  assert metrics["terrain_seed"] == 1002  # seed 1's test world, never trained on
+  frames = run / "heldout" / "flat-dynamic_pilot_seed1_4"
+  assert read_manifest(frames)["config"]["driver"] == "pilot"
+  assert json.loads((run / "perception_eval.json").read_text())["driver"] == "pilot"

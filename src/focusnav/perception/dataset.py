@@ -189,8 +189,14 @@ class FrameSet:
       yield self.batch(order[i : i + batch_size])
 
 
-def load_split(root: str | Path, split: str) -> FrameSet:
-  """Every shard of ``split`` checked against the manifest and concatenated."""
+def load_split(
+  root: str | Path, split: str, max_frames: int | None = None
+) -> FrameSet:
+  """Every shard of ``split`` checked against the manifest and concatenated.
+
+  ``max_frames``: only the split's first frames, in shard order (a dataset-size
+  study); the shards past them are not read. More than the split holds is an error.
+  """
   if split not in SPLITS:
     raise DatasetError(f"unknown split {split!r}; valid: {', '.join(SPLITS)}")
   root = Path(root)
@@ -198,8 +204,23 @@ def load_split(root: str | Path, split: str) -> FrameSet:
   entries = manifest["splits"].get(split, {}).get("shards", [])
   if not entries:
     raise DatasetError(f"{root}: split {split!r} has no frames")
+  if max_frames is not None:
+    held = sum(e["frames"] for e in entries)
+    if not 0 < max_frames <= held:
+      raise DatasetError(
+        f"{root}: {max_frames} {split} frames asked for, the split holds {held}"
+      )
+    kept, count = [], 0
+    for e in entries:
+      if count >= max_frames:
+        break
+      kept.append(e)
+      count += e["frames"]
+    entries = kept
   parts = [read_shard(root / split / e["file"], e) for e in entries]
   arrays = {k: np.concatenate([p[k] for p in parts]) for k in FIELDS}
+  if max_frames is not None:
+    arrays = {k: v[:max_frames] for k, v in arrays.items()}
   return FrameSet(unpack_frames(arrays))
 
 

@@ -23,6 +23,10 @@ class EvaluatePerceptionConfig:
   """Evaluation seed: its test-split terrain and placements."""
   samples: int = 256
   """Frames per scenario."""
+  driver: str = "kinematic"
+  """How the held-out frames are made (``focusnav dataset --driver``): kinematic
+  placements, or ``pilot`` roll-outs (the gait, tilt and head motion a walking
+  student sees)."""
   num_envs: int = 16
   json: str | None = None
   """Report path; default beside the checkpoint, ``perception_eval.json``."""
@@ -65,10 +69,12 @@ def evaluate_perception(cfg: EvaluatePerceptionConfig) -> dict:
     "method": model.cfg.method,
     "sources": sources,
     "seed": cfg.seed,
+    "driver": cfg.driver,
     "scenarios": {},
   }
   for name in cfg.scenarios:
-    root = frames_root / f"{name}_seed{cfg.seed}_{cfg.samples}"
+    tag = "" if cfg.driver == "kinematic" else f"_{cfg.driver}"
+    root = frames_root / f"{name}{tag}_seed{cfg.seed}_{cfg.samples}"
     make_dataset(
       DatasetConfig(
         out=str(root),
@@ -80,6 +86,7 @@ def evaluate_perception(cfg: EvaluatePerceptionConfig) -> dict:
         shard_frames=max(cfg.num_envs, 256),
         seed=cfg.seed,
         device=device,
+        driver=cfg.driver,
       )
     )
     manifest = read_manifest(root)

@@ -16,6 +16,9 @@ class PretrainConfig:
 
   dataset: str = "runs/dataset"
   """Dataset folder (``focusnav dataset``)."""
+  train_frames: int | None = None
+  """Train on the training split's first this many frames only (a dataset-size
+  study); None: all of them."""
   out: str = "runs/pretrain"
   """Run folder: ``checkpoint.pt``, ``metrics.json``, tensorboard events."""
   method: str = "focusnav"
@@ -78,7 +81,7 @@ def run_pretrain(cfg: PretrainConfig) -> dict:
 
   device = cfg.device or default_device()
   manifest = read_manifest(cfg.dataset)
-  train = load_split(cfg.dataset, "train")
+  train = load_split(cfg.dataset, "train", cfg.train_frames)
   val = load_split(cfg.dataset, "val")
   model_cfg = model_cfg_for(manifest, cfg.method)
   torch.manual_seed(cfg.seed)
@@ -95,6 +98,13 @@ def run_pretrain(cfg: PretrainConfig) -> dict:
     ckpt = read_checkpoint_file(ckpt_path)
     if ckpt.get("config", {}).get("method") != cfg.method:
       raise ValueError(f"{ckpt_path} is a {ckpt.get('config', {}).get('method')} run")
+    saved = ckpt.get("config", {})
+    for key in ("sources", "train_frames", "loss"):
+      if saved.get(key) != getattr(cfg, key):
+        raise ValueError(
+          f"--resume: {ckpt_path} was trained with {key}={saved.get(key)!r}, "
+          f"this run asks for {getattr(cfg, key)!r}"
+        )
     model.load_state_dict(ckpt["model_state_dict"])
     opt.load_state_dict(ckpt["optimizer"])
     step, history = ckpt["step"], ckpt["history"]
