@@ -199,10 +199,14 @@ def test_pretrain_writes_a_checkpoint_and_resumes(dataset, tmp_path):
   recipe = PretrainConfig(
     dataset=str(dataset), out=str(tmp_path / "focal"), steps=2, batch_size=2,
     eval_every=2, loss="focal", augment_yaw_deg=15.0, drop_source=0.5, jitter_m=0.01,
+    lr_schedule="cosine",
   )  # fmt: skip
   assert run_pretrain(recipe)["step"] == 2
   saved = read_checkpoint_file(tmp_path / "focal" / "checkpoint.pt")["config"]
   assert saved["loss"] == "focal" and saved["augment_yaw_deg"] == 15.0
+  assert saved["lr_schedule"] == "cosine"
+  with pytest.raises(ValueError, match="unknown lr schedule"):
+    run_pretrain(PretrainConfig(dataset=str(dataset), lr_schedule="step"))
 
 
 @pytest.mark.slow

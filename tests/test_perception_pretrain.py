@@ -156,3 +156,19 @@ def test_pretrained_perception_loads_into_a_student_by_name():
   other = StudentPolicy(StudentModelCfg(method="focusnav", num_waypoints=4))
   with pytest.raises(ValueError, match="step_embedding"):
     load_perception(other, perception_state(src))
+
+
+def test_cosine_learning_rate_by_hand():
+  from focusnav.perception.pretrain import learning_rate_factor
+
+  assert learning_rate_factor("constant", 700, 1000) == 1.0
+  assert learning_rate_factor("cosine", 0, 1000) == pytest.approx(1.0)
+  # Half way: final + (1 - final) / 2.
+  assert learning_rate_factor("cosine", 500, 1000) == pytest.approx(0.05 + 0.95 / 2)
+  # A quarter: final + (1 - final) (1 + cos(pi / 4)) / 2.
+  quarter = 0.05 + 0.95 * (1 + 2**-0.5) / 2
+  assert learning_rate_factor("cosine", 250, 1000) == pytest.approx(quarter)
+  assert learning_rate_factor("cosine", 1000, 1000) == pytest.approx(0.05)
+  assert learning_rate_factor("cosine", 1500, 1000) == pytest.approx(0.05)
+  with pytest.raises(ValueError, match="unknown lr schedule 'linear'"):
+    learning_rate_factor("linear", 0, 10)

@@ -51,6 +51,29 @@ class PerceptionLosses:
   """lambda_1 L_t + lambda_2 L_p."""
 
 
+LR_SCHEDULES = ("constant", "cosine")
+
+
+def learning_rate_factor(
+  schedule: str, step: int, steps: int, final: float = 0.05
+) -> float:
+  """Multiplier of the base rate at optimiser step ``step`` of ``steps``.
+
+  ``constant``: 1. ``cosine``: final + (1 - final) (1 + cos(pi step / steps)) / 2,
+  from 1 at step 0 to ``final`` at ``steps`` (held there after).
+  """
+  import math
+
+  if schedule not in LR_SCHEDULES:
+    raise ValueError(
+      f"unknown lr schedule {schedule!r}; valid: {', '.join(LR_SCHEDULES)}"
+    )
+  if schedule == "constant":
+    return 1.0
+  t = min(max(step / max(steps, 1), 0.0), 1.0)
+  return final + (1.0 - final) * 0.5 * (1.0 + math.cos(math.pi * t))
+
+
 def select_sources(cloud: torch.Tensor, sources: str) -> torch.Tensor:
   """The cloud [B, P, 5] with points of other sensors marked invalid."""
   if sources not in SOURCES:

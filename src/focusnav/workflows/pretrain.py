@@ -31,6 +31,8 @@ class PretrainConfig:
   """Stop after this wall time even if ``steps`` is not reached (a CPU budget)."""
   batch_size: int = 32
   lr: float = 3e-4
+  lr_schedule: str = "constant"
+  """constant, or cosine: from ``lr`` down to 5 % of it at ``steps``."""
   weight_decay: float = 1e-4
   loss: str = "bce"
   """Traversability loss: bce (eq. 7), weighted_bce, focal, dice or bce_dice
@@ -73,12 +75,14 @@ def run_pretrain(cfg: PretrainConfig) -> dict:
   from focusnav.perception.losses import TraversabilityLossCfg
   from focusnav.perception.pretrain import (
     evaluate,
+    learning_rate_factor,
     model_cfg_for,
     perception_losses,
     perception_state,
     select_sources,
   )
 
+  learning_rate_factor(cfg.lr_schedule, 0, cfg.steps)  # a bad name fails first
   device = cfg.device or default_device()
   manifest = read_manifest(cfg.dataset)
   train = load_split(cfg.dataset, "train", cfg.train_frames)
@@ -162,6 +166,8 @@ def run_pretrain(cfg: PretrainConfig) -> dict:
     if aug_cfg.active:
       batch = augment(batch, aug_cfg, model_cfg.grid, aug_gen)
     losses = perception_losses(model, batch, loss_cfg)
+    for group in opt.param_groups:
+      group["lr"] = cfg.lr * learning_rate_factor(cfg.lr_schedule, step, cfg.steps)
     opt.zero_grad(set_to_none=True)
     losses.total.backward()
     torch.nn.utils.clip_grad_norm_(params, 1.0)
@@ -174,6 +180,7 @@ def run_pretrain(cfg: PretrainConfig) -> dict:
     if writer is not None:
       writer.add_scalar("loss/traversability", float(losses.traversability), step)
       writer.add_scalar("loss/waypoints", float(losses.waypoints), step)
+      writer.add_scalar("lr", opt.param_groups[0]["lr"], step)
     if step % cfg.eval_every == 0:
       m = validate()
       if writer is not None:
