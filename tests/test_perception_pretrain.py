@@ -22,12 +22,15 @@ def test_blocked_scores_by_hand():
   assert s["iou"] == pytest.approx(1 / 3)  # TP 1, FP 1, FN 1
   assert s["f1"] == pytest.approx(2 / 4)
   assert s["accuracy"] == pytest.approx(6 / 8)
+  assert s["precision"] == pytest.approx(1 / 2) and s["recall"] == pytest.approx(1 / 2)
   where = torch.zeros_like(true)
   where[0, 0, :2] = True  # only the two truly blocked cells count
   s = blocked_scores(pred, true, where)
   assert s["iou"] == pytest.approx(1 / 2) and s["accuracy"] == pytest.approx(1 / 2)
   nothing = torch.zeros_like(true)
   assert blocked_scores(nothing, nothing)["iou"] == 1.0
+  none_found = blocked_scores(nothing, true)
+  assert none_found["precision"] == 1.0 and none_found["recall"] == 0.0
 
 
 def test_ade_fde_by_hand():

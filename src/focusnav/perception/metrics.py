@@ -26,7 +26,9 @@ def blocked_scores(
 
   Returns:
     ``iou`` = TP / (TP + FP + FN), ``f1`` = 2 TP / (2 TP + FP + FN), ``accuracy``;
-    IoU and F1 are 1 when neither map has a blocked cell among the counted ones.
+    IoU and F1 are 1 when neither map has a blocked cell among the counted ones;
+    ``precision`` = TP / (TP + FP) and ``recall`` = TP / (TP + FN), each 1 when its
+    denominator is 0 (nothing predicted, nothing to find).
   """
   if where is None:
     where = torch.ones_like(true_blocked, dtype=torch.bool)
@@ -41,6 +43,8 @@ def blocked_scores(
     "iou": tp / union if union else 1.0,
     "f1": 2 * tp / (2 * tp + fp + fn) if union else 1.0,
     "accuracy": correct / cells if cells else 1.0,
+    "precision": tp / (tp + fp) if tp + fp else 1.0,
+    "recall": tp / (tp + fn) if tp + fn else 1.0,
   }
 
 

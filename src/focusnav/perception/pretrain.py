@@ -129,8 +129,9 @@ def perception_losses(
 @torch.no_grad()
 def evaluate(model: StudentPolicy, batches, observed_min_points: int = 1) -> dict:
   """Metrics over ``batches`` (free-running decode): traversability IoU / F1 /
-  accuracy of the non-traversable class over all cells and over observed cells (a
-  cell with at least ``observed_min_points`` valid points in its column), ADE / FDE
+  accuracy / precision / recall of the non-traversable class over all cells, over
+  observed cells (a cell with at least ``observed_min_points`` valid points in its
+  column) and over the other, unobserved ones; ADE / FDE
   [m], waypoints on traversable cells, collision-free paths; and the losses."""
   was_training = model.training
   model.eval()
@@ -154,13 +155,15 @@ def evaluate(model: StudentPolicy, batches, observed_min_points: int = 1) -> dic
       wp_true.append(batch["waypoints"])
   if was_training:
     model.train()
-  p, t = torch.cat(preds), torch.cat(truths)
+  p, t, observed = torch.cat(preds), torch.cat(truths), torch.cat(seen)
   out = {
     "frames": n,
     "loss_traversability": l_t / max(n, 1),
     "loss_waypoints": l_p / max(n, 1),
     "traversability_all": blocked_scores(p, t),
-    "traversability_observed": blocked_scores(p, t, torch.cat(seen)),
+    "traversability_observed": blocked_scores(p, t, observed),
+    # The cells no point reached: what must be inferred (occlusion, range).
+    "traversability_unobserved": blocked_scores(p, t, ~observed),
   }
   if wp_pred:
     q_hat, q = torch.cat(wp_pred), torch.cat(wp_true)
