@@ -376,6 +376,7 @@ def test_every_verb_takes_lists_of_names_as_words():
 
   from focusnav.bench import BENCHES
   from focusnav.cli import _parse
+  from focusnav.workflows.compare_perception import ComparePerceptionConfig
   from focusnav.workflows.demo import DemoConfig
   from focusnav.workflows.evaluate import EvaluateConfig
   from focusnav.workflows.evaluate_perception import EvaluatePerceptionConfig
@@ -390,6 +391,8 @@ def test_every_verb_takes_lists_of_names_as_words():
     (DemoConfig, "demo", "pilot_scenarios"),
     (ImitationConfig, "imitation", "students"),
     (PipelineConfig, "pipeline", "methods"),
+    (ComparePerceptionConfig, "compare-perception", "runs"),
+    (ComparePerceptionConfig, "compare-perception", "heldout"),
   ]
   for name in ("sim2sim", "policy"):
     module, cls_name, _, _ = BENCHES[name]

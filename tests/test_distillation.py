@@ -320,9 +320,10 @@ def test_a_window_encoded_in_one_batch_equals_step_by_step(method):
 def test_more_epochs_take_more_optimiser_steps_per_roll_out():
   from focusnav.tasks.nav.rl_cfg import student_distillation_cfg
 
-  assert student_distillation_cfg(num_learning_epochs=3)["algorithm"][
-    "num_learning_epochs"
-  ] == 3
+  assert (
+    student_distillation_cfg(num_learning_epochs=3)["algorithm"]["num_learning_epochs"]
+    == 3
+  )
   steps = []
   for epochs in (1, 3):
     alg, obs = _algorithm(method="gallant", steps=4, gradient_length=2)
@@ -347,8 +348,11 @@ def test_frozen_perception_stays_put_while_the_rest_learns():
   after = policy.state_dict()
   frozen = [k for k in before if k.startswith(FROZEN_PERCEPTION)]
   assert frozen and all(torch.equal(before[k], after[k]) for k in frozen)
-  moved = [k for k in before if not k.startswith(FROZEN_PERCEPTION)
-           and not torch.equal(before[k], after[k])]
+  moved = [
+    k
+    for k in before
+    if not k.startswith(FROZEN_PERCEPTION) and not torch.equal(before[k], after[k])
+  ]
   assert any(k.startswith("policy.") for k in moved)
   assert any(k.startswith("waypoint_predictor.") for k in moved)
   assert history[-1]["behavior"] < history[0]["behavior"]

@@ -52,14 +52,23 @@ def make_alg(cfg: KickstartCfg, seed: int = 0) -> KickstartPPO:
   )
   groups = {"actor": ["actor"], "critic": ["actor"]}
   actor = MLPModel(
-    obs, groups, "actor", A, hidden_dims=(32, 32),
+    obs,
+    groups,
+    "actor",
+    A,
+    hidden_dims=(32, 32),
     distribution_cfg={"class_name": "GaussianDistribution", "init_std": 0.2},
   )
   critic = MLPModel(obs, groups, "critic", 1, hidden_dims=(32, 32))
   storage = RolloutStorage("rl", B, T, obs, [A])
   alg = KickstartPPO(
-    actor, critic, storage, num_learning_epochs=2, num_mini_batches=2,
-    learning_rate=1e-3, kickstart=cfg,
+    actor,
+    critic,
+    storage,
+    num_learning_epochs=2,
+    num_mini_batches=2,
+    learning_rate=1e-3,
+    kickstart=cfg,
   )
   alg.use_teacher(LinearTeacher())
   return alg
@@ -91,7 +100,10 @@ def distance_on(alg: KickstartPPO, batch: TensorDict) -> float:
 
 def test_schedule_by_hand():
   cfg = KickstartCfg(
-    warm_start_iterations=3, critic_iterations=2, weight=0.5, decay_iterations=4,
+    warm_start_iterations=3,
+    critic_iterations=2,
+    weight=0.5,
+    decay_iterations=4,
     warm_start_beta=(1.0, 0.0),
   )
   phases = [kickstart_phase(i, cfg) for i in range(7)]
@@ -159,7 +171,9 @@ def test_kickstart_term_pulls_ppo_towards_the_teacher_then_the_teacher_stops():
     warm_start_iterations=0, critic_iterations=0, weight=50.0, decay_iterations=6
   )
   alg = make_alg(cfg)
-  plain = make_alg(KickstartCfg(warm_start_iterations=0, critic_iterations=0, weight=0.0))
+  plain = make_alg(
+    KickstartCfg(warm_start_iterations=0, critic_iterations=0, weight=0.0)
+  )
   gen = torch.Generator().manual_seed(3)
   fixed = TensorDict({"actor": torch.randn(256, D, generator=gen)}, batch_size=[256])
   before = distance_on(alg, fixed)
@@ -185,7 +199,9 @@ def test_kickstart_term_pulls_ppo_towards_the_teacher_then_the_teacher_stops():
 
 
 def test_ppo_starts_at_its_own_learning_rate():
-  cfg = KickstartCfg(warm_start_iterations=1, critic_iterations=1, ppo_learning_rate=2e-5)
+  cfg = KickstartCfg(
+    warm_start_iterations=1, critic_iterations=1, ppo_learning_rate=2e-5
+  )
   alg = make_alg(cfg)
   alg.schedule = "fixed"  # no adaptive change: the rate PPO was given stays
   gen = torch.Generator().manual_seed(6)
@@ -219,7 +235,10 @@ def test_critic_warm_up_fits_the_critic_and_leaves_the_actor_alone():
 
 def test_a_resumed_run_continues_the_schedule_and_the_draws():
   cfg = KickstartCfg(
-    warm_start_iterations=4, critic_iterations=1, weight=1.0, decay_iterations=4,
+    warm_start_iterations=4,
+    critic_iterations=1,
+    weight=1.0,
+    decay_iterations=4,
     warm_start_beta=(0.9, 0.1),
   )
   straight = make_alg(cfg)
@@ -242,7 +261,9 @@ def test_a_resumed_run_continues_the_schedule_and_the_draws():
       for x, y in zip(a, b, strict=True):
         assert torch.equal(x, y)
     if straight.phase == "warm_start":  # then the same envs pick the pilot
-      picked_a = (torch.stack(a) == straight.storage.observations[KICKSTART_KEY]).all(-1)
+      picked_a = (torch.stack(a) == straight.storage.observations[KICKSTART_KEY]).all(
+        -1
+      )
       picked_b = (torch.stack(b) == resumed.storage.observations[KICKSTART_KEY]).all(-1)
       assert torch.equal(picked_a, picked_b) and 0 < int(picked_a.sum()) < T * B
     la, lb = straight.update(), resumed.update()
@@ -258,7 +279,12 @@ def test_train_with_the_pilot_runs_every_phase_and_resumes_without_the_flag(tmp_
 
   from focusnav.learning.checkpoint import checkpoints_in
   from focusnav.tasks.nav import ORACLE_FLAT
-  from focusnav.workflows.train import TrainConfig, agent_dict, run_train, saved_kickstart
+  from focusnav.workflows.train import (
+    TrainConfig,
+    agent_dict,
+    run_train,
+    saved_kickstart,
+  )
 
   env = load_env_cfg(ORACLE_FLAT)
   env.scene.num_envs = 2
@@ -267,8 +293,12 @@ def test_train_with_the_pilot_runs_every_phase_and_resumes_without_the_flag(tmp_
   env.sim.backend = "mujoco-c"
   kick = KickstartCfg(warm_start_iterations=1, critic_iterations=1, decay_iterations=5)
   cfg = TrainConfig(
-    env=env, agent=load_rl_cfg(ORACLE_FLAT), log_root=str(tmp_path), smoke=True,
-    kickstart="pilot", kick=kick,
+    env=env,
+    agent=load_rl_cfg(ORACLE_FLAT),
+    log_root=str(tmp_path),
+    smoke=True,
+    kickstart="pilot",
+    kick=kick,
   )
   run_dir = run_train(ORACLE_FLAT, cfg)
   last = checkpoints_in(run_dir)[-1]
@@ -279,7 +309,10 @@ def test_train_with_the_pilot_runs_every_phase_and_resumes_without_the_flag(tmp_
   saved = saved_kickstart(last)
   assert saved is not None and saved.decay_iterations == 5
   resumed = TrainConfig(
-    env=env, agent=load_rl_cfg(ORACLE_FLAT), log_root=str(tmp_path), smoke=True,
+    env=env,
+    agent=load_rl_cfg(ORACLE_FLAT),
+    log_root=str(tmp_path),
+    smoke=True,
     resume=str(last),
   )
   resumed.agent.max_iterations = 1

@@ -115,7 +115,6 @@ def test_the_paper_preset_distils_three_training_seeds_per_method(
   ]
 
 
-
 def test_kickstart_reaches_the_teacher_stage(tmp_path, monkeypatch):
   import focusnav.workflows.train as train
 

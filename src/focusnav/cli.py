@@ -42,6 +42,8 @@ verbs:
   pretrain [--dataset DIR]      train the student's perception (L_t + L_p) on a dataset
   evaluate-perception --checkpoint PATH
                                 held-out traversability and waypoint metrics (+ Fig. 6)
+  compare-perception --runs DIR ... [--heldout NAME ...] [--out DIR]
+                                pretraining runs side by side: table, curves, data size
   evaluate --policy METHOD=PATH[,PATH] [--scenarios ...] [--episodes N] [--seeds S ...]
                                 Table 1 / Fig. 11: per-episode records, summary, tables
   imitation --teacher PATH --students PATH ...
@@ -327,6 +329,21 @@ def evaluate_perception_main(argv: list[str]) -> None:
   print(json.dumps(report, indent=2))
 
 
+def compare_perception_main(argv: list[str]) -> None:
+  from focusnav.workflows.compare_perception import (
+    ComparePerceptionConfig,
+    compare_perception,
+  )
+
+  cfg = _parse(ComparePerceptionConfig, argv, "compare-perception")
+  try:
+    written = compare_perception(cfg)
+  except (FileNotFoundError, ValueError) as exc:
+    _fail(str(exc), code=1)
+  for kind, path in written.items():
+    print(f"[focusnav] {kind}: {path}")
+
+
 def evaluate_main(argv: list[str]) -> None:
   from focusnav.evaluation.table import format_summary
   from focusnav.io import CheckpointMismatchError
@@ -422,6 +439,7 @@ VERBS = {
   "curves": curves_main,
   "pretrain": pretrain_main,
   "evaluate-perception": evaluate_perception_main,
+  "compare-perception": compare_perception_main,
   "evaluate": evaluate_main,
   "analyze": analyze_main,
   "pipeline": pipeline_main,

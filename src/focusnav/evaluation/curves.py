@@ -26,7 +26,11 @@ KICKSTART_PANELS = (
   ("mean episode length [steps]", ("Train/mean_episode_length",), False),
   ("success (episodes ended on the step)", ("Metrics/goal/success",), False),
   ("terrain level (curriculum)", ("Curriculum/terrain_levels/mean_level",), False),
-  ("kickstart weight, warm-start beta", ("Loss/kickstart_weight", "Loss/warm_start_beta"), False),
+  (
+    "kickstart weight, warm-start beta",
+    ("Loss/kickstart_weight", "Loss/warm_start_beta"),
+    False,
+  ),
   ("distance to the pilot (MSE)", ("Loss/warm_start_bc", "Loss/kickstart"), True),
 )
 """Panels of a kickstarted oracle run: (title, tags or a tag prefix ending in '/',
@@ -116,7 +120,12 @@ def plot_kickstart_curves(
   tags = scalar_tags(run_dir) if tags is None else tags
   panels = []
   for label, wanted, log in KICKSTART_PANELS:
-    chosen = [t for t in tags for w in wanted if (t.startswith(w) if w.endswith("/") else t == w)]
+    chosen = [
+      t
+      for t in tags
+      for w in wanted
+      if (t.startswith(w) if w.endswith("/") else t == w)
+    ]
     if chosen:
       panels.append((label, chosen, log))
   data = read_scalars(run_dir, tuple(t for _, chosen, _ in panels for t in chosen))
@@ -124,8 +133,9 @@ def plot_kickstart_curves(
   for ax, (label, chosen, log) in zip(axes, panels, strict=True):
     for tag in chosen:
       steps, values = data[tag]
-      if log:
-        steps, values = zip(*[(s, v) for s, v in zip(steps, values) if v > 0]) or ((), ())
+      if log:  # a log axis shows the positive points only
+        keep = [i for i, v in enumerate(values) if v > 0]
+        steps, values = [steps[i] for i in keep], [values[i] for i in keep]
       ax.plot(steps, values, lw=1.0, label=tag.rsplit("/", 1)[-1])
     if log:
       ax.set_yscale("log")

@@ -103,7 +103,10 @@ class KickstartCfg:
       raise ValueError(
         f"warm_start_beta must be two probabilities, got {self.warm_start_beta}"
       )
-    if self.warm_start_beta_iterations is not None and self.warm_start_beta_iterations < 1:
+    if (
+      self.warm_start_beta_iterations is not None
+      and self.warm_start_beta_iterations < 1
+    ):
       raise ValueError("warm_start_beta_iterations must be >= 1 (or None)")
     if (
       self.weight < 0
@@ -111,7 +114,9 @@ class KickstartCfg:
       or self.warm_start_learning_rate <= 0
       or self.ppo_learning_rate <= 0
     ):
-      raise ValueError("kickstart weight >= 0, init_std > 0 and a positive rate, please")
+      raise ValueError(
+        "kickstart weight >= 0, init_std > 0 and a positive rate, please"
+      )
     self.warm_start_beta = tuple(float(b) for b in self.warm_start_beta)
 
 
@@ -180,8 +185,10 @@ class KickstartPPO(PPO):
 
   def __init__(self, *args, kickstart: dict | KickstartCfg | None = None, **kwargs):
     super().__init__(*args, **kwargs)
-    cfg = kickstart if isinstance(kickstart, KickstartCfg) else KickstartCfg(
-      **(kickstart or {})
+    cfg = (
+      kickstart
+      if isinstance(kickstart, KickstartCfg)
+      else KickstartCfg(**(kickstart or {}))
     )
     self.kick = cfg
     self.iteration = 0
@@ -259,7 +266,9 @@ class KickstartPPO(PPO):
     elif phase == "critic":
       losses = self._critic_update()
     else:
-      if self.iteration == self.kick.warm_start_iterations + self.kick.critic_iterations:
+      if (
+        self.iteration == self.kick.warm_start_iterations + self.kick.critic_iterations
+      ):
         self.learning_rate = self.kick.ppo_learning_rate  # PPO's first update
         for group in self.optimizer.param_groups:
           group["lr"] = self.learning_rate
@@ -372,7 +381,9 @@ class KickstartPPO(PPO):
     """PPO's construction with room for ``kickstart`` in the stored observations;
     the caller then binds the teacher (``use_teacher``)."""
     obs = obs.copy()
-    obs[KICKSTART_KEY] = torch.zeros(obs.batch_size[0], env.num_actions, device=obs.device)
+    obs[KICKSTART_KEY] = torch.zeros(
+      obs.batch_size[0], env.num_actions, device=obs.device
+    )
     alg = PPO.construct_algorithm(obs, env, cfg, device)
     if not isinstance(alg, KickstartPPO):
       raise TypeError(f"{type(alg).__name__} is not KickstartPPO")

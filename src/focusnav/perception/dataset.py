@@ -189,9 +189,7 @@ class FrameSet:
       yield self.batch(order[i : i + batch_size])
 
 
-def load_split(
-  root: str | Path, split: str, max_frames: int | None = None
-) -> FrameSet:
+def load_split(root: str | Path, split: str, max_frames: int | None = None) -> FrameSet:
   """Every shard of ``split`` checked against the manifest and concatenated.
 
   ``max_frames``: only the split's first frames, in shard order (a dataset-size

@@ -61,7 +61,9 @@ def run_distill(task: str, cfg: DistillConfig) -> Path:
   if cfg.freeze_perception and not (cfg.init or cfg.resume):
     raise ValueError("--freeze-perception needs a pretrained perception: pass --init")
   if cfg.num_learning_epochs < 1:
-    raise ValueError(f"--num-learning-epochs must be >= 1, got {cfg.num_learning_epochs}")
+    raise ValueError(
+      f"--num-learning-epochs must be >= 1, got {cfg.num_learning_epochs}"
+    )
   if cfg.smoke:
     cfg.iterations, cfg.num_steps_per_env, cfg.save_interval = 2, 8, 1
   device = cfg.device or default_device()
