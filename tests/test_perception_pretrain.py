@@ -7,6 +7,7 @@ import torch
 from focusnav.grid import BevGridCfg
 from focusnav.perception.metrics import (
   ade_fde,
+  average_precision,
   blocked_scores,
   label_ceilings,
   waypoint_scores,
@@ -175,3 +176,19 @@ def test_cosine_learning_rate_by_hand():
   assert learning_rate_factor("cosine", 1500, 1000) == pytest.approx(0.05)
   with pytest.raises(ValueError, match="unknown lr schedule 'linear'"):
     learning_rate_factor("linear", 0, 10)
+
+
+def test_average_precision_by_hand():
+  scores = torch.tensor([0.9, 0.8, 0.7, 0.6])
+  # Thresholds: (P, R) = (1, 1/2), (1/2, 1/2), (2/3, 1), (1/2, 1).
+  ap = average_precision(scores, torch.tensor([True, False, True, False]))
+  assert ap == pytest.approx(0.5 * 1 + 0.5 * 2 / 3)
+  # The order of the input does not matter, only the ranking.
+  perm = torch.tensor([2, 0, 3, 1])
+  again = average_precision(scores[perm], torch.tensor([True, True, False, False]))
+  assert again == pytest.approx(ap)
+  # Ties are one threshold: both cells at once, P = 1/2 at R = 1.
+  tied = average_precision(torch.tensor([0.5, 0.5]), torch.tensor([True, False]))
+  assert tied == pytest.approx(0.5)
+  assert average_precision(scores, torch.tensor([True, True, False, False])) == 1.0
+  assert average_precision(scores, torch.zeros(4, dtype=torch.bool)) == 1.0

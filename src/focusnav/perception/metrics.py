@@ -48,6 +48,32 @@ def blocked_scores(
   }
 
 
+def average_precision(scores: torch.Tensor, positive: torch.Tensor) -> float:
+  """Average precision of a ranking, threshold-free: sum_k (R_k - R_{k-1}) P_k over
+  the distinct score thresholds from the highest down (tied scores form one
+  threshold), R_0 = 0; the area under the precision-recall steps. 1 with no
+  positive.
+
+  Args:
+    scores: [N] higher = more likely positive (e.g. P(non-traversable) per cell).
+    positive: [N] bool.
+  """
+  scores, positive = scores.reshape(-1).double(), positive.reshape(-1).bool()
+  total = int(positive.sum())
+  if total == 0:
+    return 1.0
+  order = torch.argsort(scores, descending=True, stable=True)
+  s, y = scores[order], positive[order].double()
+  tp = y.cumsum(0)
+  seen = torch.arange(1, len(s) + 1, dtype=torch.float64, device=s.device)
+  last = torch.ones_like(y, dtype=torch.bool)  # the last cell of each tie group
+  last[:-1] = s[1:] != s[:-1]
+  precision = (tp / seen)[last]
+  recall = (tp / total)[last]
+  steps = torch.diff(recall, prepend=recall.new_zeros(1))
+  return float((steps * precision).sum())
+
+
 def ade_fde(pred: torch.Tensor, true: torch.Tensor) -> tuple[float, float]:
   """Average and final displacement error [m] of waypoints [B, N, 2] (index N-1 is
   the last waypoint, the farthest along the path)."""

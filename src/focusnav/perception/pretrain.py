@@ -24,6 +24,7 @@ from focusnav.models.waypoint_predictor import waypoint_loss
 from focusnav.perception.losses import TraversabilityLossCfg, traversability_objective
 from focusnav.perception.metrics import (
   ade_fde,
+  average_precision,
   blocked_scores,
   grid_cells,
   waypoint_scores,
@@ -137,6 +138,7 @@ def evaluate(model: StudentPolicy, batches, observed_min_points: int = 1) -> dic
   model.eval()
   grid = model.cfg.grid
   preds, truths, seen, wp_pred, wp_true, trav = [], [], [], [], [], []
+  blocked_prob = []
   l_t = l_p = 0.0
   n = 0
   for batch in batches:
@@ -147,6 +149,7 @@ def evaluate(model: StudentPolicy, batches, observed_min_points: int = 1) -> dic
     l_p += float(losses.waypoints) * b
     n += b
     preds.append(logits < 0)
+    blocked_prob.append(torch.sigmoid(-logits))
     truths.append(batch["traversability"] < 0.5)
     seen.append(_observed(batch["cloud"], grid, observed_min_points))
     trav.append(batch["traversability"])
@@ -160,7 +163,11 @@ def evaluate(model: StudentPolicy, batches, observed_min_points: int = 1) -> dic
     "frames": n,
     "loss_traversability": l_t / max(n, 1),
     "loss_waypoints": l_p / max(n, 1),
-    "traversability_all": blocked_scores(p, t),
+    "traversability_all": {
+      **blocked_scores(p, t),
+      # Threshold-free: how well P(non-traversable) ranks the blocked cells.
+      "average_precision": average_precision(torch.cat(blocked_prob), t),
+    },
     "traversability_observed": blocked_scores(p, t, observed),
     # The cells no point reached: what must be inferred (occlusion, range).
     "traversability_unobserved": blocked_scores(p, t, ~observed),
