@@ -22,7 +22,7 @@ def _metrics(iou, step):
     "step": step,
     "loss_traversability": 0.1,
     "loss_waypoints": 0.2,
-    "traversability_all": _scores(iou),
+    "traversability_all": {**_scores(iou), "average_precision": iou + 0.2},
     "traversability_observed": _scores(iou + 0.1),
     "traversability_unobserved": _scores(iou / 2),
     "waypoints": {"ade": 0.3, "fde": 0.4, "in_traversable": 1.0, "collision_free": 0.9},
@@ -52,8 +52,8 @@ def test_runs_read_back_and_tabulated(tmp_path):
   table = markdown_tables(runs)
   # Settings: the final validation IoU of each run.
   assert "| large | both | focal | 49152 | 200 | 0.600 | 0.700 | 0.300 |" in table
-  # Held-out: IoU all, observed, unobserved recall, collision-free, ADE.
-  assert "| small | 0.300 | 0.400 | 0.150 | 0.900 | 0.300 |" in table
+  # Held-out: IoU all, observed, AP, unobserved recall, collision-free, ADE.
+  assert "| small | 0.300 | 0.400 | 0.500 | 0.150 | 0.900 | 0.300 |" in table
   assert "other_loss |" not in table.split("Held-out")[1]
   # Only the focal runs form a size series (two sizes); in order of frames.
   series = size_series(runs)

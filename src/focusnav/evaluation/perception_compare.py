@@ -70,6 +70,7 @@ def load_run(folder: str | Path, heldout: tuple[str, ...]) -> PerceptionRun:
 HELDOUT_COLUMNS = (
   ("IoU all", lambda m: m["traversability_all"]["iou"]),
   ("IoU observed", lambda m: m["traversability_observed"]["iou"]),
+  ("AP", lambda m: m["traversability_all"].get("average_precision")),
   ("recall unobserved", lambda m: m.get("traversability_unobserved", {}).get("recall")),
   ("collision-free", lambda m: m.get("waypoints", {}).get("collision_free")),
   ("ADE [m]", lambda m: m.get("waypoints", {}).get("ade")),
@@ -150,7 +151,9 @@ def plot_dataset_size(
   series = {k: v for k, v in series.items() if len(v) >= 2}
   if not series:
     return None
-  panels = HELDOUT_COLUMNS[:2] + HELDOUT_COLUMNS[3:4]
+  panels = tuple(
+    c for c in HELDOUT_COLUMNS if c[0] in ("IoU all", "IoU observed", "collision-free")
+  )
   fig, axes = plt.subplots(1, len(panels), figsize=(4.2 * len(panels), 3.4))
   for ax, (title, get) in zip(axes, panels, strict=True):
     for (sources, loss), rs in series.items():
