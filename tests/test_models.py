@@ -159,6 +159,40 @@ def test_empty_cloud_gives_finite_outputs_for_every_variant():
     assert torch.isfinite(out.traversability_logits).all()
 
 
+def test_skip_decoder_sees_full_resolution_cells_the_coarse_path_merges():
+  """With ``traversability_skip`` the decoder reads features at the map's own
+  resolution: a point in one of two map cells that share one F_bev cell lights only
+  its own cell, and the logits depend on those features. Without it the decoder is
+  the one older checkpoints hold (same parameter names)."""
+  torch.manual_seed(0)
+  plain = StudentPolicy(StudentModelCfg(method="gallant"))
+  assert {n for n, _ in plain.traversability.named_parameters()} == {
+    "net.0.weight", "net.0.bias", "net.2.weight", "net.2.bias",
+  }  # fmt: skip
+  net = StudentPolicy(StudentModelCfg(method="gallant", traversability_skip=True))
+  net.eval()
+  res = GRID.xy_resolution
+  # Cells (16, 16) and (17, 16) share F_bev cell (8, 8) after the stride-2 step.
+  a = torch.tensor(
+    [[[GRID.x_range[0] + 16.5 * res, GRID.y_range[0] + 16.5 * res, 0.1]]]
+  )
+  b = a.clone()
+  b[..., 0] += res
+  mask, source = torch.ones(1, 1, dtype=torch.bool), torch.zeros(1, 1, dtype=torch.long)
+  with torch.no_grad():
+    fa = net.bev.features(a, mask, source)
+    fb = net.bev.features(b, mask, source)
+    assert fa[1].shape[-2:] == GRID.map_shape
+    logits = net.traversability(*fa)
+    blind = net.traversability(fa[0], torch.zeros_like(fa[1]))
+  for (mine, other), f in (((16, 17), fa[1]), ((17, 16), fb[1])):
+    assert f[0, :, mine, 16].abs().sum() > 0 and f[0, :, other, 16].abs().sum() == 0
+  assert logits.shape == (1, *GRID.map_shape)
+  assert not torch.allclose(logits, blind)
+  with pytest.raises(ValueError, match="full-resolution"):
+    net.traversability(fa[0])
+
+
 # --- eq. 7 -------------------------------------------------------------------
 
 

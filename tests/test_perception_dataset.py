@@ -203,6 +203,20 @@ def test_pretrain_writes_a_checkpoint_and_resumes(dataset, tmp_path):
   )  # fmt: skip
   assert run_pretrain(recipe)["step"] == 2
   saved = read_checkpoint_file(tmp_path / "focal" / "checkpoint.pt")["config"]
+  # A decoder with the full-resolution skip: a student started from it (--init) or
+  # continuing a run of it (--resume) gets the same decoder.
+  from focusnav.workflows.distill import traversability_skip_of
+
+  skip = PretrainConfig(
+    dataset=str(dataset), out=str(tmp_path / "skip"), steps=1, batch_size=2,
+    eval_every=1, traversability_skip=True,
+  )  # fmt: skip
+  assert run_pretrain(skip)["step"] == 1
+  skip_ckpt = str(tmp_path / "skip" / "checkpoint.pt")
+  assert traversability_skip_of(None, skip_ckpt) is True
+  assert traversability_skip_of(None, str(tmp_path / "run" / "checkpoint.pt")) is False
+  assert traversability_skip_of(skip_ckpt, None) is True  # it keeps its model_cfg
+  assert traversability_skip_of(None, None) is False
   assert saved["loss"] == "focal" and saved["augment_yaw_deg"] == 15.0
   assert saved["lr_schedule"] == "cosine"
   with pytest.raises(ValueError, match="unknown lr schedule"):

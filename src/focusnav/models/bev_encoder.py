@@ -132,27 +132,57 @@ class BEVEncoder(nn.Module):
     self, points: torch.Tensor, mask: torch.Tensor, source: torch.Tensor
   ) -> torch.Tensor:
     """[B, P, 3], [B, P], [B, P] -> F_bev [B, C, H/2, W/2] (x rows, y columns)."""
-    vox = F.relu(self.conv3d(self.vfe(points, mask, source)))
+    return self.features(points, mask, source)[0]
+
+  def features(
+    self, points: torch.Tensor, mask: torch.Tensor, source: torch.Tensor
+  ) -> tuple[torch.Tensor, torch.Tensor]:
+    """(F_bev [B, C, H/2, W/2], the VFE grid's max over z [B, C_vfe, H, W]: the
+    full-resolution features a skip decoder reads)."""
+    voxels = self.vfe(points, mask, source)
+    vox = F.relu(self.conv3d(voxels))
     bev = vox.amax(dim=2)  # P_z
     fine, coarse = F.relu(self.fine(bev)), F.relu(self.coarse(bev))
-    return F.relu(self.fuse(torch.cat([fine, coarse], dim=1)))
+    return F.relu(self.fuse(torch.cat([fine, coarse], dim=1))), voxels.amax(dim=2)
 
 
 class TraversabilityDecoder(nn.Module):
-  """Upsamples F_bev to traversability logits on the privileged map's grid."""
+  """Upsamples F_bev to traversability logits on the privileged map's grid.
+
+  With ``cfg.traversability_skip`` the upsampled F_bev is joined by the voxel
+  features at full resolution (``BEVEncoder.features``) before two 3x3
+  convolutions; otherwise one transposed convolution and one 3x3 convolution.
+  """
 
   def __init__(self, cfg: StudentModelCfg) -> None:
     super().__init__()
     cb = cfg.bev_channels
-    self.net = nn.Sequential(
-      nn.ConvTranspose2d(cb, cb // 2, 2, stride=2),
-      nn.ReLU(),
-      nn.Conv2d(cb // 2, 1, 3, padding=1),
-    )
+    self.skip = cfg.traversability_skip
+    if self.skip:
+      self.up = nn.ConvTranspose2d(cb, cb // 2, 2, stride=2)
+      self.head = nn.Sequential(
+        nn.Conv2d(cb // 2 + cfg.vfe_channels, cb // 2, 3, padding=1),
+        nn.ReLU(),
+        nn.Conv2d(cb // 2, 1, 3, padding=1),
+      )
+    else:
+      self.net = nn.Sequential(
+        nn.ConvTranspose2d(cb, cb // 2, 2, stride=2),
+        nn.ReLU(),
+        nn.Conv2d(cb // 2, 1, 3, padding=1),
+      )
 
-  def forward(self, bev: torch.Tensor) -> torch.Tensor:
-    """F_bev [B, C, H/2, W/2] -> logits of Î_t [B, H, W] (sigmoid = P(traversable))."""
-    return self.net(bev).squeeze(1)
+  def forward(
+    self, bev: torch.Tensor, fine: torch.Tensor | None = None
+  ) -> torch.Tensor:
+    """F_bev [B, C, H/2, W/2] (and, with the skip, the full-resolution features
+    [B, C_vfe, H, W]) -> logits of Î_t [B, H, W] (sigmoid = P(traversable))."""
+    if not self.skip:
+      return self.net(bev).squeeze(1)
+    if fine is None:
+      raise ValueError("this traversability decoder reads the full-resolution features")
+    up = F.relu(self.up(bev))
+    return self.head(torch.cat([up, fine], dim=1)).squeeze(1)
 
 
 def traversability_loss(logits: torch.Tensor, target: torch.Tensor) -> torch.Tensor:

@@ -37,6 +37,11 @@ class StudentModelCfg:
   """Channels after the stride-2 3D convolution C_3D."""
   bev_channels: int = 32
   """C of F_bev."""
+  traversability_skip: bool = False
+  """The traversability decoder also reads the voxel features at the map's own
+  resolution (the VFE grid's max over z, before the stride-2 convolution), for
+  obstacles one or two cells wide. False: the decoder reads F_bev alone (the
+  checkpoints made before this option)."""
   patch: int = 2
   """F_bev cells per BEV patch side. F_bev is half the voxel grid: the default grid
   (5 m x 4 m at 0.125 m, 40 x 32 voxels) gives a 20 x 16 F_bev and, with 2, 10 x 8

@@ -213,8 +213,8 @@ class StudentPolicy(nn.Module):
     input [B, I] = [m_h, S_p, c_t], the step's output with ``actions`` and
     ``hidden`` still None). Samples of several steps can go through it as one
     batch (the update does: ``focusnav.learning.distillation``)."""
-    bev = self.bev(inp.points, inp.mask, inp.source)
-    trav = self.traversability(bev)
+    bev, fine = self.bev.features(inp.points, inp.mask, inp.source)
+    trav = self.traversability(bev, fine)
     tokens = self.tokens(bev)
     pred = gate = gate_logits = attention = forced = None
     if self.waypoint_predictor is not None and self.wgsca is not None:

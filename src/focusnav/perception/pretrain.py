@@ -94,8 +94,8 @@ def perception_forward(
   from focusnav.cloud_layout import unpack_cloud
 
   points, mask, source = unpack_cloud(batch["cloud"])
-  bev = model.bev(points, mask, source)
-  logits = model.traversability(bev)
+  bev, fine = model.bev.features(points, mask, source)
+  logits = model.traversability(bev, fine)
   pred = None
   if model.waypoint_predictor is not None:
     tokens = model.tokens(bev)

@@ -67,6 +67,10 @@ def run_distill(task: str, cfg: DistillConfig) -> Path:
   if cfg.smoke:
     cfg.iterations, cfg.num_steps_per_env, cfg.save_interval = 2, 8, 1
   device = cfg.device or default_device()
+  overrides = {
+    "grid": cfg.env.grid,
+    "traversability_skip": traversability_skip_of(cfg.resume, cfg.init),
+  }
   agent = student_distillation_cfg(
     cfg.method,
     num_steps_per_env=cfg.num_steps_per_env,
@@ -75,7 +79,7 @@ def run_distill(task: str, cfg: DistillConfig) -> Path:
     beta_decay=cfg.beta_decay,
     gradient_length=cfg.gradient_length,
     learning_rate=cfg.learning_rate,
-    model_overrides={"grid": cfg.env.grid},
+    model_overrides=overrides,
     num_learning_epochs=cfg.num_learning_epochs,
     freeze_perception=cfg.freeze_perception,
   )
@@ -128,3 +132,19 @@ def run_distill(task: str, cfg: DistillConfig) -> Path:
   finally:
     env.close()
   return log_dir
+
+
+def traversability_skip_of(resume: str | None, init: str | None) -> bool:
+  """The form of the student's traversability decoder (``StudentModelCfg.
+  traversability_skip``): that of the distillation run it continues, else of the
+  pretrained perception it starts from, else the default (no skip)."""
+  if resume:
+    from focusnav.io import read_checkpoint_file
+
+    saved = read_checkpoint_file(resume).get("model_cfg") or {}
+    return bool(saved.get("traversability_skip", False))
+  if init:
+    from focusnav.perception.pretrain import load_pretrained
+
+    return bool(load_pretrained(init)[0].cfg.traversability_skip)
+  return False

@@ -48,6 +48,10 @@ class PretrainConfig:
   """Probability that a training frame loses one sensor's points."""
   jitter_m: float = 0.0
   """Std of the noise on each training point [m]."""
+  traversability_skip: bool = False
+  """The traversability decoder also reads full-resolution voxel features
+  (``StudentModelCfg.traversability_skip``); a student initialised from this run
+  gets the same decoder."""
   eval_every: int = 250
   """Steps between validations and checkpoints."""
   seed: int = 0
@@ -87,7 +91,9 @@ def run_pretrain(cfg: PretrainConfig) -> dict:
   manifest = read_manifest(cfg.dataset)
   train = load_split(cfg.dataset, "train", cfg.train_frames)
   val = load_split(cfg.dataset, "val")
-  model_cfg = model_cfg_for(manifest, cfg.method)
+  model_cfg = model_cfg_for(
+    manifest, cfg.method, traversability_skip=cfg.traversability_skip
+  )
   torch.manual_seed(cfg.seed)
   model = StudentPolicy(model_cfg).to(device)
   params = [p for n, p in model.named_parameters() if n in perception_state(model)]
@@ -102,11 +108,12 @@ def run_pretrain(cfg: PretrainConfig) -> dict:
     ckpt = read_checkpoint_file(ckpt_path)
     if ckpt.get("config", {}).get("method") != cfg.method:
       raise ValueError(f"{ckpt_path} is a {ckpt.get('config', {}).get('method')} run")
-    saved = ckpt.get("config", {})
-    for key in ("sources", "train_frames", "loss"):
-      if saved.get(key) != getattr(cfg, key):
+    saved, defaults = ckpt.get("config", {}), PretrainConfig()
+    for key in ("sources", "train_frames", "loss", "traversability_skip"):
+      was = saved.get(key, getattr(defaults, key))  # older runs: the default
+      if was != getattr(cfg, key):
         raise ValueError(
-          f"--resume: {ckpt_path} was trained with {key}={saved.get(key)!r}, "
+          f"--resume: {ckpt_path} was trained with {key}={was!r}, "
           f"this run asks for {getattr(cfg, key)!r}"
         )
     model.load_state_dict(ckpt["model_state_dict"])
