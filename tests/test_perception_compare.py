@@ -45,8 +45,11 @@ def test_runs_read_back_and_tabulated(tmp_path):
   a = _run(tmp_path, "small", 3072, "focal", 0.4, heldout_iou=0.30)
   b = _run(tmp_path, "large", 49152, "focal", 0.6, heldout_iou=0.55)
   c = _run(tmp_path, "other_loss", 12288, "bce", 0.5)
-  runs = [load_run(p, ("heldout_pilot", "absent")) for p in (a, b, c)]
-  assert [r.train_frames for r in runs] == [3072, 49152, 12288]
+  d = _run(tmp_path, "unknown_size", None, "focal", 0.5)  # its dataset is gone
+  runs = [load_run(p, ("heldout_pilot", "absent")) for p in (a, b, c, d)]
+  assert [r.train_frames for r in runs] == [3072, 49152, 12288, None]
+  assert "| unknown_size | both | focal | – |" in markdown_tables(runs)
+  runs = runs[:3]
   assert runs[0].steps == 200 and set(runs[0].heldout) == {"heldout_pilot"}
   assert runs[2].heldout == {}
   table = markdown_tables(runs)
@@ -81,6 +84,19 @@ def test_compare_writes_the_table_and_figures_and_refuses_bad_folders(tmp_path):
     load_run(tmp_path / "cmp", ())
   with pytest.raises(ValueError, match="at least one"):
     compare_perception(ComparePerceptionConfig(runs=()))
+  with pytest.raises(ValueError, match="named twice"):
+    compare_perception(ComparePerceptionConfig(runs=(runs[0], runs[0])))
+  with pytest.raises(ValueError, match="at least one"):
+    compare_perception(ComparePerceptionConfig(runs=()))
   torch.save({"model": 1}, tmp_path / "cmp" / "checkpoint.pt")
   with pytest.raises(ValueError, match="not a focusnav pretrain checkpoint"):
     load_run(tmp_path / "cmp", ())
+
+
+def test_run_labels_are_the_shortest_distinct_trailing_paths():
+  from focusnav.workflows.compare_perception import run_labels
+
+  assert run_labels(("a/x/both", "a/walk/both", "a/walk/lidar")) == [
+    "x/both", "walk/both", "walk/lidar",
+  ]  # fmt: skip
+  assert run_labels(("r/small", "r/large")) == ["small", "large"]

@@ -22,8 +22,9 @@ class PerceptionRun:
   """The folder's name."""
   config: dict
   """``focusnav pretrain``'s config as saved (sources, loss, train_frames, ...)."""
-  train_frames: int
-  """Training frames it saw (``train_frames`` or the split's size)."""
+  train_frames: int | None
+  """Training frames it saw (``train_frames`` or the split's size; None when the
+  dataset folder is gone and the run did not name a count)."""
   history: list[dict]
   """Validation metrics per evaluation step."""
   heldout: dict[str, dict] = field(default_factory=dict)
@@ -64,7 +65,8 @@ def load_run(folder: str | Path, heldout: tuple[str, ...]) -> PerceptionRun:
     path = folder / f"{name}.json"
     if path.is_file():
       reports[name] = json.loads(path.read_text())
-  return PerceptionRun(folder.name, config, int(frames or 0), ckpt["history"], reports)
+  count = int(frames) if frames else None
+  return PerceptionRun(folder.name, config, count, ckpt["history"], reports)
 
 
 HELDOUT_COLUMNS = (
@@ -93,7 +95,7 @@ def markdown_tables(runs: list[PerceptionRun]) -> str:
     last = r.history[-1] if r.history else {}
     lines.append(
       f"| {r.name} | {r.config.get('sources')} | {r.config.get('loss', 'bce')} "
-      f"| {r.train_frames} | {r.steps} "
+      f"| {r.train_frames or '–'} | {r.steps} "
       f"| {_fmt(last.get('traversability_all', {}).get('iou'))} "
       f"| {_fmt(last.get('traversability_observed', {}).get('iou'))} "
       f"| {_fmt(last.get('waypoints', {}).get('ade'))} |"
@@ -124,6 +126,8 @@ def size_series(
   """(sources, loss) -> its runs by training frames, where at least two sizes exist."""
   groups: dict[tuple[str, str], list[PerceptionRun]] = {}
   for r in runs:
+    if r.train_frames is None:
+      continue
     groups.setdefault(
       (r.config.get("sources"), r.config.get("loss", "bce")), []
     ).append(r)

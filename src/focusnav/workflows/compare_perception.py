@@ -32,9 +32,8 @@ def compare_perception(cfg: ComparePerceptionConfig) -> dict[str, str]:
   if not cfg.runs:
     raise ValueError("--runs: name at least one pretrain run folder")
   runs = [load_run(r, cfg.heldout) for r in cfg.runs]
-  names = [r.name for r in runs]
-  if len(set(names)) != len(names):
-    raise ValueError(f"--runs: folder names must differ to label the runs: {names}")
+  for run, label in zip(runs, run_labels(cfg.runs), strict=True):
+    run.name = label
   out = Path(cfg.out)
   out.mkdir(parents=True, exist_ok=True)
   written = {"table": str(out / "comparison.md")}
@@ -47,3 +46,15 @@ def compare_perception(cfg: ComparePerceptionConfig) -> dict[str, str]:
     if path is not None:
       written[f"dataset_size_{name}"] = str(path)
   return written
+
+
+def run_labels(folders: tuple[str, ...]) -> list[str]:
+  """Each folder's shortest trailing path that tells it from the others
+  (``walk/both`` beside ``both``); the same folder twice is an error."""
+  parts = [Path(f).resolve().parts for f in folders]
+  if len(set(parts)) != len(parts):
+    raise ValueError(f"--runs: a folder is named twice: {list(folders)}")
+  depth = 1
+  while len({p[-depth:] for p in parts}) != len(parts):
+    depth += 1
+  return ["/".join(p[-min(depth, len(p)) :]) for p in parts]
