@@ -311,3 +311,11 @@ def test_evaluate_perception_on_held_out_frames_from_walking(dataset, tmp_path):
   frames = run / "heldout" / "flat-dynamic_pilot_seed1_4"
   assert read_manifest(frames)["config"]["driver"] == "pilot"
   assert json.loads((run / "perception_eval.json").read_text())["driver"] == "pilot"
+  # A split of an existing dataset instead: here its first 3 training frames.
+  own = evaluate_perception(
+    EvaluatePerceptionConfig(
+      checkpoint=str(run / "checkpoint.pt"), dataset=str(dataset), max_frames=3
+    )
+  )
+  assert own["split"] == "train" and own["scenarios"]["flat-dynamic"]["frames"] == 3
+  assert (run / "perception_eval_train.json").is_file()

@@ -148,6 +148,7 @@ def plot_dataset_size(
 
   matplotlib.use("Agg")
   import matplotlib.pyplot as plt
+  import matplotlib.ticker
 
   series = {
     k: [r for r in v if heldout in r.heldout] for k, v in size_series(runs).items()
@@ -167,6 +168,9 @@ def plot_dataset_size(
         ys = [get(r.heldout[heldout]["scenarios"][s]) for r in rs]
         ax.plot(xs, ys, "o-", label=f"{s} ({sources}, {loss})")
     ax.set_xscale("log")
+    sizes = sorted({r.train_frames for rs in series.values() for r in rs})
+    ax.set_xticks(sizes, [f"{n / 1000:.3g}k" for n in sizes])
+    ax.xaxis.set_minor_locator(matplotlib.ticker.NullLocator())
     ax.set_xlabel("training frames")
     ax.set_title(f"held-out {title}", fontsize=10)
     ax.grid(alpha=0.3)

@@ -34,6 +34,14 @@ class EvaluatePerceptionConfig:
   """Folder for Fig. 6a / 6b PNGs (none when unset)."""
   frames_dir: str | None = None
   """Where the held-out frames go; default ``<checkpoint dir>/heldout``."""
+  dataset: str | None = None
+  """Score a split of this dataset folder instead of fresh held-out frames (e.g. the
+  training split, to tell a model that underfits from one that overfits);
+  ``scenarios``, ``seed``, ``samples`` and ``driver`` are then unused."""
+  split: str = "train"
+  """``dataset``'s split to score."""
+  max_frames: int | None = None
+  """``dataset``: only the split's first this many frames."""
   batch_size: int = 32
   device: str | None = None
   sources: str | None = None
@@ -72,6 +80,8 @@ def evaluate_perception(cfg: EvaluatePerceptionConfig) -> dict:
     "driver": cfg.driver,
     "scenarios": {},
   }
+  if cfg.dataset:
+    return _evaluate_split(cfg, model, sources, report, device)
   for name in cfg.scenarios:
     tag = "" if cfg.driver == "kinematic" else f"_{cfg.driver}"
     root = frames_root / f"{name}{tag}_seed{cfg.seed}_{cfg.samples}"
@@ -123,6 +133,41 @@ def evaluate_perception(cfg: EvaluatePerceptionConfig) -> dict:
       plot_traversability(model, batch, out / f"fig6a_{name}.png")
       plot_waypoint_directions(model, batch, out / f"fig6b_{name}.png")
   path = Path(cfg.json) if cfg.json else ckpt_dir / "perception_eval.json"
+  write_json(report, path)
+  report["json"] = str(path)
+  return report
+
+
+def _evaluate_split(cfg, model, sources: str, report: dict, device: str) -> dict:
+  """``--dataset``: the metrics of one split of an existing dataset."""
+  from focusnav.io import plain_data, write_json
+  from focusnav.perception.dataset import check_compatible, load_split, read_manifest
+  from focusnav.perception.pretrain import evaluate, select_sources
+
+  manifest = read_manifest(cfg.dataset)
+  check_compatible(
+    manifest,
+    plain_data(model.cfg.grid),
+    {"proprio_dim": model.cfg.proprio_dim, "num_waypoints": model.cfg.num_waypoints},
+    str(cfg.checkpoint),
+  )
+  frames = load_split(cfg.dataset, cfg.split, cfg.max_frames)
+
+  def prepared(batch):
+    batch = {k: v.to(device) for k, v in batch.items()}
+    batch["cloud"] = select_sources(batch["cloud"], sources)
+    return batch
+
+  metrics = evaluate(model, (prepared(b) for b in frames.batches(cfg.batch_size)))
+  metrics["terrain_seed"] = manifest["splits"][cfg.split]["terrain_seed"]
+  name = manifest["config"].get("scenario", "dataset")
+  report.update(dataset=str(cfg.dataset), split=cfg.split, seed=None, driver=None)
+  report["scenarios"][name] = metrics
+  path = (
+    Path(cfg.json)
+    if cfg.json
+    else Path(cfg.checkpoint).parent / (f"perception_eval_{cfg.split}.json")
+  )
   write_json(report, path)
   report["json"] = str(path)
   return report
