@@ -59,7 +59,7 @@ def evaluate_perception(cfg: EvaluatePerceptionConfig) -> dict:
     read_manifest,
   )
   from focusnav.perception.metrics import label_ceilings
-  from focusnav.perception.pretrain import evaluate, load_pretrained, select_sources
+  from focusnav.perception.pretrain import evaluate, load_pretrained
   from focusnav.workflows.common import default_device
   from focusnav.workflows.dataset import DatasetConfig, make_dataset
 
@@ -112,9 +112,7 @@ def evaluate_perception(cfg: EvaluatePerceptionConfig) -> dict:
     frames = load_split(root, "test")
 
     def prepared(batch):
-      batch = {k: v.to(device) for k, v in batch.items()}
-      batch["cloud"] = select_sources(batch["cloud"], sources)
-      return batch
+      return _prepared(batch, sources, device)
 
     metrics = evaluate(model, (prepared(b) for b in frames.batches(cfg.batch_size)))
     metrics["terrain_seed"] = manifest["splits"]["test"]["terrain_seed"]
@@ -142,7 +140,7 @@ def _evaluate_split(cfg, model, sources: str, report: dict, device: str) -> dict
   """``--dataset``: the metrics of one split of an existing dataset."""
   from focusnav.io import plain_data, write_json
   from focusnav.perception.dataset import check_compatible, load_split, read_manifest
-  from focusnav.perception.pretrain import evaluate, select_sources
+  from focusnav.perception.pretrain import evaluate
 
   manifest = read_manifest(cfg.dataset)
   check_compatible(
@@ -153,12 +151,8 @@ def _evaluate_split(cfg, model, sources: str, report: dict, device: str) -> dict
   )
   frames = load_split(cfg.dataset, cfg.split, cfg.max_frames)
 
-  def prepared(batch):
-    batch = {k: v.to(device) for k, v in batch.items()}
-    batch["cloud"] = select_sources(batch["cloud"], sources)
-    return batch
-
-  metrics = evaluate(model, (prepared(b) for b in frames.batches(cfg.batch_size)))
+  batches = frames.batches(cfg.batch_size)
+  metrics = evaluate(model, (_prepared(b, sources, device) for b in batches))
   metrics["terrain_seed"] = manifest["splits"][cfg.split]["terrain_seed"]
   name = manifest["config"].get("scenario", "dataset")
   report.update(dataset=str(cfg.dataset), split=cfg.split, seed=None, driver=None)
@@ -171,3 +165,12 @@ def _evaluate_split(cfg, model, sources: str, report: dict, device: str) -> dict
   write_json(report, path)
   report["json"] = str(path)
   return report
+
+
+def _prepared(batch: dict, sources: str, device: str) -> dict:
+  """A frame batch on ``device`` with only ``sources``' points valid."""
+  from focusnav.perception.pretrain import select_sources
+
+  batch = {k: v.to(device) for k, v in batch.items()}
+  batch["cloud"] = select_sources(batch["cloud"], sources)
+  return batch
