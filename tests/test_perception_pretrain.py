@@ -10,6 +10,7 @@ from focusnav.perception.metrics import (
   average_precision,
   blocked_scores,
   label_ceilings,
+  thin_blocked,
   waypoint_scores,
 )
 
@@ -192,3 +193,17 @@ def test_average_precision_by_hand():
   assert tied == pytest.approx(0.5)
   assert average_precision(scores, torch.tensor([True, True, False, False])) == 1.0
   assert average_precision(scores, torch.zeros(4, dtype=torch.bool)) == 1.0
+
+
+def test_thin_blocked_cells_by_hand():
+  t = torch.zeros(1, 5, 6, dtype=torch.bool)
+  t[0, 1:3, 1:3] = True  # a 2x2 block: each cell has two blocked neighbours
+  t[0, 4, 0] = True  # a dot in the corner
+  t[0, 0, 4:6] = True  # a two-cell dash: one neighbour each
+  t[0, 2:5, 5] = True  # a three-cell line down the last column, apart from the dash
+  thin = thin_blocked(t)
+  assert not thin[0, 1:3, 1:3].any()
+  assert thin[0, 4, 0] and thin[0, 0, 4] and thin[0, 0, 5]
+  # The three-cell line: its middle has two neighbours, its ends one.
+  assert thin[0, 2, 5] and not thin[0, 3, 5] and thin[0, 4, 5]
+  assert int(thin.sum()) == 5

@@ -48,6 +48,20 @@ def blocked_scores(
   }
 
 
+def thin_blocked(true_blocked: torch.Tensor) -> torch.Tensor:
+  """[B, H, W] bool: the blocked cells with at most one blocked 4-neighbour (cells
+  off the map count as free): single cells and one-cell-wide dashes, which a gap
+  narrower than a cell or a post leaves in I_t, and which no point can show (a gap
+  is a hole)."""
+  import torch.nn.functional as F
+
+  cross = true_blocked.new_tensor(
+    [[0, 1, 0], [1, 0, 1], [0, 1, 0]], dtype=torch.float32
+  )[None, None]
+  neighbours = F.conv2d(true_blocked.float()[:, None], cross, padding=1)[:, 0]
+  return true_blocked & (neighbours <= 1)
+
+
 def average_precision(scores: torch.Tensor, positive: torch.Tensor) -> float:
   """Average precision of a ranking, threshold-free: sum_k (R_k - R_{k-1}) P_k over
   the distinct score thresholds from the highest down (tied scores form one

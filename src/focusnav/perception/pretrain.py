@@ -27,6 +27,7 @@ from focusnav.perception.metrics import (
   average_precision,
   blocked_scores,
   grid_cells,
+  thin_blocked,
   waypoint_scores,
 )
 
@@ -172,6 +173,13 @@ def evaluate(model: StudentPolicy, batches, observed_min_points: int = 1) -> dic
     # The cells no point reached: what must be inferred (occlusion, range).
     "traversability_unobserved": blocked_scores(p, t, ~observed),
   }
+  # Aliasing: one-cell dots and dashes of blocked cells, apart.
+  thin = thin_blocked(t)
+  out["traversability_thin"] = {
+    "share_of_blocked": float(thin.sum() / t.sum().clamp(min=1)),
+    "recall": float((p & thin).sum() / thin.sum().clamp(min=1)),
+  }
+  out["traversability_without_thin"] = blocked_scores(p, t, ~thin)
   if wp_pred:
     q_hat, q = torch.cat(wp_pred), torch.cat(wp_true)
     ade, fde = ade_fde(q_hat, q)
