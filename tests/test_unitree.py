@@ -353,9 +353,10 @@ def test_a_student_runs_over_dds_on_replayed_frames(g1_model, tmp_path, focusnav
     assert all(r["gantry"] for r in rows)
     assert any(r["kp_sum"] > 0 for r in rows)  # the policy's gains arrived
     assert rows[-1]["kp_sum"] == 0  # and then the damping hand-over
-    robot.close()
   finally:
-    stop_process(proc)
+    stop_process(proc)  # the sim first: no LowState arrives while the SDK goes
+    if "robot" in locals():
+      robot.close()
 
 
 def test_deploy_to_a_robot_asks_first_and_sends_nothing_unless_told_yes(tmp_path):

@@ -259,9 +259,10 @@ def run_deploy(cfg: DeployConfig, ask: Callable[[str], str] = input) -> dict:
   finally:
     if robot is not None:
       robot.stop()
-      robot.close()
-    if bridge is not None:
+    if bridge is not None:  # the sim first: no LowState arrives while the SDK goes
       stop_process(bridge)
+    if robot is not None:
+      robot.close()
   record = {
     "config": asdict(cfg),
     "loop": asdict(result),
