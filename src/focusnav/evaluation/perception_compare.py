@@ -146,6 +146,8 @@ def plot_dataset_size(
   series has two sizes with the report."""
   import matplotlib
 
+  from focusnav.evaluation.curves import _save
+
   matplotlib.use("Agg")
   import matplotlib.pyplot as plt
   import matplotlib.ticker
@@ -175,9 +177,4 @@ def plot_dataset_size(
     ax.set_title(f"held-out {title}", fontsize=10)
     ax.grid(alpha=0.3)
   axes[0].legend(fontsize=7)
-  fig.suptitle(f"Dataset size (held-out frames: {heldout})", fontsize=10)
-  fig.tight_layout()
-  path.parent.mkdir(parents=True, exist_ok=True)
-  fig.savefig(path, dpi=110)
-  plt.close(fig)
-  return path
+  return _save(fig, path, f"Dataset size (held-out frames: {heldout})")
