@@ -356,3 +356,48 @@ def test_frozen_perception_stays_put_while_the_rest_learns():
   assert any(k.startswith("policy.") for k in moved)
   assert any(k.startswith("waypoint_predictor.") for k in moved)
   assert history[-1]["behavior"] < history[0]["behavior"]
+
+
+@pytest.mark.parametrize("method", ["focusnav", "pgca"])
+def test_kept_perception_gives_the_update_of_the_stored_clouds(method):
+  """A frozen perception's F_bev and Î_t kept from the roll-out (made in inference
+  mode, as the runner's) give the update the same losses and parameters as encoding
+  the stored clouds again; the update then runs no BEV encoder. (The features of a
+  batch of 4 and of 12 differ by float rounding; L_p of 45 at lr 1e-2 carries it to
+  about 3e-6 in the parameters.)"""
+  import copy
+
+  alg, obs = _algorithm(method=method, steps=5, gradient_length=3)
+  alg.freeze_perception = True
+  for name, p in alg.student.policy.named_parameters():
+    p.requires_grad_(not name.startswith(("bev.", "traversability.")))
+  other = copy.deepcopy(alg)
+  alg.cache_perception, other.cache_perception = True, False
+  for a in (alg, other):
+    with torch.inference_mode():
+      _rollout(a, obs, 5, dones_at=(1,))
+    a.student.last_output = None
+    a.optimizer = torch.optim.SGD(a.student.parameters(), lr=1e-2)
+  assert alg._perception is not None and other._perception is None
+  kept_bev = alg._perception[0]
+  assert kept_bev.shape[:2] == (5, B) and not kept_bev.is_inference()
+  calls = []
+  alg.student.policy.bev.register_forward_hook(lambda *a: calls.append(1))
+  torch.manual_seed(1)
+  kept = alg.update()
+  torch.manual_seed(1)
+  again = other.update()
+  assert calls == []
+  for key, value in kept.items():
+    assert value == pytest.approx(again[key], rel=1e-5, abs=1e-7), key
+  for (name, a), (_, b) in zip(
+    alg.student.named_parameters(), other.student.named_parameters(), strict=True
+  ):
+    torch.testing.assert_close(a, b, rtol=1e-5, atol=1e-5, msg=name)
+
+
+def test_kept_perception_is_refused_for_a_learning_perception():
+  alg, obs = _algorithm(method="gallant")
+  alg.cache_perception = True
+  with pytest.raises(RuntimeError, match="freeze_perception"):
+    alg.act(obs)

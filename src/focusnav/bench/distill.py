@@ -28,6 +28,10 @@ class DistillBenchConfig:
   """Timed iterations (median reported), after one untimed; the update alternates
   between batched and step-by-step windows."""
   method: str = "focusnav"
+  freeze_perception: bool = False
+  """Time the update of a frozen perception instead: the roll-out's F_bev and Î_t
+  kept for the update, alternating with the stored clouds encoded again (both with
+  ``WINDOW_STEPS`` steps per batch)."""
   backend: str | None = None
   """Physics backend; default mujoco-c on a CPU, warp on a GPU."""
   terrain_rows: int = 2
@@ -58,6 +62,7 @@ def bench_distill(cfg: DistillBenchConfig, progress=print) -> dict:
     cfg.method,
     num_steps_per_env=cfg.num_steps_per_env,
     model_overrides={"grid": env_cfg.grid},
+    freeze_perception=cfg.freeze_perception,
   )
   agent["device"] = device
   progress(
@@ -77,6 +82,15 @@ def bench_distill(cfg: DistillBenchConfig, progress=print) -> dict:
         torch.cuda.synchronize()
 
     for it in range(cfg.iterations + 1):
+      # The update alternates between ``WINDOW_STEPS`` steps encoded per batch
+      # (what ``distill`` runs) and step by step (the same losses), on fresh
+      # roll-outs; with a frozen perception, between the kept features and the
+      # clouds encoded again.
+      batched = it % 2 == 1
+      if cfg.freeze_perception:
+        alg.cache_perception = batched
+      else:
+        alg.window_steps = WINDOW_STEPS if batched else 1
       t = time.perf_counter()
       with torch.inference_mode():
         for _ in range(cfg.num_steps_per_env):
@@ -85,11 +99,6 @@ def bench_distill(cfg: DistillBenchConfig, progress=print) -> dict:
           alg.process_env_step(obs, rewards, dones, extras)
       sync()
       t_roll = time.perf_counter() - t
-      # The update alternates between ``WINDOW_STEPS`` steps encoded per batch
-      # (what ``distill`` runs) and step by step (the same losses), on fresh
-      # roll-outs.
-      batched = it % 2 == 1
-      alg.window_steps = WINDOW_STEPS if batched else 1
       t = time.perf_counter()
       alg.update()
       sync()
@@ -107,9 +116,14 @@ def bench_distill(cfg: DistillBenchConfig, progress=print) -> dict:
       rollout.append(steps / t_roll)
       (update if batched else stepwise).append(steps / t_upd)
       env_only.append(steps / t_env)
+      way = (
+        ("kept", "encoded again")
+        if cfg.freeze_perception
+        else ("batched", "step by step")
+      )
       progress(
         f"[bench distill] it {it}: roll-out {rollout[-1]:.1f} env-steps/s, "
-        f"update ({'batched' if batched else 'step by step'}) "
+        f"update ({way[0] if batched else way[1]}) "
         f"{steps / t_upd:.1f} samples/s, env alone {env_only[-1]:.1f}"
       )
     sizes = NestedRolloutStorage.bytes_per_env_step(obs)
@@ -118,24 +132,37 @@ def bench_distill(cfg: DistillBenchConfig, progress=print) -> dict:
   r, u, e = (statistics.median(x) for x in (rollout, update, env_only))
   u_step = statistics.median(stepwise) if stepwise else float("nan")
   total = sum(sizes.values())
+  if cfg.freeze_perception:
+    ways = {
+      "update_kept_perception_samples_per_s": round(u, 1),
+      "update_encoded_again_samples_per_s": round(u_step, 1),
+      "update_kept_over_encoded_again": round(u / u_step, 3),
+    }
+  else:
+    ways = {
+      "update_stepwise_samples_per_s": round(u_step, 1),
+      "update_batched_over_stepwise": round(u / u_step, 3),
+    }
   return finish(
     {
       "method": cfg.method,
+      "freeze_perception": cfg.freeze_perception,
       "num_envs": cfg.num_envs,
       "num_steps_per_env": cfg.num_steps_per_env,
       "backend": env_cfg.sim.backend,
       "device": device,
       "rollout_env_steps_per_s": round(r, 1),
       "update_samples_per_s": round(u, 1),
-      "update_stepwise_samples_per_s": round(u_step, 1),
-      "update_batched_over_stepwise": round(u / u_step, 3),
+      **ways,
       "iteration_env_steps_per_s": round(1.0 / (1.0 / r + 1.0 / u), 1),
       "env_only_env_steps_per_s": round(e, 1),
       "rollout_over_env_only": round(r / e, 3),
       "windows": {
         "rollout": rollout,
         "update": update,
-        "update_stepwise": stepwise,
+        ("update_encoded_again" if cfg.freeze_perception else "update_stepwise"): (
+          stepwise
+        ),
         "env_only": env_only,
       },  # fmt: skip
       "bytes_per_env_step": sizes,

@@ -166,15 +166,17 @@ class StudentModel(nn.Module):
     self.last_output = out
     return out.actions
 
-  def encode(self, obs) -> tuple[torch.Tensor, StudentOutput]:
+  def encode(self, obs, perception=None) -> tuple[torch.Tensor, StudentOutput]:
     """``StudentPolicy.encode`` of observations [N] (one step of B envs, or several
-    steps' samples stacked): the GRU's input [N, I] and the output without actions."""
+    steps' samples stacked): the GRU's input [N, I] and the output without actions.
+    ``perception``: the samples' (F_bev, Î_t logits) kept from the roll-out, or
+    None to compute them from the cloud."""
     group = {k: v.float() for k, v in _group(obs, self.group).items()}  # float16 cloud
     inp = StudentInput.from_observation(group, self.proprio_terms)
     teacher = None
     if self.in_update and self.policy.cfg.uses_waypoints:
       teacher = _group(obs, GROUND_TRUTH)["waypoints"]
-    return self.policy.encode(inp, teacher, sample_gate=self.in_update)
+    return self.policy.encode(inp, teacher, self.in_update, perception)
 
   def recur(self, x: torch.Tensor) -> torch.Tensor:
     """One GRU step from the kept state on inputs x [B, I] (``encode``): actions."""
@@ -242,6 +244,12 @@ class StudentDistillation(Distillation):
       for name, p in self.student.policy.named_parameters():
         if name.startswith(FROZEN_PERCEPTION):
           p.requires_grad_(False)
+    self.cache_perception = freeze_perception
+    """Keep the roll-out's F_bev and Î_t logits for the update instead of encoding
+    the stored clouds again (only a frozen perception gives the same features in
+    both; ``focusnav bench distill`` times the two)."""
+    self._perception: tuple[torch.Tensor, torch.Tensor] | None = None
+    """[T, B, C, H, W] F_bev and [T, B, H_t, W_t] Î_t logits of the stored steps."""
     self.beta = beta_start
     self.beta_decay = beta_decay
     self.window_steps = WINDOW_STEPS
@@ -261,6 +269,8 @@ class StudentDistillation(Distillation):
     self.transition.actions = student
     self.transition.privileged_actions = teacher
     self.transition.observations = obs
+    if self.cache_perception:
+      self._keep_perception(self.student.last_output)
     if self.beta <= 0.0:
       executed = student
     else:
@@ -270,6 +280,27 @@ class StudentDistillation(Distillation):
     if callable(told):  # a teacher with state of its own (the pilot's prior)
       told(executed)
     return executed
+
+  def _keep_perception(self, out: StudentOutput | None) -> None:
+    """Copy this step's F_bev and Î_t logits into the slot of the storage step the
+    transition goes to (normal tensors, so the update's graph can read them)."""
+    if out is None or out.bev is None:
+      raise RuntimeError("the student's roll-out step gave no F_bev to keep")
+    if not self.freeze_perception:
+      raise RuntimeError(
+        "cache_perception needs freeze_perception: a learning perception changes "
+        "its features between the roll-out and the update"
+      )
+    steps = self.storage.num_transitions_per_env
+    if self._perception is None or self._perception[0].shape[1] != out.bev.shape[0]:
+      with torch.inference_mode(False):  # the roll-out runs in inference mode
+        self._perception = tuple(
+          torch.zeros(steps, *t.shape, device=t.device, dtype=t.dtype)
+          for t in (out.bev, out.traversability_logits)
+        )
+    bev, trav = self._perception
+    bev[self.storage.step].copy_(out.bev.detach())
+    trav[self.storage.step].copy_(out.traversability_logits.detach())
 
   def use_teacher(self, teacher: nn.Module) -> None:
     """Replace the teacher (the pilot instead of an oracle's actor)."""
@@ -295,7 +326,7 @@ class StudentDistillation(Distillation):
         steps = list(self.storage.generator())
         for start in range(0, len(steps), self.gradient_length):
           window = steps[start : start + self.gradient_length]
-          self._step(self._window_loss(window, totals))
+          self._step(self._window_loss(window, totals, start))
           cnt += len(window)
     finally:
       self.student.in_update = False
@@ -305,19 +336,28 @@ class StudentDistillation(Distillation):
     self.beta *= self.beta_decay
     return {k: v / max(cnt, 1) for k, v in totals.items()}
 
-  def _window_loss(self, window: list, totals: dict[str, float]) -> torch.Tensor:
-    """L_total summed over the steps of one truncated-BPTT window. Everything before
-    the GRU runs once for all the window's samples (it holds no state, and the
-    parameters do not change within a window), so ``window_steps`` steps of
-    samples can go through it in one batch, with the same sums; the GRU then steps
-    through them in order, its state cut for the envs that finished."""
+  def _window_loss(
+    self, window: list, totals: dict[str, float], start: int = 0
+  ) -> torch.Tensor:
+    """L_total summed over the steps of one truncated-BPTT window (stored steps
+    ``start``, ``start + 1``, ...). Everything before the GRU runs once for all the
+    window's samples (it holds no state, and the parameters do not change within a
+    window), so ``window_steps`` steps of samples can go through it in one batch,
+    with the same sums; the GRU then steps through them in order, its state cut
+    for the envs that finished. With ``cache_perception`` the perception's outputs
+    are the roll-out's."""
     steps = len(window)
     k = max(1, self.window_steps)
-    chunks = [window[i : i + k] for i in range(0, steps, k)]
+    cached = self.cache_perception and self._perception is not None
     loss, xs = 0, []
-    for chunk in chunks:
+    for i in range(0, steps, k):
+      chunk = window[i : i + k]
       obs = torch.cat([b.observations for b in chunk], dim=0)
-      x, out = self.student.encode(obs)
+      perception = None
+      if cached:
+        at = slice(start + i, start + i + len(chunk))
+        perception = tuple(t[at].flatten(0, 1) for t in self._perception)
+      x, out = self.student.encode(obs, perception)
       truth = _group(obs, GROUND_TRUTH)
       aux = self.student.policy.auxiliary_losses(
         out,

@@ -93,6 +93,9 @@ class StudentOutput:
   waypoints_forced: WaypointPrediction | None = None
   """The decoder teacher-forced on the ground-truth q_k (only when ``forward`` is
   given them): the input of L_p (eq. 9) and of nothing else."""
+  bev: torch.Tensor | None = None
+  """[B, C, H, W] F_bev of this step (what ``perceive`` gave: a frozen perception's
+  features can be kept from the roll-out for the update)."""
 
 
 @dataclass
@@ -203,18 +206,30 @@ class StudentPolicy(nn.Module):
     out.actions, out.hidden = self.policy(x, hidden)
     return out
 
+  def perceive(self, inp: StudentInput) -> tuple[torch.Tensor, torch.Tensor]:
+    """The perception of a step: (F_bev [B, C, H, W], Î_t logits [B, H_t, W_t]),
+    the BEV encoder and the traversability decoder (eq. 6-7's inputs)."""
+    bev, fine = self.bev.features(inp.points, inp.mask, inp.source)
+    return bev, self.traversability(bev, fine)
+
   def encode(
     self,
     inp: StudentInput,
     teacher_waypoints: torch.Tensor | None = None,
     sample_gate: bool | None = None,
+    perception: tuple[torch.Tensor, torch.Tensor] | None = None,
   ) -> tuple[torch.Tensor, StudentOutput]:
     """Everything of a step before the GRU, which holds the only state: (the GRU's
     input [B, I] = [m_h, S_p, c_t], the step's output with ``actions`` and
     ``hidden`` still None). Samples of several steps can go through it as one
-    batch (the update does: ``focusnav.learning.distillation``)."""
-    bev, fine = self.bev.features(inp.points, inp.mask, inp.source)
-    trav = self.traversability(bev, fine)
+    batch (the update does: ``focusnav.learning.distillation``).
+
+    Args:
+      perception: ``perceive``'s (F_bev, Î_t logits) of these samples, computed
+        before with the same parameters (a frozen perception's, kept from the
+        roll-out); None computes them from the cloud.
+    """
+    bev, trav = perception if perception is not None else self.perceive(inp)
     tokens = self.tokens(bev)
     pred = gate = gate_logits = attention = forced = None
     if self.waypoint_predictor is not None and self.wgsca is not None:
@@ -236,7 +251,7 @@ class StudentPolicy(nn.Module):
       m_h = self.flatten(tokens)
     x = torch.cat([m_h, inp.proprio, inp.command], dim=-1)
     return x, StudentOutput(
-      None, None, trav, pred, gate, gate_logits, attention, forced
+      None, None, trav, pred, gate, gate_logits, attention, forced, bev
     )
 
   @torch.no_grad()
