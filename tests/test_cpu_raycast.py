@@ -5,9 +5,16 @@ import math
 import mujoco
 import numpy as np
 import pytest
+from tessellation_check import check_tessellated_cast
 
 from focusnav.sim import ray_primitives as rp
-from focusnav.sim.cpu_raycast import CpuRayCaster, StaticWorld, hfield_triangles
+from focusnav.sim.cpu_raycast import (
+  CpuRayCaster,
+  StaticWorld,
+  cylinder_sides,
+  cylinder_triangles,
+  hfield_triangles,
+)
 
 SCENE = """
 <mujoco>
@@ -279,3 +286,86 @@ def test_a_world_with_an_unsupported_static_geom_is_refused():
   mujoco.mj_kinematics(m, d)
   with pytest.raises(ValueError, match="does not support"):
     StaticWorld(m, d, (0,))
+
+
+# -- tessellated cylinders ---------------------------------------------------------
+
+
+def test_cylinder_sides_keep_the_sagitta_within_the_tolerance():
+  # r = 0.3 m, 2 mm: acos(1 - 0.002 / 0.3) = 0.11556, pi / 0.11556 = 27.19 -> 28.
+  assert cylinder_sides(0.3, 2e-3) == 28
+  for r in (0.05, 0.15, 0.3, 1.0):
+    n = cylinder_sides(r, 2e-3)
+    assert r * (1 - math.cos(math.pi / n)) <= 2e-3
+    assert n == 8 or r * (1 - math.cos(math.pi / (n - 1))) > 2e-3
+  assert cylinder_sides(1e-3, 2e-3) == 8
+  with pytest.raises(ValueError, match="curved_tolerance"):
+    cylinder_sides(0.3, 0.0)
+
+
+def test_cylinder_triangles_are_an_inscribed_closed_prism():
+  rot = np.eye(3)
+  verts, faces = cylinder_triangles(0.3, 0.8, np.array([1.0, 2.0, 0.8]), rot, 2e-3)
+  n = 28
+  assert verts.shape == (2 * n + 2, 3) and faces.shape == (4 * n, 3)
+  ring = np.hypot(verts[: 2 * n, 0] - 1.0, verts[: 2 * n, 1] - 2.0)
+  np.testing.assert_allclose(ring, 0.3, atol=1e-12)  # vertices on the surface
+  assert set(np.round(verts[:, 2], 12)) == {0.0, 1.6}
+  # Closed: every edge is shared by exactly two faces.
+  edges = np.sort(
+    np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]]), 1
+  )
+  _, counts = np.unique(edges, axis=0, return_counts=True)
+  assert (counts == 2).all()
+  # Outward normals: the sides' point away from the axis, the caps' along z.
+  a, b, c = (verts[faces[:, k]] for k in range(3))
+  normal = np.cross(b - a, c - a)
+  centre = (a + b + c) / 3 - [1.0, 2.0, 0.8]
+  assert ((normal * centre).sum(1) > 0).all()
+
+
+def test_a_ray_at_a_tessellated_pillar_lands_within_the_tolerance(scene):
+  m, d = scene
+  tol = 2e-3
+  world = StaticWorld(m, d, GROUPS, curved_tolerance=tol)
+  exact = StaticWorld(m, d, GROUPS)
+  assert world.num_triangles > exact.num_triangles
+  pillar = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "pillar")
+  assert "proxy" in world._owner and pillar not in world._owner["proxy"]
+  # Rays from (0, 0, 0.5) at the pillar (r = 0.3 at (0, 2.5)), fanned +-5 deg.
+  az = np.radians(np.linspace(-5, 5, 101)) + np.pi / 2
+  dirs = np.stack([np.cos(az), np.sin(az), np.zeros_like(az)], 1)
+  origin = np.array([0.0, 0.0, 0.5])
+  t, g = world.cast(origin, dirs, 30.0)
+  t0, g0 = exact.cast(origin, dirs, 30.0)
+  assert (g == pillar).all() and (g0 == pillar).all()
+  assert (t >= t0 - 1e-6).all() and (t - t0).max() <= tol / math.cos(math.radians(40))
+  # Head on, the prism's face sits at most the sagitta behind the surface.
+  assert t[50] - t0[50] <= tol and t0[50] == pytest.approx(2.2, abs=1e-9)
+
+
+@pytest.mark.parametrize("seed", [1, 2])
+def test_tessellated_world_matches_multiray_within_the_tolerance(scene, seed):
+  """Rays from above and grazing ones between the pillars: everything but the
+  cylinders exact, the cylinders within the tolerance (``check_tessellated_cast``)."""
+  m, d = scene
+  tol = 2e-3
+  world = StaticWorld(m, d, GROUPS, curved_tolerance=tol)
+  caster = CpuRayCaster(m, GROUPS, static_world=world)
+  if seed == 1:
+    origin, dirs = np.array([0.1, 0.2, 2.5]), sphere_rays(20000, 1)
+    dirs = dirs[dirs[:, 2] < 0.2]
+  else:
+    rng = np.random.default_rng(2)
+    az = rng.uniform(0, 2 * np.pi, 20000)
+    el = rng.uniform(-0.15, 0.05, 20000)
+    dirs = np.stack([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)], 1)
+    origin = np.array([-1.2, -1.0, 0.45])
+  xmat = d.geom_xmat.reshape(-1, 3, 3)
+  ours, ours_geom = caster.cast_env(origin, dirs, d.geom_xpos, xmat, 30.0)
+  ref, ref_geom = multiray(m, d, origin, dirs, GROUPS, -1, 30.0)
+  on_cylinders, missed = check_tessellated_cast(
+    m, d, origin, dirs, ours, ours_geom, ref, ref_geom, tol
+  )
+  assert on_cylinders > 200
+  assert missed <= 0.02 * on_cylinders

@@ -136,3 +136,65 @@ def test_a_rerun_keeps_the_kickstart_flag(tmp_path, fake_stages):
   )
   with pytest.raises(ValueError, match="with --kickstart None, not pilot"):
     run_pipeline(PipelineConfig(out=str(tmp_path), kickstart="pilot", device="cpu"))
+
+
+def test_the_students_cpu_preset_learns_from_the_pilot_and_the_committed_perception(
+  fake_stages, tmp_path, monkeypatch
+):
+  """No teacher, dataset or pretraining stage: three seeds of each method distilled
+  from the pilot with the committed walking perception, frozen; the pilot is the
+  evaluation's reference row."""
+  calls, _ = fake_stages
+  p = pipeline.PRESETS["students-cpu"]
+  assert (p.teacher, p.freeze_perception, p.training_seeds, p.eval_seeds) == (
+    "pilot",
+    True,
+    3,
+    3,
+  )
+  assert p.episodes >= 30 and p.reference == "paper"
+  seen = {}
+
+  def distill(p, out, cfg, method, teacher, init, b, d, k=0):
+    seen[(method, k)] = (teacher, init)
+    calls.append(f"distill_{method}_seed{k}")
+    return {"checkpoint": f"{method}{k}.pt"}
+
+  def evaluate(p, out, cfg, policies, b, d):
+    seen["policies"] = policies
+    calls.append("evaluate")
+    return {"folder": "E", "report": "E/report.html"}
+
+  monkeypatch.setattr(pipeline, "_distill", distill)
+  monkeypatch.setattr(pipeline, "_evaluate", evaluate)
+  cfg = PipelineConfig(
+    preset="students-cpu", out=str(tmp_path), methods=("gallant",), device="cpu"
+  )
+  run_pipeline(cfg)
+  assert calls == [*(f"distill_gallant_seed{k}" for k in range(3)), "evaluate"]
+  assert seen[("gallant", 2)] == ("pilot", p.init)
+  assert seen["policies"] == {
+    "pilot": ["pilot"],
+    "gallant": [f"gallant{k}.pt" for k in range(3)],
+  }
+  with pytest.raises(ValueError, match="--init None, not other.pt"):
+    run_pipeline(dataclasses.replace(cfg, init="other.pt"))
+  with pytest.raises(FileNotFoundError, match="missing.pt is not there"):
+    run_pipeline(dataclasses.replace(cfg, out=str(tmp_path / "b"), init="missing.pt"))
+
+
+def test_a_distill_stage_passes_the_presets_schedule(tmp_path, monkeypatch):
+  import focusnav.workflows.distill as distill
+
+  seen = []
+  monkeypatch.setattr(distill, "run_distill", lambda task, cfg: seen.append(cfg))
+  monkeypatch.setattr(pipeline, "_last_checkpoint", lambda root: (None, 0))
+  p = pipeline.PRESETS["students-cpu"]
+  cfg = PipelineConfig(preset="students-cpu", out=str(tmp_path), device="cpu")
+  pipeline._distill(p, tmp_path, cfg, "pgca", "pilot", p.init, "mujoco-c", "cpu", 2)
+  (d,) = seen
+  assert (d.teacher, d.method, d.seed, d.iterations) == ("pilot", "pgca", 2, 1500)
+  assert (d.beta_start, d.beta_decay, d.num_learning_epochs) == (1.0, 0.997, 4)
+  assert d.freeze_perception and d.init == p.init and d.resume is None
+  assert d.log_root == str(tmp_path / "distill" / "pgca" / "seed2")
+  assert d.env.scene.num_envs == 16

@@ -1,6 +1,9 @@
 """The student's LiDAR and depth on the MuJoCo C backend's CPU casting path against
 MuJoCo Warp's kernel and ``mujoco.mj_multiRay``, on the rough world: flat, forest,
-stairs, slopes (meshes), gaps, heightfield rough ground, moving obstacles, own geoms."""
+stairs, slopes (meshes), gaps, heightfield rough ground, moving obstacles, own geoms.
+The CPU path casts the static pillars as prisms within ``CURVED_TOLERANCE`` of their
+surface: rays that meet one first are held to that (``tessellation_check``), every
+other ray to 1e-4 m."""
 
 from dataclasses import replace
 
@@ -12,10 +15,12 @@ import torch
 import warp as wp
 from mjlab.envs import ManagerBasedRlEnv
 from mjlab.tasks.registry import load_env_cfg
+from tessellation_check import check_tessellated_cast
 
 from focusnav.sensors.lidar_pattern import Mid360PatternCfg
 from focusnav.sensors.noise import exact
 from focusnav.sensors.student_sensors import LidarSensorCfg
+from focusnav.sim.cpu_raycast import CURVED_TOLERANCE
 from focusnav.sim.mujoco_c.sensing import embree_available
 from focusnav.tasks.nav import STUDENT_ROUGH
 from focusnav.tasks.nav.env_cfgs import DEPTH_SENSOR, LIDAR_SENSOR
@@ -97,9 +102,10 @@ def test_c_path_is_taken_for_both_student_sensors(rough_c):
   assert not casting.takes(rough_c.scene["foot_height_scan"])
 
 
-def multiray(env, sensor, i: int) -> np.ndarray:
+def multiray(env, sensor, i: int, full: bool = False):
   """Env ``i``'s prepared rays of ``sensor`` through ``mujoco.mj_multiRay`` on a plain
-  MuJoCo copy of its state: distances [N], -1 on a miss or beyond the range."""
+  MuJoCo copy of its state: distances [N], -1 on a miss or beyond the range (with
+  ``full``: also the geoms [N], the data, the origin [3] and the directions [N, 3])."""
   m = env.sim.mj_model
   d = mujoco.MjData(m)
   d.qpos[:] = env.sim.data.qpos[i].numpy()
@@ -118,27 +124,43 @@ def multiray(env, sensor, i: int) -> np.ndarray:
     geomid, dist, None, n, sensor.cfg.max_distance,
   )  # fmt: skip
   # mj_multiRay's cutoff drops geoms beyond it, not hits: mask as the sensors do.
-  dist[(geomid < 0) | (dist > sensor.cfg.max_distance)] = -1.0
-  return dist
+  miss = (geomid < 0) | (dist > sensor.cfg.max_distance)
+  dist[miss] = -1.0
+  geomid[miss] = -1
+  return (dist, geomid, d, pnt, vec) if full else dist
+
+
+def on_static_cylinders(env, geomid: np.ndarray) -> np.ndarray:
+  """[N] bool: the ray's exact first hit is a static cylinder (a pillar)."""
+  m = env.sim.mj_model
+  body = m.geom_bodyid
+  static = (m.body_weldid[body] == 0) & (m.body_mocapid[body] < 0)
+  cyl = static & (m.geom_type == mujoco.mjtGeom.mjGEOM_CYLINDER)
+  return (geomid >= 0) & cyl[np.maximum(geomid, 0)]
 
 
 @pytest.mark.parametrize("moving_in_view", [False, True])
 def test_ranges_equal_mj_multiray_on_every_sub_terrain(rough_c, moving_in_view):
-  """Every ray of every env: the same hit or miss as ``mj_multiRay``, and the same
-  range to 1e-4 m (flat, forest, stairs, slopes, gaps, rough heightfield; with a
-  moving obstacle in front of each robot; the robot's own geoms for lidar_self)."""
+  """Every ray of every env against ``mj_multiRay`` (flat, forest, stairs, slopes,
+  gaps, rough heightfield; with a moving obstacle in front of each robot; the
+  robot's own geoms for lidar_self): the same hit or miss and the same range to
+  1e-4 m, the pillars within the tessellation's tolerance."""
   env = rough_c
   ours, _, geoms = cast_both(env, moving_in_view)
   m = env.sim.mj_model
+  pillar_rays = missed = 0
   for name in SENSORS:
     s = env.scene[name]
     for i in range(env.num_envs):
-      ref = multiray(env, s, i)
+      ref, ref_geom, d, pnt, vec = multiray(env, s, i, full=True)
       mine = ours[name][i].double().numpy()
-      assert ((mine >= 0) == (ref >= 0)).all(), (name, i)
+      mine_geom = geoms[name][i].numpy()
       assert (ref >= 0).mean() > 0.3, (name, i)
-      hit = ref >= 0
-      np.testing.assert_allclose(mine[hit], ref[hit], atol=1e-4, err_msg=name)
+      n, k = check_tessellated_cast(
+        m, d, pnt, vec, mine, mine_geom, ref, ref_geom, CURVED_TOLERANCE
+      )
+      pillar_rays, missed = pillar_rays + n, missed + k
+  assert pillar_rays > 1000 and missed <= 0.01 * pillar_rays
   hit_types = set(m.geom_type[geoms[LIDAR_SENSOR][geoms[LIDAR_SENSOR] >= 0]].tolist())
   T = mujoco.mjtGeom
   assert {T.mjGEOM_BOX, T.mjGEOM_MESH, T.mjGEOM_HFIELD, T.mjGEOM_CYLINDER} <= hit_types
@@ -151,33 +173,44 @@ def test_ranges_equal_mj_multiray_on_every_sub_terrain(rough_c, moving_in_view):
 
 
 def test_ranges_equal_warp_where_warp_agrees_with_mj_multiray(rough_c):
-  """The two paths agree on all but a few rays in ten thousand; on each ray where
-  they differ, ``mj_multiRay`` sides with the CPU path (MuJoCo Warp's float32
-  cylinder test misses some rays that graze pillars)."""
+  """Off the pillars (which the CPU path tessellates, tested above), the two paths
+  agree on all but a few rays in ten thousand; on each ray where they differ,
+  ``mj_multiRay`` sides with the CPU path."""
   env = rough_c
   ours, theirs, _ = cast_both(env, moving_in_view=True)
   for name in SENSORS:
     s = env.scene[name]
     a, b = ours[name], theirs[name]
-    differ = ((a >= 0) != (b >= 0)) | ((a - b).abs() > 1e-4)
+    refs = [multiray(env, s, i, full=True) for i in range(env.num_envs)]
+    pillar = torch.from_numpy(np.stack([on_static_cylinders(env, r[1]) for r in refs]))
+    differ = (((a >= 0) != (b >= 0)) | ((a - b).abs() > 1e-4)) & ~pillar
     assert float(differ.float().mean()) < 1e-3, name
     for i in torch.unique(differ.nonzero()[:, 0]).tolist():
-      ref = torch.from_numpy(multiray(env, s, i)).float()
+      ref = torch.from_numpy(refs[i][0]).float()
       rows = differ[i]
       assert torch.allclose(a[i][rows], ref[rows], atol=1e-4), (name, i)
 
 
 def test_clouds_and_depth_equal_warp_for_the_same_rays(rough_c):
   """The sensors' post-processing on the two paths' ranges: the voxel cloud and the
-  depth image agree."""
+  depth image agree. The rays whose exact first hit is a pillar, which the CPU path
+  meets on its tessellation (held to the tolerance above), are left out of both."""
   env = rough_c
   ours, theirs, _ = cast_both(env)
+  pillar = {}
+  for name in (LIDAR_SENSOR, DEPTH_SENSOR):
+    s = env.scene[name]
+    rows = [on_static_cylinders(env, multiray(env, s, i, full=True)[1])
+            for i in range(env.num_envs)]  # fmt: skip
+    pillar[name] = torch.from_numpy(np.stack(rows))
+  assert pillar[LIDAR_SENSOR].any()
   out = {}
   for label, ranges in (("c", ours), ("warp", theirs)):
     for name in (LIDAR_SENSOR, DEPTH_SENSOR):
       s = env.scene[name]
       s._due[:] = True
-      wp.to_torch(s._ray_dist).copy_(ranges[name])
+      kept = ranges[name].masked_fill(pillar[name], -1.0)
+      wp.to_torch(s._ray_dist).copy_(kept)
       s.postprocess_rays()
     lidar = env.scene[LIDAR_SENSOR].data
     out[label] = (

@@ -91,6 +91,35 @@ def _cpu_cast_rate(env, repeats: int) -> float | None:
   return rate(cast, rays, repeats)
 
 
+def _tessellation_rates(env, repeats: int) -> dict | None:
+  """The CPU path's rays/s with the static cylinders tessellated (the default) and
+  exact (through the proxies), in alternating windows of ``repeats`` casts; None if
+  the sensors are not cast on the CPU."""
+  import statistics
+
+  casting = getattr(env.sim, "_casting", None)
+  if casting is None or not all(casting.takes(s) for s in _student_sensors(env)):
+    return None
+  tolerance = casting.curved_tolerance
+  rates: dict[str, list[float]] = {"tessellated": [], "exact": []}
+  try:
+    for _ in range(3):
+      for way, tol in (("tessellated", tolerance), ("exact", None)):
+        casting.curved_tolerance = tol
+        casting._casters.clear()  # rebuilt for this tolerance (worlds are kept)
+        rates[way].append(_cpu_cast_rate(env, repeats))
+  finally:
+    casting.curved_tolerance = tolerance
+    casting._casters.clear()
+  tess, exact = (statistics.median(rates[k]) for k in ("tessellated", "exact"))
+  return {
+    "curved_tolerance_m": tolerance,
+    "tessellated_rays_per_s": round(tess),
+    "exact_rays_per_s": round(exact),
+    "tessellated_over_exact": round(tess / exact, 3),
+  }
+
+
 def _multiray_rate(env, num_envs: int) -> float:
   """The same rays, env by env, through ``mujoco.mj_multiRay`` (one core)."""
   import mujoco
@@ -195,6 +224,7 @@ def _one_count(cfg: SensorBenchConfig, n: int, device: str) -> dict:
       on_warp.env.step(on_warp.action)
   warp_rays = _warp_cast_rate(student.env, cfg.cast_repeats)
   cpu_rays = _cpu_cast_rate(student.env, cfg.cast_repeats)
+  tessellation = _tessellation_rates(student.env, cfg.cast_repeats)
   multiray = _multiray_rate(student.env, cfg.multiray_envs)
   rays = sum(s.num_rays for s in _student_sensors(student.env)) * n
   for _ in range(cfg.rounds):
@@ -207,6 +237,7 @@ def _one_count(cfg: SensorBenchConfig, n: int, device: str) -> dict:
     "sensor_path": "cpu-workers" if cpu_rays is not None else "warp",
     "warp_rays_per_s": round(warp_rays),
     "cpu_rays_per_s": None if cpu_rays is None else round(cpu_rays),
+    "cpu_pillars": tessellation,
     "mj_multiray_rays_per_s": round(multiray),
     "rays_per_cast": rays,
     "student_env_steps_per_s": round(student.median, 1),

@@ -14,6 +14,13 @@ core; MuJoCo Warp's BVH path runs on one core. Here the world is split in two:
   the first hit so far, and every proxy face met has its geom intersected exactly
   (``focusnav.sim.ray_primitives``): the result is the exact first hit, not a
   tessellation's. Static planes are tested exactly.
+- **Or tessellated.** With a ``curved_tolerance``, static cylinders (the pillars)
+  go into the first BVH as triangles instead: a prism inscribed in the cylinder,
+  with as many sides as keep every point of the surface within the tolerance of the
+  true one. A ray then meets a pillar at most ``tol / cos(incidence)`` past the
+  exact hit, and only a ray within ``tol`` of grazing can miss one it touches; the
+  proxies' march (numpy, holding the GIL between traces) is left for spheres and
+  capsules. The student env casts this way (``CURVED_TOLERANCE``).
 - **What moves** (mocap obstacles, the robot's own geoms when self-occlusion is on) is
   tested exactly per env at the env's current geom poses, after a bounding-sphere cull.
 
@@ -48,6 +55,10 @@ MARCH_STEP = 1.0e-4
 
 MAX_MARCHES = 32
 """Traces per ray through nested proxies before the best hit so far is taken."""
+
+CURVED_TOLERANCE = 2.0e-3
+"""Largest distance [m] between a tessellated cylinder's triangles and its surface,
+for the student's sensors (a LiDAR's range noise is about 2 cm)."""
 
 _T = mujoco.mjtGeom
 _BOX_CORNERS = np.array(
@@ -98,6 +109,42 @@ def box_triangles(
   """Vertices [8, 3] (world) and faces [12, 3] of a posed box."""
   verts = pos + (_BOX_CORNERS * half) @ rot.T
   return verts, _BOX_FACES
+
+
+def cylinder_sides(radius: float, tolerance: float) -> int:
+  """Sides of the prism inscribed in a cylinder of ``radius`` whose faces stay within
+  ``tolerance`` of its surface: the sagitta r (1 - cos(pi / n)) <= tolerance (at
+  least 8)."""
+  if tolerance <= 0:
+    raise ValueError(f"curved_tolerance must be > 0, got {tolerance}")
+  if tolerance >= radius:
+    return 8
+  return max(8, int(np.ceil(np.pi / np.arccos(1.0 - tolerance / radius))))
+
+
+def cylinder_triangles(
+  radius: float, half_height: float, pos: np.ndarray, rot: np.ndarray, tolerance: float
+) -> tuple[np.ndarray, np.ndarray]:
+  """A posed cylinder (local z axis) as an inscribed n-sided prism with its two caps
+  (fans around their centres): vertices [2n + 2, 3] (world) and faces [4n, 3]."""
+  n = cylinder_sides(radius, tolerance)
+  a = 2.0 * np.pi * np.arange(n) / n
+  ring = np.stack([radius * np.cos(a), radius * np.sin(a)], axis=1)
+  bottom = np.concatenate([ring, np.full((n, 1), -half_height)], axis=1)
+  top = np.concatenate([ring, np.full((n, 1), half_height)], axis=1)
+  centres = np.array([[0.0, 0.0, -half_height], [0.0, 0.0, half_height]])
+  verts = np.concatenate([bottom, top, centres])
+  k = np.arange(n)
+  k1 = (k + 1) % n
+  faces = np.concatenate(
+    [
+      np.stack([k, k1, n + k1], 1),  # sides
+      np.stack([k, n + k1, n + k], 1),
+      np.stack([np.full(n, 2 * n), k1, k], 1),  # bottom cap
+      np.stack([np.full(n, 2 * n + 1), n + k, n + k1], 1),  # top cap
+    ]
+  )
+  return pos + verts @ rot.T, faces.astype(np.int64)
 
 
 def hfield_triangles(
@@ -191,9 +238,17 @@ class StaticWorld:
     m: The model.
     d: Data after ``mj_kinematics`` (static geom poses).
     groups: Geom groups the rays see.
+    curved_tolerance: Tessellate static cylinders to this surface error [m] (None:
+      exact, through the proxies).
   """
 
-  def __init__(self, m: mujoco.MjModel, d: mujoco.MjData, groups: tuple[int, ...]):
+  def __init__(
+    self,
+    m: mujoco.MjModel,
+    d: mujoco.MjData,
+    groups: tuple[int, ...],
+    curved_tolerance: float | None = None,
+  ):
     from embreex import rtcore_scene
     from embreex.mesh_construction import TriangleMesh
 
@@ -210,6 +265,9 @@ class StaticWorld:
         v, f = mesh_triangles(m, m.geom_dataid[g], pos, rot)
       elif kind == _T.mjGEOM_HFIELD:
         v, f = hfield_triangles(m, m.geom_dataid[g], pos, rot)
+      elif kind == _T.mjGEOM_CYLINDER and curved_tolerance is not None:
+        r, h = m.geom_size[g, :2]
+        v, f = cylinder_triangles(float(r), float(h), pos, rot, curved_tolerance)
       elif kind in (_T.mjGEOM_CYLINDER, _T.mjGEOM_SPHERE, _T.mjGEOM_CAPSULE):
         v, f = box_triangles(proxy_half_extent(kind, m.geom_size[g]), pos, rot)
         part = "proxy"
@@ -225,6 +283,8 @@ class StaticWorld:
       faces.append(f + sum(x.shape[0] for x in verts))
       verts.append(v)
       owner.append(np.full(f.shape[0], g, dtype=np.int64))
+    self.curved_tolerance = curved_tolerance
+    """Surface error of the tessellated cylinders [m]; None: every geom exact."""
     self.pose = (d.geom_xpos.copy(), d.geom_xmat.reshape(-1, 3, 3).copy())
     """Static geom poses (world) for the exact tests of proxies and planes."""
     self.exact = _Exact.of(m, np.asarray(exact, dtype=np.int64))

@@ -52,6 +52,23 @@ class PipelinePreset:
   """What is known of the time it takes."""
   kick: KickstartCfg = field(default_factory=KickstartCfg)
   """The teacher's kickstart schedule, used with ``--kickstart``."""
+  teacher: Literal["ppo", "pilot"] = "ppo"
+  """``ppo``: the teacher stage trains GuideOracle (``teacher_task``); ``pilot``: no
+  teacher stage, the students learn from the pilot, which is then the evaluation's
+  reference row."""
+  init: str | None = None
+  """A ``focusnav pretrain`` checkpoint the students start from: the dataset and
+  pretraining stages are skipped (``PipelineConfig.init`` overrides it)."""
+  freeze_perception: bool = False
+  """The students' BEV encoder and traversability decoder stay at ``init``'s."""
+  distill_epochs: int = 1
+  """Passes of the update over each roll-out (``distill --num-learning-epochs``)."""
+  beta_start: float = 0.5
+  beta_decay: float = 0.95
+  """DAgger's mixing schedule (``distill --beta-start / --beta-decay``)."""
+  distill_save_interval: int = 50
+  reference: Literal["none", "paper"] = "none"
+  """Put the paper's Table 1 beside the evaluation's."""
 
 
 PRESETS: dict[str, PipelinePreset] = {
@@ -91,6 +108,34 @@ PRESETS: dict[str, PipelinePreset] = {
       "of each method and the evaluation, on 2 CPU cores (the teacher does not walk)"
     ),
   ),
+  "students-cpu": PipelinePreset(
+    teacher_task="",
+    teacher_envs=0,
+    teacher_iterations=0,
+    dataset_frames=(0, 0, 0),
+    dataset_envs=0,
+    pretrain_steps=0,
+    distill_envs=16,
+    distill_iterations=1500,
+    scenarios=TABLE1_SCENARIOS,
+    episodes=30,
+    eval_envs=15,
+    training_seeds=3,
+    eval_seeds=3,
+    teacher="pilot",
+    init="results/pretrain/walk/both_skip/checkpoint.pt",
+    freeze_perception=True,
+    distill_epochs=4,
+    beta_start=1.0,
+    beta_decay=0.997,
+    distill_save_interval=25,
+    reference="paper",
+    expected_hours=(
+      "about 2 h 15 min per student on 2 CPU cores (5.3 s an iteration), 12 "
+      "students, then about 1 h 30 min of evaluation: it spans sessions, and each "
+      "rerun continues where the last stopped"
+    ),
+  ),
   "paper": PipelinePreset(
     teacher_task="FocusNav-Oracle-Rough-Unitree-G1",
     teacher_envs=4096,
@@ -121,7 +166,7 @@ PRESETS: dict[str, PipelinePreset] = {
 class PipelineConfig:
   """The whole pipeline from teacher to evaluated students, resumable by stage."""
 
-  preset: Literal["smoke", "cpu", "paper"] = "smoke"
+  preset: Literal["smoke", "cpu", "students-cpu", "paper"] = "smoke"
   out: str = "runs/pipeline"
   """Run folder: teacher/, dataset/, pretrain/, distill/<method>/, evaluate/,
   pipeline.json."""
@@ -134,6 +179,9 @@ class PipelineConfig:
   kickstart: str | None = None
   """``pilot``: the teacher is kickstarted from the pilot (``focusnav train
   --kickstart``, with the preset's schedule)."""
+  init: str | None = None
+  """A ``focusnav pretrain`` checkpoint for the students instead of the preset's
+  dataset and pretraining stages (or its ``init``)."""
 
 
 def _load_state(out: Path, cfg: PipelineConfig) -> dict:
@@ -150,6 +198,12 @@ def _load_state(out: Path, cfg: PipelineConfig) -> dict:
       raise ValueError(
         f"{out} holds a pipeline with --kickstart {held}, not {cfg.kickstart}; "
         "use the same flag or another --out"
+      )
+    held = state.get("config", {}).get("init")
+    if held != cfg.init:
+      raise ValueError(
+        f"{out} holds a pipeline with --init {held}, not {cfg.init}; use the same "
+        "flag or another --out"
       )
     return state
   return {"preset": cfg.preset, "config": asdict(cfg), "stages": {}}
@@ -278,6 +332,11 @@ def _distill(
     method=method,
     init=init,
     iterations=target - it,
+    beta_start=p.beta_start,
+    beta_decay=p.beta_decay,
+    num_learning_epochs=p.distill_epochs,
+    freeze_perception=p.freeze_perception,
+    save_interval=p.distill_save_interval,
     log_root=str(root),
     resume=str(last) if last else None,
     smoke=p.smoke and last is None,
@@ -306,6 +365,7 @@ def _evaluate(
       num_rows=p.num_rows,
       goal_distance=p.goal_distance,
       out=str(out / "evaluate"),
+      reference=p.reference,
       record_cloud=False,
       backend=backend,
       device=device,
@@ -347,13 +407,25 @@ def run_pipeline(cfg: PipelineConfig) -> dict:
     _save_state(out, state)
     return stages[name]
 
+  init = cfg.init or p.init
+  if init is not None and not Path(init).is_file():
+    raise FileNotFoundError(
+      f"the students' pretrained perception {init} is not there: run from the "
+      "repository's root (it is committed under results/) or pass --init"
+    )
   print(f"[pipeline] preset {cfg.preset} -> {out} ({p.expected_hours})")
-  teacher = stage("teacher", lambda: _teacher(p, out, cfg, backend, device))[
-    "checkpoint"
-  ]
-  stage("dataset", lambda: _dataset(p, out, cfg, backend, device))
-  init = stage("pretrain", lambda: _pretrain(p, out, cfg, device))["checkpoint"]
-  policies = {"oracle": [teacher]}
+  if p.teacher == "pilot":
+    from focusnav.locomotion.teacher import PILOT_TEACHER
+
+    teacher, policies = PILOT_TEACHER, {"pilot": [PILOT_TEACHER]}
+  else:
+    teacher = stage("teacher", lambda: _teacher(p, out, cfg, backend, device))[
+      "checkpoint"
+    ]
+    policies = {"oracle": [teacher]}
+  if init is None:
+    stage("dataset", lambda: _dataset(p, out, cfg, backend, device))
+    init = stage("pretrain", lambda: _pretrain(p, out, cfg, device))["checkpoint"]
   for m in cfg.methods:
     policies[m] = []
     for k in range(p.training_seeds):

@@ -3,7 +3,8 @@
 On a CPU, MuJoCo Warp casts every ray sensor on one core. Sensors whose rays share
 one origin per env (``shared_origin = True``: the LiDAR and the depth camera) are cast
 here instead, through ``focusnav.sim.cpu_raycast.CpuRayCaster`` (Embree for the
-static world, exact tests for what moves), env by env on the backend's workers, at the
+static world, its pillars tessellated to ``CURVED_TOLERANCE``; exact tests for
+what moves), env by env on the backend's workers, at the
 geom poses the storage holds after ``forward`` (the poses MuJoCo Warp's kernel would
 read). The results go into the sensor's own ``_ray_dist`` / ``_ray_geomid`` buffers, so
 the sensor's post-processing (noise, frames, clouds) is the same code on both paths.
@@ -22,6 +23,7 @@ import mujoco
 import numpy as np
 import warp as wp
 
+from focusnav.sim.cpu_raycast import CURVED_TOLERANCE
 from focusnav.sim.mujoco_c.fields import GEOMETRY_FIELDS
 
 
@@ -42,10 +44,15 @@ class SensorCasting:
     self._casters: dict[int, object] = {}
     """id(sensor) -> CpuRayCaster, or None where the sensor stays on Warp."""
     self._worlds: dict[tuple[int, ...], object] = {}
-    """geom groups -> StaticWorld (shared by sensors that see the same groups)."""
+    """(geom groups..., curved tolerance) -> StaticWorld (shared by sensors that see
+    the same groups)."""
 
   enabled: bool = True
   """False sends every sensor to MuJoCo Warp (benchmarks compare the two paths)."""
+
+  curved_tolerance: float | None = CURVED_TOLERANCE
+  """Surface error of the tessellated static cylinders [m]; None casts them exactly
+  (through the proxies; benchmarks compare the two)."""
 
   def takes(self, sensor) -> bool:
     """Whether ``sensor`` is cast here (else MuJoCo Warp casts it)."""
@@ -77,11 +84,12 @@ class SensorCasting:
     if (exclude != bodyexclude).any():
       return self._decline(name, "its rays exclude different bodies")
     try:
-      world = self._worlds.get(groups)
+      key = (*groups, self.curved_tolerance)
+      world = self._worlds.get(key)
       if world is None:
         d = mujoco.MjData(m)
         mujoco.mj_kinematics(m, d)
-        world = self._worlds[groups] = StaticWorld(m, d, groups)
+        world = self._worlds[key] = StaticWorld(m, d, groups, self.curved_tolerance)
       return CpuRayCaster(m, groups, bodyexclude, static_world=world)
     except ValueError as err:
       return self._decline(name, str(err))
