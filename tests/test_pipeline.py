@@ -198,3 +198,6 @@ def test_a_distill_stage_passes_the_presets_schedule(tmp_path, monkeypatch):
   assert d.freeze_perception and d.init == p.init and d.resume is None
   assert d.log_root == str(tmp_path / "distill" / "pgca" / "seed2")
   assert d.env.scene.num_envs == 16
+  # The task's own terrain, as a plain ``focusnav distill`` run has it.
+  assert d.env.scene.terrain.terrain_generator.num_rows == 10
+  assert d.env.scene.terrain.max_init_terrain_level == 4

@@ -67,6 +67,10 @@ class PipelinePreset:
   beta_decay: float = 0.95
   """DAgger's mixing schedule (``distill --beta-start / --beta-decay``)."""
   distill_save_interval: int = 50
+  distill_task_terrain: bool = False
+  """Distil on the student task's own terrain (its 10 curriculum rows, envs starting
+  at level 4 or below, as ``focusnav distill`` does) instead of ``num_rows`` rows all
+  in use."""
   reference: Literal["none", "paper"] = "none"
   """Put the paper's Table 1 beside the evaluation's."""
 
@@ -129,6 +133,7 @@ PRESETS: dict[str, PipelinePreset] = {
     beta_start=1.0,
     beta_decay=0.997,
     distill_save_interval=25,
+    distill_task_terrain=True,
     reference="paper",
     expected_hours=(
       "about 2 h 15 min per student on 2 CPU cores (5.3 s an iteration), 12 "
@@ -325,7 +330,14 @@ def _distill(
   target = 2 if p.smoke else p.distill_iterations
   if last is not None and it >= target:
     return {"checkpoint": str(last), "iterations": it}
-  env = student_task_cfg(p.distill_envs, backend, p.num_rows)
+  if p.distill_task_terrain:
+    from mjlab.tasks.registry import load_env_cfg
+
+    env = load_env_cfg(STUDENT_ROUGH)
+    env.scene.num_envs = p.distill_envs
+    env.sim.backend = backend
+  else:
+    env = student_task_cfg(p.distill_envs, backend, p.num_rows)
   dcfg = DistillConfig(
     env=env,
     teacher=teacher,
