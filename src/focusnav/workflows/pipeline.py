@@ -137,8 +137,9 @@ PRESETS: dict[str, PipelinePreset] = {
     reference="paper",
     expected_hours=(
       "about 2 h 15 min per student on 2 CPU cores (5.3 s an iteration), 12 "
-      "students, then about 1 h 30 min of evaluation: it spans sessions, and each "
-      "rerun continues where the last stopped"
+      "students, then the evaluation of 13 policies x 360 episodes (4 h or more, "
+      "not yet measured at this size): it spans sessions, and each rerun "
+      "continues where the last stopped"
     ),
   ),
   "paper": PipelinePreset(
