@@ -401,3 +401,30 @@ def test_kept_perception_is_refused_for_a_learning_perception():
   alg.cache_perception = True
   with pytest.raises(RuntimeError, match="freeze_perception"):
     alg.act(obs)
+
+
+def test_the_student_task_gives_the_student_only_onboard_terms():
+  """The observation the student model is built on and reads: the student group of
+  the student task, whose terms are S_p (IMU and encoders, no base velocity, no gait
+  phase), c_t and the fused cloud; the privileged groups go to the teacher (and the
+  labels to the update) only."""
+  from mjlab.tasks.registry import load_env_cfg
+
+  from focusnav.tasks.nav import STUDENT_ROUGH
+  from focusnav.tasks.nav.env_cfgs import PROPRIO_TERMS
+  from focusnav.tasks.nav.rl_cfg import student_distillation_cfg
+
+  cfg = load_env_cfg(STUDENT_ROUGH)
+  terms = list(cfg.observations["student"].terms)
+  assert terms == [*PROPRIO_TERMS, "command", "cloud"]
+  assert not {"base_lin_vel", "phase", "maps", "elevation"} & set(terms)
+  agent = student_distillation_cfg("focusnav")
+  assert agent["obs_groups"]["student"] == ["student"]
+  assert "student" not in agent["obs_groups"]["teacher"]
+  # The model reads that one group: an observation without the others is enough.
+  alg, obs = _algorithm()
+  model = alg.student
+  only = TensorDict({"student": obs["student"]}, batch_size=obs.batch_size)
+  a = model(only).detach()
+  model.reset()
+  assert torch.equal(a, model(obs).detach())

@@ -1,4 +1,5 @@
-"""``make demo``: a small CPU run of the whole oracle pipeline, with pictures."""
+"""``make demo``: a small CPU run of the whole oracle pipeline, with pictures; then the
+pilot walking and the committed FocusNav student on one episode."""
 
 from __future__ import annotations
 
@@ -55,6 +56,11 @@ class DemoConfig:
   """Pilot episodes per scenario."""
   video_tries: int = 4
   """Episodes tried for the MP4 of a successful pilot episode (0: no video)."""
+  student_dir: str = "results/students_cpu/focusnav/seed0"
+  """Folder of the committed FocusNav student (its newest ``model_<it>.pt`` is
+  played); skipped when there is none."""
+  student_scenario: str = "flat-dynamic"
+  """Where the student plays one episode (top-down track and MP4)."""
 
 
 def run_demo(cfg: DemoConfig) -> Path:
@@ -109,6 +115,7 @@ def run_demo(cfg: DemoConfig) -> Path:
   )
   write_outputs(out / "evaluate", note=DISCLAIMER.replace("\n", " "))
   pilot = _pilot_stage(cfg, out, backend, device) if cfg.pilot_scenarios else None
+  student = _student_stage(cfg, out, backend, device)
   metrics = {
     "note": DISCLAIMER,
     "checkpoint": str(checkpoint),
@@ -118,6 +125,7 @@ def run_demo(cfg: DemoConfig) -> Path:
     "summary": evaluation["summary"],
     "report": str(out / "evaluate" / "report.html"),
     "pilot": pilot,
+    "student": student,
     "wall_time_s": round(time.time() - t0, 1),
   }
   write_json(metrics, out / "metrics.json")
@@ -125,6 +133,9 @@ def run_demo(cfg: DemoConfig) -> Path:
   if pilot is not None:
     print(format_summary(pilot["summary"]))
     print(PILOT_NOTE)
+  if student is not None:
+    print(format_summary(student["summary"]))
+    print(student["note"])
   print(DISCLAIMER)
   print(f"[demo] wrote {out} ({metrics['wall_time_s']} s); open {metrics['report']}")
   return out
@@ -161,9 +172,9 @@ def _pilot_stage(cfg: DemoConfig, out: Path, backend: str, device: str) -> dict:
   write_outputs(folder, note=note)
   video = None
   if cfg.video_tries > 0:
-    video = pilot_video(
-      cfg.pilot_scenarios[0], folder / "pilot_success.mp4", cfg.video_tries,
-      backend, device,
+    video = policy_video(
+      "pilot", cfg.pilot_scenarios[0], folder / "pilot_success.mp4",
+      cfg.video_tries, backend, device,
     )  # fmt: skip
   return {
     "summary": summary,
@@ -173,26 +184,86 @@ def _pilot_stage(cfg: DemoConfig, out: Path, backend: str, device: str) -> dict:
   }
 
 
-def pilot_video(
-  scenario: str, path: Path, tries: int, backend: str, device: str
+def _student_stage(cfg: DemoConfig, out: Path, backend: str, device: str):
+  """The committed FocusNav student (newest checkpoint of ``cfg.student_dir``) on
+  one episode of ``cfg.student_scenario``: its report with the top-down track, and
+  an MP4 of the episode. None when no student is committed there."""
+  from focusnav.learning.checkpoint import checkpoints_in
+  from focusnav.learning.distill_runner import teacher_kind
+  from focusnav.workflows.evaluate import EvaluateConfig, run_evaluate, write_outputs
+
+  folder = Path(cfg.student_dir)
+  found = checkpoints_in(folder) if folder.is_dir() else []
+  if not found:
+    print(f"[demo] no committed student in {folder}: its episode is skipped")
+    return None
+  checkpoint = found[-1]
+  teacher = teacher_kind(checkpoint)
+  print(f"[demo] the FocusNav student {checkpoint} on {cfg.student_scenario}")
+  result = run_evaluate(
+    EvaluateConfig(
+      policy=(f"focusnav={checkpoint}",),
+      scenarios=(cfg.student_scenario,),
+      episodes=1,
+      num_envs=1,
+      num_rows=2,
+      record_cloud=False,
+      out=str(out / "student"),
+      backend=backend,
+      device=device,
+    )
+  )
+  e = result["summary"]["focusnav"][cfg.student_scenario]
+  note = (
+    f"The FocusNav student {checkpoint}, distilled on this CPU from the {teacher} "
+    f"(not the paper's training), on one {cfg.student_scenario} episode: success "
+    f"{e['success']['mean']:.0f} %, traverse {e['traverse_rate']['mean']:.0f} %."
+  )
+  write_outputs(out / "student", note=note)
+  video = None
+  if cfg.video_tries > 0:
+    video = policy_video(
+      str(checkpoint), cfg.student_scenario, out / "student" / "student.mp4", 1,
+      backend, device, need_success=False,
+    )  # fmt: skip
+  return {
+    "checkpoint": str(checkpoint),
+    "teacher": teacher,
+    "summary": result["summary"],
+    "report": str(out / "student" / "report.html"),
+    "video": None if video is None else str(video),
+    "note": note,
+  }
+
+
+def policy_video(
+  spec: str,
+  scenario: str,
+  path: Path,
+  tries: int,
+  backend: str,
+  device: str,
+  need_success: bool = True,
 ) -> Path | None:
-  """An MP4 of the first of ``tries`` pilot episodes on ``scenario`` that succeeds
-  (one env, offscreen); None when none does."""
+  """An MP4 of the first of ``tries`` episodes of the policy ``spec`` (an
+  ``evaluate --policy`` path) on ``scenario`` that succeeds, or of the first one
+  when ``need_success`` is False (one env, offscreen); None when none qualifies."""
   import torch
 
+  from focusnav.evaluation.policies import load_policy
   from focusnav.evaluation.video import OffscreenVideo
-  from focusnav.locomotion.env_pilot import PilotPolicy
   from focusnav.tasks.nav.env_cfgs import GOAL
   from focusnav.workflows.common import build_env
   from focusnav.workflows.evaluate import EvaluateConfig, scenario_cfg
   from focusnav.workflows.play import EnvZeroView
 
+  policy = load_policy(spec, device)
+  student = policy.world == "student"
   env = build_env(scenario_cfg(EvaluateConfig(num_envs=1, num_rows=2), scenario,
-                               False, backend), device)  # fmt: skip
+                               student, backend), device)  # fmt: skip
   try:
     base = env.unwrapped
-    pilot = PilotPolicy()
-    pilot.bind(env)
+    policy.bind(env)
     view = EnvZeroView(base)
     goal = base.command_manager.get_term(GOAL)
     obs = env.get_observations()
@@ -202,18 +273,18 @@ def pilot_video(
       with torch.inference_mode():
         while len(goal.episode_log) == n_log:
           target = goal.goal_w[0].cpu().numpy()
-          obs, _, dones, _ = env.step(pilot.act(obs))
-          pilot.reset(dones)
+          obs, _, dones, _ = env.step(policy.act(obs))
+          policy.reset(dones)
           if not bool(dones[0]):
             view.sync()
             frames.add(view.data, target)
-      if goal.episode_log[-1]["success"]:
+      if goal.episode_log[-1]["success"] or not need_success:
         out = frames.write(path, 1.0 / (frames.every * base.step_dt))
         frames.close()
         print(f"[demo] wrote {out}")
         return out
       frames.close()
-    print(f"[demo] no pilot episode of {tries} succeeded: no video")
+    print(f"[demo] no episode of {tries} succeeded: no video")
     return None
   finally:
     env.close()

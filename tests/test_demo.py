@@ -1,0 +1,49 @@
+"""``make demo``'s student stage: the committed FocusNav student on one episode, with
+its report (top-down track) and an MP4, and nothing when no student is committed."""
+
+import pytest
+
+from focusnav.models.checkpoint import save_student
+from focusnav.models.config import StudentModelCfg
+from focusnav.models.policy import StudentPolicy
+from focusnav.workflows.demo import DemoConfig, _student_stage, policy_video
+
+
+def test_no_committed_student_skips_its_episode(tmp_path):
+  cfg = DemoConfig(student_dir=str(tmp_path / "none"))
+  assert _student_stage(cfg, tmp_path, "mujoco-c", "cpu") is None
+  (tmp_path / "empty").mkdir()
+  cfg = DemoConfig(student_dir=str(tmp_path / "empty"))
+  assert _student_stage(cfg, tmp_path, "mujoco-c", "cpu") is None
+
+
+@pytest.mark.slow
+def test_the_newest_student_plays_one_episode_with_its_track_and_video(tmp_path):
+  """A (random) student saved as a distillation's checkpoints: the newest is played;
+  the note says which teacher it learned from; the track and the MP4 are written."""
+  import torch
+
+  torch.manual_seed(0)
+  folder = tmp_path / "seed0"
+  folder.mkdir()
+  policy = StudentPolicy(StudentModelCfg(traversability_skip=True))
+  for it in (5, 40):
+    save_student(policy, folder / f"model_{it}.pt", teacher_kind="pilot")
+  cfg = DemoConfig(student_dir=str(folder), student_scenario="flat-static")
+  out = _student_stage(cfg, tmp_path / "run", "mujoco-c", "cpu")
+  assert out["checkpoint"].endswith("model_40.pt") and out["teacher"] == "pilot"
+  assert "from the pilot" in out["note"] and "flat-static" in out["note"]
+  assert (tmp_path / "run" / "student" / "report.html").is_file()
+  assert list((tmp_path / "run" / "student").rglob("*.png"))  # the top-down track
+  video = tmp_path / "run" / "student" / "student.mp4"
+  assert out["video"] == str(video) and video.stat().st_size > 1000
+
+
+@pytest.mark.slow
+def test_a_video_waits_for_a_success_unless_told_not_to(tmp_path):
+  """``scripted:fall@3`` never succeeds: no video when one is needed, the first
+  episode's otherwise."""
+  args = ("flat-static", tmp_path / "a.mp4", 1, "mujoco-c", "cpu")
+  assert policy_video("scripted:fall@3", *args) is None
+  out = policy_video("scripted:fall@3", *args, need_success=False)
+  assert out is not None and out.stat().st_size > 0
