@@ -362,7 +362,10 @@ def test_distill_from_the_pilot_and_resume_its_schedule(tmp_path):
   assert last["iter"] == 1 and last["teacher_kind"] == "pilot"
   assert last["dagger_beta"] == pytest.approx(0.5 * 0.5**2)
   assert last["teacher_state_dict"] == {}  # the pilot has no weights
-  again = run_distill(STUDENT_ROUGH, cfg(resume=str(checkpoints_in(out)[-1])))
+  # The resume replays earlier roll-outs (an empty replay at the start).
+  again = run_distill(
+    STUDENT_ROUGH, cfg(resume=str(checkpoints_in(out)[-1]), replay_rollouts=2)
+  )
   resumed = torch.load(checkpoints_in(again)[-1], weights_only=False)
   assert resumed["iter"] == 2 and resumed["teacher_kind"] == "pilot"
   # Two more updates (the smoke preset's two iterations) from where beta stopped.

@@ -428,3 +428,42 @@ def test_the_student_task_gives_the_student_only_onboard_terms():
   a = model(only).detach()
   model.reset()
   assert torch.equal(a, model(obs).detach())
+
+
+def test_replayed_roll_outs_feed_every_epoch_but_the_last():
+  """``replay_rollouts``: the update keeps the latest K roll-outs (copies); each
+  epoch but the last passes over one drawn from them, the last over the newest; the
+  optimiser takes as many steps as without; the draws resume from the checkpoint."""
+  alg, obs = _algorithm(method="gallant", steps=4, gradient_length=2)
+  alg.replay_rollouts, alg.num_learning_epochs = 2, 3
+  alg.replay = type(alg.replay)(maxlen=2)
+  seen = []
+  real = alg._window_loss
+
+  def spy(window, totals, start=0, perception=None):
+    seen.append(window[0].observations)
+    return real(window, totals, start, perception)
+
+  alg._window_loss = spy
+  history = []
+  for k in range(4):
+    o = obs.clone()
+    o["student"]["command"] = o["student"]["command"] + k  # tells roll-outs apart
+    _rollout(alg, o, 4)
+    seen.clear()
+    history.append(alg.update())
+    assert len(alg.replay) == min(k + 1, 2)
+    newest = alg.replay[-1].observations[0]["student"]["command"]
+    assert torch.equal(newest, o["student"]["command"])
+    assert len(seen) == 6  # 3 passes x 2 windows
+    assert torch.equal(seen[-1]["student"]["command"], o["student"]["command"])
+  state = next(iter(alg.optimizer.state.values()))
+  assert int(state["step"]) == 4 * 6
+  assert history[-1]["behavior"] < history[0]["behavior"]
+  saved = alg.save()
+  a = torch.randint(2, (5,), generator=alg._replay_gen)
+  alg._replay_gen.manual_seed(123)
+  alg.load(saved, None, True)
+  assert torch.equal(torch.randint(2, (5,), generator=alg._replay_gen), a)
+  with pytest.raises(ValueError, match="replay_rollouts"):
+    _algorithm(replay_rollouts=-1)

@@ -28,6 +28,9 @@ optimiser, runs in eval mode, and its observation normaliser is not updated.
 
 from __future__ import annotations
 
+from collections import deque
+from dataclasses import dataclass
+
 import torch
 from rsl_rl.algorithms import Distillation
 from rsl_rl.storage import RolloutStorage
@@ -233,11 +236,20 @@ class StudentDistillation(Distillation):
     beta_decay: float = 0.9,
     seed: int = 0,
     freeze_perception: bool = False,
+    replay_rollouts: int = 0,
     **kwargs,
   ) -> None:
     super().__init__(student, teacher, storage, **kwargs)
     if not 0.0 <= beta_start <= 1.0:
       raise ValueError(f"beta_start must be in [0, 1], got {beta_start}")
+    if replay_rollouts < 0:
+      raise ValueError(f"replay_rollouts must be >= 0, got {replay_rollouts}")
+    self.replay: deque[_Rollout] = deque(maxlen=max(1, replay_rollouts))
+    """The latest ``replay_rollouts`` roll-outs (DAgger's aggregated data, bounded):
+    every epoch but the last passes over one of them drawn at random; the last
+    always over the newest. Not saved with a checkpoint (tens of MB each): a
+    resumed run starts with an empty replay."""
+    self.replay_rollouts = replay_rollouts
     self.freeze_perception = freeze_perception
     """Hold ``FROZEN_PERCEPTION`` fixed (L_t is then logged, not learned)."""
     if freeze_perception:
@@ -257,6 +269,9 @@ class StudentDistillation(Distillation):
     same for any value; ``focusnav bench distill`` times them)."""
     self._gen = torch.Generator(device=self.device).manual_seed(
       mixing_seed(seed, self.gpu_global_rank)
+    )
+    self._replay_gen = torch.Generator().manual_seed(
+      mixing_seed(seed, self.gpu_global_rank) + 1
     )
     for p in self.teacher.parameters():
       p.requires_grad_(False)
@@ -314,19 +329,30 @@ class StudentDistillation(Distillation):
     super().process_env_step(obs, rewards, dones, extras)
 
   def update(self) -> dict[str, float]:
-    """rsl_rl's truncated-BPTT loop over the stored steps with L_total of eq. 15."""
+    """rsl_rl's truncated-BPTT loop over the stored steps with L_total of eq. 15;
+    with ``replay_rollouts``, the epochs before the last pass over earlier
+    roll-outs drawn from the replay."""
     self.num_updates += 1
     totals = {"behavior": 0.0, "traversability": 0.0, "waypoints": 0.0, "gate": 0.0}
     cnt = 0
+    newest = _Rollout.of(self, copy=self.replay_rollouts > 0)
+    passes = [newest] * self.num_learning_epochs
+    if self.replay_rollouts > 0:
+      self.replay.append(newest)
+      older = list(self.replay)
+      picks = torch.randint(
+        len(older), (self.num_learning_epochs - 1,), generator=self._replay_gen
+      )
+      passes = [older[int(i)] for i in picks] + [newest]
     self.student.in_update = True
     try:
-      for _ in range(self.num_learning_epochs):
-        self.student.reset(hidden_state=self.last_hidden_states[0])
+      for rollout in passes:
+        self.student.reset(hidden_state=rollout.hidden)
         self.student.detach_hidden_state()
-        steps = list(self.storage.generator())
+        steps = rollout.steps()
         for start in range(0, len(steps), self.gradient_length):
           window = steps[start : start + self.gradient_length]
-          self._step(self._window_loss(window, totals, start))
+          self._step(self._window_loss(window, totals, start, rollout.perception))
           cnt += len(window)
     finally:
       self.student.in_update = False
@@ -337,27 +363,30 @@ class StudentDistillation(Distillation):
     return {k: v / max(cnt, 1) for k, v in totals.items()}
 
   def _window_loss(
-    self, window: list, totals: dict[str, float], start: int = 0
+    self,
+    window: list,
+    totals: dict[str, float],
+    start: int = 0,
+    perception: tuple[torch.Tensor, torch.Tensor] | None = None,
   ) -> torch.Tensor:
     """L_total summed over the steps of one truncated-BPTT window (stored steps
     ``start``, ``start + 1``, ...). Everything before the GRU runs once for all the
     window's samples (it holds no state, and the parameters do not change within a
     window), so ``window_steps`` steps of samples can go through it in one batch,
     with the same sums; the GRU then steps through them in order, its state cut
-    for the envs that finished. With ``cache_perception`` the perception's outputs
-    are the roll-out's."""
+    for the envs that finished. ``perception``: the roll-out's kept (F_bev, Î_t
+    logits) [T, B, ...] (``cache_perception``), or None to encode the clouds."""
     steps = len(window)
     k = max(1, self.window_steps)
-    cached = self.cache_perception and self._perception is not None
     loss, xs = 0, []
     for i in range(0, steps, k):
       chunk = window[i : i + k]
       obs = torch.cat([b.observations for b in chunk], dim=0)
-      perception = None
-      if cached:
+      kept = None
+      if perception is not None:
         at = slice(start + i, start + i + len(chunk))
-        perception = tuple(t[at].flatten(0, 1) for t in self._perception)
-      x, out = self.student.encode(obs, perception)
+        kept = tuple(t[at].flatten(0, 1) for t in perception)
+      x, out = self.student.encode(obs, kept)
       truth = _group(obs, GROUND_TRUTH)
       aux = self.student.policy.auxiliary_losses(
         out,
@@ -387,6 +416,7 @@ class StudentDistillation(Distillation):
     data = super().save()
     data["dagger_beta"] = self.beta
     data["dagger_generator"] = self._gen.get_state()
+    data["dagger_replay_generator"] = self._replay_gen.get_state()
     return data
 
   def load(self, loaded_dict: dict, load_cfg: dict | None, strict: bool) -> bool:
@@ -404,6 +434,8 @@ class StudentDistillation(Distillation):
       self.beta = float(loaded_dict["dagger_beta"])
     if "dagger_generator" in loaded_dict:
       self._gen.set_state(loaded_dict["dagger_generator"])
+    if "dagger_replay_generator" in loaded_dict:
+      self._replay_gen.set_state(loaded_dict["dagger_replay_generator"])
     return load_iteration
 
   @staticmethod
@@ -458,6 +490,48 @@ class StudentDistillation(Distillation):
       nn.utils.clip_grad_norm_(self.student.parameters(), self.max_grad_norm)
     self.optimizer.step()
     self.student.detach_hidden_state()
+
+
+@dataclass
+class _Rollout:
+  """One roll-out as the update reads it: [T, B] observations, teacher actions,
+  dones, the GRU state [B, H] it started from, and a frozen perception's kept
+  (F_bev, Î_t logits) [T, B, ...] (None: encode the clouds)."""
+
+  observations: TensorDict
+  privileged_actions: torch.Tensor
+  dones: torch.Tensor
+  hidden: torch.Tensor | None
+  perception: tuple[torch.Tensor, torch.Tensor] | None
+
+  @staticmethod
+  def of(alg: StudentDistillation, copy: bool) -> _Rollout:
+    """The roll-out in ``alg``'s storage (copied when it is kept for the replay:
+    the storage and the kept features are overwritten by the next roll-out)."""
+    st = alg.storage
+    perception = alg._perception if alg.cache_perception else None
+    hidden = alg.last_hidden_states[0]
+    if not copy:
+      return _Rollout(st.observations, st.privileged_actions, st.dones, hidden,
+                      perception)  # fmt: skip
+    return _Rollout(
+      st.observations.clone(),
+      st.privileged_actions.clone(),
+      st.dones.clone(),
+      None if hidden is None else hidden.detach().clone(),
+      None if perception is None else tuple(t.clone() for t in perception),
+    )
+
+  def steps(self) -> list:
+    """Per-step batches, as rsl_rl's storage generator gives them."""
+    return [
+      RolloutStorage.Batch(
+        observations=self.observations[i],
+        privileged_actions=self.privileged_actions[i],
+        dones=self.dones[i],
+      )
+      for i in range(self.dones.shape[0])
+    ]
 
 
 def mixing_seed(seed: int, rank: int) -> int:

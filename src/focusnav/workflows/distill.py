@@ -38,6 +38,10 @@ class DistillConfig:
   freeze_perception: bool = False
   """Hold the BEV encoder and traversability decoder fixed (pretrained with
   ``--init``) while the rest learns to walk; the update runs faster."""
+  replay_rollouts: int = 0
+  """Keep the latest this many roll-outs: every epoch but the last passes over one
+  drawn at random (DAgger's aggregated data, bounded; 0: only the newest). Not
+  saved with checkpoints: a resumed run starts with an empty replay."""
   save_interval: int = 50
   log_root: str = "logs"
   resume: str | None = None
@@ -60,6 +64,8 @@ def run_distill(task: str, cfg: DistillConfig) -> Path:
     raise ValueError("--teacher is required (an oracle checkpoint of focusnav train)")
   if cfg.freeze_perception and not (cfg.init or cfg.resume):
     raise ValueError("--freeze-perception needs a pretrained perception: pass --init")
+  if cfg.replay_rollouts < 0:
+    raise ValueError(f"--replay-rollouts must be >= 0, got {cfg.replay_rollouts}")
   if cfg.num_learning_epochs < 1:
     raise ValueError(
       f"--num-learning-epochs must be >= 1, got {cfg.num_learning_epochs}"
@@ -82,6 +88,7 @@ def run_distill(task: str, cfg: DistillConfig) -> Path:
     model_overrides=overrides,
     num_learning_epochs=cfg.num_learning_epochs,
     freeze_perception=cfg.freeze_perception,
+    replay_rollouts=cfg.replay_rollouts,
   )
   agent["seed"], agent["device"], agent["save_interval"] = (
     cfg.seed,

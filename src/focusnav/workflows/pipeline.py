@@ -67,6 +67,8 @@ class PipelinePreset:
   beta_decay: float = 0.95
   """DAgger's mixing schedule (``distill --beta-start / --beta-decay``)."""
   distill_save_interval: int = 50
+  distill_replay: int = 0
+  """Roll-outs the students' updates replay (``distill --replay-rollouts``)."""
   distill_task_terrain: bool = False
   """Distil on the student task's own terrain (its 10 curriculum rows, envs starting
   at level 4 or below, as ``focusnav distill`` does) instead of ``num_rows`` rows all
@@ -349,6 +351,7 @@ def _distill(
     beta_decay=p.beta_decay,
     num_learning_epochs=p.distill_epochs,
     freeze_perception=p.freeze_perception,
+    replay_rollouts=p.distill_replay,
     save_interval=p.distill_save_interval,
     log_root=str(root),
     resume=str(last) if last else None,

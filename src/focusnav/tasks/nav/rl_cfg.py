@@ -97,6 +97,7 @@ def student_distillation_cfg(
   model_overrides: dict | None = None,
   num_learning_epochs: int = 1,
   freeze_perception: bool = False,
+  replay_rollouts: int = 0,
 ) -> dict:
   """rsl_rl runner config (a plain dict) of DAgger from the oracle to a student.
 
@@ -141,6 +142,7 @@ def student_distillation_cfg(
       "beta_start": beta_start,
       "beta_decay": beta_decay,
       "freeze_perception": freeze_perception,
+      "replay_rollouts": replay_rollouts,
     },
     "check_for_nan": True,
     "upload_model": False,
