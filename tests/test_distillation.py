@@ -99,6 +99,12 @@ def test_teacher_bit_identical_and_every_loss_falls():
     assert torch.equal(v, before[k]), k
   assert not any(p.requires_grad for p in alg.teacher.parameters())
   first, last = history[0], history[-1]
+  # L_bc over the teacher actions' spread, by hand: the fixed observation gives the
+  # (deterministic) teacher the same actions at every step, so the spread is over
+  # the B envs of one step.
+  a = alg.teacher(obs)
+  spread = float(((a - a.mean(0)) ** 2).mean())
+  assert last["behavior_relative"] == pytest.approx(last["behavior"] / spread)
   for term in ("behavior", "traversability", "waypoints", "gate"):
     assert last[term] < first[term], (term, first[term], last[term])
   assert last["behavior"] < 0.5 * first["behavior"]

@@ -195,6 +195,7 @@ def test_a_distill_stage_passes_the_presets_schedule(tmp_path, monkeypatch):
   (d,) = seen
   assert (d.teacher, d.method, d.seed, d.iterations) == ("pilot", "pgca", 2, 1500)
   assert (d.beta_start, d.beta_decay, d.num_learning_epochs) == (1.0, 0.997, 4)
+  assert (d.replay_rollouts, d.learning_rate) == (16, 1e-3)
   assert d.freeze_perception and d.init == p.init and d.resume is None
   assert d.log_root == str(tmp_path / "distill" / "pgca" / "seed2")
   assert d.env.scene.num_envs == 16

@@ -360,7 +360,14 @@ class StudentDistillation(Distillation):
     self.last_hidden_states = (self.student.get_hidden_state(), None)
     self.student.detach_hidden_state()
     self.beta *= self.beta_decay
-    return {k: v / max(cnt, 1) for k, v in totals.items()}
+    out = {k: v / max(cnt, 1) for k, v in totals.items()}
+    # L_bc over the teacher actions' own spread (their per-joint variance over the
+    # newest roll-out, averaged as the MSE averages): 1 is as good as always
+    # predicting their mean; comparable across teachers and terrains.
+    a = newest.privileged_actions.reshape(-1, newest.privileged_actions.shape[-1])
+    spread = float(a.var(dim=0, unbiased=False).mean())
+    out["behavior_relative"] = out["behavior"] / max(spread, 1e-12)
+    return out
 
   def _window_loss(
     self,

@@ -69,6 +69,7 @@ class PipelinePreset:
   distill_save_interval: int = 50
   distill_replay: int = 0
   """Roll-outs the students' updates replay (``distill --replay-rollouts``)."""
+  distill_learning_rate: float = 3e-4
   distill_task_terrain: bool = False
   """Distil on the student task's own terrain (its 10 curriculum rows, envs starting
   at level 4 or below, as ``focusnav distill`` does) instead of ``num_rows`` rows all
@@ -136,6 +137,8 @@ PRESETS: dict[str, PipelinePreset] = {
     beta_decay=0.997,
     distill_save_interval=25,
     distill_task_terrain=True,
+    distill_replay=16,
+    distill_learning_rate=1e-3,
     reference="paper",
     expected_hours=(
       "about 2 h 15 min per student on 2 CPU cores (5.3 s an iteration), 12 "
@@ -352,6 +355,7 @@ def _distill(
     num_learning_epochs=p.distill_epochs,
     freeze_perception=p.freeze_perception,
     replay_rollouts=p.distill_replay,
+    learning_rate=p.distill_learning_rate,
     save_interval=p.distill_save_interval,
     log_root=str(root),
     resume=str(last) if last else None,
