@@ -9,28 +9,32 @@ import numpy as np
 from focusnav.sim import ray_primitives as rp
 
 
-def _depth(m, d, g: int, points: np.ndarray) -> np.ndarray:
-  """How deep points [K, 3] (world) lie inside cylinder ``g`` [m] (< 0: outside)."""
-  r, h = m.geom_size[g, :2]
-  q = (points - d.geom_xpos[g]) @ d.geom_xmat[g].reshape(3, 3)
-  return np.minimum(r - np.hypot(q[:, 0], q[:, 1]), h - np.abs(q[:, 2]))
+def _depth(m, d, g: np.ndarray, points: np.ndarray) -> np.ndarray:
+  """How deep points [..., K, 3] (world) lie inside cylinders ``g`` [K] [m] (< 0:
+  outside)."""
+  r, h = m.geom_size[g, 0], m.geom_size[g, 1]
+  rot = d.geom_xmat[g].reshape(-1, 3, 3)
+  q = np.einsum("...kj,kji->...ki", points - d.geom_xpos[g], rot)
+  return np.minimum(r - np.hypot(q[..., 0], q[..., 1]), h - np.abs(q[..., 2]))
 
 
-def _segment_max_depth(m, d, g: int, origin, direction, t_in, t_to) -> float:
-  """The deepest of 65 points inside cylinder ``g`` along a ray from the exact entry
-  ``t_in`` to ``t_to`` or the exit (the reversed ray's exact hit), whichever is
-  first."""
-  far = t_in + 2.0 * float(m.geom_size[g, :2].sum()) + 1.0
-  back = rp.ray_geom(
-    mujoco.mjtGeom.mjGEOM_CYLINDER,
-    m.geom_size[g],
+def _segments_max_depth(m, d, g, origin, dirs, t_in, t_to) -> np.ndarray:
+  """[K] the deepest of 65 points inside cylinder ``g[k]`` along ray k from its
+  exact entry ``t_in[k]`` to ``t_to[k]`` or its exit (the reversed ray's exact hit),
+  whichever is first."""
+  far = t_in + 2.0 * m.geom_size[g, :2].sum(axis=1) + 1.0
+  back = rp.ray_geoms(
+    np.full(g.size, int(mujoco.mjtGeom.mjGEOM_CYLINDER)),
+    m.geom_size[g].astype(np.float64),
     d.geom_xpos[g],
-    d.geom_xmat[g].reshape(3, 3),
-    origin + far * direction,
-    -direction[None],
-  )[0]
-  ts = np.linspace(t_in, min(t_to, far - back), 65)
-  return float(_depth(m, d, g, origin + ts[:, None] * direction).max())
+    d.geom_xmat[g].reshape(-1, 3, 3),
+    origin + far[:, None] * dirs,
+    -dirs,
+  )
+  end = np.minimum(t_to, far - back)
+  ts = t_in[None] + np.linspace(0.0, 1.0, 65)[:, None] * (end - t_in)[None]  # [65, K]
+  points = origin + ts[..., None] * dirs[None]
+  return _depth(m, d, g, points).max(axis=0)
 
 
 def check_tessellated_cast(m, d, origin, dirs, ours, ours_geom, ref, ref_geom, tol):
@@ -49,10 +53,14 @@ def check_tessellated_cast(m, d, origin, dirs, ours, ours_geom, ref, ref_geom, t
   assert ((ours[plain] >= 0) == (ref[plain] >= 0)).all()
   both = plain & hit
   np.testing.assert_allclose(ours[both], ref[both], atol=1e-4)
-  for i in np.flatnonzero(cyl):
-    t_to = float(ours[i]) if ours[i] >= 0 else np.inf
-    assert t_to >= ref[i] - 1e-4, (i, ours[i], ref[i])
-    g = int(ref_geom[i])
-    deepest = _segment_max_depth(m, d, g, origin, dirs[i], float(ref[i]), t_to)
-    assert deepest <= tol + 1e-5, (i, deepest)
+  rows = np.flatnonzero(cyl)
+  t_to = np.where(ours[rows] >= 0, ours[rows], np.inf)
+  early = t_to < ref[rows] - 1e-4
+  assert not early.any(), (rows[early], ours[rows][early], ref[rows][early])
+  deepest = _segments_max_depth(
+    m, d, ref_geom[rows].astype(np.int64), np.asarray(origin, dtype=np.float64),
+    np.asarray(dirs, dtype=np.float64)[rows], ref[rows].astype(np.float64), t_to,
+  )  # fmt: skip
+  deep = deepest > tol + 1e-5
+  assert not deep.any(), (rows[deep], deepest[deep])
   return int(cyl.sum()), int((cyl & (ours_geom != ref_geom)).sum())

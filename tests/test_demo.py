@@ -19,7 +19,8 @@ def test_no_committed_student_skips_its_episode(tmp_path):
 
 @pytest.mark.slow
 def test_the_newest_student_plays_one_episode_with_its_track_and_video(tmp_path):
-  """A (random) student saved as a distillation's checkpoints: the newest is played;
+  """A student (random, made to fall) saved as a distillation's checkpoints: the
+  newest is played;
   the note says which teacher it learned from; the track and the MP4 are written."""
   import torch
 
@@ -27,6 +28,8 @@ def test_the_newest_student_plays_one_episode_with_its_track_and_video(tmp_path)
   folder = tmp_path / "seed0"
   folder.mkdir()
   policy = StudentPolicy(StudentModelCfg(traversability_skip=True))
+  with torch.no_grad():  # joint targets far off: it falls at once, the episode is short
+    policy.policy.head[-1].bias.fill_(4.0)
   for it in (5, 40):
     save_student(policy, folder / f"model_{it}.pt", teacher_kind="pilot")
   cfg = DemoConfig(student_dir=str(folder), student_scenario="flat-static")
@@ -40,10 +43,11 @@ def test_the_newest_student_plays_one_episode_with_its_track_and_video(tmp_path)
 
 
 @pytest.mark.slow
-def test_a_video_waits_for_a_success_unless_told_not_to(tmp_path):
-  """``scripted:fall@3`` never succeeds: no video when one is needed, the first
-  episode's otherwise."""
-  args = ("flat-static", tmp_path / "a.mp4", 1, "mujoco-c", "cpu")
-  assert policy_video("scripted:fall@3", *args) is None
-  out = policy_video("scripted:fall@3", *args, need_success=False)
-  assert out is not None and out.stat().st_size > 0
+def test_a_video_that_needs_a_success_waits_for_one(tmp_path):
+  """``scripted:fall@3`` never succeeds: after its tries, no video (the student test
+  above writes one that does not need a success)."""
+  path = tmp_path / "a.mp4"
+  assert (
+    policy_video("scripted:fall@3", "flat-static", path, 2, "mujoco-c", "cpu") is None
+  )
+  assert not path.exists()
