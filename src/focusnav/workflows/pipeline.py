@@ -141,7 +141,7 @@ PRESETS: dict[str, PipelinePreset] = {
     distill_learning_rate=1e-3,
     reference="paper",
     expected_hours=(
-      "about 2 h 15 min per student on 2 CPU cores (5.3 s an iteration), 12 "
+      "about 2 h 30 min per student on 2 CPU cores (5.7-6.8 s an iteration), 12 "
       "students, then the evaluation of 13 policies x 360 episodes (4 h or more, "
       "not yet measured at this size): it spans sessions, and each rerun "
       "continues where the last stopped"
