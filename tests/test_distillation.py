@@ -295,6 +295,16 @@ def test_a_teacher_with_state_is_told_the_executed_actions():
   assert alg.teacher_loaded
 
 
+def _assert_same_update(alg, losses, other, other_losses, atol):
+  """Two updates gave the same losses and left the same parameters."""
+  for key, value in losses.items():
+    assert value == pytest.approx(other_losses[key], rel=1e-5, abs=1e-7), key
+  for (name, a), (_, b) in zip(
+    alg.student.named_parameters(), other.student.named_parameters(), strict=True
+  ):
+    torch.testing.assert_close(a, b, rtol=1e-5, atol=atol, msg=name)
+
+
 @pytest.mark.parametrize("method", ["gallant", "wgsca_only"])
 def test_a_window_encoded_in_one_batch_equals_step_by_step(method):
   """The update encodes a window's samples in one batch; step by step gives the same
@@ -315,12 +325,7 @@ def test_a_window_encoded_in_one_batch_equals_step_by_step(method):
   other = copy.deepcopy(alg)
   alg.window_steps, other.window_steps = 3, 1  # the whole window; step by step
   batched, stepwise = alg.update(), other.update()
-  for key, value in batched.items():
-    assert value == pytest.approx(stepwise[key], rel=1e-5, abs=1e-7), key
-  for (name, a), (_, b) in zip(
-    alg.student.named_parameters(), other.student.named_parameters(), strict=True
-  ):
-    torch.testing.assert_close(a, b, rtol=1e-5, atol=1e-6, msg=name)
+  _assert_same_update(alg, batched, other, stepwise, atol=1e-6)
 
 
 def test_more_epochs_take_more_optimiser_steps_per_roll_out():
@@ -373,10 +378,9 @@ def test_kept_perception_gives_the_update_of_the_stored_clouds(method):
   about 3e-6 in the parameters.)"""
   import copy
 
-  alg, obs = _algorithm(method=method, steps=5, gradient_length=3)
-  alg.freeze_perception = True
-  for name, p in alg.student.policy.named_parameters():
-    p.requires_grad_(not name.startswith(("bev.", "traversability.")))
+  alg, obs = _algorithm(
+    method=method, steps=5, gradient_length=3, freeze_perception=True
+  )
   other = copy.deepcopy(alg)
   alg.cache_perception, other.cache_perception = True, False
   for a in (alg, other):
@@ -394,12 +398,7 @@ def test_kept_perception_gives_the_update_of_the_stored_clouds(method):
   torch.manual_seed(1)
   again = other.update()
   assert calls == []
-  for key, value in kept.items():
-    assert value == pytest.approx(again[key], rel=1e-5, abs=1e-7), key
-  for (name, a), (_, b) in zip(
-    alg.student.named_parameters(), other.student.named_parameters(), strict=True
-  ):
-    torch.testing.assert_close(a, b, rtol=1e-5, atol=1e-5, msg=name)
+  _assert_same_update(alg, kept, other, again, atol=1e-5)
 
 
 def test_kept_perception_is_refused_for_a_learning_perception():

@@ -57,9 +57,12 @@ def build_runner(task: str, env, agent_cfg, log_dir: str | None, device: str):
   return runner_class(task)(env, asdict(agent_cfg), log_dir, device)
 
 
-def student_task_cfg(num_envs: int, backend: str, num_rows: int, play: bool = False):
+def student_task_cfg(
+  num_envs: int, backend: str, num_rows: int | None, play: bool = False
+):
   """The student task's env config (``FocusNav-Student-Rough-Unitree-G1``) at a size:
-  ``num_envs`` envs on ``backend``, ``num_rows`` terrain rows, all levels in use."""
+  ``num_envs`` envs on ``backend``, ``num_rows`` terrain rows, all levels in use
+  (None: the task's own terrain and curriculum start, as ``focusnav distill``)."""
   from mjlab.tasks.registry import load_env_cfg
 
   from focusnav.tasks.nav import STUDENT_ROUGH
@@ -67,6 +70,8 @@ def student_task_cfg(num_envs: int, backend: str, num_rows: int, play: bool = Fa
   cfg = load_env_cfg(STUDENT_ROUGH, play=play)
   cfg.scene.num_envs = num_envs
   cfg.sim.backend = backend
+  if num_rows is None:
+    return cfg
   cfg.scene.terrain.terrain_generator.num_rows = num_rows
   cfg.scene.terrain.max_init_terrain_level = num_rows - 1
   return cfg

@@ -336,14 +336,8 @@ def _distill(
   target = 2 if p.smoke else p.distill_iterations
   if last is not None and it >= target:
     return {"checkpoint": str(last), "iterations": it}
-  if p.distill_task_terrain:
-    from mjlab.tasks.registry import load_env_cfg
-
-    env = load_env_cfg(STUDENT_ROUGH)
-    env.scene.num_envs = p.distill_envs
-    env.sim.backend = backend
-  else:
-    env = student_task_cfg(p.distill_envs, backend, p.num_rows)
+  rows = None if p.distill_task_terrain else p.num_rows
+  env = student_task_cfg(p.distill_envs, backend, rows)
   dcfg = DistillConfig(
     env=env,
     teacher=teacher,
