@@ -36,7 +36,8 @@ def fake_stages(monkeypatch, tmp_path):
     lambda p, out, cfg, d: record("pretrain", {"checkpoint": "P.pt"}),
   )
 
-  def distill(p, out, cfg, method, teacher, init, b, d, k=0):
+  def distill(p, out, cfg, method, teacher, init, b, d, k=0, init_gait=None):
+    assert init_gait is None  # no gait stage without the pilot
     assert (teacher, init) == ("T.pt", "P.pt")
     name = f"distill_{method}" + (f"_seed{k}" if p.training_seeds > 1 else "")
     return record(name, {"checkpoint": f"{method}{k}.pt"})
@@ -108,9 +109,8 @@ def test_the_paper_preset_distils_three_training_seeds_per_method(
   run_pipeline(
     PipelineConfig(out=str(tmp_path), methods=("gallant", "pgca"), device="cpu")
   )
-  assert calls[3:] == [
-    *(f"distill_gallant_seed{k}" for k in range(3)),
-    *(f"distill_pgca_seed{k}" for k in range(3)),
+  assert calls[3:] == [  # seed by seed
+    *(f"distill_{m}_seed{k}" for k in range(3) for m in ("gallant", "pgca")),
     "evaluate",
   ]
 
@@ -153,10 +153,15 @@ def test_the_students_cpu_preset_learns_from_the_pilot_and_the_committed_percept
     3,
   )
   assert p.episodes >= 30 and p.reference == "paper"
+  assert p.gait_iterations > 0
   seen = {}
 
-  def distill(p, out, cfg, method, teacher, init, b, d, k=0):
-    seen[(method, k)] = (teacher, init)
+  def gait(p, out, cfg, b, d, k):
+    calls.append(f"gait_seed{k}")
+    return {"checkpoint": f"gait{k}.pt"}
+
+  def distill(p, out, cfg, method, teacher, init, b, d, k=0, init_gait=None):
+    seen[(method, k)] = (teacher, init, init_gait)
     calls.append(f"distill_{method}_seed{k}")
     return {"checkpoint": f"{method}{k}.pt"}
 
@@ -165,17 +170,28 @@ def test_the_students_cpu_preset_learns_from_the_pilot_and_the_committed_percept
     calls.append("evaluate")
     return {"folder": "E", "report": "E/report.html"}
 
+  monkeypatch.setattr(pipeline, "_gait", gait)
   monkeypatch.setattr(pipeline, "_distill", distill)
   monkeypatch.setattr(pipeline, "_evaluate", evaluate)
   cfg = PipelineConfig(
-    preset="students-cpu", out=str(tmp_path), methods=("gallant",), device="cpu"
+    preset="students-cpu", out=str(tmp_path), methods=("gallant", "pgca"), device="cpu"
   )
   run_pipeline(cfg)
-  assert calls == [*(f"distill_gallant_seed{k}" for k in range(3)), "evaluate"]
-  assert seen[("gallant", 2)] == ("pilot", p.init)
+  # one gait warm start per training seed, shared by that seed's methods
+  assert calls == [
+    *(
+      name
+      for k in range(3)
+      for name in (f"gait_seed{k}", f"distill_gallant_seed{k}", f"distill_pgca_seed{k}")
+    ),
+    "evaluate",
+  ]
+  assert seen[("gallant", 2)] == ("pilot", p.init, "gait2.pt")
+  assert seen[("pgca", 2)] == ("pilot", p.init, "gait2.pt")
   assert seen["policies"] == {
     "pilot": ["pilot"],
     "gallant": [f"gallant{k}.pt" for k in range(3)],
+    "pgca": [f"pgca{k}.pt" for k in range(3)],
   }
   with pytest.raises(ValueError, match="--init None, not other.pt"):
     run_pipeline(dataclasses.replace(cfg, init="other.pt"))
@@ -191,14 +207,44 @@ def test_a_distill_stage_passes_the_presets_schedule(tmp_path, monkeypatch):
   monkeypatch.setattr(pipeline, "_last_checkpoint", lambda root: (None, 0))
   p = pipeline.PRESETS["students-cpu"]
   cfg = PipelineConfig(preset="students-cpu", out=str(tmp_path), device="cpu")
-  pipeline._distill(p, tmp_path, cfg, "pgca", "pilot", p.init, "mujoco-c", "cpu", 2)
+  pipeline._distill(
+    p, tmp_path, cfg, "pgca", "pilot", p.init, "mujoco-c", "cpu", 2, "g.pt"
+  )
   (d,) = seen
-  assert (d.teacher, d.method, d.seed, d.iterations) == ("pilot", "pgca", 2, 1500)
-  assert (d.beta_start, d.beta_decay, d.num_learning_epochs) == (1.0, 0.997, 4)
-  assert (d.replay_rollouts, d.learning_rate) == (16, 1e-3)
+  assert (d.teacher, d.method, d.seed) == ("pilot", "pgca", 2)
+  assert (d.iterations, d.init_gait) == (p.distill_iterations, "g.pt")
+  assert (d.beta_start, d.beta_decay) == (p.beta_start, p.beta_decay)
+  assert (d.replay_rollouts, d.learning_rate, d.num_learning_epochs) == (
+    p.distill_replay,
+    p.distill_learning_rate,
+    p.distill_epochs,
+  )
   assert d.freeze_perception and d.init == p.init and d.resume is None
   assert d.log_root == str(tmp_path / "distill" / "pgca" / "seed2")
   assert d.env.scene.num_envs == 16
   # The task's own terrain, as a plain ``focusnav distill`` run has it.
   assert d.env.scene.terrain.terrain_generator.num_rows == 10
   assert d.env.scene.terrain.max_init_terrain_level == 4
+
+
+def test_a_gait_stage_passes_the_presets_schedule(tmp_path, monkeypatch):
+  """Seed k's warm start: the preset's schedule, seed ``cfg.seed + k``, the
+  task's own terrain at the preset's envs, in ``out/gait/seed<k>``."""
+  import focusnav.workflows.gait as gait
+
+  seen = []
+  monkeypatch.setattr(gait, "run_gait", lambda cfg: seen.append(cfg) or "g.pt")
+  p = pipeline.PRESETS["students-cpu"]
+  cfg = PipelineConfig(preset="students-cpu", out=str(tmp_path), seed=3, device="cpu")
+  result = pipeline._gait(p, tmp_path, cfg, "mujoco-c", "cpu", 1)
+  (g,) = seen
+  assert result == {"checkpoint": "g.pt", "iterations": p.gait_iterations}
+  assert (g.gait.iterations, g.gait.seed, g.gait.epochs) == (
+    p.gait_iterations,
+    4,
+    p.gait.epochs,
+  )
+  assert p.gait.seed == 0  # the preset's own config is not changed
+  assert g.out == str(tmp_path / "gait" / "seed1")
+  assert g.env.scene.num_envs == p.gait_envs
+  assert g.env.scene.terrain.terrain_generator.num_rows == 10

@@ -26,6 +26,9 @@ verbs:
                                 roll a policy out and report episode metrics
   distill <student task> --teacher PATH [--method M]
                                 DAgger from an oracle checkpoint into a student (eq. 15)
+  gait <student task> [--out DIR] [--gait.iterations N]
+                                the student's GRU learns the pilot's gait, blind (DAgger
+                                without sensors); distill --init-gait starts from it
   demo                          small CPU run: train a few iterations, play 4 scenarios
   export --checkpoint PATH [--method M]
                                 ONNX of a student's (or the oracle's) inference step with
@@ -173,6 +176,28 @@ def distill_main(argv: list[str]) -> None:
   except (CheckpointMismatchError, FileNotFoundError, ValueError) as exc:
     _fail(str(exc), code=1)
   print(f"[focusnav] distillation run: {run_dir}")
+
+
+def gait_main(argv: list[str]) -> None:
+  from mjlab.tasks.registry import load_env_cfg
+
+  from focusnav.io import CheckpointMismatchError
+  from focusnav.workflows.gait import GaitConfig, run_gait
+
+  task, rest = _require_task(argv, "gait")
+  default = GaitConfig(env=load_env_cfg(task, play=False))
+  cfg = tyro.cli(
+    GaitConfig,
+    args=rest,
+    default=default,
+    prog=f"focusnav gait {task}",
+    config=_tyro_flags(),
+  )
+  try:
+    path = run_gait(cfg)
+  except (CheckpointMismatchError, FileNotFoundError, ValueError) as exc:
+    _fail(str(exc), code=1)
+  print(f"[focusnav] gait checkpoint: {path}")
 
 
 def demo_main(argv: list[str]) -> None:
@@ -427,6 +452,7 @@ VERBS = {
   "tasks": tasks_main,
   "train": train_main,
   "distill": distill_main,
+  "gait": gait_main,
   "play": play_main,
   "demo": demo_main,
   "view-sensors": view_sensors_main,

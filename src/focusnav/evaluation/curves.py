@@ -177,3 +177,52 @@ def plot_curves(run_dir: str | Path, path: str | Path, title: str = "") -> Path:
       ax.set_yscale("log")
     _style(ax, label)
   return _save(fig, path, title)
+
+
+GAIT_PANELS = (
+  ("L_bc (MSE to the teacher)", ("loss",), True),
+  ("falls / episodes ended", ("fall_share",), False),
+  ("mean episode length [steps]", ("mean_length",), False),
+  ("beta (teacher's share)", ("beta",), False),
+)
+"""Panels of a ``focusnav gait`` run: (title, fields of metrics.jsonl, log axis)."""
+
+
+def read_gait_metrics(path: str | Path) -> list[dict]:
+  """The records of a gait run's ``metrics.jsonl`` (one per iteration, the last
+  kept where a resumed run wrote an iteration twice), with ``fall_share`` added."""
+  import json
+
+  by_it: dict[int, dict] = {}
+  for line in Path(path).read_text().splitlines():
+    if line.strip():
+      r = json.loads(line)
+      r["fall_share"] = r["falls"] / r["episodes"] if r.get("episodes") else None
+      by_it[int(r["iteration"])] = r
+  return [by_it[k] for k in sorted(by_it)]
+
+
+def plot_gait_curves(metrics: str | Path, path: str | Path, title: str = "") -> Path:
+  """``GAIT_PANELS`` of a gait run's ``metrics.jsonl``, smoothed over 10 iterations
+  (the raw values thin behind); returns the PNG."""
+  import matplotlib
+
+  matplotlib.use("Agg")
+  import matplotlib.pyplot as plt
+  import numpy as np
+
+  records = read_gait_metrics(metrics)
+  fig, axes = plt.subplots(1, len(GAIT_PANELS), figsize=(4.4 * len(GAIT_PANELS), 3.6))
+  for ax, (label, fields, log) in zip(axes, GAIT_PANELS, strict=True):
+    for name in fields:
+      pts = [(r["iteration"], r[name]) for r in records if r.get(name) is not None]
+      if not pts:
+        continue
+      x, y = (np.asarray(v, dtype=float) for v in zip(*pts, strict=True))
+      ax.plot(x, y, lw=0.6, alpha=0.35, color="C0")
+      k = min(10, len(y))
+      ax.plot(x[k - 1 :], np.convolve(y, np.ones(k) / k, "valid"), lw=1.4, color="C0")
+    if log:
+      ax.set_yscale("log")
+    _style(ax, label)
+  return _save(fig, path, title)

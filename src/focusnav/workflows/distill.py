@@ -23,6 +23,9 @@ class DistillConfig:
   """focusnav, wgsca_only, pgca or gallant."""
   init: str | None = None
   """A ``focusnav pretrain`` checkpoint whose perception initialises the student."""
+  init_gait: str | None = None
+  """A ``focusnav gait`` checkpoint whose GRU and head initialise the student's (the
+  input weights of m_h at zero: the student starts as that blind walker)."""
   iterations: int = 2000
   num_steps_per_env: int = 24
   beta_start: float = 0.5
@@ -64,6 +67,8 @@ def run_distill(task: str, cfg: DistillConfig) -> Path:
     raise ValueError("--teacher is required (an oracle checkpoint of focusnav train)")
   if cfg.freeze_perception and not (cfg.init or cfg.resume):
     raise ValueError("--freeze-perception needs a pretrained perception: pass --init")
+  if cfg.init_gait and not Path(cfg.init_gait).is_file():
+    raise FileNotFoundError(f"--init-gait: no gait checkpoint at {cfg.init_gait}")
   if cfg.replay_rollouts < 0:
     raise ValueError(f"--replay-rollouts must be >= 0, got {cfg.replay_rollouts}")
   if cfg.num_learning_epochs < 1:
@@ -135,6 +140,13 @@ def run_distill(task: str, cfg: DistillConfig) -> Path:
         pretrained, _ = load_pretrained(cfg.init)
         names = load_perception(runner.alg.student.policy, perception_state(pretrained))
         print(f"[focusnav] initialised {len(names)} perception tensors from {cfg.init}")
+      if cfg.init_gait:
+        from focusnav.learning.gait import hand_over
+        from focusnav.workflows.gait import load_gait
+
+        student = runner.alg.student.policy
+        hand_over(student, load_gait(cfg.init_gait)[0], student.cfg.d_model)
+        print(f"[focusnav] the GRU and head start from the gait of {cfg.init_gait}")
     runner.learn(cfg.iterations)
   finally:
     env.close()

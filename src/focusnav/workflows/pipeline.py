@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import Literal
 
 from focusnav.evaluation.table import FIG11_SCENES, TABLE1_SCENARIOS
+from focusnav.learning.gait import GaitCfg
 from focusnav.learning.kickstart import KickstartCfg
 from focusnav.workflows.common import choose_backend, default_device
 
@@ -76,6 +77,13 @@ class PipelinePreset:
   in use."""
   reference: Literal["none", "paper"] = "none"
   """Put the paper's Table 1 beside the evaluation's."""
+  gait_iterations: int = 0
+  """Iterations of the gait warm start (``focusnav gait``, the pilot as teacher) of
+  each training seed, shared by that seed's methods (0: none)."""
+  gait_envs: int = 32
+  gait: GaitCfg = field(default_factory=GaitCfg)
+  """The gait warm start's schedule (its ``iterations`` and ``seed`` are set by the
+  stage)."""
 
 
 PRESETS: dict[str, PipelinePreset] = {
@@ -123,7 +131,7 @@ PRESETS: dict[str, PipelinePreset] = {
     dataset_envs=0,
     pretrain_steps=0,
     distill_envs=16,
-    distill_iterations=1500,
+    distill_iterations=300,
     scenarios=TABLE1_SCENARIOS,
     episodes=30,
     eval_envs=15,
@@ -133,18 +141,28 @@ PRESETS: dict[str, PipelinePreset] = {
     init="results/pretrain/walk/both_skip/checkpoint.pt",
     freeze_perception=True,
     distill_epochs=4,
-    beta_start=1.0,
-    beta_decay=0.997,
+    beta_start=0.5,
+    beta_decay=0.99,
     distill_save_interval=25,
     distill_task_terrain=True,
     distill_replay=16,
-    distill_learning_rate=1e-3,
+    distill_learning_rate=3e-4,
     reference="paper",
+    gait_iterations=400,
+    gait_envs=32,
+    gait=GaitCfg(
+      beta_start=1.0,
+      beta_decay=0.99,
+      learning_rate=1e-3,
+      epochs=16,
+      replay_rollouts=128,
+      rollouts_per_batch=4,
+    ),
     expected_hours=(
-      "about 2 h 30 min per student on 2 CPU cores (5.7-6.8 s an iteration), 12 "
-      "students, then the evaluation of 13 policies x 360 episodes (4 h or more, "
-      "not yet measured at this size): it spans sessions, and each rerun "
-      "continues where the last stopped"
+      "per training seed a gait warm start of about 30 min, then about 30 min per "
+      "student (300 iterations of 5.7-6.8 s), on 2 CPU cores: 12 students, then the "
+      "evaluation of 13 policies x 360 episodes (not yet timed at this size). It "
+      "spans sessions; each rerun continues where the last stopped"
     ),
   ),
   "paper": PipelinePreset(
@@ -323,8 +341,10 @@ def _distill(
   backend,
   device,
   k: int = 0,
+  init_gait: str | None = None,
 ):
-  """Distil training seed ``k`` of ``method`` (run seed ``cfg.seed + k``)."""
+  """Distil training seed ``k`` of ``method`` (run seed ``cfg.seed + k``), its GRU
+  from ``init_gait`` when given."""
   from focusnav.tasks.nav import STUDENT_ROUGH
   from focusnav.workflows.common import student_task_cfg
   from focusnav.workflows.distill import DistillConfig, run_distill
@@ -343,6 +363,7 @@ def _distill(
     teacher=teacher,
     method=method,
     init=init,
+    init_gait=init_gait,
     iterations=target - it,
     beta_start=p.beta_start,
     beta_decay=p.beta_decay,
@@ -362,6 +383,28 @@ def _distill(
   run_distill(STUDENT_ROUGH, dcfg)
   last, it = _last_checkpoint(root)
   return {"checkpoint": str(last), "iterations": it}
+
+
+def _gait(p: PipelinePreset, out: Path, cfg: PipelineConfig, backend, device, k: int):
+  """The gait warm start of training seed ``k`` (``out/gait/seed<k>``)."""
+  from focusnav.workflows.common import student_task_cfg
+  from focusnav.workflows.gait import GaitConfig, run_gait
+
+  gait = replace(
+    p.gait,
+    iterations=2 if p.smoke else p.gait_iterations,
+    seed=cfg.seed + k,
+  )
+  last = run_gait(
+    GaitConfig(
+      env=student_task_cfg(p.gait_envs, backend, None),
+      out=str(out / "gait" / f"seed{k}"),
+      gait=gait,
+      smoke=p.smoke,
+      device=device,
+    )
+  )
+  return {"checkpoint": str(last), "iterations": gait.iterations}
 
 
 def _evaluate(
@@ -440,14 +483,28 @@ def run_pipeline(cfg: PipelineConfig) -> dict:
   if init is None:
     stage("dataset", lambda: _dataset(p, out, cfg, backend, device))
     init = stage("pretrain", lambda: _pretrain(p, out, cfg, device))["checkpoint"]
+  if p.gait_iterations > 0 and p.teacher != "pilot":
+    raise ValueError(
+      f"preset {cfg.preset}: the gait warm start needs the pilot as teacher"
+    )
+  # Seed by seed: its gait warm start (shared by its methods), then each method, so
+  # that a stopped campaign has whole seeds of every method first.
   for m in cfg.methods:
     policies[m] = []
-    for k in range(p.training_seeds):
+  for k in range(p.training_seeds):
+    gait = None
+    if p.gait_iterations > 0:
+      gait = stage(f"gait_seed{k}", lambda k=k: _gait(p, out, cfg, backend, device, k))[
+        "checkpoint"
+      ]
+    for m in cfg.methods:
       name = f"distill_{m}" if p.training_seeds == 1 else f"distill_{m}_seed{k}"
       policies[m].append(
         stage(
           name,
-          lambda m=m, k=k: _distill(p, out, cfg, m, teacher, init, backend, device, k),
+          lambda m=m, k=k, gait=gait: _distill(
+            p, out, cfg, m, teacher, init, backend, device, k, gait
+          ),
         )["checkpoint"]
       )
   stage("evaluate", lambda: _evaluate(p, out, cfg, policies, backend, device))

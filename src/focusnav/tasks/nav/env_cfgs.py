@@ -431,3 +431,36 @@ def student_env_cfg(
   )
   cfg.bind_grid()
   return cfg
+
+
+def sensorless_student_env_cfg(cfg: NavEnvCfg, keep_teacher: bool = True) -> NavEnvCfg:
+  """A copy of a student task's config without what only the student's perception
+  reads: the LiDAR and depth sensors, the ``cloud`` term and the ``ground_truth``
+  group (its labels). The ``student`` group keeps S_p and c_t; the world, the
+  rewards and the terminations are unchanged. The gait warm start (``focusnav
+  gait``) steps it at a fraction of a sensing step's cost.
+
+  Args:
+    cfg: A student task's env config (not modified).
+    keep_teacher: Keep the oracle's groups (``teacher``, ``maps``, ``critic``); the
+      pilot reads none of them (it reads the env's state), and without them a step
+      ran 1.24x as fast (32 envs, the C backend).
+
+  Raises:
+    ValueError: ``cfg`` is not a student task's (no ``student`` group with a cloud).
+  """
+  student = cfg.observations.get("student")
+  if student is None or "cloud" not in student.terms:
+    raise ValueError(
+      "not a student task's env config: it has no student group with a cloud "
+      f"(groups: {', '.join(cfg.observations)})"
+    )
+  out = copy.deepcopy(cfg)
+  out.scene.sensors = tuple(
+    s for s in out.scene.sensors if s.name not in (LIDAR_SENSOR, DEPTH_SENSOR)
+  )
+  del out.observations["student"].terms["cloud"]
+  out.observations.pop("ground_truth", None)
+  if not keep_teacher:
+    out.observations = {"student": out.observations["student"]}
+  return out
