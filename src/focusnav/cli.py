@@ -404,6 +404,8 @@ def pipeline_main(argv: list[str]) -> None:
     state = run_pipeline(cfg)
   except (CheckpointMismatchError, FileNotFoundError, ValueError) as exc:
     _fail(str(exc), code=1)
+  if cfg.publish_only:
+    return
   print(
     f"[pipeline] done: {cfg.out}/pipeline.json; report {state['stages']['evaluate']['report']}"
   )

@@ -84,6 +84,10 @@ class PipelinePreset:
   gait: GaitCfg = field(default_factory=GaitCfg)
   """The gait warm start's schedule (its ``iterations`` and ``seed`` are set by the
   stage)."""
+  publish: str | None = None
+  """A committed folder that keeps the newest checkpoint of every gait and
+  distillation stage, restored from before a rerun (``focusnav.workflows.publish``):
+  the campaign outlives a machine whose ``runs/`` is lost."""
 
 
 PRESETS: dict[str, PipelinePreset] = {
@@ -148,6 +152,7 @@ PRESETS: dict[str, PipelinePreset] = {
     distill_replay=16,
     distill_learning_rate=3e-4,
     reference="paper",
+    publish="results/students_cpu",
     gait_iterations=400,
     gait_envs=32,
     gait=GaitCfg(
@@ -211,6 +216,9 @@ class PipelineConfig:
   init: str | None = None
   """A ``focusnav pretrain`` checkpoint for the students instead of the preset's
   dataset and pretraining stages (or its ``init``)."""
+  publish_only: bool = False
+  """Only copy the newest checkpoint of every stage to the preset's ``publish``
+  folder (before committing it, at the end of a session), and return."""
 
 
 def _load_state(out: Path, cfg: PipelineConfig) -> dict:
@@ -462,6 +470,10 @@ def run_pipeline(cfg: PipelineConfig) -> dict:
     result = fn()
     stages[name] = {**result, "done": True, "wall_s": round(time.time() - t0, 1)}
     _save_state(out, state)
+    if folders:
+      from focusnav.workflows import publish
+
+      publish.publish(folders)
     return stages[name]
 
   init = cfg.init or p.init
@@ -470,6 +482,23 @@ def run_pipeline(cfg: PipelineConfig) -> dict:
       f"the students' pretrained perception {init} is not there: run from the "
       "repository's root (it is committed under results/) or pass --init"
     )
+  folders = []
+  if p.publish:
+    from focusnav.workflows import publish
+
+    folders = publish.stage_folders(
+      out, p.publish, cfg.methods, p.training_seeds, p.gait_iterations > 0
+    )
+    if cfg.publish_only:
+      copied = publish.publish(folders)
+      print(f"[pipeline] published {len(copied)} checkpoints to {p.publish}")
+      for c in copied:
+        print(f"  {c}")
+      return state
+    for path in publish.restore(folders):
+      print(f"[pipeline] restored {path} from {p.publish}")
+  elif cfg.publish_only:
+    raise ValueError(f"preset {cfg.preset} has no publish folder")
   print(f"[pipeline] preset {cfg.preset} -> {out} ({p.expected_hours})")
   if p.teacher == "pilot":
     from focusnav.locomotion.teacher import PILOT_TEACHER

@@ -1,0 +1,153 @@
+"""Campaign runs that outlive the machine they ran on.
+
+A long pipeline (``students-cpu``) spans sessions, and its run folder (``runs/``) is
+not committed. With a preset's ``publish`` folder, the newest checkpoint of every
+gait and distillation stage is copied there (``publish``), with what shows its
+progress: a gait run's ``metrics.jsonl`` and ``curves.png``, a distillation run's
+``params/`` and ``curves.png``. Only the newest checkpoint of a stage is kept there.
+Before a rerun, ``restore`` copies each published checkpoint that is newer than the
+run folder's back into it, where the stage resumes from it as from its own:
+
+- gait: ``<publish>/gait/seed<k>/gait_<it>.pt`` -> ``<out>/gait/seed<k>/``;
+- distillation: ``<publish>/<method>/seed<k>/model_<it>.pt`` ->
+  ``<out>/distill/<method>/seed<k>/published/restored/`` (a run folder of its own,
+  which the pipeline's search for the newest ``model_<it>.pt`` finds).
+"""
+
+from __future__ import annotations
+
+import shutil
+from dataclasses import dataclass
+from pathlib import Path
+
+RESTORED_RUN = ("published", "restored")
+"""The run folder (two levels, as rsl_rl's experiment/time) a restored distillation
+checkpoint goes into."""
+
+
+@dataclass(frozen=True)
+class StageFolders:
+  """Where one stage's run lives and where it is published."""
+
+  kind: str
+  """``gait`` or ``distill``."""
+  run: Path
+  """The stage's folder under the pipeline's ``--out``."""
+  published: Path
+
+
+def stage_folders(
+  out: str | Path,
+  publish: str | Path,
+  methods: tuple[str, ...],
+  training_seeds: int,
+  gait: bool,
+) -> list[StageFolders]:
+  """Every gait (when ``gait``) and distillation stage of a pipeline, in its order."""
+  out, publish = Path(out), Path(publish)
+  folders = []
+  for k in range(training_seeds):
+    if gait:
+      folders.append(
+        StageFolders("gait", out / "gait" / f"seed{k}", publish / "gait" / f"seed{k}")
+      )
+    for m in methods:
+      run = out / "distill" / m
+      if training_seeds > 1:
+        run = run / f"seed{k}"
+      folders.append(StageFolders("distill", run, publish / m / f"seed{k}"))
+  return folders
+
+
+def _iteration(path: Path) -> int:
+  return int(path.stem.split("_")[1])
+
+
+def newest_checkpoint(folder: StageFolders, where: str) -> Path | None:
+  """The newest checkpoint of a stage in its run folder (``where="run"``: for a
+  distillation, in any of its run folders) or in its published folder."""
+  from focusnav.learning.checkpoint import checkpoints_in
+  from focusnav.workflows.gait import checkpoints
+
+  root = folder.run if where == "run" else folder.published
+  if not root.is_dir():
+    return None
+  if folder.kind == "gait":
+    found = checkpoints(root)
+  elif where == "run":
+    found = [c for run in root.glob("*/*") if run.is_dir() for c in checkpoints_in(run)]
+  else:
+    found = checkpoints_in(root)
+  return max(found, key=_iteration) if found else None
+
+
+def _copy(src: Path, dst: Path) -> None:
+  """Copy a file through a temporary name (a crash leaves no half file)."""
+  from focusnav.io import atomic_path
+
+  with atomic_path(dst) as tmp:
+    shutil.copyfile(src, tmp)
+
+
+def _newer(a: Path | None, b: Path | None) -> bool:
+  return a is not None and (b is None or _iteration(a) > _iteration(b))
+
+
+def publish(folders: list[StageFolders]) -> list[Path]:
+  """Copy each stage's newest checkpoint (and its progress files) to its published
+  folder when it is newer than what is there; returns the checkpoints copied."""
+  copied = []
+  for f in folders:
+    src = newest_checkpoint(f, "run")
+    if not _newer(src, newest_checkpoint(f, "published")):
+      continue
+    f.published.mkdir(parents=True, exist_ok=True)
+    dst = f.published / src.name
+    _copy(src, dst)
+    pattern = "gait_*.pt" if f.kind == "gait" else "model_*.pt"
+    for old in f.published.glob(pattern):
+      if old != dst:
+        old.unlink()
+    if f.kind == "gait":
+      for name in ("metrics.jsonl", "curves.png", "params.json"):
+        if (src.parent / name).is_file():
+          _copy(src.parent / name, f.published / name)
+    else:
+      _publish_distill_extras(src.parent, f.run, f.published)
+    copied.append(dst)
+  return copied
+
+
+def _publish_distill_extras(run_dir: Path, stage: Path, published: Path) -> None:
+  """The newest run's ``params/`` and the curves of all the stage's runs."""
+  params = run_dir / "params"
+  if params.is_dir():
+    for p in params.iterdir():
+      if p.is_file():
+        _copy(p, published / "params" / p.name)
+  from focusnav.evaluation.curves import plot_curves
+
+  try:
+    plot_curves(stage, published / "curves.png", str(published))
+  except (FileNotFoundError, KeyError, ValueError) as exc:  # no scalars logged yet
+    print(f"[publish] no curves for {stage}: {exc}")
+
+
+def restore(folders: list[StageFolders]) -> list[Path]:
+  """Copy each published checkpoint that is newer than its stage's run folder's
+  into it (see the module docstring); returns the files written."""
+  written = []
+  for f in folders:
+    src = newest_checkpoint(f, "published")
+    if not _newer(src, newest_checkpoint(f, "run")):
+      continue
+    if f.kind == "gait":
+      dst = f.run / src.name
+      _copy(src, dst)
+      if (f.published / "metrics.jsonl").is_file():
+        _copy(f.published / "metrics.jsonl", f.run / "metrics.jsonl")
+    else:
+      dst = f.run.joinpath(*RESTORED_RUN) / src.name
+      _copy(src, dst)
+    written.append(dst)
+  return written

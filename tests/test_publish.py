@@ -1,0 +1,114 @@
+"""Published campaign checkpoints: the newest of each stage goes to the committed
+folder (older ones there removed), and a fresh run folder gets them back where the
+stages resume from them."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import pytest
+
+from focusnav.workflows import pipeline
+from focusnav.workflows.publish import (
+  RESTORED_RUN,
+  newest_checkpoint,
+  publish,
+  restore,
+  stage_folders,
+)
+
+
+def _touch(path, text="x"):
+  path.parent.mkdir(parents=True, exist_ok=True)
+  path.write_text(text)
+  return path
+
+
+def test_stage_folders_follow_the_pipeline_layout(tmp_path):
+  f = stage_folders(tmp_path / "out", tmp_path / "pub", ("a", "b"), 2, gait=True)
+  assert [(x.kind, x.run.relative_to(tmp_path)) for x in f] == [
+    ("gait", tmp_path.joinpath("out/gait/seed0").relative_to(tmp_path)),
+    ("distill", tmp_path.joinpath("out/distill/a/seed0").relative_to(tmp_path)),
+    ("distill", tmp_path.joinpath("out/distill/b/seed0").relative_to(tmp_path)),
+    ("gait", tmp_path.joinpath("out/gait/seed1").relative_to(tmp_path)),
+    ("distill", tmp_path.joinpath("out/distill/a/seed1").relative_to(tmp_path)),
+    ("distill", tmp_path.joinpath("out/distill/b/seed1").relative_to(tmp_path)),
+  ]
+  assert f[4].published == tmp_path / "pub" / "a" / "seed1"
+  one = stage_folders(tmp_path / "out", tmp_path / "pub", ("a",), 1, gait=False)
+  assert [x.run for x in one] == [tmp_path / "out" / "distill" / "a"]
+
+
+def test_publish_then_restore_into_a_fresh_run_folder(tmp_path):
+  out, pub = tmp_path / "out", tmp_path / "pub"
+  folders = stage_folders(out, pub, ("focusnav",), 1, gait=True)
+  gait_dir = out / "gait" / "seed0"
+  for it in (25, 50):
+    _touch(gait_dir / f"gait_{it}.pt", f"gait{it}")
+  _touch(gait_dir / "metrics.jsonl", '{"iteration": 50}\n')
+  run_a = out / "distill" / "focusnav" / "exp" / "t0"
+  run_b = out / "distill" / "focusnav" / "exp" / "t1"  # a resumed run
+  _touch(run_a / "model_99.pt", "m99")
+  _touch(run_b / "model_124.pt", "m124")
+  _touch(run_b / "params" / "agent.yaml", "agent")
+  _touch(pub / "focusnav" / "seed0" / "model_24.pt", "stale")
+
+  copied = publish(folders)
+  assert [p.name for p in copied] == ["gait_50.pt", "model_124.pt"]
+  assert sorted(p.name for p in (pub / "gait" / "seed0").iterdir()) == [
+    "gait_50.pt",
+    "metrics.jsonl",
+  ]
+  student = pub / "focusnav" / "seed0"
+  assert (student / "model_124.pt").read_text() == "m124"
+  assert not (student / "model_24.pt").exists()  # only the newest stays
+  assert (student / "params" / "agent.yaml").read_text() == "agent"
+  assert publish(folders) == []  # nothing newer
+
+  fresh = tmp_path / "fresh"
+  back = restore(stage_folders(fresh, pub, ("focusnav",), 1, gait=True))
+  assert (fresh / "gait" / "seed0" / "gait_50.pt").read_text() == "gait50"
+  assert (fresh / "gait" / "seed0" / "metrics.jsonl").is_file()
+  restored = fresh / "distill" / "focusnav" / RESTORED_RUN[0] / RESTORED_RUN[1]
+  assert back[1] == restored / "model_124.pt"
+  # the pipeline's stage finds it as the run to resume (iterations 0..124 done)
+  last, it = pipeline._last_checkpoint(fresh / "distill" / "focusnav")
+  assert (last, it) == (restored / "model_124.pt", 125)
+
+
+def test_restore_never_replaces_newer_local_work(tmp_path):
+  out, pub = tmp_path / "out", tmp_path / "pub"
+  folders = stage_folders(out, pub, ("pgca",), 1, gait=False)
+  _touch(pub / "pgca" / "seed0" / "model_49.pt", "old")
+  _touch(out / "distill" / "pgca" / "exp" / "t" / "model_74.pt", "new")
+  assert restore(folders) == []
+  assert newest_checkpoint(folders[0], "run").name == "model_74.pt"
+
+
+def test_publish_only_needs_a_publish_folder(tmp_path):
+  cfg = pipeline.PipelineConfig(
+    preset="smoke", out=str(tmp_path), publish_only=True, device="cpu"
+  )
+  with pytest.raises(ValueError, match="no publish folder"):
+    pipeline.run_pipeline(cfg)
+
+
+def test_the_students_cpu_preset_publishes_to_its_committed_folder(
+  tmp_path, monkeypatch
+):
+  p = pipeline.PRESETS["students-cpu"]
+  assert p.publish == "results/students_cpu"
+  cfg = pipeline.PipelineConfig(
+    preset="students-cpu",
+    out=str(tmp_path / "out"),
+    methods=("focusnav",),
+    publish_only=True,
+    device="cpu",
+  )
+  _touch(tmp_path / "out" / "gait" / "seed0" / "gait_3.pt")
+  pub = tmp_path / "pub"
+  monkeypatch.setitem(
+    pipeline.PRESETS, "students-cpu", dataclasses.replace(p, publish=str(pub))
+  )
+  pipeline.run_pipeline(cfg)
+  assert (pub / "gait" / "seed0" / "gait_3.pt").is_file()
