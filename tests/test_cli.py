@@ -65,10 +65,12 @@ def test_resume_continues_iterations_and_optimizer(trained, tmp_path):
 
 
 def test_play_loads_checkpoint_and_reports_metrics(trained):
+  """A checkpoint trained on the Warp backend plays on the C backend."""
   cfg, run_dir = trained
   env_cfg = load_env_cfg(ORACLE_FLAT, play=True)
   env_cfg.scene.num_envs = 2
   env_cfg.scene.terrain.terrain_generator.num_rows = 1
+  env_cfg.sim.backend = "mujoco-c"
   episodes, track, env = play(
     ORACLE_FLAT, env_cfg, cfg.agent, str(checkpoints_in(run_dir)[-1]), 2, "cpu"
   )
@@ -196,6 +198,8 @@ def test_view_sensors_writes_the_cloud_picture(tmp_path, capsys):
       "FocusNav-Student-Rough-Unitree-G1-Play",
       "--steps",
       "2",
+      "--num-rows",
+      "1",
       "--out",
       str(out),
     ]

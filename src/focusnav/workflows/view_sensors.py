@@ -6,7 +6,7 @@ from dataclasses import dataclass
 from datetime import datetime
 from pathlib import Path
 
-from focusnav.workflows.common import default_device
+from focusnav.workflows.common import choose_backend, default_device
 
 
 @dataclass
@@ -18,6 +18,10 @@ class ViewSensorsConfig:
   env_index: int = 0
   num_envs: int = 1
   seed: int = 0
+  backend: str | None = None
+  """Physics backend; default mujoco-c on a CPU, warp on a GPU."""
+  num_rows: int | None = None
+  """Terrain rows (difficulty levels) of the world; None: the task's own."""
   out: str | None = None
   """PNG path; default runs/sensors/<task>-<time>.png."""
   device: str | None = None
@@ -36,9 +40,17 @@ def view_sensors(task: str, cfg: ViewSensorsConfig) -> Path:
   env_cfg = load_env_cfg(task, play=True)
   if "student" not in env_cfg.observations:
     raise ValueError(f"{task} has no student sensors; use a FocusNav-Student-* task")
+  device = cfg.device or default_device()
   env_cfg.scene.num_envs = cfg.num_envs
   env_cfg.seed = cfg.seed
-  env = ManagerBasedRlEnv(env_cfg, device=cfg.device or default_device())
+  env_cfg.sim.backend = choose_backend(cfg.backend, device)
+  generator = env_cfg.scene.terrain.terrain_generator
+  if cfg.num_rows is not None and generator is not None:
+    if cfg.num_rows < 1:
+      raise ValueError(f"--num-rows must be >= 1, got {cfg.num_rows}")
+    generator.num_rows = cfg.num_rows
+    env_cfg.scene.terrain.max_init_terrain_level = cfg.num_rows - 1
+  env = ManagerBasedRlEnv(env_cfg, device=device)
   try:
     obs, _ = env.reset()
     action = torch.zeros(
