@@ -112,3 +112,24 @@ def test_the_students_cpu_preset_publishes_to_its_committed_folder(
   )
   pipeline.run_pipeline(cfg)
   assert (pub / "gait" / "seed0" / "gait_3.pt").is_file()
+
+
+def test_an_evaluation_is_published_and_restored_by_its_record_count(tmp_path):
+  from focusnav.workflows.publish import publish_evaluation, restore_evaluation
+
+  run, pub = tmp_path / "run" / "evaluate", tmp_path / "pub"
+  _touch(run / "episodes.jsonl", '{"episode": 0}\n{"episode": 1}\n')
+  _touch(run / "evaluate.json", "{}")
+  _touch(run / "figures" / "fig6a.png", "png")
+  assert publish_evaluation(run, pub)
+  assert (pub / "figures" / "fig6a.png").read_text() == "png"
+  assert not publish_evaluation(run, pub)  # nothing new
+  assert not restore_evaluation(run, pub)  # the run folder is as new
+  fresh = tmp_path / "fresh" / "evaluate"
+  assert restore_evaluation(fresh, pub)
+  assert (fresh / "episodes.jsonl").read_text().count("\n") == 2
+  assert (fresh / "evaluate.json").is_file()
+  _touch(fresh / "episodes.jsonl", '{"episode": 0}\n{"episode": 1}\n{"episode": 2}\n')
+  assert not restore_evaluation(fresh, pub)  # never replaces more records
+  assert publish_evaluation(fresh, pub)
+  assert (pub / "episodes.jsonl").read_text().count("\n") == 3

@@ -88,6 +88,10 @@ class PipelinePreset:
   """A committed folder that keeps the newest checkpoint of every gait and
   distillation stage, restored from before a rerun (``focusnav.workflows.publish``):
   the campaign outlives a machine whose ``runs/`` is lost."""
+  publish_evaluation: str | None = None
+  """A committed folder for the evaluation stage's folder (records, tables, Fig. 11,
+  the report), published and restored like the checkpoints: the evaluation resumes
+  from its records."""
 
 
 PRESETS: dict[str, PipelinePreset] = {
@@ -153,6 +157,7 @@ PRESETS: dict[str, PipelinePreset] = {
     distill_learning_rate=3e-4,
     reference="paper",
     publish="results/students_cpu",
+    publish_evaluation="results/table1_cpu",
     gait_iterations=400,
     gait_envs=32,
     gait=GaitCfg(
@@ -475,6 +480,8 @@ def run_pipeline(cfg: PipelineConfig) -> dict:
       from focusnav.workflows import publish
 
       publish.publish(folders)
+      if p.publish_evaluation and name == "evaluate":
+        publish.publish_evaluation(out / "evaluate", p.publish_evaluation)
     return stages[name]
 
   init = cfg.init or p.init
@@ -495,9 +502,17 @@ def run_pipeline(cfg: PipelineConfig) -> dict:
       print(f"[pipeline] published {len(copied)} checkpoints to {p.publish}")
       for c in copied:
         print(f"  {c}")
+      if p.publish_evaluation and publish.publish_evaluation(
+        out / "evaluate", p.publish_evaluation
+      ):
+        print(f"[pipeline] published the evaluation to {p.publish_evaluation}")
       return state
     for path in publish.restore(folders):
       print(f"[pipeline] restored {path} from {p.publish}")
+    if p.publish_evaluation and publish.restore_evaluation(
+      out / "evaluate", p.publish_evaluation
+    ):
+      print(f"[pipeline] restored the evaluation's records from {p.publish_evaluation}")
   elif cfg.publish_only:
     raise ValueError(f"preset {cfg.preset} has no publish folder")
   print(f"[pipeline] preset {cfg.preset} -> {out} ({p.expected_hours})")

@@ -151,3 +151,40 @@ def restore(folders: list[StageFolders]) -> list[Path]:
       _copy(src, dst)
     written.append(dst)
   return written
+
+
+def _records(folder: Path) -> int:
+  """Episode records in an evaluation folder's ``episodes.jsonl`` (0 if none)."""
+  from focusnav.workflows.evaluate import RECORDS
+
+  path = folder / RECORDS
+  if not path.is_file():
+    return 0
+  return sum(1 for line in path.read_text().splitlines() if line.strip())
+
+
+def _copy_tree(src: Path, dst: Path) -> None:
+  for path in sorted(src.rglob("*")):
+    if path.is_file():
+      _copy(path, dst / path.relative_to(src))
+
+
+def publish_evaluation(run: str | Path, published: str | Path) -> bool:
+  """Copy an evaluation folder (records, tables, figures, report, recorded
+  roll-outs) to ``published`` when it holds more episode records than what is
+  there; returns whether it did."""
+  run, published = Path(run), Path(published)
+  if _records(run) <= _records(published):
+    return False
+  _copy_tree(run, published)
+  return True
+
+
+def restore_evaluation(run: str | Path, published: str | Path) -> bool:
+  """Copy a published evaluation back into the run folder when it holds more
+  episode records (the evaluation then runs only the missing episodes)."""
+  run, published = Path(run), Path(published)
+  if _records(published) <= _records(run):
+    return False
+  _copy_tree(published, run)
+  return True
