@@ -123,6 +123,19 @@ def test_beta_one_executes_the_teacher_and_decays():
     _algorithm(beta=1.5)
 
 
+def test_beta_decays_to_its_floor_and_stays_there():
+  """beta_k = max(beta_start x decay^k, beta_min) after k updates."""
+  alg, obs = _algorithm(beta=0.8, beta_decay=0.5, beta_min=0.15)
+  seen = []
+  for _ in range(4):
+    _rollout(alg, obs, 4)
+    alg.update()
+    seen.append(alg.beta)
+  assert seen == pytest.approx([0.4, 0.2, 0.15, 0.15])
+  with pytest.raises(ValueError, match="beta_min"):
+    _algorithm(beta=0.5, beta_min=0.6)
+
+
 def test_gru_gradient_spans_steps_and_stops_at_a_done():
   alg, obs = _algorithm(method="gallant")
   model = alg.student

@@ -15,7 +15,7 @@ only for the envs that finished and, for all envs, after each optimiser step.
   free-running one, as in a roll-out; each term is logged on its own;
 - DAgger's mixing: each env executes the teacher's action with probability beta,
   which starts at ``beta_start`` and is multiplied by ``beta_decay`` after every
-  update (a fresh student that falls at once visits no useful states). The mixing
+  update, down to ``beta_min`` (a fresh student that falls at once visits no useful states). The mixing
   draws come from a generator seeded by the run's seed and rank, saved with the
   checkpoint so that a resumed run draws what the uninterrupted one would have.
 
@@ -234,6 +234,7 @@ class StudentDistillation(Distillation):
     storage,
     beta_start: float = 0.0,
     beta_decay: float = 0.9,
+    beta_min: float = 0.0,
     seed: int = 0,
     freeze_perception: bool = False,
     replay_rollouts: int = 0,
@@ -242,6 +243,8 @@ class StudentDistillation(Distillation):
     super().__init__(student, teacher, storage, **kwargs)
     if not 0.0 <= beta_start <= 1.0:
       raise ValueError(f"beta_start must be in [0, 1], got {beta_start}")
+    if not 0.0 <= beta_min <= beta_start:
+      raise ValueError(f"beta_min must be in [0, beta_start], got {beta_min}")
     if replay_rollouts < 0:
       raise ValueError(f"replay_rollouts must be >= 0, got {replay_rollouts}")
     self.replay: deque[_Rollout] = deque(maxlen=max(1, replay_rollouts))
@@ -264,6 +267,7 @@ class StudentDistillation(Distillation):
     """[T, B, C, H, W] F_bev and [T, B, H_t, W_t] Î_t logits of the stored steps."""
     self.beta = beta_start
     self.beta_decay = beta_decay
+    self.beta_min = beta_min
     self.window_steps = WINDOW_STEPS
     """Steps of a window encoded in one batch (1: step by step; the losses are the
     same for any value; ``focusnav bench distill`` times them)."""
@@ -359,7 +363,7 @@ class StudentDistillation(Distillation):
     self.storage.clear()
     self.last_hidden_states = (self.student.get_hidden_state(), None)
     self.student.detach_hidden_state()
-    self.beta *= self.beta_decay
+    self.beta = max(self.beta * self.beta_decay, self.beta_min)
     out = {k: v / max(cnt, 1) for k, v in totals.items()}
     # L_bc over the teacher actions' own spread (their per-joint variance over the
     # newest roll-out, averaged as the MSE averages): 1 is as good as always

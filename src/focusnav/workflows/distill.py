@@ -32,6 +32,8 @@ class DistillConfig:
   """Probability that an env executes the teacher's action in the first iteration."""
   beta_decay: float = 0.95
   """beta is multiplied by this after every update."""
+  beta_min: float = 0.0
+  """beta's floor: the teacher keeps this share of the roll-outs' actions."""
   gradient_length: int = 15
   """Env steps per truncated-backpropagation window of the GRU."""
   learning_rate: float = 3e-4
@@ -88,6 +90,7 @@ def run_distill(task: str, cfg: DistillConfig) -> Path:
     max_iterations=cfg.iterations,
     beta_start=cfg.beta_start,
     beta_decay=cfg.beta_decay,
+    beta_min=cfg.beta_min,
     gradient_length=cfg.gradient_length,
     learning_rate=cfg.learning_rate,
     model_overrides=overrides,

@@ -66,7 +66,9 @@ class PipelinePreset:
   """Passes of the update over each roll-out (``distill --num-learning-epochs``)."""
   beta_start: float = 0.5
   beta_decay: float = 0.95
-  """DAgger's mixing schedule (``distill --beta-start / --beta-decay``)."""
+  beta_min: float = 0.0
+  """DAgger's mixing schedule (``distill --beta-start / --beta-decay /
+  --beta-min``)."""
   distill_save_interval: int = 50
   distill_replay: int = 0
   """Roll-outs the students' updates replay (``distill --replay-rollouts``)."""
@@ -381,6 +383,7 @@ def _distill(
     iterations=target - it,
     beta_start=p.beta_start,
     beta_decay=p.beta_decay,
+    beta_min=p.beta_min,
     num_learning_epochs=p.distill_epochs,
     freeze_perception=p.freeze_perception,
     replay_rollouts=p.distill_replay,
