@@ -334,7 +334,13 @@ def test_a_student_runs_over_dds_on_replayed_frames(g1_model, tmp_path, focusnav
   log = tmp_path / "robot.jsonl"
   proc = start_sim_robot(SimRobotConfig(60.0, 60.0, model=g1_model[1], log=str(log)))
   try:
-    controller = Controller(onnx_path, threads=1)
+    # The watchdog's limits x4: this checks the student's data path, and the suite's
+    # other worker can delay a 50 Hz reading past 50 ms on a 2-core machine (the
+    # watchdog itself is tested on a dead robot above).
+    from focusnav.deploy.safety import _DEFAULT_AGE, SafetyCfg
+
+    relaxed = SafetyCfg(max_age_s={k: 4 * v for k, v in _DEFAULT_AGE.items()})
+    controller = Controller(onnx_path, safety=relaxed, threads=1)
     controller.reset(Goal(np.array([3.0, 4.0, 0.0]), 20.0))
     robot = G1Robot(meta.joint_names, meta.kp, meta.kd, "lo", loopback_dds_config(),
                     lidar=lidar, depth=depth)  # fmt: skip
