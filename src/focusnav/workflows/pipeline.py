@@ -263,16 +263,10 @@ def _save_state(out: Path, state: dict) -> None:
 def _last_checkpoint(root: Path) -> tuple[Path | None, int]:
   """Newest ``model_<it>.pt`` under ``root`` and the iterations it holds, it + 1
   (None, 0 if none)."""
-  from focusnav.learning.checkpoint import checkpoints_in
+  from focusnav.learning.checkpoint import newest_checkpoint_under
 
-  best: tuple[Path | None, int] = (None, 0)
-  for run in sorted(p for p in root.glob("*/*") if p.is_dir()):
-    ckpts = checkpoints_in(run)
-    if ckpts:
-      it = int(ckpts[-1].stem.split("_")[1]) + 1
-      if it >= best[1]:
-        best = (ckpts[-1], it)
-  return best
+  last = newest_checkpoint_under(root)
+  return (last, int(last.stem.split("_")[1]) + 1) if last else (None, 0)
 
 
 def _teacher(p: PipelinePreset, out: Path, cfg: PipelineConfig, backend, device):

@@ -66,7 +66,7 @@ def _iteration(path: Path) -> int:
 def newest_checkpoint(folder: StageFolders, where: str) -> Path | None:
   """The newest checkpoint of a stage in its run folder (``where="run"``: for a
   distillation, in any of its run folders) or in its published folder."""
-  from focusnav.learning.checkpoint import checkpoints_in
+  from focusnav.learning.checkpoint import checkpoints_in, newest_checkpoint_under
   from focusnav.workflows.gait import checkpoints
 
   root = folder.run if where == "run" else folder.published
@@ -75,7 +75,7 @@ def newest_checkpoint(folder: StageFolders, where: str) -> Path | None:
   if folder.kind == "gait":
     found = checkpoints(root)
   elif where == "run":
-    found = [c for run in root.glob("*/*") if run.is_dir() for c in checkpoints_in(run)]
+    return newest_checkpoint_under(root)
   else:
     found = checkpoints_in(root)
   return max(found, key=_iteration) if found else None
