@@ -376,6 +376,22 @@ def test_distill_from_the_pilot_and_resume_its_schedule(tmp_path):
   assert resumed["dagger_beta"] == pytest.approx(last["dagger_beta"] * 0.5**2)
 
 
+def test_distill_refuses_frozen_waypoints_without_a_frozen_perception(tmp_path):
+  from focusnav.tasks.nav import STUDENT_ROUGH
+  from focusnav.workflows.distill import run_distill
+
+  with pytest.raises(ValueError, match="--freeze-waypoints needs --freeze-perception"):
+    run_distill(
+      STUDENT_ROUGH,
+      _smoke_distill_cfg(tmp_path, teacher="pilot", freeze_waypoints=True),
+    )
+  with pytest.raises(ValueError, match="--replay-rollouts"):
+    run_distill(
+      STUDENT_ROUGH,
+      _smoke_distill_cfg(tmp_path, teacher="pilot", rollouts_per_batch=2),
+    )
+
+
 def test_every_verb_takes_lists_of_names_as_words():
   """``--scenarios a b`` on every verb that lists names (the form ``evaluate`` always
   took); numeric lists the same way or as a Python tuple."""

@@ -401,8 +401,8 @@ def test_kept_perception_gives_the_update_of_the_stored_clouds(method):
       _rollout(a, obs, 5, dones_at=(1,))
     a.student.last_output = None
     a.optimizer = torch.optim.SGD(a.student.parameters(), lr=1e-2)
-  assert alg._perception is not None and other._perception is None
-  kept_bev = alg._perception[0]
+  assert alg._kept is not None and other._kept is None
+  kept_bev = alg._kept["bev"]
   assert kept_bev.shape[:2] == (5, B) and not kept_bev.is_inference()
   calls = []
   alg.student.policy.bev.register_forward_hook(lambda *a: calls.append(1))
@@ -485,3 +485,113 @@ def test_replayed_roll_outs_feed_every_epoch_but_the_last():
   assert torch.equal(torch.randint(2, (5,), generator=alg._replay_gen), a)
   with pytest.raises(ValueError, match="replay_rollouts"):
     _algorithm(replay_rollouts=-1)
+
+
+def test_frozen_waypoints_stay_put_and_the_update_runs_nothing_before_wgsca():
+  """``freeze_waypoints``: the tokens' projection and the waypoint predictor are
+  held too; WGSCA, the gate and the GRU learn from the kept tokens and waypoints
+  (the update runs neither the BEV encoder nor the waypoint predictor); L_p is the
+  free-running error, logged."""
+  from focusnav.learning.distillation import FROZEN_PERCEPTION, FROZEN_WAYPOINTS
+
+  alg, obs = _algorithm(freeze_perception=True, freeze_waypoints=True)
+  policy = alg.student.policy
+  before = {k: v.clone() for k, v in policy.state_dict().items()}
+  calls = []
+  for m in (policy.bev, policy.waypoint_predictor, policy.patch_embed):
+    m.register_forward_hook(lambda *a: calls.append(alg.student.in_update))
+  history = []
+  for it in range(3):
+    _rollout(alg, obs, 4)
+    if it == 0:
+      assert set(alg._kept) == {"traversability", "tokens", "waypoints", "latents"}
+      free = alg.student.last_output.waypoints.waypoints
+    history.append(alg.update())
+  assert calls and not any(calls)  # in the roll-outs only
+  after = policy.state_dict()
+  frozen = [k for k in before if k.startswith(FROZEN_PERCEPTION + FROZEN_WAYPOINTS)]
+  assert any(k.startswith("waypoint_predictor.") for k in frozen)
+  assert all(torch.equal(before[k], after[k]) for k in frozen)
+  for part in ("wgsca.", "gate.", "policy."):
+    assert any(
+      k.startswith(part) and not torch.equal(before[k], after[k]) for k in before
+    ), part
+  assert history[-1]["behavior"] < history[0]["behavior"]
+  # The same observation every step: the logged L_p is this decoding's error.
+  truth = obs["ground_truth"]["waypoints"]
+  by_hand = float((free - truth).square().sum(dim=(1, 2)).mean())
+  assert history[0]["waypoints"] == pytest.approx(by_hand, rel=1e-5)
+  with pytest.raises(ValueError, match="freeze_perception"):
+    _algorithm(freeze_waypoints=True)
+
+
+@pytest.mark.parametrize("method", ["focusnav", "pgca", "gallant"])
+def test_kept_tokens_and_waypoints_give_the_update_of_the_stored_clouds(method):
+  """A frozen perception, token projection and waypoint predictor: the features
+  kept from the roll-out give the same losses and parameters as computing them
+  again from the stored clouds."""
+  import copy
+
+  alg, obs = _algorithm(
+    method=method,
+    steps=5,
+    gradient_length=3,
+    freeze_perception=True,
+    freeze_waypoints=True,
+  )
+  other = copy.deepcopy(alg)
+  alg.cache_perception, other.cache_perception = True, False
+  for a in (alg, other):
+    with torch.inference_mode():
+      _rollout(a, obs, 5, dones_at=(1,))
+    a.student.last_output = None
+    a.optimizer = torch.optim.SGD(a.student.parameters(), lr=1e-2)
+  assert "tokens" in alg._kept and other._kept is None
+  torch.manual_seed(1)
+  kept = alg.update()
+  torch.manual_seed(1)
+  again = other.update()
+  _assert_same_update(alg, kept, other, again, atol=1e-5)
+
+
+def test_roll_outs_side_by_side_make_one_batch_per_pass():
+  """``rollouts_per_batch`` k: every pass is k roll-outs as k x B envs (the newest
+  among those of the last), so the optimiser takes the same steps over k times the
+  samples; the replay's copies leave the cloud out when features are kept."""
+  alg, obs = _algorithm(
+    method="gallant",
+    steps=4,
+    gradient_length=2,
+    freeze_perception=True,
+    freeze_waypoints=True,
+    replay_rollouts=4,
+    rollouts_per_batch=3,
+  )
+  alg.num_learning_epochs = 2
+  sizes = []
+  alg.student.policy.policy.cell.register_forward_hook(
+    lambda m, i, o: sizes.append(i[0].shape[0])
+  )
+  seen = []
+  real = alg._window_loss
+
+  def spy(window, totals, start=0, kept=None):
+    seen.append(window[0].observations)
+    return real(window, totals, start, kept)
+
+  alg._window_loss = spy
+  for k in range(3):
+    o = obs.clone()
+    o["student"]["command"] = o["student"]["command"] + k
+    _rollout(alg, o, 4)
+    sizes.clear(), seen.clear()
+    alg.update()
+    assert sizes == [3 * B] * 8  # 2 passes x 4 steps
+    assert alg.student.hidden.shape[0] == B  # the next roll-out goes on from it
+    last = seen[-1]["student"]["command"][:B]
+    assert torch.equal(last, o["student"]["command"])  # the newest leads the last
+  assert "cloud" not in alg.replay[-1].observations["student"].keys()
+  state = next(iter(alg.optimizer.state.values()))
+  assert int(state["step"]) == 3 * 2 * 2
+  with pytest.raises(ValueError, match="replay_rollouts"):
+    _algorithm(rollouts_per_batch=2)

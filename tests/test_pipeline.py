@@ -220,6 +220,10 @@ def test_a_distill_stage_passes_the_presets_schedule(tmp_path, monkeypatch):
     p.distill_epochs,
   )
   assert d.freeze_perception and d.init == p.init and d.resume is None
+  assert (d.freeze_waypoints, d.rollouts_per_batch) == (
+    p.freeze_waypoints,
+    p.distill_rollouts_per_batch,
+  )
   assert d.log_root == str(tmp_path / "distill" / "pgca" / "seed2")
   assert d.env.scene.num_envs == 16
   # The task's own terrain, as a plain ``focusnav distill`` run has it.
@@ -248,3 +252,44 @@ def test_a_gait_stage_passes_the_presets_schedule(tmp_path, monkeypatch):
   assert g.out == str(tmp_path / "gait" / "seed1")
   assert g.env.scene.num_envs == p.gait_envs
   assert g.env.scene.terrain.terrain_generator.num_rows == 10
+
+
+def test_runs_sharing_a_folder_split_the_training_seeds(
+  fake_stages, tmp_path, monkeypatch
+):
+  """``--seeds``: each run does its seeds' stages only and leaves the evaluation;
+  ``pipeline.json`` keeps the stages of both; a run of all seeds then evaluates."""
+  calls, _ = fake_stages
+  monkeypatch.setitem(
+    pipeline.PRESETS,
+    "smoke",
+    dataclasses.replace(pipeline.PRESETS["smoke"], training_seeds=3),
+  )
+  cfg = PipelineConfig(out=str(tmp_path), methods=("gallant", "pgca"), device="cpu")
+  first = run_pipeline(dataclasses.replace(cfg, seeds=(2,)))
+  assert calls[3:] == ["distill_gallant_seed2", "distill_pgca_seed2"]
+  # A second run that read pipeline.json before the first one wrote its stages.
+  load_state = pipeline._load_state
+  monkeypatch.setattr(
+    pipeline, "_load_state", lambda out, cfg: {"preset": "smoke", "stages": {}}
+  )
+  calls.clear()
+  run_pipeline(dataclasses.replace(cfg, seeds=(0, 1)))
+  # Its first write took in the stages the first run had written: the dataset and
+  # the pretraining are not done again.
+  assert calls == [
+    "teacher",
+    *(f"distill_{m}_seed{k}" for k in (0, 1) for m in ("gallant", "pgca")),
+  ]
+  monkeypatch.setattr(pipeline, "_load_state", load_state)
+  state = json.loads((tmp_path / "pipeline.json").read_text())
+  assert "distill_pgca_seed2" in state["stages"]  # kept through the second write
+  assert "distill_pgca_seed0" in state["stages"]
+  assert "evaluate" not in state["stages"] and "evaluate" not in first["stages"]
+  calls.clear()
+  run_pipeline(cfg)
+  assert calls == ["evaluate"]
+  with pytest.raises(ValueError, match="training seeds 0 to 2"):
+    run_pipeline(dataclasses.replace(cfg, seeds=(3,)))
+  with pytest.raises(ValueError, match="each named once"):
+    run_pipeline(dataclasses.replace(cfg, seeds=(1, 1)))

@@ -32,6 +32,10 @@ class DistillBenchConfig:
   """Time the update of a frozen perception instead: the roll-out's F_bev and Î_t
   kept for the update, alternating with the stored clouds encoded again (both with
   ``WINDOW_STEPS`` steps per batch)."""
+  freeze_waypoints: bool = False
+  """With ``freeze_perception``: time the update of a frozen token projection and
+  waypoint predictor too (their outputs kept from the roll-out), alternating with
+  the kept perception and a learning waypoint predictor."""
   backend: str | None = None
   """Physics backend; default mujoco-c on a CPU, warp on a GPU."""
   terrain_rows: int = 2
@@ -55,6 +59,8 @@ def bench_distill(cfg: DistillBenchConfig, progress=print) -> dict:
     student_task_cfg,
   )
 
+  if cfg.freeze_waypoints and not cfg.freeze_perception:
+    raise ValueError("--freeze-waypoints needs --freeze-perception")
   device = cfg.device or default_device()
   backend = choose_backend(cfg.backend, device)
   env_cfg = student_task_cfg(cfg.num_envs, backend, cfg.terrain_rows)
@@ -87,7 +93,9 @@ def bench_distill(cfg: DistillBenchConfig, progress=print) -> dict:
       # roll-outs; with a frozen perception, between the kept features and the
       # clouds encoded again.
       batched = it % 2 == 1
-      if cfg.freeze_perception:
+      if cfg.freeze_waypoints:
+        alg.set_freeze_waypoints(batched)
+      elif cfg.freeze_perception:
         alg.cache_perception = batched
       else:
         alg.window_steps = WINDOW_STEPS if batched else 1
@@ -117,7 +125,9 @@ def bench_distill(cfg: DistillBenchConfig, progress=print) -> dict:
       (update if batched else stepwise).append(steps / t_upd)
       env_only.append(steps / t_env)
       way = (
-        ("kept", "encoded again")
+        ("frozen waypoints", "learning waypoints")
+        if cfg.freeze_waypoints
+        else ("kept", "encoded again")
         if cfg.freeze_perception
         else ("batched", "step by step")
       )
@@ -132,7 +142,13 @@ def bench_distill(cfg: DistillBenchConfig, progress=print) -> dict:
   r, u, e = (statistics.median(x) for x in (rollout, update, env_only))
   u_step = statistics.median(stepwise) if stepwise else float("nan")
   total = sum(sizes.values())
-  if cfg.freeze_perception:
+  if cfg.freeze_waypoints:
+    ways = {
+      "update_frozen_waypoints_samples_per_s": round(u, 1),
+      "update_learning_waypoints_samples_per_s": round(u_step, 1),
+      "update_frozen_over_learning_waypoints": round(u / u_step, 3),
+    }
+  elif cfg.freeze_perception:
     ways = {
       "update_kept_perception_samples_per_s": round(u, 1),
       "update_encoded_again_samples_per_s": round(u_step, 1),
@@ -147,6 +163,7 @@ def bench_distill(cfg: DistillBenchConfig, progress=print) -> dict:
     {
       "method": cfg.method,
       "freeze_perception": cfg.freeze_perception,
+      "freeze_waypoints": cfg.freeze_waypoints,
       "num_envs": cfg.num_envs,
       "num_steps_per_env": cfg.num_steps_per_env,
       "backend": env_cfg.sim.backend,
@@ -160,9 +177,13 @@ def bench_distill(cfg: DistillBenchConfig, progress=print) -> dict:
       "windows": {
         "rollout": rollout,
         "update": update,
-        ("update_encoded_again" if cfg.freeze_perception else "update_stepwise"): (
-          stepwise
-        ),
+        (
+          "update_learning_waypoints"
+          if cfg.freeze_waypoints
+          else "update_encoded_again"
+          if cfg.freeze_perception
+          else "update_stepwise"
+        ): stepwise,
         "env_only": env_only,
       },  # fmt: skip
       "bytes_per_env_step": sizes,

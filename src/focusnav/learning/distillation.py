@@ -38,7 +38,13 @@ from tensordict import TensorDict
 from torch import nn
 
 from focusnav.models.checkpoint import cfg_from_dict
-from focusnav.models.policy import StudentInput, StudentOutput, StudentPolicy
+from focusnav.models.policy import (
+  PlannedFeatures,
+  StudentInput,
+  StudentOutput,
+  StudentPolicy,
+)
+from focusnav.models.waypoint_predictor import WaypointPrediction
 
 WINDOW_STEPS = 4
 """Steps encoded in one batch in the update. On a 2-core CPU at 16 envs, 4 steps
@@ -60,6 +66,12 @@ FROZEN_PERCEPTION = ("bev.", "traversability.")
 encoder and the traversability decoder (the pretrained part whose backward pass is
 the update's largest cost). The tokens' projection, the waypoint predictor, WGSCA,
 the gate and the GRU keep learning."""
+
+FROZEN_WAYPOINTS = ("patch_embed.", "waypoint_predictor.")
+"""What ``freeze_waypoints`` also holds fixed: the tokens' projection and the
+waypoint predictor (pretrained with the perception). What is left to learn is the
+attention over the tokens (WGSCA, PGCA or the flattening), the gate and the GRU, and
+the update runs nothing before them (``docs/benchmarks.md``)."""
 
 
 HALF_PRECISION = ("cloud",)
@@ -155,6 +167,9 @@ class StudentModel(nn.Module):
     self.in_update = False
     """Set by the update: decode the waypoints a second time teacher-forced on q_k
     (for L_p only) and sample the gate; never in a roll-out."""
+    self.teacher_forcing = True
+    """Make that teacher-forced decoding in the update (False for a frozen waypoint
+    predictor: L_p then has nothing to train)."""
     self.last_output: StudentOutput | None = None
 
   def forward(self, obs, masks=None, hidden_state=None, stochastic_output=False):
@@ -169,17 +184,34 @@ class StudentModel(nn.Module):
     self.last_output = out
     return out.actions
 
-  def encode(self, obs, perception=None) -> tuple[torch.Tensor, StudentOutput]:
+  def encode(
+    self, obs, kept: dict[str, torch.Tensor] | None = None
+  ) -> tuple[torch.Tensor, StudentOutput]:
     """``StudentPolicy.encode`` of observations [N] (one step of B envs, or several
     steps' samples stacked): the GRU's input [N, I] and the output without actions.
-    ``perception``: the samples' (F_bev, Î_t logits) kept from the roll-out, or
-    None to compute them from the cloud."""
+
+    Args:
+      kept: The samples' features kept from the roll-out (``kept_features``), each
+        [N, ...]; None computes everything from the cloud.
+    """
     group = {k: v.float() for k, v in _group(obs, self.group).items()}  # float16 cloud
     inp = StudentInput.from_observation(group, self.proprio_terms)
-    teacher = None
-    if self.in_update and self.policy.cfg.uses_waypoints:
+    perception = planned = teacher = None
+    if kept is not None:
+      perception = (kept.get("bev"), kept["traversability"])
+      if "tokens" in kept:
+        pred = None
+        if "waypoints" in kept:
+          pred = WaypointPrediction(kept["waypoints"], kept["latents"], None)
+        planned = PlannedFeatures(kept["tokens"], pred)
+    if (
+      self.in_update
+      and self.teacher_forcing
+      and planned is None
+      and self.policy.cfg.uses_waypoints
+    ):
       teacher = _group(obs, GROUND_TRUTH)["waypoints"]
-    return self.policy.encode(inp, teacher, self.in_update, perception)
+    return self.policy.encode(inp, teacher, self.in_update, perception, planned)
 
   def recur(self, x: torch.Tensor) -> torch.Tensor:
     """One GRU step from the kept state on inputs x [B, I] (``encode``): actions."""
@@ -238,6 +270,8 @@ class StudentDistillation(Distillation):
     seed: int = 0,
     freeze_perception: bool = False,
     replay_rollouts: int = 0,
+    freeze_waypoints: bool = False,
+    rollouts_per_batch: int = 1,
     **kwargs,
   ) -> None:
     super().__init__(student, teacher, storage, **kwargs)
@@ -247,6 +281,10 @@ class StudentDistillation(Distillation):
       raise ValueError(f"beta_min must be in [0, beta_start], got {beta_min}")
     if replay_rollouts < 0:
       raise ValueError(f"replay_rollouts must be >= 0, got {replay_rollouts}")
+    if rollouts_per_batch < 1:
+      raise ValueError(f"rollouts_per_batch must be >= 1, got {rollouts_per_batch}")
+    if rollouts_per_batch > 1 and replay_rollouts < 1:
+      raise ValueError("rollouts_per_batch > 1 needs replay_rollouts to draw from")
     self.replay: deque[_Rollout] = deque(maxlen=max(1, replay_rollouts))
     """The latest ``replay_rollouts`` roll-outs (DAgger's aggregated data, bounded):
     every epoch but the last passes over one of them drawn at random; the last
@@ -259,12 +297,21 @@ class StudentDistillation(Distillation):
       for name, p in self.student.policy.named_parameters():
         if name.startswith(FROZEN_PERCEPTION):
           p.requires_grad_(False)
+    self.freeze_waypoints = False
+    """Also hold ``FROZEN_WAYPOINTS`` fixed (L_p is then logged on the free-running
+    decoding, not learned): ``set_freeze_waypoints``."""
+    if freeze_waypoints:
+      self.set_freeze_waypoints(True)
+    self.rollouts_per_batch = rollouts_per_batch
+    """Roll-outs per gradient pass, side by side as one batch of envs: the newest
+    and ``rollouts_per_batch - 1`` drawn from the replay in the last pass, all drawn
+    in the others (more samples per optimiser step at the same number of steps)."""
     self.cache_perception = freeze_perception
-    """Keep the roll-out's F_bev and Î_t logits for the update instead of encoding
-    the stored clouds again (only a frozen perception gives the same features in
-    both; ``focusnav bench distill`` times the two)."""
-    self._perception: tuple[torch.Tensor, torch.Tensor] | None = None
-    """[T, B, C, H, W] F_bev and [T, B, H_t, W_t] Î_t logits of the stored steps."""
+    """Keep the roll-out's features for the update instead of encoding the stored
+    clouds again (only frozen parameters give the same features in both;
+    ``focusnav bench distill`` times the two): see ``kept_features``."""
+    self._kept: dict[str, torch.Tensor] | None = None
+    """The stored steps' kept features, each [T, B, ...] (``_keep``)."""
     self.beta = beta_start
     self.beta_decay = beta_decay
     self.beta_min = beta_min
@@ -280,6 +327,21 @@ class StudentDistillation(Distillation):
     for p in self.teacher.parameters():
       p.requires_grad_(False)
 
+  def set_freeze_waypoints(self, frozen: bool) -> None:
+    """Hold ``FROZEN_WAYPOINTS`` fixed (True) or train them (False) from the next
+    roll-out on (``focusnav bench distill`` times the two in one process)."""
+    if frozen and not self.freeze_perception:
+      raise ValueError(
+        "freeze_waypoints needs freeze_perception: the tokens and waypoints are "
+        "computed from F_bev"
+      )
+    self.freeze_waypoints = frozen
+    self.student.teacher_forcing = not frozen
+    self._kept = None  # what a roll-out keeps changes
+    for name, p in self.student.policy.named_parameters():
+      if name.startswith(FROZEN_WAYPOINTS):
+        p.requires_grad_(not frozen)
+
   def act(self, obs) -> torch.Tensor:
     """The student's action, or with probability beta per env the teacher's; both
     and the observation are stored."""
@@ -289,7 +351,7 @@ class StudentDistillation(Distillation):
     self.transition.privileged_actions = teacher
     self.transition.observations = obs
     if self.cache_perception:
-      self._keep_perception(self.student.last_output)
+      self._keep(self.student.last_output)
     if self.beta <= 0.0:
       executed = student
     else:
@@ -300,9 +362,10 @@ class StudentDistillation(Distillation):
       told(executed)
     return executed
 
-  def _keep_perception(self, out: StudentOutput | None) -> None:
-    """Copy this step's F_bev and Î_t logits into the slot of the storage step the
-    transition goes to (normal tensors, so the update's graph can read them)."""
+  def _keep(self, out: StudentOutput | None) -> None:
+    """Copy this step's kept features (``kept_features``) into the slot of the
+    storage step the transition goes to (normal tensors, so the update's graph can
+    read them)."""
     if out is None or out.bev is None:
       raise RuntimeError("the student's roll-out step gave no F_bev to keep")
     if not self.freeze_perception:
@@ -310,16 +373,17 @@ class StudentDistillation(Distillation):
         "cache_perception needs freeze_perception: a learning perception changes "
         "its features between the roll-out and the update"
       )
+    features = kept_features(out, self.freeze_waypoints)
     steps = self.storage.num_transitions_per_env
-    if self._perception is None or self._perception[0].shape[1] != out.bev.shape[0]:
+    batch = out.bev.shape[0]
+    if self._kept is None or next(iter(self._kept.values())).shape[1] != batch:
       with torch.inference_mode(False):  # the roll-out runs in inference mode
-        self._perception = tuple(
-          torch.zeros(steps, *t.shape, device=t.device, dtype=t.dtype)
-          for t in (out.bev, out.traversability_logits)
-        )
-    bev, trav = self._perception
-    bev[self.storage.step].copy_(out.bev.detach())
-    trav[self.storage.step].copy_(out.traversability_logits.detach())
+        self._kept = {
+          k: torch.zeros(steps, *t.shape, device=t.device, dtype=t.dtype)
+          for k, t in features.items()
+        }
+    for k, t in features.items():
+      self._kept[k][self.storage.step].copy_(t.detach())
 
   def use_teacher(self, teacher: nn.Module) -> None:
     """Replace the teacher (the pilot instead of an oracle's actor)."""
@@ -344,23 +408,30 @@ class StudentDistillation(Distillation):
     if self.replay_rollouts > 0:
       self.replay.append(newest)
       older = list(self.replay)
-      picks = torch.randint(
-        len(older), (self.num_learning_epochs - 1,), generator=self._replay_gen
-      )
-      passes = [older[int(i)] for i in picks] + [newest]
+      k, epochs = self.rollouts_per_batch, self.num_learning_epochs
+      draws = torch.randint(len(older), (epochs * k - 1,), generator=self._replay_gen)
+      picks = [older[int(i)] for i in draws]
+      passes = [_Rollout.cat(picks[e * k : (e + 1) * k]) for e in range(epochs - 1)]
+      passes.append(_Rollout.cat([newest, *picks[(epochs - 1) * k :]]))
     self.student.in_update = True
     try:
       for rollout in passes:
-        self.student.reset(hidden_state=rollout.hidden)
+        if rollout.hidden is None:  # zeros, as many as the pass has envs
+          self.student.hidden = None
+        else:
+          self.student.reset(hidden_state=rollout.hidden)
         self.student.detach_hidden_state()
         steps = rollout.steps()
         for start in range(0, len(steps), self.gradient_length):
           window = steps[start : start + self.gradient_length]
-          self._step(self._window_loss(window, totals, start, rollout.perception))
+          self._step(self._window_loss(window, totals, start, rollout.kept))
           cnt += len(window)
     finally:
       self.student.in_update = False
     self.storage.clear()
+    hidden = self.student.get_hidden_state()
+    if hidden is not None:  # the newest roll-out's envs lead the last pass
+      self.student.hidden = hidden[: newest.dones.shape[1]]
     self.last_hidden_states = (self.student.get_hidden_state(), None)
     self.student.detach_hidden_state()
     self.beta = max(self.beta * self.beta_decay, self.beta_min)
@@ -378,32 +449,33 @@ class StudentDistillation(Distillation):
     window: list,
     totals: dict[str, float],
     start: int = 0,
-    perception: tuple[torch.Tensor, torch.Tensor] | None = None,
+    kept: dict[str, torch.Tensor] | None = None,
   ) -> torch.Tensor:
     """L_total summed over the steps of one truncated-BPTT window (stored steps
     ``start``, ``start + 1``, ...). Everything before the GRU runs once for all the
     window's samples (it holds no state, and the parameters do not change within a
     window), so ``window_steps`` steps of samples can go through it in one batch,
     with the same sums; the GRU then steps through them in order, its state cut
-    for the envs that finished. ``perception``: the roll-out's kept (F_bev, Î_t
-    logits) [T, B, ...] (``cache_perception``), or None to encode the clouds."""
+    for the envs that finished. ``kept``: the roll-out's kept features [T, B, ...]
+    (``cache_perception``), or None to encode the clouds."""
     steps = len(window)
     k = max(1, self.window_steps)
     loss, xs = 0, []
     for i in range(0, steps, k):
       chunk = window[i : i + k]
       obs = torch.cat([b.observations for b in chunk], dim=0)
-      kept = None
-      if perception is not None:
+      features = None
+      if kept is not None:
         at = slice(start + i, start + i + len(chunk))
-        kept = tuple(t[at].flatten(0, 1) for t in perception)
-      x, out = self.student.encode(obs, kept)
+        features = {k: t[at].flatten(0, 1) for k, t in kept.items()}
+      x, out = self.student.encode(obs, features)
       truth = _group(obs, GROUND_TRUTH)
       aux = self.student.policy.auxiliary_losses(
         out,
         truth["traversability"],
         truth.get("waypoints"),
         truth["stability"].reshape(-1),
+        frozen_waypoints=self.freeze_waypoints,
       )
       loss = loss + len(chunk) * aux.total  # the per-step means summed
       totals["traversability"] += len(chunk) * aux.traversability.item()
@@ -503,34 +575,87 @@ class StudentDistillation(Distillation):
     self.student.detach_hidden_state()
 
 
+def kept_features(out: StudentOutput, planned: bool) -> dict[str, torch.Tensor]:
+  """What a roll-out step keeps for the update of a frozen perception, by name,
+  each [B, ...]: F_bev ``bev`` and the Î_t logits ``traversability``; with
+  ``planned`` (a frozen token projection and waypoint predictor too) the Î_t
+  logits, the ``tokens`` and, for the variants with waypoints, the free-running
+  ``waypoints`` q̂_k and ``latents`` x̂_k instead: everything before the part that
+  learns."""
+  if not planned:
+    return {"bev": out.bev, "traversability": out.traversability_logits}
+  if out.tokens is None:
+    raise RuntimeError("the student's roll-out step gave no tokens to keep")
+  kept = {"traversability": out.traversability_logits, "tokens": out.tokens}
+  if out.waypoints is not None:
+    kept["waypoints"] = out.waypoints.waypoints
+    kept["latents"] = out.waypoints.latents
+  return kept
+
+
 @dataclass
 class _Rollout:
   """One roll-out as the update reads it: [T, B] observations, teacher actions,
-  dones, the GRU state [B, H] it started from, and a frozen perception's kept
-  (F_bev, Î_t logits) [T, B, ...] (None: encode the clouds)."""
+  dones, the GRU state [B, H] it started from, and the features kept from it
+  (``kept_features``, each [T, B, ...]; None: encode the clouds)."""
 
   observations: TensorDict
   privileged_actions: torch.Tensor
   dones: torch.Tensor
   hidden: torch.Tensor | None
-  perception: tuple[torch.Tensor, torch.Tensor] | None
+  kept: dict[str, torch.Tensor] | None
 
   @staticmethod
   def of(alg: StudentDistillation, copy: bool) -> _Rollout:
     """The roll-out in ``alg``'s storage (copied when it is kept for the replay:
-    the storage and the kept features are overwritten by the next roll-out)."""
+    the storage and the kept features are overwritten by the next roll-out). A
+    copy with kept features leaves the cloud out: the update never reads it (most
+    of a step's bytes)."""
     st = alg.storage
-    perception = alg._perception if alg.cache_perception else None
+    kept = alg._kept if alg.cache_perception else None
     hidden = alg.last_hidden_states[0]
     if not copy:
-      return _Rollout(st.observations, st.privileged_actions, st.dones, hidden,
-                      perception)  # fmt: skip
+      return _Rollout(st.observations, st.privileged_actions, st.dones, hidden, kept)
+    obs = st.observations
+    if kept is not None:
+      obs = obs.exclude((alg.student.group, "cloud"))
     return _Rollout(
-      st.observations.clone(),
+      obs.clone(),
       st.privileged_actions.clone(),
       st.dones.clone(),
       None if hidden is None else hidden.detach().clone(),
-      None if perception is None else tuple(t.clone() for t in perception),
+      None if kept is None else {k: t.clone() for k, t in kept.items()},
+    )
+
+  @staticmethod
+  def cat(rollouts: list[_Rollout]) -> _Rollout:
+    """Roll-outs of the same length side by side, as one of their envs together
+    (the GRU states of those without one are zeros)."""
+    if len(rollouts) == 1:
+      return rollouts[0]
+    hidden = None
+    known = [r.hidden for r in rollouts if r.hidden is not None]
+    if known:
+      size = known[0].shape[-1]
+      hidden = torch.cat(
+        [
+          r.hidden
+          if r.hidden is not None
+          else known[0].new_zeros(r.dones.shape[1], size)
+          for r in rollouts
+        ]
+      )
+    kept = None
+    if rollouts[0].kept is not None:
+      kept = {
+        k: torch.cat([r.kept[k] for r in rollouts], dim=1) for k in rollouts[0].kept
+      }
+    return _Rollout(
+      torch.cat([r.observations for r in rollouts], dim=1),
+      torch.cat([r.privileged_actions for r in rollouts], dim=1),
+      torch.cat([r.dones for r in rollouts], dim=1),
+      hidden,
+      kept,
     )
 
   def steps(self) -> list:

@@ -42,11 +42,12 @@ from focusnav.models.waypoint_predictor import (
 
 @dataclass
 class StudentInput:
-  points: torch.Tensor
-  """[B, P, 3] fused cloud P_LC, yaw-aligned robot frame, z relative to the base [m]."""
-  mask: torch.Tensor
+  points: torch.Tensor | None
+  """[B, P, 3] fused cloud P_LC, yaw-aligned robot frame, z relative to the base [m]
+  (None only for samples whose perception was kept: ``StudentPolicy.encode``)."""
+  mask: torch.Tensor | None
   """[B, P] bool, True for real points."""
-  source: torch.Tensor
+  source: torch.Tensor | None
   """[B, P] 0 = LiDAR, 1 = depth camera."""
   proprio: torch.Tensor
   """[B, S] proprioception S_p."""
@@ -60,10 +61,14 @@ class StudentInput:
     """Split the student task's ``student`` observation group.
 
     Args:
-      student: Term name -> tensor; ``cloud`` is [B, P, 5] (``focusnav.cloud_layout``).
+      student: Term name -> tensor; ``cloud`` is [B, P, 5] (``focusnav.cloud_layout``),
+        absent only where the samples' perception was kept (the cloud fields are
+        then None).
       proprio_terms: The S_p terms in order (``focusnav.tasks.nav.env_cfgs.PROPRIO_TERMS``).
     """
-    points, mask, source = unpack_cloud(student["cloud"])
+    points = mask = source = None
+    if "cloud" in student:
+      points, mask, source = unpack_cloud(student["cloud"])
     return cls(
       points=points,
       mask=mask,
@@ -96,6 +101,21 @@ class StudentOutput:
   bev: torch.Tensor | None = None
   """[B, C, H, W] F_bev of this step (what ``perceive`` gave: a frozen perception's
   features can be kept from the roll-out for the update)."""
+  tokens: torch.Tensor | None = None
+  """[B, T, d] the BEV patches' tokens of this step (a frozen token projection's
+  can be kept from the roll-out for the update, with the waypoints)."""
+
+
+@dataclass
+class PlannedFeatures:
+  """What a frozen token projection and waypoint predictor gave for some samples in
+  a roll-out, kept for the update: everything before WGSCA (or PGCA, or the
+  flattening), so that the update runs none of it again."""
+
+  tokens: torch.Tensor
+  """[B, T, d] BEV patch tokens."""
+  waypoints: WaypointPrediction | None
+  """The free-running q̂_k, x̂_k (focusnav, wgsca_only; None for the others)."""
 
 
 @dataclass
@@ -209,6 +229,8 @@ class StudentPolicy(nn.Module):
   def perceive(self, inp: StudentInput) -> tuple[torch.Tensor, torch.Tensor]:
     """The perception of a step: (F_bev [B, C, H, W], Î_t logits [B, H_t, W_t]),
     the BEV encoder and the traversability decoder (eq. 6-7's inputs)."""
+    if inp.points is None:
+      raise ValueError("no cloud in this input: its perception must be given")
     bev, fine = self.bev.features(inp.points, inp.mask, inp.source)
     return bev, self.traversability(bev, fine)
 
@@ -217,7 +239,8 @@ class StudentPolicy(nn.Module):
     inp: StudentInput,
     teacher_waypoints: torch.Tensor | None = None,
     sample_gate: bool | None = None,
-    perception: tuple[torch.Tensor, torch.Tensor] | None = None,
+    perception: tuple[torch.Tensor | None, torch.Tensor] | None = None,
+    planned: PlannedFeatures | None = None,
   ) -> tuple[torch.Tensor, StudentOutput]:
     """Everything of a step before the GRU, which holds the only state: (the GRU's
     input [B, I] = [m_h, S_p, c_t], the step's output with ``actions`` and
@@ -227,17 +250,30 @@ class StudentPolicy(nn.Module):
     Args:
       perception: ``perceive``'s (F_bev, Î_t logits) of these samples, computed
         before with the same parameters (a frozen perception's, kept from the
-        roll-out); None computes them from the cloud.
+        roll-out); None computes them from the cloud. F_bev may be None when
+        ``planned`` is given.
+      planned: The tokens and free-running waypoints of these samples, computed
+        before with the same parameters (a frozen token projection's and waypoint
+        predictor's, kept from the roll-out; needs ``perception`` for Î_t). No
+        teacher-forced decoding is made then (``waypoints_forced`` stays None).
     """
-    bev, trav = perception if perception is not None else self.perceive(inp)
-    tokens = self.tokens(bev)
-    pred = gate = gate_logits = attention = forced = None
+    if planned is not None:
+      if perception is None:
+        raise ValueError("planned features need the kept perception for Î_t")
+      bev, trav = perception
+      tokens, pred = planned.tokens, planned.waypoints
+    else:
+      bev, trav = perception if perception is not None else self.perceive(inp)
+      tokens = self.tokens(bev)
+      pred = None
+    gate = gate_logits = attention = forced = None
     if self.waypoint_predictor is not None and self.wgsca is not None:
-      memory = self.waypoint_predictor.encode(tokens, self.centres, inp.proprio)
-      goal = inp.command[:, :2]
-      pred = self.waypoint_predictor(memory, goal)
-      if teacher_waypoints is not None:
-        forced = self.waypoint_predictor(memory, goal, teacher_waypoints)
+      if pred is None:
+        memory = self.waypoint_predictor.encode(tokens, self.centres, inp.proprio)
+        goal = inp.command[:, :2]
+        pred = self.waypoint_predictor(memory, goal)
+        if teacher_waypoints is not None:
+          forced = self.waypoint_predictor(memory, goal, teacher_waypoints)
       m, attention = self.wgsca(pred.latents, pred.waypoints, tokens, self.centres)
       if self.gate is not None:
         gate, gate_logits = self.gate(inp.proprio, sample_gate)
@@ -251,7 +287,7 @@ class StudentPolicy(nn.Module):
       m_h = self.flatten(tokens)
     x = torch.cat([m_h, inp.proprio, inp.command], dim=-1)
     return x, StudentOutput(
-      None, None, trav, pred, gate, gate_logits, attention, forced, bev
+      None, None, trav, pred, gate, gate_logits, attention, forced, bev, tokens
     )
 
   @torch.no_grad()
@@ -271,6 +307,7 @@ class StudentPolicy(nn.Module):
     traversability: torch.Tensor,
     waypoints: torch.Tensor | None = None,
     stability: torch.Tensor | None = None,
+    frozen_waypoints: bool = False,
   ) -> AuxiliaryLosses:
     """L_t, L_p, L_g and their weighted sum (eq. 15 less L_bc).
 
@@ -280,6 +317,9 @@ class StudentPolicy(nn.Module):
       traversability: [B, H_t, W_t] I_t in {0, 1}.
       waypoints: [B, N, 2] ground-truth q_k (variants with waypoints).
       stability: [B] S_m (the focusnav variant).
+      frozen_waypoints: The waypoint predictor is held fixed (no teacher-forced
+        decoding exists): L_p is then the free-running decoding's squared error
+        sum_k ||q̂_k - q_k||², without gradient, logged only.
     """
     cfg = self.cfg
     l_t = traversability_loss(out.traversability_logits, traversability)
@@ -288,11 +328,15 @@ class StudentPolicy(nn.Module):
     if out.waypoints is not None:
       if waypoints is None:
         raise ValueError(f"method {cfg.method!r} needs ground-truth waypoints for L_p")
-      if out.waypoints_forced is None:
+      if frozen_waypoints:
+        err = (out.waypoints.waypoints.detach() - waypoints).square()
+        l_p = err.sum(dim=(1, 2)).mean()
+      elif out.waypoints_forced is None:
         raise ValueError(
           "L_p needs the teacher-forced decoding: call forward(..., teacher_waypoints=q)"
         )
-      l_p = waypoint_loss(out.waypoints_forced, waypoints, cfg.lambda_reg)
+      else:
+        l_p = waypoint_loss(out.waypoints_forced, waypoints, cfg.lambda_reg)
     if out.gate_logits is not None:
       if stability is None:
         raise ValueError(f"method {cfg.method!r} needs the stability metric for L_g")

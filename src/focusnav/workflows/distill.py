@@ -47,6 +47,14 @@ class DistillConfig:
   """Keep the latest this many roll-outs: every epoch but the last passes over one
   drawn at random (DAgger's aggregated data, bounded; 0: only the newest). Not
   saved with checkpoints: a resumed run starts with an empty replay."""
+  freeze_waypoints: bool = False
+  """Also hold the tokens' projection and the waypoint predictor fixed (pretrained
+  with ``--init``; needs ``--freeze-perception``): the update then trains only the
+  attention over the tokens, the gate and the GRU, from features kept from the
+  roll-out, and L_p is logged, not learned."""
+  rollouts_per_batch: int = 1
+  """Roll-outs per gradient pass, side by side (the newest and others drawn from
+  the replay; > 1 needs ``--replay-rollouts``)."""
   save_interval: int = 50
   log_root: str = "logs"
   resume: str | None = None
@@ -69,6 +77,12 @@ def run_distill(task: str, cfg: DistillConfig) -> Path:
     raise ValueError("--teacher is required (an oracle checkpoint of focusnav train)")
   if cfg.freeze_perception and not (cfg.init or cfg.resume):
     raise ValueError("--freeze-perception needs a pretrained perception: pass --init")
+  if cfg.freeze_waypoints and not cfg.freeze_perception:
+    raise ValueError("--freeze-waypoints needs --freeze-perception")
+  if cfg.rollouts_per_batch < 1:
+    raise ValueError(f"--rollouts-per-batch must be >= 1, got {cfg.rollouts_per_batch}")
+  if cfg.rollouts_per_batch > 1 and cfg.replay_rollouts < 1:
+    raise ValueError("--rollouts-per-batch > 1 needs --replay-rollouts to draw from")
   if cfg.init_gait and not Path(cfg.init_gait).is_file():
     raise FileNotFoundError(f"--init-gait: no gait checkpoint at {cfg.init_gait}")
   if cfg.replay_rollouts < 0:
@@ -97,6 +111,8 @@ def run_distill(task: str, cfg: DistillConfig) -> Path:
     num_learning_epochs=cfg.num_learning_epochs,
     freeze_perception=cfg.freeze_perception,
     replay_rollouts=cfg.replay_rollouts,
+    freeze_waypoints=cfg.freeze_waypoints,
+    rollouts_per_batch=cfg.rollouts_per_batch,
   )
   agent["seed"], agent["device"], agent["save_interval"] = (
     cfg.seed,
@@ -143,6 +159,19 @@ def run_distill(task: str, cfg: DistillConfig) -> Path:
         pretrained, _ = load_pretrained(cfg.init)
         names = load_perception(runner.alg.student.policy, perception_state(pretrained))
         print(f"[focusnav] initialised {len(names)} perception tensors from {cfg.init}")
+        if cfg.freeze_waypoints:
+          from focusnav.learning.distillation import FROZEN_WAYPOINTS
+
+          held = [
+            n
+            for n, _ in runner.alg.student.policy.named_parameters()
+            if n.startswith(FROZEN_WAYPOINTS) and n not in set(names)
+          ]
+          if held:
+            raise ValueError(
+              f"--freeze-waypoints: {cfg.init} does not hold {held[0]} (and "
+              f"{len(held) - 1} more): they would stay at random"
+            )
       if cfg.init_gait:
         from focusnav.learning.gait import hand_over
         from focusnav.workflows.gait import load_gait

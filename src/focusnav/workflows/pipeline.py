@@ -22,6 +22,8 @@ from focusnav.learning.kickstart import KickstartCfg
 from focusnav.workflows.common import choose_backend, default_device
 
 STATE = "pipeline.json"
+LOCK = "pipeline.lock"
+"""Held while ``pipeline.json`` is written (runs sharing a folder with ``--seeds``)."""
 
 
 @dataclass
@@ -73,6 +75,12 @@ class PipelinePreset:
   distill_replay: int = 0
   """Roll-outs the students' updates replay (``distill --replay-rollouts``)."""
   distill_learning_rate: float = 3e-4
+  freeze_waypoints: bool = False
+  """The students' token projection and waypoint predictor stay at ``init``'s too
+  (``distill --freeze-waypoints``; needs ``freeze_perception``)."""
+  distill_rollouts_per_batch: int = 1
+  """Roll-outs per gradient pass of the students' updates (``distill
+  --rollouts-per-batch``)."""
   distill_task_terrain: bool = False
   """Distil on the student task's own terrain (its 10 curriculum rows, envs starting
   at level 4 or below, as ``focusnav distill`` does) instead of ``num_rows`` rows all
@@ -150,12 +158,14 @@ PRESETS: dict[str, PipelinePreset] = {
     teacher="pilot",
     init="results/pretrain/walk/both_skip/checkpoint.pt",
     freeze_perception=True,
-    distill_epochs=4,
+    freeze_waypoints=True,
+    distill_epochs=8,
+    distill_rollouts_per_batch=4,
     beta_start=0.5,
     beta_decay=0.99,
     distill_save_interval=25,
     distill_task_terrain=True,
-    distill_replay=16,
+    distill_replay=128,
     distill_learning_rate=3e-4,
     reference="paper",
     publish="results/students_cpu",
@@ -227,6 +237,11 @@ class PipelineConfig:
   publish_only: bool = False
   """Only copy the newest checkpoint of every stage to the preset's ``publish``
   folder (before committing it, at the end of a session), and return."""
+  seeds: tuple[int, ...] = ()
+  """Training seeds (``0 .. training_seeds - 1``) this run does; empty: all of them,
+  then the evaluation. With a subset, the evaluation is left to a run of all seeds:
+  processes (or machines sharing the folder) can split a campaign's seeds, each with
+  its own ``--seeds``, in one ``--out``."""
 
 
 def _load_state(out: Path, cfg: PipelineConfig) -> dict:
@@ -254,10 +269,23 @@ def _load_state(out: Path, cfg: PipelineConfig) -> dict:
   return {"preset": cfg.preset, "config": asdict(cfg), "stages": {}}
 
 
-def _save_state(out: Path, state: dict) -> None:
+def _save_state(out: Path, state: dict, name: str) -> None:
+  """Write stage ``name``'s result into ``pipeline.json``, keeping what other runs
+  sharing the folder (``--seeds``) have written there since it was read, and take
+  their stages into ``state``."""
+  import fcntl
+
   from focusnav.io import write_json
 
-  write_json(state, out / STATE)
+  path = out / STATE
+  with open(out / LOCK, "w") as lock:
+    fcntl.flock(lock, fcntl.LOCK_EX)  # one writer at a time
+    if path.is_file():
+      held = json.loads(path.read_text()).get("stages", {})
+      ours = state["stages"][name]
+      state["stages"].update(held)  # in place: the caller holds this dict
+      state["stages"][name] = ours
+    write_json(state, path)
 
 
 def _last_checkpoint(root: Path) -> tuple[Path | None, int]:
@@ -381,6 +409,8 @@ def _distill(
     num_learning_epochs=p.distill_epochs,
     freeze_perception=p.freeze_perception,
     replay_rollouts=p.distill_replay,
+    freeze_waypoints=p.freeze_waypoints,
+    rollouts_per_batch=p.distill_rollouts_per_batch,
     learning_rate=p.distill_learning_rate,
     save_interval=p.distill_save_interval,
     log_root=str(root),
@@ -456,6 +486,13 @@ def run_pipeline(cfg: PipelineConfig) -> dict:
     if m not in METHODS:
       raise ValueError(f"unknown method {m!r}; valid: {', '.join(METHODS)}")
   p = PRESETS[cfg.preset]
+  seeds = cfg.seeds or tuple(range(p.training_seeds))
+  bad = [k for k in seeds if not 0 <= k < p.training_seeds]
+  if bad or len(set(seeds)) != len(seeds):
+    raise ValueError(
+      f"--seeds {' '.join(map(str, cfg.seeds))}: preset {cfg.preset} has training "
+      f"seeds 0 to {p.training_seeds - 1}, each named once"
+    )
   device = cfg.device or default_device()
   backend = choose_backend(cfg.backend, device)
   out = Path(cfg.out)
@@ -472,7 +509,7 @@ def run_pipeline(cfg: PipelineConfig) -> dict:
     t0 = time.time()
     result = fn()
     stages[name] = {**result, "done": True, "wall_s": round(time.time() - t0, 1)}
-    _save_state(out, state)
+    _save_state(out, state, name)
     if folders:
       from focusnav.workflows import publish
 
@@ -492,7 +529,7 @@ def run_pipeline(cfg: PipelineConfig) -> dict:
     from focusnav.workflows import publish
 
     folders = publish.stage_folders(
-      out, p.publish, cfg.methods, p.training_seeds, p.gait_iterations > 0
+      out, p.publish, cfg.methods, p.training_seeds, p.gait_iterations > 0, seeds
     )
     if cfg.publish_only:
       copied = publish.publish(folders)
@@ -533,7 +570,7 @@ def run_pipeline(cfg: PipelineConfig) -> dict:
   # that a stopped campaign has whole seeds of every method first.
   for m in cfg.methods:
     policies[m] = []
-  for k in range(p.training_seeds):
+  for k in seeds:
     gait = None
     if p.gait_iterations > 0:
       gait = stage(f"gait_seed{k}", lambda k=k: _gait(p, out, cfg, backend, device, k))[
@@ -549,5 +586,11 @@ def run_pipeline(cfg: PipelineConfig) -> dict:
           ),
         )["checkpoint"]
       )
+  if len(seeds) < p.training_seeds:
+    print(
+      f"[pipeline] seeds {' '.join(map(str, seeds))} done; the evaluation is left to "
+      "a run of all seeds (without --seeds)"
+    )
+    return state
   stage("evaluate", lambda: _evaluate(p, out, cfg, policies, backend, device))
   return state

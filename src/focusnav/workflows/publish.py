@@ -42,11 +42,13 @@ def stage_folders(
   methods: tuple[str, ...],
   training_seeds: int,
   gait: bool,
+  seeds: tuple[int, ...] | None = None,
 ) -> list[StageFolders]:
-  """Every gait (when ``gait``) and distillation stage of a pipeline, in its order."""
+  """Every gait (when ``gait``) and distillation stage of a pipeline, in its order
+  (of the training seeds ``seeds`` only, when given)."""
   out, publish = Path(out), Path(publish)
   folders = []
-  for k in range(training_seeds):
+  for k in range(training_seeds) if seeds is None else seeds:
     if gait:
       folders.append(
         StageFolders("gait", out / "gait" / f"seed{k}", publish / "gait" / f"seed{k}")

@@ -99,6 +99,8 @@ def student_distillation_cfg(
   num_learning_epochs: int = 1,
   freeze_perception: bool = False,
   replay_rollouts: int = 0,
+  freeze_waypoints: bool = False,
+  rollouts_per_batch: int = 1,
 ) -> dict:
   """rsl_rl runner config (a plain dict) of DAgger from the oracle to a student.
 
@@ -145,6 +147,8 @@ def student_distillation_cfg(
       "beta_min": beta_min,
       "freeze_perception": freeze_perception,
       "replay_rollouts": replay_rollouts,
+      "freeze_waypoints": freeze_waypoints,
+      "rollouts_per_batch": rollouts_per_batch,
     },
     "check_for_nan": True,
     "upload_model": False,
