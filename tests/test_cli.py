@@ -341,7 +341,8 @@ def test_distill_from_a_smoke_teacher_exports_and_resumes(trained, tmp_path):
   env.close()
   assert len(episodes) == 1 and 0.0 < episodes[0]["stability"] <= 1.0
   again = run_distill(STUDENT_ROUGH, cfg(resume=str(ckpts[-1])))
-  assert torch.load(checkpoints_in(again)[-1], weights_only=False)["iter"] == 2
+  # model_1 holds 2 updates; 2 more are iterations 2 and 3, as in one run of 4.
+  assert torch.load(checkpoints_in(again)[-1], weights_only=False)["iter"] == 3
   bad = dict(torch.load(teacher, weights_only=False))
   bad["actor_state_dict"] = {
     k: v[..., :-1] if v.ndim == 2 else v for k, v in bad["actor_state_dict"].items()
@@ -371,9 +372,11 @@ def test_distill_from_the_pilot_and_resume_its_schedule(tmp_path):
     STUDENT_ROUGH, cfg(resume=str(checkpoints_in(out)[-1]), replay_rollouts=2)
   )
   resumed = torch.load(checkpoints_in(again)[-1], weights_only=False)
-  assert resumed["iter"] == 2 and resumed["teacher_kind"] == "pilot"
-  # Two more updates (the smoke preset's two iterations) from where beta stopped.
+  # Two more updates (the smoke preset's two iterations) from where beta stopped:
+  # the iteration count and beta of one uninterrupted run of four.
+  assert resumed["iter"] == 3 and resumed["teacher_kind"] == "pilot"
   assert resumed["dagger_beta"] == pytest.approx(last["dagger_beta"] * 0.5**2)
+  assert resumed["dagger_beta"] == pytest.approx(0.5 * 0.5**4)
 
 
 def test_distill_refuses_frozen_waypoints_without_a_frozen_perception(tmp_path):

@@ -66,7 +66,7 @@ class DistillRunner(MjlabOnPolicyRunner):
 
   def load(self, path: str, load_cfg=None, strict: bool = True, map_location=None):
     """Resume a distillation run (student, teacher, optimiser, iteration, beta, the
-    env's step counter). Not mjlab's ``load``: it takes the student's
+    env's step counter), from the iteration after the checkpoint's. Not mjlab's ``load``: it takes the student's
     ``model_state_dict`` entry for a legacy PPO checkpoint and rewrites it."""
     path = Path(path)
     if not path.is_file():
@@ -80,7 +80,10 @@ class DistillRunner(MjlabOnPolicyRunner):
       self.alg.student.state_dict(), data["student_state_dict"], "student"
     )
     if self.alg.load(data, load_cfg, strict):
-      self.current_learning_iteration = data["iter"]
+      # model_<it> is written after iteration it's update: it holds it + 1 updates,
+      # and the run goes on with iteration it + 1 (rsl_rl's loader would run number
+      # it again, so that each resume's names fell one update behind).
+      self.current_learning_iteration = data["iter"] + 1
     infos = data.get("infos")
     if infos and "env_state" in infos:
       self.env.unwrapped.common_step_counter = infos["env_state"]["common_step_counter"]

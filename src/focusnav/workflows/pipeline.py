@@ -181,11 +181,11 @@ PRESETS: dict[str, PipelinePreset] = {
       rollouts_per_batch=4,
     ),
     expected_hours=(
-      "per training seed a gait warm start of about 25 min (3.4-3.8 s an "
-      "iteration), then about 50 min per student (300 iterations of 9.4-10.8 s), on "
-      "2 CPU cores: 12 students, then the evaluation of 13 policies x 360 episodes "
-      "(not yet timed at this size). It spans sessions; each rerun continues where "
-      "the last stopped"
+      "per training seed a gait warm start of about 20 min (2.7-3.8 s an "
+      "iteration), then about 35 min per student (300 iterations of 6.2-7.4 s), on "
+      "one of 2 CPU cores (two runs with --seeds use both): 12 students, then the "
+      "evaluation of 13 policies x 360 episodes (not yet timed at this size). It "
+      "spans sessions; each rerun continues where the last stopped"
     ),
   ),
   "paper": PipelinePreset(
