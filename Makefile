@@ -44,6 +44,7 @@ bench: $(STAMP)
 	$(BIN)/focusnav bench policy --json runs/bench/policy.json
 	$(BIN)/focusnav bench planner --json runs/bench/planner.json
 	$(BIN)/focusnav bench distill --json runs/bench/distill.json
+	$(BIN)/focusnav bench distill-env --json runs/bench/distill_env.json
 	$(BIN)/focusnav bench sim2sim --json runs/bench/sim2sim.json
 	$(BIN)/focusnav bench pilot --json runs/bench/pilot.json
 

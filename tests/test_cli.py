@@ -363,6 +363,10 @@ def test_distill_from_the_pilot_and_resume_its_schedule(tmp_path):
     return _smoke_distill_cfg(tmp_path, beta_start=0.5, beta_decay=0.5, **kw)
 
   out = run_distill(STUDENT_ROUGH, cfg(teacher="pilot"))
+  # The roll-out stores neither the oracle's maps nor the planner's labels (the
+  # gallant student has no waypoints): only what the pilot and the update read.
+  stored = json.loads((out / "params" / "storage.json").read_text())
+  assert set(stored["bytes_per_env_step"]) == {"student", "teacher", "ground_truth"}
   last = torch.load(checkpoints_in(out)[-1], map_location="cpu", weights_only=False)
   assert last["iter"] == 1 and last["teacher_kind"] == "pilot"
   assert last["dagger_beta"] == pytest.approx(0.5 * 0.5**2)
@@ -377,6 +381,32 @@ def test_distill_from_the_pilot_and_resume_its_schedule(tmp_path):
   assert resumed["iter"] == 3 and resumed["teacher_kind"] == "pilot"
   assert resumed["dagger_beta"] == pytest.approx(last["dagger_beta"] * 0.5**2)
   assert resumed["dagger_beta"] == pytest.approx(0.5 * 0.5**4)
+
+
+def test_a_distillation_env_holds_only_what_its_readers_need():
+  """From the pilot: no oracle maps or critic inputs (the pilot reads the env's
+  state); a waypoint predictor that does not learn: no planner labels."""
+  from focusnav.tasks.nav.env_cfgs import (
+    distillation_env_cfg,
+    oracle_env_cfg,
+    student_env_cfg,
+  )
+
+  cfg = student_env_cfg("flat", num_rows=1)
+  full = distillation_env_cfg(cfg, pilot_teacher=False, waypoint_labels=True)
+  assert list(full.observations) == list(cfg.observations)
+  assert set(full.observations["ground_truth"].terms) == {
+    "traversability",
+    "waypoints",
+    "stability",
+  }
+  lean = distillation_env_cfg(cfg, pilot_teacher=True, waypoint_labels=False)
+  assert set(lean.observations) == {"student", "teacher", "ground_truth"}
+  assert set(lean.observations["ground_truth"].terms) == {"traversability", "stability"}
+  assert "maps" in cfg.observations  # the input is untouched
+  assert "waypoints" in cfg.observations["ground_truth"].terms
+  with pytest.raises(ValueError, match="not a student task"):
+    distillation_env_cfg(oracle_env_cfg("flat", num_rows=1), True, False)
 
 
 def test_distill_refuses_frozen_waypoints_without_a_frozen_perception(tmp_path):
@@ -433,3 +463,5 @@ def test_every_verb_takes_lists_of_names_as_words():
   sensors = getattr(importlib.import_module(module), cls_name)
   for argv in (["--num-envs", "16", "256"], ["--num-envs", "(16, 256)"]):
     assert _parse(sensors, argv, "bench sensors").num_envs == (16, 256)
+  for argv in (["--seeds", "0", "2"], ["--seeds", "(0, 2)"]):
+    assert _parse(PipelineConfig, argv, "pipeline").seeds == (0, 2)

@@ -525,6 +525,38 @@ def test_frozen_waypoints_stay_put_and_the_update_runs_nothing_before_wgsca():
     _algorithm(freeze_waypoints=True)
 
 
+def test_frozen_waypoints_learn_the_same_without_the_waypoint_labels():
+  """A roll-out without the planner's labels (``distillation_env_cfg`` leaves them
+  out when the predictor is frozen): the same update, L_p not logged."""
+  import copy
+
+  alg, obs = _algorithm(freeze_perception=True, freeze_waypoints=True)
+  other = copy.deepcopy(alg)
+  bare = obs.clone()
+  del bare["ground_truth"]["waypoints"]
+  for a, o in ((alg, obs), (other, bare)):
+    a.storage = NestedRolloutStorage("distillation", B, 4, o, [A], "cpu")
+    torch.manual_seed(3)
+    _rollout(a, o, 4)
+  torch.manual_seed(4)
+  with_labels = alg.update()
+  torch.manual_seed(4)
+  without = other.update()
+  assert "waypoints" in with_labels and "waypoints" not in without
+  for k in ("behavior", "traversability", "gate"):
+    assert without[k] == pytest.approx(with_labels[k], rel=1e-6), k
+  for (k, v), w in zip(
+    alg.student.state_dict().items(), other.student.state_dict().values(), strict=True
+  ):
+    assert torch.allclose(v, w, atol=1e-6), k
+  # A waypoint predictor that learns cannot go without its labels.
+  learning, _ = _algorithm(freeze_perception=True)
+  learning.storage = NestedRolloutStorage("distillation", B, 4, bare, [A], "cpu")
+  _rollout(learning, bare, 4)
+  with pytest.raises(KeyError, match="waypoints"):
+    learning.update()
+
+
 @pytest.mark.parametrize("method", ["focusnav", "pgca", "gallant"])
 def test_kept_tokens_and_waypoints_give_the_update_of_the_stored_clouds(method):
   """A frozen perception, token projection and waypoint predictor: the features

@@ -39,6 +39,12 @@ BENCHES: dict[str, tuple[str, str, str, str]] = {
     "bench_distill",
     "DAgger roll-out env-steps/s and update samples/s next to the env alone",
   ),
+  "distill-env": (
+    "focusnav.bench.distill_env",
+    "DistillEnvBenchConfig",
+    "bench_distill_env",
+    "the student env with all its groups next to what a distillation reads",
+  ),
   "pilot": (
     "focusnav.bench.pilot",
     "PilotBenchConfig",

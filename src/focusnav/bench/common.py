@@ -20,6 +20,8 @@ class TimedEnv:
     backend: Physics backend (``warp``/``mujoco-c``); None keeps the task's.
     num_threads: Worker threads of the mujoco-c backend (0 = all cores).
     terrain_rows: Rows (difficulty levels) of the terrain grid; None keeps the task's.
+    edit: Applied to the task's env config (after the sizes) before the env is
+      built; returns the config to build.
   """
 
   def __init__(
@@ -31,6 +33,7 @@ class TimedEnv:
     backend: str | None = None,
     num_threads: int = 0,
     terrain_rows: int | None = None,
+    edit=None,
   ) -> None:
     import torch
     from mjlab.envs import ManagerBasedRlEnv
@@ -46,6 +49,8 @@ class TimedEnv:
     if terrain_rows is not None:
       env_cfg.scene.terrain.terrain_generator.num_rows = terrain_rows
       env_cfg.scene.terrain.max_init_terrain_level = terrain_rows - 1
+    if edit is not None:
+      env_cfg = edit(env_cfg)
     self.env = ManagerBasedRlEnv(env_cfg, device=device)
     self.env.reset()
     self.action = torch.zeros(

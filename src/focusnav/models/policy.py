@@ -319,13 +319,14 @@ class StudentPolicy(nn.Module):
       stability: [B] S_m (the focusnav variant).
       frozen_waypoints: The waypoint predictor is held fixed (no teacher-forced
         decoding exists): L_p is then the free-running decoding's squared error
-        sum_k ||q̂_k - q_k||², without gradient, logged only.
+        sum_k ||q̂_k - q_k||², without gradient, logged only; 0 without
+        ``waypoints`` (the labels left out of the roll-out).
     """
     cfg = self.cfg
     l_t = traversability_loss(out.traversability_logits, traversability)
     zero = l_t.new_zeros(())
     l_p = l_g = zero
-    if out.waypoints is not None:
+    if out.waypoints is not None and not (frozen_waypoints and waypoints is None):
       if waypoints is None:
         raise ValueError(f"method {cfg.method!r} needs ground-truth waypoints for L_p")
       if frozen_waypoints:

@@ -121,6 +121,21 @@ def run_distill(task: str, cfg: DistillConfig) -> Path:
   )
   agent["algorithm"]["seed"] = cfg.seed  # DAgger's mixing draws
   cfg.env.seed = cfg.seed
+  pilot = cfg.teacher == PILOT_TEACHER or (
+    bool(cfg.resume) and teacher_kind(cfg.resume) == PILOT_TEACHER
+  )
+  # Only what the step's readers need: the pilot reads no oracle group, and the
+  # planner's waypoints are read only by a waypoint predictor that learns.
+  from focusnav.models.config import StudentModelCfg
+  from focusnav.tasks.nav.env_cfgs import distillation_env_cfg
+
+  learns_waypoints = (
+    StudentModelCfg(method=cfg.method).uses_waypoints and not cfg.freeze_waypoints
+  )
+  env_cfg = distillation_env_cfg(cfg.env, pilot, learns_waypoints)
+  if pilot:  # a placeholder for the runner to build, replaced by the pilot
+    agent["obs_groups"]["teacher"] = ["teacher"]
+    agent["teacher"] = {"class_name": "MLPModel", "hidden_dims": (8,)}
   log_dir = (
     Path(cfg.log_root)
     / agent["experiment_name"]
@@ -129,18 +144,15 @@ def run_distill(task: str, cfg: DistillConfig) -> Path:
   print(
     f"[focusnav] distilling {cfg.method} on {task}, {cfg.env.scene.num_envs} envs -> {log_dir}"
   )
-  env = build_env(cfg.env, device)
+  env = build_env(env_cfg, device)
   try:
-    write_yaml(cfg.env, log_dir / "params" / "env.yaml")
+    write_yaml(env_cfg, log_dir / "params" / "env.yaml")
     runner = DistillRunner(env, agent, str(log_dir), device)
     write_yaml(agent, log_dir / "params" / "agent.yaml")
     sizes = NestedRolloutStorage.bytes_per_env_step(env.get_observations())
     write_json(
       {"bytes_per_env_step": sizes, "total": sum(sizes.values())},
       log_dir / "params" / "storage.json",
-    )
-    pilot = cfg.teacher == PILOT_TEACHER or (
-      bool(cfg.resume) and teacher_kind(cfg.resume) == PILOT_TEACHER
     )
     if pilot:
       runner.alg.use_teacher(PilotTeacher(env))

@@ -464,3 +464,39 @@ def sensorless_student_env_cfg(cfg: NavEnvCfg, keep_teacher: bool = True) -> Nav
   if not keep_teacher:
     out.observations = {"student": out.observations["student"]}
   return out
+
+
+ORACLE_GROUPS = ("teacher", "maps", "critic")
+"""The oracle's observation groups in a student task: its actor's proprioception and
+c_t, its maps, its critic's inputs."""
+
+
+def distillation_env_cfg(
+  cfg: NavEnvCfg, pilot_teacher: bool, waypoint_labels: bool
+) -> NavEnvCfg:
+  """A copy of a student task's config with only what a distillation reads.
+
+  Args:
+    cfg: A student task's env config (not modified).
+    pilot_teacher: The teacher is the pilot, which reads the env's state and none of
+      the oracle's groups: ``maps`` and ``critic`` are left out (the ``teacher``
+      group, S_p and c_t, stays for the runner's placeholder teacher).
+    waypoint_labels: The update reads the ground-truth waypoints (a variant with
+      waypoints whose predictor learns); without, the planner's labels are left
+      out of ``ground_truth``.
+
+  Raises:
+    ValueError: ``cfg`` has no ``ground_truth`` group (not a student task's).
+  """
+  if "ground_truth" not in cfg.observations:
+    raise ValueError(
+      "not a student task's env config: it has no ground_truth group "
+      f"(groups: {', '.join(cfg.observations)})"
+    )
+  out = copy.deepcopy(cfg)
+  if pilot_teacher:
+    for name in ORACLE_GROUPS[1:]:
+      out.observations.pop(name, None)
+  if not waypoint_labels:
+    out.observations["ground_truth"].terms.pop("waypoints", None)
+  return out
