@@ -381,6 +381,19 @@ def test_distill_from_the_pilot_and_resume_its_schedule(tmp_path):
   assert resumed["iter"] == 3 and resumed["teacher_kind"] == "pilot"
   assert resumed["dagger_beta"] == pytest.approx(last["dagger_beta"] * 0.5**2)
   assert resumed["dagger_beta"] == pytest.approx(0.5 * 0.5**4)
+  # ``focusnav imitation --teacher pilot`` scores it on a roll-out the pilot drives,
+  # per joint as well.
+  from focusnav.workflows.imitation import ImitationConfig, run_imitation
+
+  student = str(checkpoints_in(again)[-1])
+  imit = run_imitation(
+    ImitationConfig(
+      teacher="pilot", students=(student,), num_envs=1, steps=5, num_rows=1
+    )
+  )
+  assert 0.0 < imit["students"][student] < float("inf")
+  per = imit["per_joint"][student]
+  assert len(per) == 29 and "left_knee_joint" in per
 
 
 def test_a_distillation_env_holds_only_what_its_readers_need():

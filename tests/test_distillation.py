@@ -11,6 +11,7 @@ from focusnav.learning.distillation import (
   NestedRolloutStorage,
   StudentDistillation,
   StudentModel,
+  per_joint_imitation_error,
   relative_imitation_error,
 )
 from focusnav.models.checkpoint import cfg_to_dict
@@ -162,6 +163,15 @@ def test_relative_imitation_error_by_hand():
   assert relative_imitation_error(teacher, teacher) == 0.0
   assert relative_imitation_error(torch.zeros(2, 2), teacher) == pytest.approx(1.0)
   assert relative_imitation_error(0.5 * teacher, teacher) == pytest.approx(0.25)
+  # Per joint, each against its own spread: joint 0 swings by 1 (variance 1) and
+  # is copied at half its size (error 0.25); joint 1 swings by 0.1 (variance 0.01)
+  # and is missed by 0.1 at every step (error 0.01 / 0.01 = 1).
+  teacher = torch.tensor([[1.0, 0.1], [-1.0, -0.1]])
+  student = torch.tensor([[0.5, 0.0], [-0.5, 0.0]])
+  per = per_joint_imitation_error(student, teacher)
+  assert per.tolist() == pytest.approx([0.25, 1.0])
+  # The whole-action score weights them by their spreads: (0.25 + 0.01) / 1.01.
+  assert relative_imitation_error(student, teacher) == pytest.approx(0.26 / 1.01)
 
 
 def test_storage_keeps_nested_groups_and_counts_its_bytes():

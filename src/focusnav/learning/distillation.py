@@ -682,6 +682,18 @@ def mixing_seed(seed: int, rank: int) -> int:
   return (int(seed) * 1_000_003 + int(rank) * 7919) % (2**63 - 1)
 
 
+def per_joint_imitation_error(
+  student: torch.Tensor, teacher: torch.Tensor
+) -> torch.Tensor:
+  """[A] E(a_s - a_t)^2 / Var(a_t) per action dimension over steps and envs
+  ([..., A]): which joints the student copies worst, each against its own spread
+  (a hip's small steering swing counts as much as a knee's large one)."""
+  a_t = teacher.reshape(-1, teacher.shape[-1])
+  a_s = student.reshape(-1, student.shape[-1])
+  spread = (a_t - a_t.mean(0)).square().mean(0)
+  return (a_s - a_t).square().mean(0) / spread.clamp(min=1e-12)
+
+
 def relative_imitation_error(student: torch.Tensor, teacher: torch.Tensor) -> float:
   """E||a_s - a_t||^2 / E||a_t - mean(a_t)||^2 over steps and envs ([..., A]):
   1.0 is as good as always predicting the teacher's mean action."""

@@ -25,7 +25,7 @@ class ImitationConfig:
   """Relative imitation error of student checkpoints on a teacher's roll-out."""
 
   teacher: str = ""
-  """Oracle checkpoint (``focusnav train``): it drives the roll-out."""
+  """Oracle checkpoint (``focusnav train``) or ``pilot``: it drives the roll-out."""
   students: tuple[str, ...] = ()
   """Student checkpoints to score (``focusnav distill`` or any student checkpoint)."""
   num_envs: int = 8
@@ -42,7 +42,8 @@ class ImitationConfig:
 
 
 def run_imitation(cfg: ImitationConfig) -> dict:
-  """``{students: {path: error}, steps, num_envs, seed}``.
+  """``{students: {path: error}, per_joint: {path: {joint: error}}, steps,
+  num_envs, seed}``.
 
   Raises:
     ValueError, FileNotFoundError, CheckpointMismatchError: No teacher or students,
@@ -53,14 +54,19 @@ def run_imitation(cfg: ImitationConfig) -> dict:
 
   from focusnav.evaluation.policies import StudentTorchPolicy
   from focusnav.io import write_json
-  from focusnav.learning.distillation import relative_imitation_error
+  from focusnav.learning.distillation import (
+    per_joint_imitation_error,
+    relative_imitation_error,
+  )
+  from focusnav.locomotion.teacher import PILOT_TEACHER, PilotTeacher
   from focusnav.progress import CountBar
   from focusnav.tasks.nav import STUDENT_ROUGH
   from focusnav.workflows.common import build_env, build_runner, student_task_cfg
 
   if not cfg.teacher or not cfg.students:
     raise ValueError("--teacher and at least one of --students are required")
-  for path in (cfg.teacher, *cfg.students):
+  pilot = cfg.teacher == PILOT_TEACHER
+  for path in (*(() if pilot else (cfg.teacher,)), *cfg.students):
     if not Path(path).is_file():
       raise FileNotFoundError(f"checkpoint not found: {path}")
   device = cfg.device or default_device()
@@ -70,9 +76,12 @@ def run_imitation(cfg: ImitationConfig) -> dict:
   agent = load_rl_cfg(STUDENT_ROUGH)
   env = build_env(env_cfg, device, agent.clip_actions)
   try:
-    runner = build_runner(STUDENT_ROUGH, env, agent, None, device)
-    runner.load(cfg.teacher, map_location=device)
-    teacher = runner.get_inference_policy(device)
+    if pilot:
+      teacher = PilotTeacher(env)
+    else:
+      runner = build_runner(STUDENT_ROUGH, env, agent, None, device)
+      runner.load(cfg.teacher, map_location=device)
+      teacher = runner.get_inference_policy(device)
     students = {p: StudentTorchPolicy(p, device) for p in cfg.students}
     for s in students.values():
       s.bind(env)
@@ -85,10 +94,15 @@ def run_imitation(cfg: ImitationConfig) -> dict:
           taught.append(a_t.clone())
           for p, s in students.items():
             acted[p].append(s.act(obs).clone())
+          if pilot:
+            teacher.executed(a_t)
           obs, _, dones, _ = env.step(a_t)
+          if pilot:
+            teacher.reset(dones)
           for s in students.values():
             s.reset(dones)
           bar.update_to(step + 1)
+    joints = list(env.unwrapped.action_manager.get_term("joint_pos").target_names)
   finally:
     env.close()
   a_t = torch.stack(taught)
@@ -96,6 +110,16 @@ def run_imitation(cfg: ImitationConfig) -> dict:
     "teacher": cfg.teacher,
     "students": {
       p: round(relative_imitation_error(torch.stack(a), a_t), 4)
+      for p, a in acted.items()
+    },
+    "per_joint": {
+      p: dict(
+        zip(
+          joints,
+          (round(float(e), 4) for e in per_joint_imitation_error(torch.stack(a), a_t)),
+          strict=True,
+        )
+      )
       for p, a in acted.items()
     },
     "steps": cfg.steps,
