@@ -67,6 +67,23 @@ def test_checkpoint_of_another_variant_or_size_is_refused(tmp_path):
     load_student(tmp_path / "missing.pt")
 
 
+def test_export_takes_the_checkpoints_own_sizes_and_checks_those_asked(tmp_path):
+  """A student built away from the defaults (a distilled one's traversability skip)
+  exports with its own config; a size asked for that it lacks is refused."""
+  from focusnav.workflows.export import _load_student_asked
+
+  path = tmp_path / "skip.pt"
+  save_student(
+    StudentPolicy(StudentModelCfg(method="gallant", traversability_skip=True)), path
+  )
+  policy = _load_student_asked(str(path), StudentModelCfg(method="gallant"))
+  assert policy.cfg.traversability_skip
+  with pytest.raises(CheckpointMismatchError, match="d_model: checkpoint 64, asked 32"):
+    _load_student_asked(str(path), StudentModelCfg(method="gallant", d_model=32))
+  with pytest.raises(CheckpointMismatchError, match="'gallant' student, not 'pgca'"):
+    _load_student_asked(str(path), StudentModelCfg(method="pgca"))
+
+
 @pytest.mark.slow  # runs the ONNX exporter
 def test_export_cli(tmp_path, capsys):
   path = tmp_path / "gallant.pt"

@@ -19,7 +19,9 @@ class ExportConfig:
   method: Method = "focusnav"
   """Variant the checkpoint must hold: focusnav, wgsca_only, pgca or gallant."""
   model: StudentModelCfg = field(default_factory=StudentModelCfg)
-  """Sizes the checkpoint must have (its method comes from ``--method``)."""
+  """Sizes the checkpoint must have (its method comes from ``--method``): those given
+  other than their defaults are checked, the rest are the checkpoint's own (a
+  distilled student carries its config, ``traversability_skip`` included)."""
   out: str | None = None
   """ONNX file to write; default: the checkpoint's path with ``.onnx``."""
   num_points: int = 4096
@@ -43,14 +45,13 @@ def run_export(cfg: ExportConfig) -> tuple[Path, float]:
   """
   from focusnav.deploy.onnx_export import check_onnx, export_onnx
   from focusnav.io import read_checkpoint_file
-  from focusnav.models.checkpoint import load_student
 
   if not Path(cfg.checkpoint).is_file():
     raise FileNotFoundError(f"checkpoint not found: {cfg.checkpoint}")
   data = read_checkpoint_file(cfg.checkpoint)
   if isinstance(data, dict) and "actor_state_dict" in data:
     return export_oracle(cfg)
-  policy = load_student(cfg.checkpoint, replace(cfg.model, method=cfg.method))
+  policy = _load_student_asked(cfg.checkpoint, replace(cfg.model, method=cfg.method))
   meta = student_metadata(cfg.task, policy.cfg.grid) if cfg.task else None
   out = Path(cfg.out) if cfg.out else Path(cfg.checkpoint).with_suffix(".onnx")
   export_onnx(policy, out, cfg.num_points)
@@ -60,6 +61,31 @@ def run_export(cfg: ExportConfig) -> tuple[Path, float]:
 
     write_metadata(out, meta)
   return out, diff
+
+
+def _load_student_asked(path: str, asked: StudentModelCfg):
+  """The student of ``path`` with its own config, refused when its method or any
+  size that ``asked`` sets away from the defaults differs."""
+  from focusnav.io import CheckpointMismatchError
+  from focusnav.models.checkpoint import cfg_to_dict, load_student
+
+  policy = load_student(path)
+  if policy.cfg.method != asked.method:
+    raise CheckpointMismatchError(
+      f"{path} holds a '{policy.cfg.method}' student, not '{asked.method}'"
+    )
+  default = cfg_to_dict(StudentModelCfg(method=asked.method))
+  want, have = cfg_to_dict(asked), cfg_to_dict(policy.cfg)
+  diff = [
+    f"{k}: checkpoint {have[k]}, asked {want[k]}"
+    for k in want
+    if want[k] != default[k] and have[k] != want[k]
+  ]
+  if diff:
+    raise CheckpointMismatchError(
+      f"{path} was built with other sizes ({'; '.join(diff)})"
+    )
+  return policy
 
 
 def student_metadata(task: str, grid):
