@@ -293,3 +293,35 @@ def test_runs_sharing_a_folder_split_the_training_seeds(
     run_pipeline(dataclasses.replace(cfg, seeds=(3,)))
   with pytest.raises(ValueError, match="each named once"):
     run_pipeline(dataclasses.replace(cfg, seeds=(1, 1)))
+
+
+def test_runs_sharing_a_folder_split_the_evaluation_by_scenario(
+  fake_stages, tmp_path, monkeypatch
+):
+  """``--eval-scenarios``: a run evaluates its share of the preset's scenarios and
+  leaves the stage open; a run of every scenario then closes it."""
+  calls, _ = fake_stages
+  monkeypatch.setitem(
+    pipeline.PRESETS,
+    "smoke",
+    dataclasses.replace(
+      pipeline.PRESETS["smoke"], scenarios=("flat-static", "flat-dynamic")
+    ),
+  )
+  asked = []
+
+  def evaluate(p, out, cfg, policies, b, d):
+    asked.append(p.scenarios)
+    return {"folder": "E", "report": "E/report.html"}
+
+  monkeypatch.setattr(pipeline, "_evaluate", evaluate)
+  cfg = PipelineConfig(out=str(tmp_path), methods=("gallant",), device="cpu")
+  state = run_pipeline(dataclasses.replace(cfg, eval_scenarios=("flat-dynamic",)))
+  assert asked == [("flat-dynamic",)] and "evaluate" not in state["stages"]
+  run_pipeline(dataclasses.replace(cfg, eval_scenarios=("flat-static",)))
+  assert asked[-1] == ("flat-static",)
+  state = run_pipeline(cfg)
+  assert asked[-1] == ("flat-static", "flat-dynamic") and state["stages"]["evaluate"]
+  assert calls.count("distill_gallant") == 1  # the stages before ran once
+  with pytest.raises(ValueError, match="each named once"):
+    run_pipeline(dataclasses.replace(cfg, eval_scenarios=("stairs-16cm",)))

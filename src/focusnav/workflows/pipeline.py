@@ -237,6 +237,11 @@ class PipelineConfig:
   publish_only: bool = False
   """Only copy the newest checkpoint of every stage to the preset's ``publish``
   folder (before committing it, at the end of a session), and return."""
+  eval_scenarios: tuple[str, ...] = ()
+  """Evaluate only these of the preset's scenarios, once every stage before is done;
+  empty: all. Runs sharing the folder can split the evaluation, each with its own
+  scenarios (their episode records go to one file); a run without it then runs what
+  is missing and writes the table of every scenario."""
   seeds: tuple[int, ...] = ()
   """Training seeds (``0 .. training_seeds - 1``) this run does; empty: all of them,
   then the evaluation. With a subset, the evaluation is left to a run of all seeds:
@@ -493,6 +498,12 @@ def run_pipeline(cfg: PipelineConfig) -> dict:
       f"--seeds {' '.join(map(str, cfg.seeds))}: preset {cfg.preset} has training "
       f"seeds 0 to {p.training_seeds - 1}, each named once"
     )
+  unknown = [sc for sc in cfg.eval_scenarios if sc not in p.scenarios]
+  if unknown or len(set(cfg.eval_scenarios)) != len(cfg.eval_scenarios):
+    raise ValueError(
+      f"--eval-scenarios {' '.join(cfg.eval_scenarios)}: preset {cfg.preset} "
+      f"evaluates {' '.join(p.scenarios)}, each named once"
+    )
   device = cfg.device or default_device()
   backend = choose_backend(cfg.backend, device)
   out = Path(cfg.out)
@@ -590,6 +601,16 @@ def run_pipeline(cfg: PipelineConfig) -> dict:
     print(
       f"[pipeline] seeds {' '.join(map(str, seeds))} done; the evaluation is left to "
       "a run of all seeds (without --seeds)"
+    )
+    return state
+  if cfg.eval_scenarios and set(cfg.eval_scenarios) != set(p.scenarios):
+    # A share of the evaluation: its records only; the stage stays open for a run
+    # of every scenario, which runs what is missing and writes the whole table.
+    part = replace(p, scenarios=tuple(cfg.eval_scenarios))
+    _evaluate(part, out, cfg, policies, backend, device)
+    print(
+      f"[pipeline] evaluated {' '.join(cfg.eval_scenarios)}; a run without "
+      "--eval-scenarios writes the table of every scenario"
     )
     return state
   stage("evaluate", lambda: _evaluate(p, out, cfg, policies, backend, device))
