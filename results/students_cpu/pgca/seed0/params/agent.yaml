@@ -1,7 +1,7 @@
 seed: 0
 device: cpu
 num_steps_per_env: 24
-max_iterations: 300
+max_iterations: 274
 save_interval: 25
 experiment_name: focusnav_distill_pgca
 run_name: ''
@@ -11,7 +11,6 @@ obs_groups:
   - student
   teacher:
   - teacher
-  - maps
 student:
   class_name: focusnav.learning.distillation:StudentModel
   model_cfg:
@@ -60,33 +59,9 @@ student:
   - joint_vel
   - actions
 teacher:
+  class_name: MLPModel
   hidden_dims:
-  - 512
-  - 256
-  - 128
-  activation: elu
-  obs_normalization: true
-  cnn_cfg:
-    output_channels:
-    - 16
-    - 32
-    - 32
-    kernel_size:
-    - 3
-    - 3
-    - 3
-    stride:
-    - 2
-    - 2
-    - 2
-    activation: elu
-    padding: none
-    flatten: true
-  distribution_cfg:
-    class_name: GaussianDistribution
-    init_std: 1.0
-    std_type: scalar
-  class_name: CNNModel
+  - 8
 algorithm:
   class_name: focusnav.learning.distillation:StudentDistillation
   num_learning_epochs: 8
