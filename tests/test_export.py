@@ -70,18 +70,24 @@ def test_checkpoint_of_another_variant_or_size_is_refused(tmp_path):
 def test_export_takes_the_checkpoints_own_sizes_and_checks_those_asked(tmp_path):
   """A student built away from the defaults (a distilled one's traversability skip)
   exports with its own config; a size asked for that it lacks is refused."""
-  from focusnav.workflows.export import _load_student_asked
+  from focusnav.io import read_checkpoint_file
+  from focusnav.workflows.export import _asked_cfg
 
   path = tmp_path / "skip.pt"
   save_student(
     StudentPolicy(StudentModelCfg(method="gallant", traversability_skip=True)), path
   )
-  policy = _load_student_asked(str(path), StudentModelCfg(method="gallant"))
+  data = read_checkpoint_file(path)
+
+  def load(asked):
+    return load_student(path, _asked_cfg(data, asked))
+
+  policy = load(StudentModelCfg(method="gallant"))
   assert policy.cfg.traversability_skip
   with pytest.raises(CheckpointMismatchError, match="d_model: checkpoint 64, asked 32"):
-    _load_student_asked(str(path), StudentModelCfg(method="gallant", d_model=32))
+    load(StudentModelCfg(method="gallant", d_model=32))
   with pytest.raises(CheckpointMismatchError, match="'gallant' student, not 'pgca'"):
-    _load_student_asked(str(path), StudentModelCfg(method="pgca"))
+    load(StudentModelCfg(method="pgca"))
 
 
 @pytest.mark.slow  # runs the ONNX exporter

@@ -44,6 +44,47 @@ class DistillBenchConfig:
   """Write the result to this file."""
 
 
+@dataclass(frozen=True)
+class _Ways:
+  """The two ways an update alternates between, and where their rates go."""
+
+  labels: tuple[str, str]
+  """Progress words of the first (timed as ``update``) and the second way."""
+  first: str | None
+  """Result key of the first way's samples/s (None: ``update_samples_per_s`` only)."""
+  second: str
+  """Result key of the second way's samples/s."""
+  ratio: str
+  """Result key of first / second."""
+  window: str
+  """Key of the second way's windows."""
+
+
+_WAYS = {
+  "waypoints": _Ways(
+    ("frozen waypoints", "learning waypoints"),
+    "update_frozen_waypoints_samples_per_s",
+    "update_learning_waypoints_samples_per_s",
+    "update_frozen_over_learning_waypoints",
+    "update_learning_waypoints",
+  ),
+  "perception": _Ways(
+    ("kept", "encoded again"),
+    "update_kept_perception_samples_per_s",
+    "update_encoded_again_samples_per_s",
+    "update_kept_over_encoded_again",
+    "update_encoded_again",
+  ),
+  "batching": _Ways(
+    ("batched", "step by step"),
+    None,
+    "update_stepwise_samples_per_s",
+    "update_batched_over_stepwise",
+    "update_stepwise",
+  ),
+}
+
+
 def bench_distill(cfg: DistillBenchConfig, progress=print) -> dict:
   """``{rollout_env_steps_per_s, update_samples_per_s, env_only_env_steps_per_s,
   rollout_over_env_only, bytes_per_env_step, ...}``."""
@@ -61,6 +102,13 @@ def bench_distill(cfg: DistillBenchConfig, progress=print) -> dict:
 
   if cfg.freeze_waypoints and not cfg.freeze_perception:
     raise ValueError("--freeze-waypoints needs --freeze-perception")
+  ways = (
+    _WAYS["waypoints"]
+    if cfg.freeze_waypoints
+    else _WAYS["perception"]
+    if cfg.freeze_perception
+    else _WAYS["batching"]
+  )
   device = cfg.device or default_device()
   backend = choose_backend(cfg.backend, device)
   env_cfg = student_task_cfg(cfg.num_envs, backend, cfg.terrain_rows)
@@ -124,16 +172,9 @@ def bench_distill(cfg: DistillBenchConfig, progress=print) -> dict:
       rollout.append(steps / t_roll)
       (update if batched else stepwise).append(steps / t_upd)
       env_only.append(steps / t_env)
-      way = (
-        ("frozen waypoints", "learning waypoints")
-        if cfg.freeze_waypoints
-        else ("kept", "encoded again")
-        if cfg.freeze_perception
-        else ("batched", "step by step")
-      )
       progress(
         f"[bench distill] it {it}: roll-out {rollout[-1]:.1f} env-steps/s, "
-        f"update ({way[0] if batched else way[1]}) "
+        f"update ({ways.labels[0] if batched else ways.labels[1]}) "
         f"{steps / t_upd:.1f} samples/s, env alone {env_only[-1]:.1f}"
       )
     sizes = NestedRolloutStorage.bytes_per_env_step(obs)
@@ -142,23 +183,11 @@ def bench_distill(cfg: DistillBenchConfig, progress=print) -> dict:
   r, u, e = (statistics.median(x) for x in (rollout, update, env_only))
   u_step = statistics.median(stepwise) if stepwise else float("nan")
   total = sum(sizes.values())
-  if cfg.freeze_waypoints:
-    ways = {
-      "update_frozen_waypoints_samples_per_s": round(u, 1),
-      "update_learning_waypoints_samples_per_s": round(u_step, 1),
-      "update_frozen_over_learning_waypoints": round(u / u_step, 3),
-    }
-  elif cfg.freeze_perception:
-    ways = {
-      "update_kept_perception_samples_per_s": round(u, 1),
-      "update_encoded_again_samples_per_s": round(u_step, 1),
-      "update_kept_over_encoded_again": round(u / u_step, 3),
-    }
-  else:
-    ways = {
-      "update_stepwise_samples_per_s": round(u_step, 1),
-      "update_batched_over_stepwise": round(u / u_step, 3),
-    }
+  rates = {
+    **({ways.first: round(u, 1)} if ways.first else {}),
+    ways.second: round(u_step, 1),
+    ways.ratio: round(u / u_step, 3),
+  }
   return finish(
     {
       "method": cfg.method,
@@ -170,20 +199,14 @@ def bench_distill(cfg: DistillBenchConfig, progress=print) -> dict:
       "device": device,
       "rollout_env_steps_per_s": round(r, 1),
       "update_samples_per_s": round(u, 1),
-      **ways,
+      **rates,
       "iteration_env_steps_per_s": round(1.0 / (1.0 / r + 1.0 / u), 1),
       "env_only_env_steps_per_s": round(e, 1),
       "rollout_over_env_only": round(r / e, 3),
       "windows": {
         "rollout": rollout,
         "update": update,
-        (
-          "update_learning_waypoints"
-          if cfg.freeze_waypoints
-          else "update_encoded_again"
-          if cfg.freeze_perception
-          else "update_stepwise"
-        ): stepwise,
+        ways.window: stepwise,
         "env_only": env_only,
       },  # fmt: skip
       "bytes_per_env_step": sizes,

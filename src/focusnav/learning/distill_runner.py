@@ -66,8 +66,9 @@ class DistillRunner(MjlabOnPolicyRunner):
 
   def load(self, path: str, load_cfg=None, strict: bool = True, map_location=None):
     """Resume a distillation run (student, teacher, optimiser, iteration, beta, the
-    env's step counter), from the iteration after the checkpoint's. Not mjlab's ``load``: it takes the student's
-    ``model_state_dict`` entry for a legacy PPO checkpoint and rewrites it."""
+    env's step counter), from the iteration after the checkpoint's. Not mjlab's
+    ``load``: it takes the student's ``model_state_dict`` entry for a legacy PPO
+    checkpoint and rewrites it."""
     path = Path(path)
     if not path.is_file():
       raise FileNotFoundError(f"checkpoint not found: {path}")

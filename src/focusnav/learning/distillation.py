@@ -55,10 +55,6 @@ GROUND_TRUTH = "ground_truth"
 """Observation group of the labels (I_t ``traversability``, q_k ``waypoints``, S_m
 ``stability``)."""
 
-GROUND_TRUTH_WAYPOINTS = "waypoints"
-"""The term of q_k in ``GROUND_TRUTH``; a distillation whose waypoint predictor does
-not learn leaves it out (``distillation_env_cfg``), and L_p is then not logged."""
-
 
 def _group(obs, name: str) -> dict[str, torch.Tensor]:
   value = obs[name]
@@ -440,8 +436,10 @@ class StudentDistillation(Distillation):
     self.student.detach_hidden_state()
     self.beta = max(self.beta * self.beta_decay, self.beta_min)
     out = {k: v / max(cnt, 1) for k, v in totals.items()}
-    if GROUND_TRUTH_WAYPOINTS not in newest.observations[GROUND_TRUTH].keys():
-      del out["waypoints"]  # no labels in the roll-out: L_p is not measured
+    if "waypoints" not in newest.observations[GROUND_TRUTH].keys():
+      # A predictor that does not learn gets no labels (``distillation_env_cfg``):
+      # L_p is not measured.
+      del out["waypoints"]
     # L_bc over the teacher actions' own spread (their per-joint variance over the
     # newest roll-out, averaged as the MSE averages): 1 is as good as always
     # predicting their mean; comparable across teachers and terrains.

@@ -45,13 +45,15 @@ def run_export(cfg: ExportConfig) -> tuple[Path, float]:
   """
   from focusnav.deploy.onnx_export import check_onnx, export_onnx
   from focusnav.io import read_checkpoint_file
+  from focusnav.models.checkpoint import load_student
 
   if not Path(cfg.checkpoint).is_file():
     raise FileNotFoundError(f"checkpoint not found: {cfg.checkpoint}")
   data = read_checkpoint_file(cfg.checkpoint)
   if isinstance(data, dict) and "actor_state_dict" in data:
     return export_oracle(cfg)
-  policy = _load_student_asked(cfg.checkpoint, replace(cfg.model, method=cfg.method))
+  asked = replace(cfg.model, method=cfg.method)
+  policy = load_student(cfg.checkpoint, _asked_cfg(data, asked))
   meta = student_metadata(cfg.task, policy.cfg.grid) if cfg.task else None
   out = Path(cfg.out) if cfg.out else Path(cfg.checkpoint).with_suffix(".onnx")
   export_onnx(policy, out, cfg.num_points)
@@ -63,29 +65,23 @@ def run_export(cfg: ExportConfig) -> tuple[Path, float]:
   return out, diff
 
 
-def _load_student_asked(path: str, asked: StudentModelCfg):
-  """The student of ``path`` with its own config, refused when its method or any
-  size that ``asked`` sets away from the defaults differs."""
-  from focusnav.io import CheckpointMismatchError
-  from focusnav.models.checkpoint import cfg_to_dict, load_student
+def _asked_cfg(data: dict, asked: StudentModelCfg) -> StudentModelCfg:
+  """The model config to load a checkpoint (``data``, read) with: its own, with the
+  sizes ``asked`` sets away from the defaults laid over it and ``asked``'s method,
+  so that ``load_student`` refuses a checkpoint that differs in any of those."""
+  from dataclasses import fields
 
-  policy = load_student(path)
-  if policy.cfg.method != asked.method:
-    raise CheckpointMismatchError(
-      f"{path} holds a '{policy.cfg.method}' student, not '{asked.method}'"
-    )
-  default = cfg_to_dict(StudentModelCfg(method=asked.method))
-  want, have = cfg_to_dict(asked), cfg_to_dict(policy.cfg)
-  diff = [
-    f"{k}: checkpoint {have[k]}, asked {want[k]}"
-    for k in want
-    if want[k] != default[k] and have[k] != want[k]
-  ]
-  if diff:
-    raise CheckpointMismatchError(
-      f"{path} was built with other sizes ({'; '.join(diff)})"
-    )
-  return policy
+  from focusnav.models.checkpoint import cfg_from_dict
+
+  if not isinstance(data, dict) or "model_cfg" not in data:
+    return asked  # not a student checkpoint: load_student says so
+  default = StudentModelCfg(method=asked.method)
+  given = {
+    f.name: getattr(asked, f.name)
+    for f in fields(asked)
+    if getattr(asked, f.name) != getattr(default, f.name)
+  }
+  return replace(cfg_from_dict(data["model_cfg"]), **given, method=asked.method)
 
 
 def student_metadata(task: str, grid):

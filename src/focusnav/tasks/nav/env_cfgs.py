@@ -466,9 +466,10 @@ def sensorless_student_env_cfg(cfg: NavEnvCfg, keep_teacher: bool = True) -> Nav
   return out
 
 
-ORACLE_GROUPS = ("teacher", "maps", "critic")
-"""The oracle's observation groups in a student task: its actor's proprioception and
-c_t, its maps, its critic's inputs."""
+PILOT_UNREAD_GROUPS = ("maps", "critic")
+"""The oracle's groups in a student task that a distillation from the pilot does not
+read: the maps and the critic's inputs (its ``teacher`` group, S_p and c_t, stays
+for the runner's placeholder teacher)."""
 
 
 def distillation_env_cfg(
@@ -495,7 +496,7 @@ def distillation_env_cfg(
     )
   out = copy.deepcopy(cfg)
   if pilot_teacher:
-    for name in ORACLE_GROUPS[1:]:
+    for name in PILOT_UNREAD_GROUPS:
       out.observations.pop(name, None)
   if not waypoint_labels:
     out.observations["ground_truth"].terms.pop("waypoints", None)
