@@ -318,6 +318,22 @@ def test_onnx_and_torch_students_act_alike_and_reset_the_gru_of_finished_envs(
     torch_policy.bind(env)
 
 
+def test_a_student_is_evaluated_in_an_env_of_only_what_it_and_the_recorder_read():
+  """The oracle's maps and critic inputs and the planner's waypoint labels are left
+  out of a student's scenario (a seventh of a step); an oracle's keeps its maps."""
+  cfg = EvaluateConfig(num_envs=2, num_rows=2, goal_distance=GOALS)
+  student = scenario_cfg(cfg, "flat-dynamic", True, "mujoco-c")
+  assert set(student.observations) == {"student", "teacher", "ground_truth"}
+  assert set(student.observations["ground_truth"].terms) == {
+    "traversability",
+    "stability",
+  }
+  assert set(student.observations["student"].terms) >= {"cloud", "command"}
+  assert student.scene.num_envs == 2 and student.sim.backend == "mujoco-c"
+  oracle = scenario_cfg(cfg, "flat-dynamic", False, "mujoco-c")
+  assert "maps" in oracle.observations and "ground_truth" not in oracle.observations
+
+
 # --- the harness in a simulated world -----------------------------------------------------
 
 pytest_sim = pytest.mark.slow

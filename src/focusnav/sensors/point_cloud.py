@@ -80,21 +80,25 @@ def voxel_downsample(
   span = 1 << 12  # voxel coordinates offset into [0, 4096) per axis
   if voxel * span / 2 < 200.0:
     raise ValueError(f"voxel {voxel} m too small for a +-200 m key range")
-  cell = torch.floor(torch.nan_to_num(points) / voxel + _BOUNDARY).long() + span // 2
-  inside = valid & ((cell >= 0) & (cell < span)).all(dim=-1)
-  batch = torch.arange(b, device=dev).unsqueeze(-1).expand(b, n)
-  key = ((batch * span + cell[..., 0]) * span + cell[..., 1]) * span + cell[..., 2]
-  key = key[inside]
   out = points.new_zeros(b, max_points, 3)
   mask = torch.zeros(b, max_points, dtype=torch.bool, device=dev)
-  if key.numel() == 0:
+  # The valid points first (a LiDAR frame's crop keeps about two thirds): every
+  # later op runs on them only.
+  idx = valid.reshape(-1).nonzero().squeeze(1)
+  p = points.reshape(-1, 3).index_select(0, idx)
+  cell = torch.floor(torch.nan_to_num(p).div_(voxel).add_(_BOUNDARY)).long()
+  cell.add_(span // 2)
+  inside = ((cell >= 0) & (cell < span)).all(dim=-1)
+  if not bool(inside.all()):
+    idx, p, cell = idx[inside], p[inside], cell[inside]
+  if idx.numel() == 0:
     return out, mask
+  batch = idx // n
+  key = ((batch * span + cell[:, 0]) * span + cell[:, 1]) * span + cell[:, 2]
   uniq, inverse = torch.unique(key, return_inverse=True)
   u = uniq.numel()
-  sums = points.new_zeros(u, 3).index_add_(0, inverse, points[inside])
-  counts = points.new_zeros(u).index_add_(
-    0, inverse, torch.ones_like(inverse, dtype=points.dtype)
-  )
+  sums = points.new_zeros(u, 3).index_add_(0, inverse, p)
+  counts = torch.bincount(inverse, minlength=u).to(points.dtype)
   centroid = sums / counts.unsqueeze(-1)
   vb = uniq // span**3
   # Nearest first within each batch: sort by (batch, distance).
@@ -131,10 +135,9 @@ def lidar_frame_cloud(
   Returns:
     centroids [B, M, 3] and mask [B, M].
   """
-  near = (hits_w[..., :2] - sensor_pos_w[:, None, :2]).norm(dim=-1)
-  return voxel_downsample(
-    hits_w, valid & (near < radius), voxel, max_points, center=sensor_pos_w
-  )
+  d = hits_w[..., :2] - sensor_pos_w[:, None, :2]
+  near = (d * d).sum(dim=-1) < radius * radius
+  return voxel_downsample(hits_w, valid & near, voxel, max_points, center=sensor_pos_w)
 
 
 def nearest_first(

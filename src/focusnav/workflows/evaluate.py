@@ -129,8 +129,13 @@ def _check_identity(out: Path, cfg: EvaluateConfig) -> None:
 
 
 def scenario_cfg(cfg: EvaluateConfig, scenario: str, student: bool, backend: str):
-  """The env config of one scenario for this evaluation."""
-  from focusnav.tasks.nav.env_cfgs import GOAL, scenario_env_cfg
+  """The env config of one scenario for this evaluation (a student's: only what a
+  student and the recorder read, ``student_evaluation_env_cfg``)."""
+  from focusnav.tasks.nav.env_cfgs import (
+    GOAL,
+    scenario_env_cfg,
+    student_evaluation_env_cfg,
+  )
 
   env_cfg = scenario_env_cfg(
     scenario, num_envs=cfg.num_envs, num_rows=cfg.num_rows, student=student
@@ -144,7 +149,7 @@ def scenario_cfg(cfg: EvaluateConfig, scenario: str, student: bool, backend: str
       term.mode = "reset"
   if cfg.goal_distance is not None:
     env_cfg.commands[GOAL].distance_range = tuple(cfg.goal_distance)
-  return env_cfg
+  return student_evaluation_env_cfg(env_cfg) if student else env_cfg
 
 
 def evaluate_in_env(

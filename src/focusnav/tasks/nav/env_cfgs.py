@@ -501,3 +501,16 @@ def distillation_env_cfg(
   if not waypoint_labels:
     out.observations["ground_truth"].terms.pop("waypoints", None)
   return out
+
+
+def student_evaluation_env_cfg(cfg: NavEnvCfg) -> NavEnvCfg:
+  """A copy of a student scenario's config with only what evaluating a student reads:
+  the ``student`` group (the policy) and I_t in ``ground_truth`` (the recorder's
+  truncation maps). The oracle's maps and critic inputs and the planner's waypoint
+  labels are left out, as for a distillation from the pilot with frozen waypoints
+  (``distillation_env_cfg``); the episodes stay the same.
+
+  Raises:
+    ValueError: ``cfg`` is not a student task's config.
+  """
+  return distillation_env_cfg(cfg, pilot_teacher=True, waypoint_labels=False)
