@@ -171,8 +171,9 @@ def test_the_students_cpu_preset_learns_from_the_pilot_and_the_committed_percept
     return {"folder": "E", "report": "E/report.html"}
 
   monkeypatch.setattr(pipeline, "_gait", gait)
-  monkeypatch.setattr(pipeline, "_distill", distill)
+  monkeypatch.setattr(pipeline, "_distill", _writing(distill))
   monkeypatch.setattr(pipeline, "_evaluate", evaluate)
+  pub = _published_to(monkeypatch, tmp_path / "pub")
   cfg = PipelineConfig(
     preset="students-cpu", out=str(tmp_path), methods=("gallant", "pgca"), device="cpu"
   )
@@ -188,15 +189,86 @@ def test_the_students_cpu_preset_learns_from_the_pilot_and_the_committed_percept
   ]
   assert seen[("gallant", 2)] == ("pilot", p.init, "gait2.pt")
   assert seen[("pgca", 2)] == ("pilot", p.init, "gait2.pt")
+  # The published copies are evaluated (their paths outlive the run folder).
   assert seen["policies"] == {
     "pilot": ["pilot"],
-    "gallant": [f"gallant{k}.pt" for k in range(3)],
-    "pgca": [f"pgca{k}.pt" for k in range(3)],
+    "gallant": [str(pub / "gallant" / f"seed{k}" / "model_299.pt") for k in range(3)],
+    "pgca": [str(pub / "pgca" / f"seed{k}" / "model_299.pt") for k in range(3)],
   }
   with pytest.raises(ValueError, match="--init None, not other.pt"):
     run_pipeline(dataclasses.replace(cfg, init="other.pt"))
   with pytest.raises(FileNotFoundError, match="missing.pt is not there"):
     run_pipeline(dataclasses.replace(cfg, out=str(tmp_path / "b"), init="missing.pt"))
+
+
+def _published_to(monkeypatch, folder):
+  """The students-cpu preset publishing to ``folder`` (not the repository's)."""
+  monkeypatch.setitem(
+    pipeline.PRESETS,
+    "students-cpu",
+    dataclasses.replace(
+      pipeline.PRESETS["students-cpu"],
+      publish=str(folder),
+      publish_evaluation=str(folder / "evaluation"),
+    ),
+  )
+  return folder
+
+
+def _writing(distill):
+  """A fake distill stage that also leaves its checkpoint where a real one would."""
+
+  def run(p, out, cfg, method, teacher, init, b, d, k=0, init_gait=None):
+    distill(p, out, cfg, method, teacher, init, b, d, k, init_gait)
+    path = out / "distill" / method / f"seed{k}" / "run" / "t" / "model_299.pt"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_bytes(b"checkpoint")
+    return {"checkpoint": str(path)}
+
+  return run
+
+
+def test_the_first_seeds_are_evaluated_while_later_ones_train(
+  fake_stages, tmp_path, monkeypatch
+):
+  """``--seeds 0 1 --eval-scenarios ...``: the whole seeds' published students on
+  those scenarios; a share must start at seed 0 (records number seeds in order)."""
+  calls, _ = fake_stages
+  asked = []
+
+  def distill(p, out, cfg, method, teacher, init, b, d, k=0, init_gait=None):
+    calls.append(f"distill_{method}_seed{k}")
+
+  def evaluate(p, out, cfg, policies, b, d):
+    asked.append((p.scenarios, policies))
+    return {"folder": "E", "report": "E/report.html"}
+
+  monkeypatch.setattr(
+    pipeline, "_gait", lambda p, out, cfg, b, d, k: {"checkpoint": f"gait{k}.pt"}
+  )
+  monkeypatch.setattr(pipeline, "_distill", _writing(distill))
+  monkeypatch.setattr(pipeline, "_evaluate", evaluate)
+  pub = _published_to(monkeypatch, tmp_path / "pub")
+  cfg = PipelineConfig(
+    preset="students-cpu", out=str(tmp_path / "run"), methods=("pgca",), device="cpu"
+  )
+  state = run_pipeline(
+    dataclasses.replace(cfg, seeds=(0, 1), eval_scenarios=("flat-static",))
+  )
+  assert calls == ["distill_pgca_seed0", "distill_pgca_seed1"]
+  assert asked == [
+    (
+      ("flat-static",),
+      {
+        "pilot": ["pilot"],
+        "pgca": [str(pub / "pgca" / f"seed{k}" / "model_299.pt") for k in (0, 1)],
+      },
+    )
+  ]
+  assert (pub / "pgca" / "seed1" / "model_299.pt").read_bytes() == b"checkpoint"
+  assert "evaluate" not in state["stages"]
+  with pytest.raises(ValueError, match="first training seeds, 0 to j - 1"):
+    run_pipeline(dataclasses.replace(cfg, seeds=(1,), eval_scenarios=("flat-static",)))
 
 
 def test_a_distill_stage_passes_the_presets_schedule(tmp_path, monkeypatch):

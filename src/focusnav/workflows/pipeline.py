@@ -246,7 +246,9 @@ class PipelineConfig:
   """Training seeds (``0 .. training_seeds - 1``) this run does; empty: all of them,
   then the evaluation. With a subset, the evaluation is left to a run of all seeds:
   processes (or machines sharing the folder) can split a campaign's seeds, each with
-  its own ``--seeds``, in one ``--out``."""
+  its own ``--seeds``, in one ``--out``. With ``--eval-scenarios`` too, seeds
+  ``0 .. j - 1`` (whole) are evaluated on those scenarios while later seeds train;
+  the run of all seeds then adds only what is missing."""
 
 
 def _load_state(out: Path, cfg: PipelineConfig) -> dict:
@@ -431,6 +433,32 @@ def _distill(
   return {"checkpoint": str(last), "iterations": it}
 
 
+def _published_policies(
+  policies: dict[str, list[str]],
+  folders: list,
+  methods: tuple[str, ...],
+  seeds: tuple[int, ...],
+) -> dict[str, list[str]]:
+  """Each student's published checkpoint in place of its run folder's (published
+  first, so it is the same file); the teacher's row as it is."""
+  from focusnav.workflows import publish
+
+  publish.publish(folders)
+  by_stage = {
+    (f.published.parent.name, f.published.name): f for f in folders if f.kind == "distill"
+  }
+  out = dict(policies)
+  for m in methods:
+    paths = []
+    for k, path in zip(seeds, policies[m], strict=True):
+      published = by_stage[(m, f"seed{k}")].published / Path(path).name
+      if not published.is_file():
+        raise FileNotFoundError(f"{path} was not published to {published}")
+      paths.append(str(published))
+    out[m] = paths
+  return out
+
+
 def _gait(p: PipelinePreset, out: Path, cfg: PipelineConfig, backend, device, k: int):
   """The gait warm start of training seed ``k`` (``out/gait/seed<k>``)."""
   from focusnav.workflows.common import student_task_cfg
@@ -499,6 +527,12 @@ def run_pipeline(cfg: PipelineConfig) -> dict:
       f"seeds 0 to {p.training_seeds - 1}, each named once"
     )
   unknown = [sc for sc in cfg.eval_scenarios if sc not in p.scenarios]
+  if cfg.eval_scenarios and cfg.seeds and seeds != tuple(range(len(seeds))):
+    raise ValueError(
+      f"--seeds {' '.join(map(str, seeds))} with --eval-scenarios: a share of the "
+      "evaluation takes the first training seeds, 0 to j - 1 (the records number a "
+      "method's seeds in order)"
+    )
   if unknown or len(set(cfg.eval_scenarios)) != len(cfg.eval_scenarios):
     raise ValueError(
       f"--eval-scenarios {' '.join(cfg.eval_scenarios)}: preset {cfg.preset} "
@@ -597,13 +631,19 @@ def run_pipeline(cfg: PipelineConfig) -> dict:
           ),
         )["checkpoint"]
       )
-  if len(seeds) < p.training_seeds:
+  if len(seeds) < p.training_seeds and not cfg.eval_scenarios:
     print(
       f"[pipeline] seeds {' '.join(map(str, seeds))} done; the evaluation is left to "
       "a run of all seeds (without --seeds)"
     )
     return state
-  if cfg.eval_scenarios and set(cfg.eval_scenarios) != set(p.scenarios):
+  if folders:
+    # The published copies are what is evaluated: their paths, recorded with every
+    # episode, stay the same in a later session's run folder (restored elsewhere).
+    policies = _published_policies(policies, folders, cfg.methods, seeds)
+  if len(seeds) < p.training_seeds or (
+    cfg.eval_scenarios and set(cfg.eval_scenarios) != set(p.scenarios)
+  ):
     # A share of the evaluation: its records only; the stage stays open for a run
     # of every scenario, which runs what is missing and writes the whole table.
     part = replace(p, scenarios=tuple(cfg.eval_scenarios))
