@@ -445,7 +445,9 @@ def _published_policies(
 
   publish.publish(folders)
   by_stage = {
-    (f.published.parent.name, f.published.name): f for f in folders if f.kind == "distill"
+    (f.published.parent.name, f.published.name): f
+    for f in folders
+    if f.kind == "distill"
   }
   out = dict(policies)
   for m in methods:
