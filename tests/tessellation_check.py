@@ -38,7 +38,7 @@ def _segments_max_depth(m, d, g, origin, dirs, t_in, t_to) -> np.ndarray:
 
 
 def check_tessellated_cast(m, d, origin, dirs, ours, ours_geom, ref, ref_geom, tol):
-  """Rays that meet no static cylinder first: the exact answer (1e-4 m). A ray that
+  """Rays (from ``origin``: [3] shared or [R, 3] each its own; distances -1 on a miss) that meet no static cylinder first: the exact answer (1e-4 m). A ray that
   meets one first (``ref``: exact) meets something not before it, and until then
   (or until it leaves the cylinder) it stays within ``tol`` of the surface: the
   prism it meets is inscribed within ``tol``, and a ray that only grazes the
@@ -57,8 +57,9 @@ def check_tessellated_cast(m, d, origin, dirs, ours, ours_geom, ref, ref_geom, t
   t_to = np.where(ours[rows] >= 0, ours[rows], np.inf)
   early = t_to < ref[rows] - 1e-4
   assert not early.any(), (rows[early], ours[rows][early], ref[rows][early])
+  origin = np.asarray(origin, dtype=np.float64)
   deepest = _segments_max_depth(
-    m, d, ref_geom[rows].astype(np.int64), np.asarray(origin, dtype=np.float64),
+    m, d, ref_geom[rows].astype(np.int64), origin[rows] if origin.ndim == 2 else origin,
     np.asarray(dirs, dtype=np.float64)[rows], ref[rows].astype(np.float64), t_to,
   )  # fmt: skip
   deep = deepest > tol + 1e-5

@@ -369,3 +369,42 @@ def test_tessellated_world_matches_multiray_within_the_tolerance(scene, seed):
   )
   assert on_cylinders > 200
   assert missed <= 0.02 * on_cylinders
+
+
+@pytest.mark.parametrize("tol", [None, 2e-3])
+def test_rays_of_their_own_origins_match_mj_ray(scene, tol):
+  """Vertical rays from a grid over the scene (the moving obstacles' ground) and
+  slanted ones, each from its own origin: every static hit as plain MuJoCo's
+  ``mj_ray`` finds it (the exact world's proxies march from each ray's origin), the
+  tessellated pillars within the tolerance."""
+  m, d = scene
+  world = StaticWorld(m, d, (0,), curved_tolerance=tol)
+  g = np.linspace(-3.9, 3.9, 40) + 0.0123  # off the geoms' edges (x = 1.5)
+  gx, gy = np.meshgrid(g, g, indexing="ij")
+  origins = np.stack([gx.ravel(), gy.ravel(), np.full(gx.size, 3.0)], 1)
+  rng = np.random.default_rng(5)
+  dirs = np.tile([0.0, 0.0, -1.0], (origins.shape[0], 1))
+  dirs[::2, :2] = rng.uniform(-0.4, 0.4, (dirs[::2].shape[0], 2))
+  dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
+  t, geom = world.cast(origins, dirs, 10.0)
+  ref_t, ref_g = np.empty(len(dirs)), np.empty(len(dirs), dtype=np.int64)
+  gid = np.zeros(1, dtype=np.int32)
+  groups = np.array([1, 0, 0, 0, 0, 0], dtype=np.uint8)
+  for i, (o, v) in enumerate(zip(origins, dirs, strict=True)):
+    ref_t[i] = mujoco.mj_ray(m, d, o, v, groups, 1, -1, gid)
+    ref_g[i] = gid[0]
+  ref_t[ref_t < 0] = np.inf
+  assert np.isfinite(ref_t).all()  # the floor under every ray
+  pillars = np.isin(ref_g, [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, n)
+                            for n in ("pillar", "twin", "tilted")])  # fmt: skip
+  assert pillars.sum() > 10 and (ref_g == mujoco.mj_name2id(m, 5, "ball")).sum() > 5
+  if tol is None:
+    np.testing.assert_allclose(t, ref_t, atol=1e-6)
+    assert (geom == ref_g).all()
+  else:
+    ours = np.where(np.isfinite(t), t, -1.0)
+    cyl, other = check_tessellated_cast(
+      m, d, origins, dirs, ours, geom, np.where(np.isfinite(ref_t), ref_t, -1.0),
+      ref_g, tol,
+    )  # fmt: skip
+    assert cyl == int(pillars.sum()) and other < cyl // 4

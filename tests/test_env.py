@@ -337,11 +337,13 @@ def test_overlapping_obstacles_draw_the_highest_top():
   assert float(got_top[0, 20, 20]) == pytest.approx(1.7)  # void -> highest top
 
 
-def test_moving_obstacles_stand_on_the_ground_of_every_sub_terrain():
+@pytest.mark.parametrize("backend", ["warp", "mujoco-c"])
+def test_moving_obstacles_stand_on_the_ground_of_every_sub_terrain(backend):
   """On slopes, stairs and gaps the obstacles' bottoms follow the highest ground under
   their footprints (the centre and eight rim points) as they move: within 3 cm of the
   terrain found by plain MuJoCo's ``mj_ray`` at those points, at every env step, on
-  every tile (the obstacles cast MuJoCo Warp's rays, a different code path)."""
+  every tile (the obstacles cast MuJoCo Warp's rays, or on the C backend Embree's,
+  different code paths)."""
   from focusnav.obstacles.moving import footprint_samples
   from focusnav.tasks.nav.env_cfgs import oracle_env_cfg
   from focusnav.terrains.presets import unstructured_sub_terrains
@@ -355,9 +357,12 @@ def test_moving_obstacles_stand_on_the_ground_of_every_sub_terrain():
   gen.curriculum = True  # one column per sub-terrain, in order
   gen.difficulty_range = (1.0, 1.0)
   cfg.scene.num_envs = 10
+  cfg.sim.backend = backend
   env = ManagerBasedRlEnv(cfg, device="cpu")
   try:
     env.reset()
+    term = env.command_manager.get_term(GOAL)
+    assert (term._cpu_ground() is not None) == (backend == "mujoco-c")
     model = env.sim.mj_model
     data = mujoco.MjData(model)
     mujoco.mj_forward(model, data)  # the terrain is static: any world's poses do

@@ -341,9 +341,11 @@ class StaticWorld:
   def cast(
     self, origin: np.ndarray, dirs: np.ndarray, cutoff: float
   ) -> tuple[np.ndarray, np.ndarray]:
-    """First static hit of rays from ``origin`` [3] along unit ``dirs`` [R, 3]
-    (world): distance [R] (``inf`` on a miss or beyond ``cutoff``) and geom [R]."""
+    """First static hit of rays from ``origin`` ([3] shared, or [R, 3] one per ray)
+    along unit ``dirs`` [R, 3] (world): distance [R] (``inf`` on a miss or beyond
+    ``cutoff``) and geom [R]."""
     r = dirs.shape[0]
+    origin = np.asarray(origin, dtype=np.float64)
     best = np.full(r, np.inf)
     best_geom = np.full(r, -1, dtype=np.int64)
     for g in self.exact.ids:
@@ -367,22 +369,24 @@ class StaticWorld:
     lies in a proxy that overlaps no other is done: nothing else can come first."""
     todo = np.arange(dirs.shape[0])
     offset = np.zeros(dirs.shape[0])
+    origins = np.broadcast_to(origin, dirs.shape)
     for _ in range(MAX_MARCHES):
       if todo.size == 0:
         break
       reach = best[todo] - offset[todo]
       tfar = np.where(np.isfinite(reach), reach, 1.0e6)
-      start = origin + offset[todo, None] * dirs[todo]
+      start = origins[todo] + offset[todo, None] * dirs[todo]
       t, geom = self._trace("proxy", start, dirs[todo], tfar)
       met = np.isfinite(t)
       ids, g, t = todo[met], geom[met], t[met] + offset[todo[met]]
       pos, rot = self.pose[0][g], self.pose[1][g]
-      te = ray_geoms(self._types[g], self._sizes[g], pos, rot, origin, dirs[ids])
+      o = origins[ids]
+      te = ray_geoms(self._types[g], self._sizes[g], pos, rot, o, dirs[ids])
       closer = te < best[ids]
       best[ids[closer]], best_geom[ids[closer]] = te[closer], g[closer]
       alone = ~self._overlapping[g]
       done = alone & np.isfinite(te)
-      exit_t = box_exit(self._proxy_half[g], pos, rot, origin, dirs[ids])
+      exit_t = box_exit(self._proxy_half[g], pos, rot, o, dirs[ids])
       offset[ids] = np.where(alone, np.maximum(exit_t, t), t) + MARCH_STEP
       todo = ids[~done]
 

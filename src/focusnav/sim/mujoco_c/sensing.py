@@ -41,8 +41,9 @@ class SensorCasting:
 
   def __init__(self, sim) -> None:
     self._sim = sim
-    self._casters: dict[int, object] = {}
-    """id(sensor) -> CpuRayCaster, or None where the sensor stays on Warp."""
+    self._casters: dict[object, object] = {}
+    """id(sensor) -> CpuRayCaster, or None where the sensor stays on Warp; and
+    ("static", groups...) -> StaticWorld, or None (``static_world``)."""
     self._worlds: dict[tuple[int, ...], object] = {}
     """(geom groups..., curved tolerance) -> StaticWorld (shared by sensors that see
     the same groups)."""
@@ -67,38 +68,67 @@ class SensorCasting:
     groups = sensor.cfg.include_geom_groups
     return tuple(range(mujoco.mjNGROUP)) if groups is None else tuple(sorted(groups))
 
-  def _build(self, sensor):
-    from focusnav.sim.cpu_raycast import CpuRayCaster, StaticWorld
-
-    sim = self._sim
-    name = getattr(sensor.cfg, "name", type(sensor).__name__)
+  def _unavailable(self) -> str | None:
+    """Why the CPU caster cannot take this simulation's rays (None: it can)."""
     if not embree_available():
-      return self._decline(name, "the embreex package is not installed")
-    moved = sorted(f for f in sim.expanded_fields if f.startswith(GEOMETRY_FIELDS))
+      return "the embreex package is not installed"
+    moved = sorted(
+      f for f in self._sim.expanded_fields if f.startswith(GEOMETRY_FIELDS)
+    )
     if moved:
-      return self._decline(name, f"geometry is randomised per env ({moved})")
-    m = sim.mj_model
+      return f"geometry is randomised per env ({moved})"
+    return None
+
+  def _world(self, groups: tuple[int, ...]):
+    """The ``StaticWorld`` of ``groups`` (built once, shared); raises ValueError for
+    a geom type the caster does not support."""
+    from focusnav.sim.cpu_raycast import StaticWorld
+
+    key = (*groups, self.curved_tolerance)
+    world = self._worlds.get(key)
+    if world is None:
+      m = self._sim.mj_model
+      d = mujoco.MjData(m)
+      mujoco.mj_kinematics(m, d)
+      world = self._worlds[key] = StaticWorld(m, d, groups, self.curved_tolerance)
+    return world
+
+  def static_world(self, groups: tuple[int, ...], user: str):
+    """The static geoms of ``groups`` for rays of any origin (``StaticWorld.cast``),
+    shared with the sensors; None, with one warning naming ``user`` and the reason,
+    where the caster cannot take them."""
+    key = ("static", *sorted(groups))
+    if key not in self._casters:
+      why = self._unavailable()
+      try:
+        world = None if why else self._world(tuple(sorted(groups)))
+      except ValueError as err:
+        world, why = None, str(err)
+      self._casters[key] = world if why is None else self._decline(user, why)
+    return self._casters[key]
+
+  def _build(self, sensor):
+    from focusnav.sim.cpu_raycast import CpuRayCaster
+
+    name = f"sensor {getattr(sensor.cfg, 'name', type(sensor).__name__)!r}"
+    why = self._unavailable()
+    if why:
+      return self._decline(name, why)
+    m = self._sim.mj_model
     groups = self._groups(sensor)
     exclude = sensor._ray_bodyexclude.numpy()
     bodyexclude = int(exclude[0]) if exclude.size else -1
     if (exclude != bodyexclude).any():
       return self._decline(name, "its rays exclude different bodies")
     try:
-      key = (*groups, self.curved_tolerance)
-      world = self._worlds.get(key)
-      if world is None:
-        d = mujoco.MjData(m)
-        mujoco.mj_kinematics(m, d)
-        world = self._worlds[key] = StaticWorld(m, d, groups, self.curved_tolerance)
+      world = self._world(groups)
       return CpuRayCaster(m, groups, bodyexclude, static_world=world)
     except ValueError as err:
       return self._decline(name, str(err))
 
   @staticmethod
   def _decline(name: str, why: str) -> None:
-    warnings.warn(
-      f"sensor {name!r} casts on MuJoCo Warp (one core): {why}", stacklevel=3
-    )
+    warnings.warn(f"{name} casts on MuJoCo Warp (one core): {why}", stacklevel=3)
     return None
 
   def cast(self, sensor) -> None:

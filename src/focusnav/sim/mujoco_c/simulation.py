@@ -278,6 +278,13 @@ class MujocoCSimulation(MeshBoundsMixin, Simulation):
     moved = {f for f in self.expanded_fields if f.startswith(GEOMETRY_FIELDS)}
     return self._static_bvh[1] and not moved
 
+  def static_world(self, groups: tuple[int, ...], user: str):
+    """The static geoms of ``groups`` as the CPU ray caster's ``StaticWorld`` (static
+    cylinders tessellated to ``CURVED_TOLERANCE``), for vertical or any other rays of
+    their own origins; None (with one warning naming ``user``) where it cannot take
+    them: no embreex, geometry randomised per env, a geom type it does not support."""
+    return self._casting.static_world(groups, user)
+
   def step(self) -> None:
     with self.nan_guard.watch(self.data):
       self._run(forward=False)

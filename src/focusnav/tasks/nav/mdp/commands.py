@@ -12,6 +12,7 @@ import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
+import numpy as np
 import torch
 from mjlab.managers.command_manager import CommandTerm, CommandTermCfg
 from mjlab.utils.lab_api.math import quat_apply_inverse, yaw_quat
@@ -176,6 +177,9 @@ class GoalCommand(CommandTerm):
     for key in METRIC_KEYS:
       self.metrics[key] = torch.zeros(n, device=dev)
     self._ground_casters: dict[int, BatchRaycaster] = {}
+    self._ground_world = None
+    """The C backend's static world for the obstacles' ground (``_cpu_ground``)."""
+    self._ground_world_asked = False
     self._tile_crowd: torch.Tensor | None = None
     """[rows, cols] people per terrain tile (crowd tiles), or [1, 1] zero."""
     for name in cfg.obstacle_names:  # obstacles stand on the static world
@@ -349,6 +353,20 @@ class GoalCommand(CommandTerm):
     from focusnav.tasks.nav.mdp.observations import _surface_cache
 
     b, n = xy_w.shape[:2]
+    cache = _surface_cache(self._env.sim, 0.05)
+    world = self._cpu_ground()
+    if world is not None:  # the C backend: Embree on this thread, no Warp launch
+      z_top = cache.z_top
+      pts = xy_w.detach().reshape(-1, 2).cpu().numpy().astype(np.float64)
+      origins = np.concatenate([pts, np.full((pts.shape[0], 1), z_top)], axis=1)
+      dirs = np.zeros_like(origins)
+      dirs[:, 2] = -1.0
+      t, geom = world.cast(origins, dirs, cache.depth)
+      dist = torch.from_numpy(t).to(xy_w.device, torch.float32).view(b, n)
+      geomid = torch.from_numpy(geom).to(xy_w.device).view(b, n)
+      hit = torch.isfinite(dist)
+      top = torch.where(hit, z_top - dist, torch.full_like(dist, math.nan))
+      return top, hit & (self._geom_group[geomid.clamp(min=0)] == PILLAR_GROUP)
     caster = self._ground_casters.get(n)
     if caster is None:
       caster = BatchRaycaster(
@@ -367,6 +385,17 @@ class GoalCommand(CommandTerm):
     hit = dist >= 0
     top = torch.where(hit, z_top - dist, torch.full_like(dist, math.nan))
     return top, hit & (self._geom_group[geomid.clamp(min=0)] == PILLAR_GROUP)
+
+  def _cpu_ground(self):
+    """The C backend's ``StaticWorld`` of the terrain and pillars (Embree, pillars
+    within ``CURVED_TOLERANCE`` of their surface), or None: MuJoCo Warp's rays."""
+    if not self._ground_world_asked:
+      self._ground_world_asked = True
+      offer = getattr(self._env.sim, "static_world", None)
+      if offer is not None:
+        groups = (TERRAIN_GROUP, PILLAR_GROUP)
+        self._ground_world = offer(groups, "the moving obstacles' ground")
+    return self._ground_world
 
   def set_goal(self, env_ids: torch.Tensor, goal_xy: torch.Tensor) -> None:
     """Put the goal of envs ``env_ids`` at world ``goal_xy`` [K, 2] (scripted episodes,
