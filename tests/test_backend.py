@@ -261,3 +261,8 @@ def test_backend_benchmark_writes_every_key(tmp_path):
   assert row["fraction_of_physics_limit"] == pytest.approx(
     row["c_env_steps_per_s"] / row["c_physics_only_env_steps_per_s"], rel=0.02
   )
+  assert row["c_warp_ground_env_steps_per_s"] > 0
+  assert row["cpu_ground_over_warp_ground"] == pytest.approx(
+    row["c_env_steps_per_s"] / row["c_warp_ground_env_steps_per_s"], rel=0.02
+  )
+  assert len(row["cpu_ground_window_ratios"]) == 1

@@ -12,7 +12,7 @@ from __future__ import annotations
 import statistics
 from dataclasses import dataclass, field
 
-from focusnav.bench.common import TimedEnv, finish, rate
+from focusnav.bench.common import TimedEnv, finish, rate, window_ratios
 
 
 @dataclass
@@ -26,6 +26,9 @@ class BackendBenchConfig:
   """Timing windows per backend (median reported)."""
   num_threads: int = 0
   """Worker threads of the mujoco-c backend (0 = all cores)."""
+  warp_ground: bool = True
+  """Also time the C env with the moving obstacles' ground cast through MuJoCo
+  Warp's rays (the path before the CPU caster took it), in the same windows."""
   terrain_rows: int | None = None
   """Rows of the terrain grid (None: the task's 10; fewer build faster)."""
   json: str | None = None
@@ -83,12 +86,22 @@ def bench_backend(cfg: BackendBenchConfig, progress=print) -> dict:
     rows = cfg.terrain_rows
     warp = TimedEnv(ORACLE_ROUGH, n, "cpu", 1, "warp", terrain_rows=rows)
     c = TimedEnv(ORACLE_ROUGH, n, "cpu", 1, "mujoco-c", cfg.num_threads, rows)
+    old = None
+    if cfg.warp_ground:
+      from focusnav.tasks.nav.env_cfgs import GOAL
+
+      old = TimedEnv(ORACLE_ROUGH, n, "cpu", 0, "mujoco-c", cfg.num_threads, rows)
+      old.env.command_manager.get_term(GOAL).cast_ground_on_warp()
+      old.window(1)  # warm-up on the Warp path
+      old.rates.clear()
     decimation = c.env.cfg.decimation
     sim = c.env.sim
     rates: dict[str, list[float]] = {"physics": [], "lock": []}
     for _ in range(cfg.rounds):
       warp.window(k)
       c.window(4 * k)
+      if old is not None:
+        old.window(4 * k)
       rates["physics"].append(rate(lambda: physics_only(sim, decimation), n, 4 * k))  # noqa: B023
       rates["lock"].append(
         rate(lambda: physics_only(sim, decimation, lockstep=True), n, 4 * k)  # noqa: B023
@@ -106,6 +119,15 @@ def bench_backend(cfg: BackendBenchConfig, progress=print) -> dict:
       "fraction_of_lockstep_limit": round(med["c"] / med["lock"], 3),
       "threads": sim.num_threads,
     }
+    if old is not None:
+      result[str(n)].update(
+        {
+          "c_warp_ground_env_steps_per_s": round(old.median, 1),
+          "cpu_ground_over_warp_ground": round(c.median / old.median, 3),
+          "cpu_ground_window_ratios": window_ratios(c.rates, old.rates),
+        }
+      )
+      old.close()
     warp.close()
     c.close()
   return finish(result, cfg.json)
