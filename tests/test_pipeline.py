@@ -397,3 +397,22 @@ def test_runs_sharing_a_folder_split_the_evaluation_by_scenario(
   assert calls.count("distill_gallant") == 1  # the stages before ran once
   with pytest.raises(ValueError, match="each named once"):
     run_pipeline(dataclasses.replace(cfg, eval_scenarios=("stairs-16cm",)))
+
+
+def test_the_command_line_ends_a_share_without_an_evaluation(
+  fake_stages, tmp_path, monkeypatch, capsys
+):
+  """``focusnav pipeline --seeds 2``: its stages, then a line saying the share is
+  done (no report: the evaluation is another run's)."""
+  from focusnav.cli import pipeline_main
+
+  monkeypatch.setitem(
+    pipeline.PRESETS,
+    "smoke",
+    dataclasses.replace(pipeline.PRESETS["smoke"], training_seeds=3),
+  )
+  argv = ["--out", str(tmp_path), "--methods", "gallant", "pgca", "--device", "cpu"]
+  pipeline_main([*argv, "--seeds", "2"])
+  assert "this share is done" in capsys.readouterr().out
+  pipeline_main(argv)
+  assert "report E/report.html" in capsys.readouterr().out

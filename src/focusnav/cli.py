@@ -406,9 +406,11 @@ def pipeline_main(argv: list[str]) -> None:
     _fail(str(exc), code=1)
   if cfg.publish_only:
     return
-  print(
-    f"[pipeline] done: {cfg.out}/pipeline.json; report {state['stages']['evaluate']['report']}"
-  )
+  evaluation = state["stages"].get("evaluate")
+  if evaluation is None:  # --seeds or --eval-scenarios: a share, the rest elsewhere
+    print(f"[pipeline] this share is done: {cfg.out}/pipeline.json")
+  else:
+    print(f"[pipeline] done: {cfg.out}/pipeline.json; report {evaluation['report']}")
 
 
 def analyze_main(argv: list[str]) -> None:
