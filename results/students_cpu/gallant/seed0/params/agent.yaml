@@ -1,7 +1,7 @@
 seed: 0
 device: cpu
 num_steps_per_env: 24
-max_iterations: 300
+max_iterations: 299
 save_interval: 25
 experiment_name: focusnav_distill_gallant
 run_name: ''
