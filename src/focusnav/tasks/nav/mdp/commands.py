@@ -348,40 +348,35 @@ class GoalCommand(CommandTerm):
 
   def _static_ground(self, xy_w: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     """First static surface under world points of all envs [B, N, 2], by vertical rays
-    (exact, unlike the cache's nearest sample): (height [B, N], NaN where there is
-    none; is a static obstacle [B, N])."""
+    (exact, unlike the cache's nearest sample; MuJoCo Warp's, or on the C backend
+    Embree's, ``_cpu_ground``): (height [B, N], NaN where there is none; is a static
+    obstacle [B, N])."""
     from focusnav.tasks.nav.mdp.observations import _surface_cache
 
     b, n = xy_w.shape[:2]
     cache = _surface_cache(self._env.sim, 0.05)
+    z_top = cache.z_top
     world = self._cpu_ground()
-    if world is not None:  # the C backend: Embree on this thread, no Warp launch
-      z_top = cache.z_top
+    if world is not None:  # on this thread, no Warp launch
       pts = xy_w.detach().reshape(-1, 2).cpu().numpy().astype(np.float64)
       origins = np.concatenate([pts, np.full((pts.shape[0], 1), z_top)], axis=1)
       dirs = np.zeros_like(origins)
       dirs[:, 2] = -1.0
-      t, geom = world.cast(origins, dirs, cache.depth)
-      dist = torch.from_numpy(t).to(xy_w.device, torch.float32).view(b, n)
-      geomid = torch.from_numpy(geom).to(xy_w.device).view(b, n)
-      hit = torch.isfinite(dist)
-      top = torch.where(hit, z_top - dist, torch.full_like(dist, math.nan))
-      return top, hit & (self._geom_group[geomid.clamp(min=0)] == PILLAR_GROUP)
-    caster = self._ground_casters.get(n)
-    if caster is None:
-      caster = BatchRaycaster(
-        self._env.sim,
-        n,
-        (TERRAIN_GROUP, PILLAR_GROUP),
-        _surface_cache(self._env.sim, 0.05).depth,
-        static=True,
-      )
-      self._ground_casters[n] = caster
-    z_top = _surface_cache(self._env.sim, 0.05).z_top
-    origins = torch.cat([xy_w, torch.full_like(xy_w[..., :1], z_top)], dim=-1)
-    dirs = torch.zeros_like(origins)
-    dirs[..., 2] = -1.0
-    dist, geomid = caster.cast(origins, dirs)
+      t, geom = world.cast(origins, dirs, cache.depth)  # inf, -1 on a miss
+      dist = torch.from_numpy(np.where(np.isfinite(t), t, -1.0)).float().view(b, n)
+      dist, geomid = dist.to(xy_w.device), torch.from_numpy(geom).to(xy_w.device)
+      geomid = geomid.view(b, n)
+    else:
+      caster = self._ground_casters.get(n)
+      if caster is None:
+        caster = BatchRaycaster(
+          self._env.sim, n, (TERRAIN_GROUP, PILLAR_GROUP), cache.depth, static=True
+        )
+        self._ground_casters[n] = caster
+      origins = torch.cat([xy_w, torch.full_like(xy_w[..., :1], z_top)], dim=-1)
+      dirs = torch.zeros_like(origins)
+      dirs[..., 2] = -1.0
+      dist, geomid = caster.cast(origins, dirs)  # -1, -1 on a miss
     hit = dist >= 0
     top = torch.where(hit, z_top - dist, torch.full_like(dist, math.nan))
     return top, hit & (self._geom_group[geomid.clamp(min=0)] == PILLAR_GROUP)
