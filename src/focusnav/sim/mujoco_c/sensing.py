@@ -41,9 +41,11 @@ class SensorCasting:
 
   def __init__(self, sim) -> None:
     self._sim = sim
-    self._casters: dict[object, object] = {}
-    """id(sensor) -> CpuRayCaster, or None where the sensor stays on Warp; and
-    ("static", groups...) -> StaticWorld, or None (``static_world``)."""
+    self._casters: dict[int, object] = {}
+    """id(sensor) -> CpuRayCaster, or None where the sensor stays on Warp."""
+    self._offered: dict[tuple[int, ...], object] = {}
+    """Sorted geom groups -> what ``static_world`` gave for them (a StaticWorld, or
+    None after its one warning)."""
     self._worlds: dict[tuple[int, ...], object] = {}
     """(geom groups..., curved tolerance) -> StaticWorld (shared by sensors that see
     the same groups)."""
@@ -97,15 +99,15 @@ class SensorCasting:
     """The static geoms of ``groups`` for rays of any origin (``StaticWorld.cast``),
     shared with the sensors; None, with one warning naming ``user`` and the reason,
     where the caster cannot take them."""
-    key = ("static", *sorted(groups))
-    if key not in self._casters:
+    key = tuple(sorted(groups))
+    if key not in self._offered:
       why = self._unavailable()
       try:
-        world = None if why else self._world(tuple(sorted(groups)))
+        world = None if why else self._world(key)
       except ValueError as err:
         world, why = None, str(err)
-      self._casters[key] = world if why is None else self._decline(user, why)
-    return self._casters[key]
+      self._offered[key] = world if why is None else self._decline(user, why)
+    return self._offered[key]
 
   def _build(self, sensor):
     from focusnav.sim.cpu_raycast import CpuRayCaster
