@@ -243,7 +243,7 @@ def test_backend_benchmark_writes_every_key(tmp_path):
 
   path = tmp_path / "backend.json"
   cfg = BackendBenchConfig(
-    num_envs=(2,), steps=(1,), rounds=1, terrain_rows=1, json=str(path)
+    num_envs=(2,), steps=(1,), rounds=1, terrain_rows=1, warmup=1, json=str(path)
   )
   result = bench_backend(cfg, progress=lambda _: None)
   row = json.loads(path.read_text())["2"]

@@ -422,6 +422,51 @@ def test_surface_cache_sees_no_void_on_stairs():
     env.close()
 
 
+def test_a_rebuilt_world_takes_its_static_surface_from_the_first_cast(monkeypatch):
+  """``StaticSurfaceCache.of``: a second env of the same world gets the first one's
+  surface (equal tensors, copies) without casting it again; another resolution or a
+  changed static geom is another world."""
+  from focusnav.sensors import static_map
+  from focusnav.tasks.nav.env_cfgs import scenario_env_cfg
+  from focusnav.tasks.nav.mdp.observations import _surface_cache
+
+  Cache = static_map.StaticSurfaceCache
+  casts = []
+  init = Cache.__init__
+  monkeypatch.setattr(
+    Cache, "__init__", lambda self, *a, **k: casts.append(1) or init(self, *a, **k)
+  )
+  monkeypatch.setattr(static_map, "_MEMO", static_map.OrderedDict())
+  key = static_map.static_world_key
+  groups = ((TERRAIN_GROUP,), (PILLAR_GROUP,))
+  surfaces = []
+  for _ in range(2):
+    cfg = scenario_env_cfg("flat-static", num_envs=1, num_rows=1)
+    cfg.sim.backend = "mujoco-c"
+    env = ManagerBasedRlEnv(cfg, device="cpu")
+    try:
+      env.reset()
+      surfaces.append(_surface_cache(env.sim, 0.05))
+      assert len(casts) == 1  # the first env cast it, the second did not
+      k0 = key(env.sim, 0.05, *groups)
+      assert key(env.sim, 0.1, *groups) != k0
+      m = env.sim.mj_model
+      pillar = int(np.nonzero(m.geom_group == PILLAR_GROUP)[0][0])
+      m.geom_size[pillar, 0] += 0.01
+      assert key(env.sim, 0.05, *groups) != k0
+      m.geom_size[pillar, 0] -= 0.01
+    finally:
+      env.close()
+  first, second = surfaces
+  assert first is not second
+  torch.testing.assert_close(first.top, second.top, rtol=0, atol=0, equal_nan=True)
+  assert torch.equal(first.obstacle, second.obstacle) and bool(first.obstacle.any())
+  assert torch.equal(first.origin, second.origin) and first.shape == second.shape
+  second.top.fill_(0.0)  # a copy: what the next env of this world gets is unchanged
+  (stored,) = static_map._MEMO.values()
+  torch.testing.assert_close(stored["top"], first.top, rtol=0, atol=0, equal_nan=True)
+
+
 def test_a_failure_costs_the_termination_penalty_and_ends_the_alive_reward(known_env):
   """Per-step reward rates (weight x value, before dt) of the survival terms: env 1's
   pelvis on the floor terminates it (illegal contact), env 0 stands."""

@@ -93,11 +93,15 @@ def plain_data(obj, where: str = "cfg"):
 
 
 def write_yaml(data, path: str | os.PathLike) -> Path:
-  """Write ``plain_data(data)`` as YAML (``yaml.safe_load`` reads it), atomically."""
+  """Write ``plain_data(data)`` as YAML (``yaml.safe_load`` reads it), atomically.
+
+  Through libyaml's safe dumper where PyYAML has it: an env config took 0.19 s in
+  the pure-Python dumper."""
   import yaml
 
+  dumper = getattr(yaml, "CSafeDumper", yaml.SafeDumper)
   with atomic_path(path) as tmp:
-    tmp.write_text(yaml.safe_dump(plain_data(data), sort_keys=False))
+    tmp.write_text(yaml.dump(plain_data(data), Dumper=dumper, sort_keys=False))
   return Path(path)
 
 

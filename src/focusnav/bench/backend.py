@@ -28,7 +28,10 @@ class BackendBenchConfig:
   """Worker threads of the mujoco-c backend (0 = all cores)."""
   warp_ground: bool = True
   """Also time the C env with the moving obstacles' ground cast through MuJoCo
-  Warp's rays (the path before the CPU caster took it), in the same windows."""
+  Warp's rays (the path before the CPU caster took it): the same env, switched
+  between the two paths window by window."""
+  warmup: int = 5
+  """Untimed steps of each env after its reset."""
   terrain_rows: int | None = None
   """Rows of the terrain grid (None: the task's 10; fewer build faster)."""
   json: str | None = None
@@ -75,6 +78,17 @@ def physics_only(sim, nsubsteps: int, lockstep: bool = False) -> None:
     sim.parallel(per_env)
 
 
+def _warp_ground_window(c: TimedEnv, goal, steps: int) -> float:
+  """One timing window of ``c`` with the obstacles' ground on Warp's rays, then back
+  on the backend's static world; its rate is returned, not kept in ``c.rates``."""
+  goal.cast_ground_on_warp(True)
+  try:
+    return c.window(steps)
+  finally:
+    c.rates.pop()
+    goal.cast_ground_on_warp(False)
+
+
 def bench_backend(cfg: BackendBenchConfig, progress=print) -> dict:
   from focusnav.tasks.nav import ORACLE_ROUGH
 
@@ -84,24 +98,26 @@ def bench_backend(cfg: BackendBenchConfig, progress=print) -> dict:
     k = steps.get(n, 4)
     progress(f"[bench backend] {n} envs ...")
     rows = cfg.terrain_rows
-    warp = TimedEnv(ORACLE_ROUGH, n, "cpu", 1, "warp", terrain_rows=rows)
-    c = TimedEnv(ORACLE_ROUGH, n, "cpu", 1, "mujoco-c", cfg.num_threads, rows)
-    old = None
+    warp = TimedEnv(ORACLE_ROUGH, n, "cpu", cfg.warmup, "warp", terrain_rows=rows)
+    c = TimedEnv(ORACLE_ROUGH, n, "cpu", cfg.warmup, "mujoco-c", cfg.num_threads, rows)
+    goal = None
+    old: list[float] = []
+    """Env-steps/s of the same env with the obstacles' ground cast through Warp."""
     if cfg.warp_ground:
       from focusnav.tasks.nav.env_cfgs import GOAL
 
-      old = TimedEnv(ORACLE_ROUGH, n, "cpu", 0, "mujoco-c", cfg.num_threads, rows)
-      old.env.command_manager.get_term(GOAL).cast_ground_on_warp()
-      old.window(1)  # warm-up on the Warp path
-      old.rates.clear()
+      goal = c.env.command_manager.get_term(GOAL)
+
+    if goal is not None:
+      _warp_ground_window(c, goal, 1)  # warm-up of the Warp path
     decimation = c.env.cfg.decimation
     sim = c.env.sim
     rates: dict[str, list[float]] = {"physics": [], "lock": []}
     for _ in range(cfg.rounds):
       warp.window(k)
       c.window(4 * k)
-      if old is not None:
-        old.window(4 * k)
+      if goal is not None:
+        old.append(_warp_ground_window(c, goal, 4 * k))
       rates["physics"].append(rate(lambda: physics_only(sim, decimation), n, 4 * k))  # noqa: B023
       rates["lock"].append(
         rate(lambda: physics_only(sim, decimation, lockstep=True), n, 4 * k)  # noqa: B023
@@ -119,15 +135,14 @@ def bench_backend(cfg: BackendBenchConfig, progress=print) -> dict:
       "fraction_of_lockstep_limit": round(med["c"] / med["lock"], 3),
       "threads": sim.num_threads,
     }
-    if old is not None:
+    if old:
       result[str(n)].update(
         {
-          "c_warp_ground_env_steps_per_s": round(old.median, 1),
-          "cpu_ground_over_warp_ground": round(c.median / old.median, 3),
-          "cpu_ground_window_ratios": window_ratios(c.rates, old.rates),
+          "c_warp_ground_env_steps_per_s": round(statistics.median(old), 1),
+          "cpu_ground_over_warp_ground": round(c.median / statistics.median(old), 3),
+          "cpu_ground_window_ratios": window_ratios(c.rates, old),
         }
       )
-      old.close()
     warp.close()
     c.close()
   return finish(result, cfg.json)

@@ -17,10 +17,18 @@ class OffscreenVideo:
     size: (height, width) [px].
     track_body: Body id the camera follows.
     every: Keep one frame in this many calls.
+    shadows: Render shadows and reflections. Off by default: on a machine without a
+      GPU (Mesa's software OpenGL) they cost about 6x the rest of a frame (1.19 s
+      against 0.18 s at 240x320, measured on the 2-core CI machine).
   """
 
   def __init__(
-    self, model, size: tuple[int, int], track_body: int, every: int = 2
+    self,
+    model,
+    size: tuple[int, int],
+    track_body: int,
+    every: int = 2,
+    shadows: bool = False,
   ) -> None:
     import mujoco
 
@@ -43,6 +51,7 @@ class OffscreenVideo:
     self.camera.azimuth = 135.0
     self.frames: list[np.ndarray] = []
     self.every = every
+    self.shadows = shadows
     self.calls = 0
 
   def add(self, data, goal_xyz=None) -> None:
@@ -55,6 +64,8 @@ class OffscreenVideo:
       return
     self.renderer.update_scene(data, self.camera)
     scn = self.renderer.scene
+    scn.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = self.shadows
+    scn.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = self.shadows
     if goal_xyz is not None and scn.ngeom < scn.maxgeom:
       mujoco.mjv_initGeom(
         scn.geoms[scn.ngeom],

@@ -19,8 +19,11 @@ multiples read 3.5 % of a stairs tile as void (non-traversable).
 
 from __future__ import annotations
 
+import hashlib
 import math
+from collections import OrderedDict
 
+import numpy as np
 import torch
 
 from focusnav.geom_groups import PILLAR_GROUP, TERRAIN_GROUP
@@ -101,6 +104,52 @@ class StaticSurfaceCache:
     """[NX, NY] True where that surface is a static obstacle (pillar)."""
     self._flat: tuple[torch.Tensor, torch.Tensor] | None = None
 
+  @classmethod
+  def of(
+    cls,
+    sim,
+    resolution: float = 0.05,
+    ground_groups: tuple[int, ...] = (TERRAIN_GROUP,),
+    obstacle_groups: tuple[int, ...] = (PILLAR_GROUP,),
+  ) -> StaticSurfaceCache:
+    """The cache of ``sim``'s static world, cast once per process for each world.
+
+    A world is the static geoms of these groups as they are (type, size, pose, mesh
+    and height-field data) with the simulation's kind and the resolution: a second
+    env of the same world (an evaluation's next scenario on the same terrain, a
+    test's rebuilt env) gets copies of the first one's surface without a cast. The
+    last ``_MEMO_SIZE`` worlds are kept.
+    """
+    key = static_world_key(sim, resolution, ground_groups, obstacle_groups)
+    found = _MEMO.get(key)
+    if found is None:
+      cache = cls(sim, resolution, ground_groups, obstacle_groups)
+      _MEMO[key] = cache._state()
+      while len(_MEMO) > _MEMO_SIZE:
+        _MEMO.popitem(last=False)
+      return cache
+    _MEMO.move_to_end(key)
+    cache = cls.__new__(cls)
+    device = sim.device
+    for name, value in found.items():
+      if isinstance(value, torch.Tensor):
+        value = value.to(device, copy=True)
+      setattr(cache, name, value)
+    cache._flat = None
+    return cache
+
+  def _state(self) -> dict:
+    """What a copy needs (tensors on the CPU)."""
+    return {
+      "resolution": self.resolution,
+      "z_top": self.z_top,
+      "depth": self.depth,
+      "origin": self.origin.cpu().clone(),
+      "shape": self.shape,
+      "top": self.top.cpu().clone(),
+      "obstacle": self.obstacle.cpu().clone(),
+    }
+
   def sample(self, xy_w: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     """Nearest grid point under world points [..., 2]: (top z [...], obstacle [...]).
 
@@ -121,3 +170,48 @@ class StaticSurfaceCache:
         torch.cat([self.obstacle.reshape(-1), self.obstacle.new_zeros(1)]),
       )
     return self._flat[0][flat], self._flat[1][flat]
+
+
+_MEMO: OrderedDict[str, dict] = OrderedDict()
+_MEMO_SIZE = 4
+"""Worlds kept by ``StaticSurfaceCache.of`` (a paper-scale rough world's surface is
+about 25 MB)."""
+
+
+def static_world_key(
+  sim,
+  resolution: float,
+  ground_groups: tuple[int, ...],
+  obstacle_groups: tuple[int, ...],
+) -> str:
+  """A digest of what ``StaticSurfaceCache`` casts against: the static geoms of the
+  groups (ids, type, size, world pose in env 0, data id) and the height fields and
+  meshes of the model, with the simulation's kind, the resolution and the groups."""
+  m = sim.mj_model
+  wanted = np.isin(m.geom_group, (*ground_groups, *obstacle_groups))
+  ids = np.nonzero(wanted & (m.body_weldid[m.geom_bodyid] == 0))[0]
+  h = hashlib.sha1()
+  h.update(
+    repr((type(sim).__qualname__, resolution, ground_groups, obstacle_groups)).encode()
+  )
+  parts = [
+    ids,
+    m.geom_type[ids],
+    m.geom_size[ids],
+    m.geom_dataid[ids],
+    sim.data.geom_xpos[0, ids].cpu().numpy(),
+    sim.data.geom_xmat[0, ids].cpu().numpy(),
+    m.hfield_size,
+    m.hfield_nrow,
+    m.hfield_ncol,
+    m.hfield_data,
+    m.mesh_vertadr,
+    m.mesh_vert,
+    m.mesh_faceadr,
+    m.mesh_face,
+  ]
+  for a in parts:
+    a = np.ascontiguousarray(a)
+    h.update(repr((a.dtype.str, a.shape)).encode())
+    h.update(a.tobytes())
+  return h.hexdigest()

@@ -111,7 +111,8 @@ def run_demo(cfg: DemoConfig) -> Path:
       out=str(out / "evaluate"),
       backend=backend,
       device=device,
-    )
+    ),
+    write_figures=False,
   )
   write_outputs(out / "evaluate", note=DISCLAIMER.replace("\n", " "))
   pilot = _pilot_stage(cfg, out, backend, device) if cfg.pilot_scenarios else None
@@ -160,7 +161,8 @@ def _pilot_stage(cfg: DemoConfig, out: Path, backend: str, device: str) -> dict:
       out=str(folder),
       backend=backend,
       device=device,
-    )
+    ),
+    write_figures=False,
   )
   summary = result["summary"]
   walked = [
@@ -211,7 +213,8 @@ def _student_stage(cfg: DemoConfig, out: Path, backend: str, device: str):
       out=str(out / "student"),
       backend=backend,
       device=device,
-    )
+    ),
+    write_figures=False,
   )
   e = result["summary"]["focusnav"][cfg.student_scenario]
   note = (

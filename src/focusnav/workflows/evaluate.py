@@ -198,9 +198,12 @@ def evaluate_in_env(
   return run_episodes(env, policy, plan, record, progress, recorder=recorder)
 
 
-def run_evaluate(cfg: EvaluateConfig) -> dict:
+def run_evaluate(cfg: EvaluateConfig, write_figures: bool = True) -> dict:
   """Evaluate; returns the summary (also in ``out/summary.json``) and writes the
   table and, when a Fig. 11 scene was run, ``fig11.png``.
+
+  ``write_figures=False`` leaves the tables, figures and report to the caller
+  (``write_outputs``, e.g. with a note made from the summary): they are drawn once.
 
   Raises:
     ValueError, FileNotFoundError, CheckpointMismatchError: Bad scenario, policy spec,
@@ -322,7 +325,8 @@ def run_evaluate(cfg: EvaluateConfig) -> dict:
     "config": asdict(cfg),
   }
   write_json(result, out / "summary.json")
-  result["figures"] = write_outputs(out, reference=cfg.reference)
+  if write_figures:
+    result["figures"] = write_outputs(out, reference=cfg.reference)
   return result
 
 

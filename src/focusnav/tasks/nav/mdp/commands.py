@@ -381,10 +381,11 @@ class GoalCommand(CommandTerm):
     top = torch.where(hit, z_top - dist, torch.full_like(dist, math.nan))
     return top, hit & (self._geom_group[geomid.clamp(min=0)] == PILLAR_GROUP)
 
-  def cast_ground_on_warp(self) -> None:
+  def cast_ground_on_warp(self, on: bool = True) -> None:
     """Cast the obstacles' ground through MuJoCo Warp's rays on the C backend too
-    (``focusnav bench backend`` compares the two paths)."""
-    self._ground_world_asked, self._ground_world = True, None
+    (``focusnav bench backend`` compares the two paths in one env); ``on=False``
+    goes back to the backend's own static world."""
+    self._ground_world_asked, self._ground_world = on, None
 
   def _cpu_ground(self):
     """The C backend's ``StaticWorld`` of the terrain and pillars (Embree, pillars

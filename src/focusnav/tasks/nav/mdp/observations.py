@@ -71,12 +71,13 @@ _SURFACE_CACHES: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
 def _surface_cache(sim, resolution: float):
-  """One ``StaticSurfaceCache`` per simulation, shared by every map term."""
+  """One ``StaticSurfaceCache`` per simulation, shared by every map term (and by
+  later simulations of the same static world: ``StaticSurfaceCache.of``)."""
   from focusnav.sensors.static_map import StaticSurfaceCache
 
   cache = _SURFACE_CACHES.get(sim)
   if cache is None or cache.resolution != resolution:
-    cache = StaticSurfaceCache(sim, resolution)
+    cache = StaticSurfaceCache.of(sim, resolution)
     _SURFACE_CACHES[sim] = cache
   return cache
 
