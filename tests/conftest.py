@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import gc
 import os
 from dataclasses import dataclass
 
@@ -17,6 +18,31 @@ from mjlab.terrains.terrain_generator import TerrainGeometry, TerrainOutput
 import focusnav.tasks  # noqa: F401
 from focusnav.geom_groups import PILLAR_GROUP
 from focusnav.terrains.sub_terrains import PILLAR_BODY, PillarForestTerrainCfg
+
+
+def _rss_mb() -> float:
+  """Resident memory of this process [MB] (Linux; 0 elsewhere)."""
+  try:
+    with open(f"/proc/{os.getpid()}/statm") as f:
+      return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2**20
+  except OSError:
+    return 0.0
+
+
+_RSS_AFTER_COLLECT = [0.0]
+
+
+@pytest.fixture(autouse=True)
+def _free_closed_worlds():
+  """A closed env's simulation sits in reference cycles that Python's cyclic
+  collector frees late: a test worker grew by 300-500 MB a test through
+  ``test_tasks.py`` to 9.5 GB and was killed for memory. After a test that grew the
+  process by 300 MB since the last collection, collect."""
+  yield
+  if _rss_mb() - _RSS_AFTER_COLLECT[0] > 300:
+    gc.collect()
+    _RSS_AFTER_COLLECT[0] = _rss_mb()
+
 
 STEP_X = 1.0
 """The known step starts this far ahead of the spawn [m]."""

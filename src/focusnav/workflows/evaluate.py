@@ -8,6 +8,7 @@ finish; a rerun with the same ``--out`` runs only what is missing.
 
 from __future__ import annotations
 
+import gc
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -305,6 +306,9 @@ def run_evaluate(cfg: EvaluateConfig, write_figures: bool = True) -> dict:
             )
         finally:
           env.close()
+          # Free the closed world now (its simulation sits in reference cycles)
+          # rather than beside the next scenario's.
+          gc.collect()
 
   records = [
     r
