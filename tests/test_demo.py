@@ -1,6 +1,8 @@
 """``make demo``'s student stage: the committed FocusNav student on one episode, with
 its report (top-down track) and an MP4, and nothing when no student is committed."""
 
+import json
+
 import pytest
 
 from focusnav.models.checkpoint import save_student
@@ -40,6 +42,17 @@ def test_the_newest_student_plays_one_episode_with_its_track_and_video(tmp_path)
   assert list((tmp_path / "run" / "student").rglob("*.png"))  # the top-down track
   video = tmp_path / "run" / "student" / "student.mp4"
   assert out["video"] == str(video) and video.stat().st_size > 1000
+  # The MP4 is of the episode the report counts: the same seeded episode, the same
+  # start, goal and outcome.
+  (counted,) = [
+    json.loads(x) for x in (tmp_path / "run" / "student" / "episodes.jsonl").open()
+  ]
+  shown = out["video_record"]
+  assert shown["episode"] == counted["episode"] == 0
+  for key in ("start_xy", "goal_xy", "episode_seed", "success", "failed"):
+    assert shown[key] == counted[key], key
+  assert shown["duration_s"] == pytest.approx(counted["duration_s"])
+  assert "student.mp4 shows this episode" in out["note"]
 
 
 @pytest.mark.slow

@@ -7,6 +7,7 @@ import time
 from dataclasses import dataclass, field
 from datetime import datetime
 from pathlib import Path
+from typing import NamedTuple
 
 from focusnav.io import write_json
 from focusnav.workflows.common import choose_backend, default_device
@@ -181,7 +182,7 @@ def _pilot_stage(cfg: DemoConfig, out: Path, backend: str, device: str) -> dict:
   return {
     "summary": summary,
     "report": str(folder / "report.html"),
-    "video": None if video is None else str(video),
+    "video": None if video is None else str(video.path),
     "note": note,
   }
 
@@ -222,21 +223,32 @@ def _student_stage(cfg: DemoConfig, out: Path, backend: str, device: str):
     f"(not the paper's training), on one {cfg.student_scenario} episode: success "
     f"{e['success']['mean']:.0f} %, traverse {e['traverse_rate']['mean']:.0f} %."
   )
-  write_outputs(out / "student", note=note)
   video = None
   if cfg.video_tries > 0:
     video = policy_video(
       str(checkpoint), cfg.student_scenario, out / "student" / "student.mp4", 1,
       backend, device, need_success=False,
     )  # fmt: skip
+  if video is not None:
+    note += f" {video.path.name} shows this episode."
+  write_outputs(out / "student", note=note)
   return {
     "checkpoint": str(checkpoint),
     "teacher": teacher,
     "summary": result["summary"],
     "report": str(out / "student" / "report.html"),
-    "video": None if video is None else str(video),
+    "video": None if video is None else str(video.path),
+    "video_record": None if video is None else video.record,
     "note": note,
   }
+
+
+class EpisodeVideo(NamedTuple):
+  """An MP4 of one evaluation episode and that episode's record."""
+
+  path: Path
+  record: dict
+  """The harness's record (``focusnav.evaluation.harness.run_episodes``)."""
 
 
 def policy_video(
@@ -247,12 +259,18 @@ def policy_video(
   backend: str,
   device: str,
   need_success: bool = True,
-) -> Path | None:
-  """An MP4 of the first of ``tries`` episodes of the policy ``spec`` (an
-  ``evaluate --policy`` path) on ``scenario`` that succeeds, or of the first one
-  when ``need_success`` is False (one env, offscreen); None when none qualifies."""
+  seed: int = 0,
+) -> EpisodeVideo | None:
+  """An MP4 of the first of episodes 0 .. ``tries - 1`` of evaluation seed ``seed``
+  of the policy ``spec`` (an ``evaluate --policy`` path) on ``scenario`` that
+  succeeds, or of episode 0 when ``need_success`` is False (one env, offscreen);
+  None when none qualifies. These are the evaluation's own seeded episodes
+  (``focusnav.evaluation.episodes``) in a world of 2 rows: the demo's MP4 shows an
+  episode its report counts."""
   import torch
 
+  from focusnav.evaluation.episodes import EpisodePlan
+  from focusnav.evaluation.harness import num_tiles, run_episodes
   from focusnav.evaluation.policies import load_policy
   from focusnav.evaluation.video import OffscreenVideo
   from focusnav.tasks.nav.env_cfgs import GOAL
@@ -266,26 +284,32 @@ def policy_video(
                                student, backend), device)  # fmt: skip
   try:
     base = env.unwrapped
-    policy.bind(env)
     view = EnvZeroView(base)
     goal = base.command_manager.get_term(GOAL)
-    obs = env.get_observations()
-    for _ in range(tries):
+    for i in range(tries if need_success else 1):
       frames = OffscreenVideo(view.model, (240, 320), view.base_body)
-      n_log = len(goal.episode_log)
-      with torch.inference_mode():
-        while len(goal.episode_log) == n_log:
-          target = goal.goal_w[0].cpu().numpy()
-          obs, _, dones, _ = env.step(policy.act(obs))
-          policy.reset(dones)
-          if not bool(dones[0]):
-            view.sync()
-            frames.add(view.data, target)
-      if goal.episode_log[-1]["success"] or not need_success:
+      records: list[dict] = []
+
+      def add_frame(env, policy, dones: torch.Tensor, frames=frames) -> None:
+        if not bool(dones[0]):
+          view.sync()
+          frames.add(view.data, goal.goal_w[0].cpu().numpy())
+
+      plan = EpisodePlan(
+        seed=seed,
+        num_episodes=i + 1,
+        num_envs=1,
+        num_tiles=num_tiles(env),
+        skip=frozenset(range(i)),
+      )
+      run_episodes(env, policy, plan, records.append, on_step=add_frame)
+      (record,) = records
+      if record["success"] or not need_success:
         out = frames.write(path, 1.0 / (frames.every * base.step_dt))
         frames.close()
-        print(f"[demo] wrote {out}")
-        return out
+        outcome = "a success" if record["success"] else "not a success"
+        print(f"[demo] wrote {out} (episode {i} of seed {seed}: {outcome})")
+        return EpisodeVideo(out, record)
       frames.close()
     print(f"[demo] no episode of {tries} succeeded: no video")
     return None
