@@ -101,14 +101,11 @@ def bench_backend(cfg: BackendBenchConfig, progress=print) -> dict:
     warp = TimedEnv(ORACLE_ROUGH, n, "cpu", cfg.warmup, "warp", terrain_rows=rows)
     c = TimedEnv(ORACLE_ROUGH, n, "cpu", cfg.warmup, "mujoco-c", cfg.num_threads, rows)
     goal = None
-    old: list[float] = []
-    """Env-steps/s of the same env with the obstacles' ground cast through Warp."""
+    old: list[float] = []  # the same env's rates with the ground cast through Warp
     if cfg.warp_ground:
       from focusnav.tasks.nav.env_cfgs import GOAL
 
       goal = c.env.command_manager.get_term(GOAL)
-
-    if goal is not None:
       _warp_ground_window(c, goal, 1)  # warm-up of the Warp path
     decimation = c.env.cfg.decimation
     sim = c.env.sim
@@ -136,10 +133,11 @@ def bench_backend(cfg: BackendBenchConfig, progress=print) -> dict:
       "threads": sim.num_threads,
     }
     if old:
+      old_median = statistics.median(old)
       result[str(n)].update(
         {
-          "c_warp_ground_env_steps_per_s": round(statistics.median(old), 1),
-          "cpu_ground_over_warp_ground": round(c.median / statistics.median(old), 3),
+          "c_warp_ground_env_steps_per_s": round(old_median, 1),
+          "cpu_ground_over_warp_ground": round(c.median / old_median, 3),
           "cpu_ground_window_ratios": window_ratios(c.rates, old),
         }
       )

@@ -302,15 +302,16 @@ def policy_video(
         num_tiles=num_tiles(env),
         skip=frozenset(range(i)),
       )
-      run_episodes(env, policy, plan, records.append, on_step=add_frame)
-      (record,) = records
-      if record["success"] or not need_success:
-        out = frames.write(path, 1.0 / (frames.every * base.step_dt))
+      try:
+        run_episodes(env, policy, plan, records.append, on_step=add_frame)
+        (record,) = records
+        if record["success"] or not need_success:
+          out = frames.write(path, 1.0 / (frames.every * base.step_dt))
+          outcome = "a success" if record["success"] else "not a success"
+          print(f"[demo] wrote {out} (episode {i} of seed {seed}: {outcome})")
+          return EpisodeVideo(out, record)
+      finally:
         frames.close()
-        outcome = "a success" if record["success"] else "not a success"
-        print(f"[demo] wrote {out} (episode {i} of seed {seed}: {outcome})")
-        return EpisodeVideo(out, record)
-      frames.close()
     print(f"[demo] no episode of {tries} succeeded: no video")
     return None
   finally:
