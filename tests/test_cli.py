@@ -31,10 +31,16 @@ def small_cfg(tmp_path: Path, iterations: int = 2) -> TrainConfig:
   return cfg
 
 
+HISTORY = 2
+"""Frames of the smoke teacher's actor history: every reader of the checkpoint below
+(resume, play in both worlds, export, distill, imitation, evaluate) must build it."""
+
+
 @pytest.fixture(scope="module")
 def trained(tmp_path_factory):
   tmp = tmp_path_factory.mktemp("train")
   cfg = small_cfg(tmp)
+  cfg.env.observations["actor"].history_length = HISTORY
   run_dir = run_train(ORACLE_FLAT, cfg)
   return cfg, run_dir
 
@@ -47,6 +53,32 @@ def test_smoke_run_writes_checkpoints_in(trained):
   assert data["iter"] == 1
   assert "optimizer_state_dict" in data and "actor_state_dict" in data
   assert not list(run_dir.glob(".model_*"))  # no temp files left behind
+
+
+def test_the_checkpoint_records_the_actors_history_and_its_input_fits_it(trained):
+  """The actor reads HISTORY frames of every term: HISTORY times the input of the
+  committed oracle, trained on the same terms without a history (whose checkpoint,
+  from before the key existed, reads as none); the evaluation gives it a world of
+  its own beside a policy of the plain oracle world."""
+  from focusnav.evaluation.policies import OraclePolicy, load_policy
+  from focusnav.learning.checkpoint import actor_history_of
+  from focusnav.workflows.evaluate import env_kind
+
+  cfg, run_dir = trained
+  ckpt = checkpoints_in(run_dir)[-1]
+  terms = list(cfg.env.observations["actor"].terms)
+  assert actor_history_of(ckpt) == {t: HISTORY for t in terms}
+  ours = torch.load(ckpt, weights_only=False)["actor_state_dict"]
+  plain_path = "results/oracle_kickstart_cpu/model_190.pt"
+  plain = torch.load(plain_path, map_location="cpu", weights_only=False)
+  assert actor_history_of(plain) == {}
+  key = "obs_normalizer._mean"  # [1, actor input]
+  assert ours[key].shape[1] == HISTORY * plain["actor_state_dict"][key].shape[1]
+  policy = load_policy(str(ckpt))
+  assert isinstance(policy, OraclePolicy)
+  assert env_kind(policy) == ("oracle", tuple(sorted((t, HISTORY) for t in terms)))
+  assert env_kind(load_policy(plain_path)) == ("oracle", ())
+  assert env_kind(load_policy("scripted:stand")) == ("oracle", ())
 
 
 def test_resume_continues_iterations_and_optimizer(trained, tmp_path):
@@ -92,13 +124,24 @@ def test_play_loads_checkpoint_and_reports_metrics(trained):
 def test_runner_reads_a_checkpoint_once(trained, monkeypatch):
   from pathlib import Path as _Path
 
+  from focusnav.learning.checkpoint import actor_history_of
+  from focusnav.tasks.nav.env_cfgs import with_observation_history
   from focusnav.workflows.common import build_env, build_runner
 
   cfg, run_dir = trained
   env_cfg = load_env_cfg(ORACLE_FLAT, play=True)
   env_cfg.scene.num_envs = 1
   env_cfg.scene.terrain.terrain_generator.num_rows = 1
-  env = build_env(env_cfg, "cpu")
+  ckpt = checkpoints_in(run_dir)[-1]
+  env = build_env(env_cfg, "cpu")  # without the actor's history: refused, and why
+  try:
+    with pytest.raises(CheckpointMismatchError, match="observation history"):
+      build_runner(ORACLE_FLAT, env, cfg.agent, None, "cpu").load(str(ckpt))
+  finally:
+    env.close()
+  env = build_env(
+    with_observation_history(env_cfg, "actor", actor_history_of(ckpt)), "cpu"
+  )
   try:
     runner = build_runner(ORACLE_FLAT, env, cfg.agent, None, "cpu")
     reads, loads = [], []
@@ -171,6 +214,19 @@ def test_cli_malformed_flag_names_the_flag(capsys):
   code, text = run_main(capsys, "train", ORACLE_FLAT, "--env.scene.num-envs", "many")
   assert code != 0
   assert "--env.scene.num-envs" in text
+
+
+def test_cli_refuses_a_flag_given_twice(capsys):
+  """tyro keeps the last of two ``--policy`` flags: one of them would be dropped."""
+  from focusnav.cli import repeated_flag
+
+  code, text = run_main(
+    capsys, "evaluate", "--policy", "a=pilot", "--policy", "b=pilot"
+  )
+  assert code == 2 and "--policy is given twice" in text
+  assert repeated_flag(["--policy", "a=pilot", "b=pilot", "--seeds", "0", "1"]) is None
+  assert repeated_flag(["--out=x", "--seeds", "0", "--out", "y"]) == "--out"
+  assert repeated_flag(["--x", "1", "--", "--x"]) is None
 
 
 def test_cli_play_missing_checkpoint_is_a_clear_error(tmp_path, capsys):
@@ -250,11 +306,9 @@ def test_oracle_checkpoint_exports_with_its_metadata(trained, tmp_path):
   assert diff <= 1e-4
   meta = read_metadata(out)
   assert meta.policy == "oracle" and meta.task == ORACLE_FLAT
-  terms = [(t.group, t.name, t.shape) for t in meta.observations]
-  assert terms[0] == ("actor", "base_lin_vel", [3]) and terms[-1][:2] == (
-    "maps",
-    "maps",
-  )
+  terms = [(t.group, t.name, t.shape, t.history) for t in meta.observations]
+  assert terms[0] == ("actor", "base_lin_vel", [3 * HISTORY], HISTORY)
+  assert terms[-1][:2] == ("maps", "maps") and terms[-1][3] == 0
   assert not meta.lidar  # the oracle has no student sensors
 
 
@@ -295,6 +349,9 @@ def test_distill_from_a_smoke_teacher_exports_and_resumes(trained, tmp_path):
   assert ckpts and (out / "params" / "storage.json").is_file()
   data = torch.load(ckpts[-1], map_location="cpu", weights_only=False)
   assert data["iter"] == 1 and "student_state_dict" in data
+  # The teacher group was built with the teacher's history, and the checkpoint says
+  # so for a resume.
+  assert set(data["teacher_history"].values()) == {HISTORY}
   onnx, diff = run_export(ExportConfig(checkpoint=str(ckpts[-1]), method="gallant"))
   assert onnx.is_file() and diff <= 1e-4
   # ``focusnav evaluate`` takes the teacher (oracle world) and the distilled student
@@ -315,6 +372,11 @@ def test_distill_from_a_smoke_teacher_exports_and_resumes(trained, tmp_path):
   assert sorted(r["method"] for r in records) == ["gallant", "oracle"]
   assert records[0]["start_xy"] == records[1]["start_xy"]
   assert len(result["figures"]["tracks"]) == 2 and "fig6a" in result["figures"]
+  # The recorded env's Î_t was decoded at every step (only the recorder reads it).
+  from focusnav.evaluation.records import load_rollout
+
+  rolled = load_rollout(next((tmp_path / "ev" / "rollouts").glob("gallant_*.npz")))
+  assert torch.isfinite(torch.as_tensor(rolled["traversability"]).float()).all()
   # Its imitation error on a held-out roll-out that the teacher drives (the formula
   # itself is checked by hand in test_distillation.py).
   from focusnav.workflows.imitation import ImitationConfig, run_imitation
@@ -398,7 +460,8 @@ def test_distill_from_the_pilot_and_resume_its_schedule(tmp_path):
 
 def test_a_distillation_env_holds_only_what_its_readers_need():
   """From the pilot: no oracle maps or critic inputs (the pilot reads the env's
-  state); a waypoint predictor that does not learn: no planner labels."""
+  state); a waypoint predictor that does not learn: no planner labels; a frozen
+  perception: no I_t."""
   from focusnav.tasks.nav.env_cfgs import (
     distillation_env_cfg,
     oracle_env_cfg,
@@ -416,6 +479,9 @@ def test_a_distillation_env_holds_only_what_its_readers_need():
   lean = distillation_env_cfg(cfg, pilot_teacher=True, waypoint_labels=False)
   assert set(lean.observations) == {"student", "teacher", "ground_truth"}
   assert set(lean.observations["ground_truth"].terms) == {"traversability", "stability"}
+  # A frozen perception as well: no I_t (its L_t has no gradient); S_m stays (L_g).
+  leanest = distillation_env_cfg(cfg, True, False, traversability_labels=False)
+  assert set(leanest.observations["ground_truth"].terms) == {"stability"}
   assert "maps" in cfg.observations  # the input is untouched
   assert "waypoints" in cfg.observations["ground_truth"].terms
   with pytest.raises(ValueError, match="not a student task"):

@@ -514,7 +514,8 @@ def test_frozen_waypoints_stay_put_and_the_update_runs_nothing_before_wgsca():
   for it in range(3):
     _rollout(alg, obs, 4)
     if it == 0:
-      assert set(alg._kept) == {"traversability", "tokens", "waypoints", "latents"}
+      # No Î_t: a frozen decoder has nothing to learn from it.
+      assert set(alg._kept) == {"tokens", "waypoints", "latents"}
       free = alg.student.last_output.waypoints.waypoints
     history.append(alg.update())
   assert calls and not any(calls)  # in the roll-outs only
@@ -553,7 +554,8 @@ def test_frozen_waypoints_learn_the_same_without_the_waypoint_labels():
   torch.manual_seed(4)
   without = other.update()
   assert "waypoints" in with_labels and "waypoints" not in without
-  for k in ("behavior", "traversability", "gate"):
+  assert "traversability" not in with_labels  # a frozen perception: L_t not measured
+  for k in ("behavior", "gate"):
     assert without[k] == pytest.approx(with_labels[k], rel=1e-6), k
   for (k, v), w in zip(
     alg.student.state_dict().items(), other.student.state_dict().values(), strict=True
@@ -565,6 +567,38 @@ def test_frozen_waypoints_learn_the_same_without_the_waypoint_labels():
   _rollout(learning, bare, 4)
   with pytest.raises(KeyError, match="waypoints"):
     learning.update()
+
+
+def test_a_frozen_perception_decodes_no_traversability_and_needs_no_labels():
+  """A frozen decoder has nothing to learn from Î_t: the roll-out leaves it out
+  (NaN), the env can leave I_t out (``distillation_env_cfg``), and the update is
+  the same to the bit with or without the labels; L_t is not logged."""
+  import copy
+
+  alg, obs = _algorithm(freeze_perception=True)
+  other = copy.deepcopy(alg)
+  bare = obs.clone()
+  del bare["ground_truth"]["traversability"]
+  for a, o in ((alg, obs), (other, bare)):
+    a.storage = NestedRolloutStorage("distillation", B, 4, o, [A], "cpu")
+    torch.manual_seed(3)
+    _rollout(a, o, 4)
+  assert torch.isnan(alg.student.last_output.traversability_logits).all()
+  torch.manual_seed(4)
+  with_labels = alg.update()
+  torch.manual_seed(4)
+  without = other.update()
+  assert "traversability" not in with_labels and "traversability" not in without
+  assert with_labels == without
+  for (k, v), w in zip(
+    alg.student.state_dict().items(), other.student.state_dict().values(), strict=True
+  ):
+    assert torch.equal(v, w), k
+  # A learning perception still decodes Î_t and learns L_t from I_t.
+  learning, obs = _algorithm()
+  _rollout(learning, obs, 4)
+  assert torch.isfinite(learning.student.last_output.traversability_logits).all()
+  assert learning.update()["traversability"] > 0
 
 
 @pytest.mark.parametrize("method", ["focusnav", "pgca", "gallant"])

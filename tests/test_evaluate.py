@@ -710,3 +710,97 @@ def test_play_resets_the_recurrent_state_of_finished_envs(env2):
   stub = Recurrent()
   episodes, _ = rollout(env2, stub, 4, max_steps=200)
   assert len(episodes) == 4 and stub.mismatches == 0
+
+
+# --- the paper's ordering of the methods ----------------------------------------------
+
+
+def _ranked(means: dict[str, list[float]]) -> dict:
+  """A summary whose methods have these per-training-seed success rates (%)."""
+  from focusnav.evaluation.table import TABLE_METRICS
+
+  out = {}
+  for m, vals in means.items():
+    arr = np.asarray(vals, dtype=float)
+    entry = {k: {"mean": 0.0, "std": 0.0, "n": len(arr)} for k in TABLE_METRICS}
+    entry["success"] = {
+      "mean": float(arr.mean()),
+      "std": float(arr.std(ddof=1)),
+      "n": len(arr),
+    }
+    entry.update(episodes=3 * len(arr), checkpoints=len(arr), seeds=[0])
+    entry["spread_over"] = "training seeds"
+    out[m] = {"unstructured-dynamic": entry}
+  return out
+
+
+def test_the_ordering_pair_by_pair_with_its_standard_errors():
+  from focusnav.evaluation.ordering import method_ordering, ordering_text
+
+  held = method_ordering(
+    _ranked(
+      {
+        "focusnav": [40, 50, 60],
+        "wgsca_only": [30, 30, 30],
+        "pgca": [20, 25, 30],
+        "gallant": [10, 10, 10],
+      }
+    )
+  )
+  assert held["holds"] and held["observed"] == [
+    "focusnav",
+    "wgsca_only",
+    "pgca",
+    "gallant",
+  ]
+  first = held["pairs"][0]
+  # gap 50 - 30 = 20; se = sqrt(10^2 / 3 + 0 / 3) = 5.7735
+  assert first["gap"] == pytest.approx(20.0)
+  assert first["se"] == pytest.approx(math.sqrt(100 / 3))
+  assert first["z"] == pytest.approx(20 / math.sqrt(100 / 3))
+  assert held["pairs"][2]["z"] == pytest.approx(15 / math.sqrt(25 / 3))
+  broken = method_ordering(
+    _ranked(
+      {
+        "focusnav": [10, 10, 10],
+        "wgsca_only": [20, 20, 20],
+        "pgca": [5, 5, 5],
+        "gallant": [5, 5, 5],
+      }
+    )
+  )
+  assert not broken["holds"]
+  assert broken["observed"][0] == "wgsca_only"
+  assert [p["holds"] for p in broken["pairs"]] == [False, True, False]  # a tie fails
+  assert broken["pairs"][0]["z"] is None  # no spread: no standard error
+  text = ordering_text(broken, {"focusnav": "FocusNav"})
+  assert "does not hold" in text and "FocusNav minus wgsca_only: -10.0 points" in text
+  assert method_ordering({"focusnav": {}}) is None  # a method missing: no verdict
+
+
+def test_an_evaluation_folder_of_the_four_methods_reports_the_ordering(tmp_path):
+  from focusnav.workflows.evaluate import write_outputs
+
+  summary = _ranked(
+    {
+      "focusnav": [40, 50, 60],
+      "wgsca_only": [30, 30, 30],
+      "pgca": [20, 25, 30],
+      "gallant": [10, 10, 10],
+    }
+  )
+  (tmp_path / "summary.json").write_text(json.dumps({"summary": summary, "config": {}}))
+  write_outputs(tmp_path)
+  ordering = json.loads((tmp_path / "ordering.json").read_text())
+  success = ordering["success"]
+  assert success["holds"] and success["pairs"][0]["gap"] == pytest.approx(20.0)
+  assert set(ordering) == {"success", "traverse_rate"}
+  assert not ordering["traverse_rate"]["holds"]  # all 0 here: ties do not hold
+  assert (
+    "The paper&#x27;s ordering on unstructured-dynamic"
+    in (tmp_path / "report.html").read_text()
+  )
+  del summary["gallant"]  # without every method: no verdict, and no stale file
+  (tmp_path / "summary.json").write_text(json.dumps({"summary": summary, "config": {}}))
+  write_outputs(tmp_path)
+  assert not (tmp_path / "ordering.json").exists()

@@ -159,6 +159,27 @@ def test_empty_cloud_gives_finite_outputs_for_every_variant():
     assert torch.isfinite(out.traversability_logits).all()
 
 
+@pytest.mark.parametrize("skip", [False, True])
+def test_traversability_of_some_rows_is_theirs_and_leaves_the_actions(skip):
+  """Î_t decoded for a subset of samples (an evaluation's recorded envs) equals
+  those rows of the full decoding; the other rows are NaN, the actions and the GRU
+  state are the same to the bit."""
+  net = StudentPolicy(StudentModelCfg(traversability_skip=skip)).eval()
+  inp = student_input(4, 256, seed=3)
+  with torch.no_grad():
+    full = net(inp)
+    some = net(inp, traversability_rows=(2, 0))
+    none = net(inp, traversability_rows=())
+  assert torch.equal(some.actions, full.actions) and torch.equal(
+    none.actions, full.actions
+  )
+  assert torch.equal(some.hidden, full.hidden)
+  t, f = some.traversability_logits, full.traversability_logits
+  assert t.shape == f.shape
+  torch.testing.assert_close(t[[0, 2]], f[[0, 2]], rtol=1e-5, atol=1e-5)
+  assert torch.isnan(t[[1, 3]]).all() and torch.isnan(none.traversability_logits).all()
+
+
 def test_skip_decoder_sees_full_resolution_cells_the_coarse_path_merges():
   """With ``traversability_skip`` the decoder reads features at the map's own
   resolution: a point in one of two map cells that share one F_bev cell lights only

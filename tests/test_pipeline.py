@@ -170,9 +170,15 @@ def test_the_students_cpu_preset_learns_from_the_pilot_and_the_committed_percept
     calls.append("evaluate")
     return {"folder": "E", "report": "E/report.html"}
 
+  def fig11(p, out, cfg, policies, b, d, scenes=None):
+    seen["fig11"] = (policies, scenes)
+    calls.append("fig11")
+    return {"folder": "F", "report": "F/report.html", "best_training_seeds": {}}
+
   monkeypatch.setattr(pipeline, "_gait", gait)
   monkeypatch.setattr(pipeline, "_distill", _writing(distill))
   monkeypatch.setattr(pipeline, "_evaluate", evaluate)
+  monkeypatch.setattr(pipeline, "_fig11", fig11)
   pub = _published_to(monkeypatch, tmp_path / "pub")
   cfg = PipelineConfig(
     preset="students-cpu", out=str(tmp_path), methods=("gallant", "pgca"), device="cpu"
@@ -186,7 +192,9 @@ def test_the_students_cpu_preset_learns_from_the_pilot_and_the_committed_percept
       for name in (f"gait_seed{k}", f"distill_gallant_seed{k}", f"distill_pgca_seed{k}")
     ),
     "evaluate",
+    "fig11",  # then Fig. 11's scenes for each method's best seed
   ]
+  assert seen["fig11"] == (seen["policies"], None)
   assert seen[("gallant", 2)] == ("pilot", p.init, "gait2.pt")
   assert seen[("pgca", 2)] == ("pilot", p.init, "gait2.pt")
   # The published copies are evaluated (their paths outlive the run folder).
@@ -416,3 +424,90 @@ def test_the_command_line_ends_a_share_without_an_evaluation(
   assert "this share is done" in capsys.readouterr().out
   pipeline_main(argv)
   assert "report E/report.html" in capsys.readouterr().out
+
+
+def _record(method, k, scenario, success, traverse):
+  return {
+    "method": method,
+    "checkpoint": k,
+    "scenario": scenario,
+    "success": success,
+    "traverse_rate": traverse,
+  }
+
+
+def test_the_best_training_seed_by_success_then_traverse_then_the_lower_seed():
+  from focusnav.workflows.pipeline import best_training_seeds
+
+  records = [
+    # focusnav: seed 1 succeeds most (1 of 2 against 0 of 2)
+    _record("focusnav", 0, "flat-static", 0.0, 0.9),
+    _record("focusnav", 0, "flat-static", 0.0, 0.9),
+    _record("focusnav", 1, "flat-static", 1.0, 0.2),
+    _record("focusnav", 1, "flat-static", 0.0, 0.2),
+    # pgca: equal success, seed 2 covers more of the way
+    _record("pgca", 0, "flat-static", 1.0, 0.5),
+    _record("pgca", 2, "flat-static", 1.0, 0.6),
+    # gallant: a tie on both: the lower seed; other scenarios do not count
+    _record("gallant", 1, "flat-static", 0.0, 0.5),
+    _record("gallant", 0, "flat-static", 0.0, 0.5),
+    _record("gallant", 2, "slope-22", 1.0, 1.0),
+  ]
+  best = best_training_seeds(records, ("focusnav", "pgca", "gallant"), ("flat-static",))
+  assert best == {"focusnav": 1, "pgca": 2, "gallant": 0}
+  with pytest.raises(ValueError, match="no evaluation records of wgsca_only"):
+    best_training_seeds(records, ("wgsca_only",), ("flat-static",))
+
+
+def test_the_fig11_stage_evaluates_the_best_seeds_and_can_be_shared(
+  fake_stages, tmp_path, monkeypatch
+):
+  """Fig. 11's scenes for the pilot and each method's best seed, after the
+  evaluation; a run naming some of the scenes does that share only."""
+  import focusnav.workflows.evaluate as evaluate_mod
+  from focusnav.evaluation.table import FIG11_SCENES
+
+  def distill(p, out, cfg, method, teacher, init, b, d, k=0, init_gait=None):
+    pass
+
+  monkeypatch.setattr(
+    pipeline, "_gait", lambda p, out, cfg, b, d, k: {"checkpoint": f"gait{k}.pt"}
+  )
+  monkeypatch.setattr(pipeline, "_distill", _writing(distill))
+
+  def evaluate(p, out, cfg, policies, b, d):
+    path = out / "evaluate" / "episodes.jsonl"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    rows = [_record("pgca", k, "flat-static", float(k == 1), 0.5) for k in range(3)]
+    path.write_text("".join(json.dumps(r) + "\n" for r in rows))
+    return {"folder": "E", "report": "E/report.html"}
+
+  monkeypatch.setattr(pipeline, "_evaluate", evaluate)
+  asked = []
+
+  def run_evaluate(ecfg, write_figures=True):
+    asked.append(
+      (ecfg.policy, ecfg.scenarios, ecfg.seeds, ecfg.episodes, write_figures)
+    )
+    return {"episodes": 0}
+
+  monkeypatch.setattr(evaluate_mod, "run_evaluate", run_evaluate)
+  pub = _published_to(monkeypatch, tmp_path / "pub")
+  p = pipeline.PRESETS["students-cpu"]
+  cfg = PipelineConfig(
+    preset="students-cpu", out=str(tmp_path / "run"), methods=("pgca",), device="cpu"
+  )
+  with pytest.raises(ValueError, match="run the evaluation first"):
+    run_pipeline(dataclasses.replace(cfg, eval_scenarios=("slope-22",)))
+  state = run_pipeline(cfg)
+  best = str(pub / "pgca" / "seed1" / "model_299.pt")
+  assert asked == [
+    (("pilot=pilot", f"pgca={best}"), FIG11_SCENES, (0,), p.fig11_episodes, True)
+  ]
+  assert state["stages"]["fig11"]["best_training_seeds"] == {"pgca": 1}
+  run_pipeline(dataclasses.replace(cfg, eval_scenarios=("slope-22", "stairs-16cm")))
+  assert asked[-1][1:] == (("slope-22", "stairs-16cm"), (0,), p.fig11_episodes, False)
+  with pytest.raises(ValueError, match="leave out --seeds"):
+    run_pipeline(dataclasses.replace(cfg, seeds=(0,), eval_scenarios=("slope-22",)))
+  with pytest.raises(ValueError, match="each named once"):  # no mixing of the two
+    run_pipeline(dataclasses.replace(cfg, eval_scenarios=("slope-22", "flat-static")))

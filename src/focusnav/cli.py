@@ -478,6 +478,23 @@ VERBS = {
 }
 
 
+def repeated_flag(argv: list[str]) -> str | None:
+  """The first ``--flag`` given twice in ``argv`` (``--flag=value`` counts as
+  ``--flag``), or None. tyro keeps the last occurrence, so ``--policy a=X --policy
+  b=Y`` would silently evaluate ``b`` alone; a list takes its words after one flag."""
+  seen = set()
+  for token in argv:
+    if token == "--":
+      break
+    if not token.startswith("--") or len(token) == 2:
+      continue
+    name = token.split("=", 1)[0]
+    if name in seen:
+      return name
+    seen.add(name)
+  return None
+
+
 def main(argv: list[str] | None = None) -> None:
   argv = list(sys.argv[1:] if argv is None else argv)
   if not argv or argv[0] in ("-h", "--help"):
@@ -487,6 +504,12 @@ def main(argv: list[str] | None = None) -> None:
   if verb not in VERBS:
     print(f"error: unknown verb '{verb}'\n\n{USAGE}")
     raise SystemExit(2)
+  flag = repeated_flag(rest)
+  if flag is not None:
+    _fail(
+      f"{flag} is given twice: the second would replace the first. A list takes "
+      f"its words after one flag ({flag} A B)"
+    )
   VERBS[verb](rest)
 
 

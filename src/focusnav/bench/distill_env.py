@@ -1,6 +1,7 @@
 """The student env as a distillation from the pilot steps it: every observation
-group, next to only what the pilot and a frozen waypoint predictor's update read
-(``distillation_env_cfg``), in one process."""
+group, next to only what the pilot and the update of a frozen perception and
+waypoint predictor read (``distillation_env_cfg``: no maps, no planner labels, no
+I_t), in one process."""
 
 from __future__ import annotations
 
@@ -46,7 +47,9 @@ def bench_distill_env(cfg: DistillEnvBenchConfig) -> dict:
     cfg.num_envs,
     device,
     cfg.warmup,
-    edit=lambda c: distillation_env_cfg(c, pilot_teacher=True, waypoint_labels=False),
+    edit=lambda c: distillation_env_cfg(
+      c, pilot_teacher=True, waypoint_labels=False, traversability_labels=False
+    ),
     **kw,
   )
   try:

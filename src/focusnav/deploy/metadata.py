@@ -39,6 +39,10 @@ class ObservationTerm:
   scale: float | list[float] | None = None
   clip: list[float] | None = None
   """[low, high], or None."""
+  history: int = 0
+  """Frames of the term the policy reads at once (0: the current one only): then
+  ``shape`` is ``[history * frame size]``, oldest frame first, and a new episode
+  starts with its first frame repeated (mjlab's observation history)."""
 
 
 @dataclass
@@ -200,6 +204,7 @@ def metadata_from_env(env, task: str, policy: str = "student") -> DeployMetadata
           shape=[int(d) for d in dims],
           scale=scale,
           clip=None if tcfg.clip is None else [float(c) for c in tcfg.clip],
+          history=int(tcfg.history_length),
         )
       )
   command = _plain(env.command_manager.get_term(GOAL).cfg)

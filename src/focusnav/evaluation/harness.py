@@ -132,6 +132,7 @@ def run_episodes(
   resets = _SeededResets(base, plan, finished)
   resets.install()
   budget = (plan.quota + 1) * int(base.max_episode_length) + 10
+  decodes = hasattr(policy, "traversability_rows")
   # All of it in inference mode: an env stepped there holds inference tensors, which a
   # later reset (the next policy in the same env) could not write outside it.
   try:
@@ -140,6 +141,10 @@ def run_episodes(
       policy.bind(env)
       policy.reset(torch.ones(base.num_envs, dtype=torch.bool, device=base.device))
       for _ in range(budget):
+        if decodes:  # Î_t only where the recorder reads it (no action reads it)
+          policy.traversability_rows = (
+            recorder.recording(resets.running) if recorder is not None else ()
+          )
         actions = policy.act(obs)
         if not bool(torch.isfinite(actions).all()):
           raise RuntimeError("the policy returned NaN or infinite actions")
@@ -156,3 +161,5 @@ def run_episodes(
     )
   finally:
     resets.uninstall()
+    if decodes:
+      policy.traversability_rows = None  # every env again, for other callers

@@ -78,6 +78,9 @@ class StudentTorchPolicy:
     self.device = device
     self.hidden: torch.Tensor | None = None
     self.last_output = None
+    self.traversability_rows: tuple[int, ...] | None = None
+    """Envs whose Î_t the next ``act`` decodes (an evaluation sets the envs its
+    recorder records); None: every env. The actions do not read Î_t."""
 
   def bind(self, env) -> None:
     _check_student_fits(env, self.policy.cfg)
@@ -89,7 +92,7 @@ class StudentTorchPolicy:
     from focusnav.tasks.nav.env_cfgs import PROPRIO_TERMS
 
     inp = StudentInput.from_observation(_student_group(obs), PROPRIO_TERMS)
-    out = self.policy(inp, self.hidden)
+    out = self.policy(inp, self.hidden, traversability_rows=self.traversability_rows)
     self.hidden = out.hidden
     self.last_output = out
     return out.actions
@@ -170,12 +173,17 @@ class OraclePolicy:
   world: World = "oracle"
 
   def __init__(self, path: str | Path, device: str = "cpu") -> None:
+    from focusnav.learning.checkpoint import actor_history_of
+
     path = Path(path)
     if not path.is_file():
       raise FileNotFoundError(f"checkpoint not found: {path}")
     self.path = str(path)
     self.device = device
     self._policy = None
+    self.actor_history = actor_history_of(path)
+    """{term: frames} of the actor group's observation history the checkpoint was
+    trained with ({} for none): the env must keep the same."""
 
   def bind(self, env) -> None:
     from dataclasses import asdict

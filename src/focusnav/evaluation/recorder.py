@@ -71,6 +71,15 @@ class RolloutRecorder:
     self._buf: dict[int, dict] = {}
     self.written: list[Path] = []
 
+  def recording(self, running: list[dict | None]) -> tuple[int, ...]:
+    """The envs whose step ``step`` records now (``running``: each env's running
+    episode info, None for an env with no counted episode)."""
+    return tuple(
+      e
+      for e in self.env_ids
+      if e < len(running) and running[e] is not None and self._count[e] < self.episodes
+    )
+
   def step(self, env, policy, running: list[dict | None], obs) -> None:
     """Before ``env.step``: the state s_t and the policy's output for obs_t."""
     from focusnav.evaluation.topdown import tile_heightmap

@@ -102,8 +102,11 @@ def write_report(
   config: dict,
   note: str = "",
   title: str = "FocusNav evaluation",
+  ordering: str = "",
 ) -> Path:
-  """Write ``out_dir/report.html``: the note, the table, Fig. 11, every figure and the
+  """Write ``out_dir/report.html``: the note, the table, the paper's ordering of the
+  methods as measured (``ordering``, a paragraph of
+  ``focusnav.evaluation.ordering.ordering_text``), Fig. 11, every figure and the
   configuration (the command's fields and the checkpoints) that produced them."""
   out_dir = Path(out_dir)
   parts = [
@@ -117,6 +120,9 @@ def write_report(
   note_text = spread_note(summary)
   if note_text:
     parts.append(f"<p>{html.escape(note_text)}.</p>")
+  if ordering:
+    parts.append('<h2 id="ordering">The paper\'s ordering of the methods</h2>')
+    parts.append(f"<p>{html.escape(ordering)}</p>")
   parts.append("<h2>Every scenario of this run</h2>")
   parts.append(scenarios_html(summary))
   captions = {

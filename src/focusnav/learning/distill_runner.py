@@ -14,6 +14,15 @@ import torch
 from mjlab.rl import MjlabOnPolicyRunner
 
 from focusnav.io import CheckpointMismatchError, atomic_path, check_state_dict_fits
+from focusnav.learning.checkpoint import (
+  actor_history_of,
+  actor_history_of_env,
+  check_history_fits,
+)
+
+TEACHER_HISTORY = "teacher_history"
+"""Key of a distillation checkpoint: the oracle teacher's observation history
+(``{term: frames}`` of the ``teacher`` group; ``{}`` for none or the pilot)."""
 
 
 class DistillRunner(MjlabOnPolicyRunner):
@@ -41,6 +50,7 @@ class DistillRunner(MjlabOnPolicyRunner):
         model_cfg=cfg_to_dict(policy.cfg),
         model_state_dict=policy.state_dict(),
         teacher_kind=self.teacher_kind,
+        **{TEACHER_HISTORY: actor_history_of_env(self.env, "teacher")},
       )
       torch.save(data, tmp)
 
@@ -58,6 +68,7 @@ class DistillRunner(MjlabOnPolicyRunner):
     data = load_checkpoint(path, path.read_bytes())
     if "actor_state_dict" not in data:
       raise CheckpointMismatchError(f"{path} is not an oracle (PPO) checkpoint")
+    check_history_fits(actor_history_of(data), self.env, path, group="teacher")
     check_state_dict_fits(
       self.alg.teacher.state_dict(), data["actor_state_dict"], "teacher"
     )
@@ -89,6 +100,16 @@ class DistillRunner(MjlabOnPolicyRunner):
     if infos and "env_state" in infos:
       self.env.unwrapped.common_step_counter = infos["env_state"]["common_step_counter"]
     return infos
+
+
+def teacher_history(path: str | Path) -> dict[str, int]:
+  """The teacher's observation history a distillation checkpoint was run with
+  (``{}`` for none, the pilot, or a checkpoint from before the key existed)."""
+  data = torch.load(
+    io.BytesIO(Path(path).read_bytes()), map_location="cpu", weights_only=False
+  )
+  saved = data.get(TEACHER_HISTORY) if isinstance(data, dict) else None
+  return {str(k): int(v) for k, v in (saved or {}).items()}
 
 
 def teacher_kind(path: str | Path) -> str:

@@ -171,6 +171,9 @@ class StudentModel(nn.Module):
     """Make that teacher-forced decoding in the update (False for a frozen waypoint
     predictor: L_p then has nothing to train)."""
     self.last_output: StudentOutput | None = None
+    self.decode_traversability = True
+    """Decode Î_t from the cloud (False for a frozen perception: nothing learns
+    from it, so its logits are NaN and L_t is 0)."""
 
   def forward(self, obs, masks=None, hidden_state=None, stochastic_output=False):
     del (
@@ -198,7 +201,7 @@ class StudentModel(nn.Module):
     inp = StudentInput.from_observation(group, self.proprio_terms)
     perception = planned = teacher = None
     if kept is not None:
-      perception = (kept.get("bev"), kept["traversability"])
+      perception = (kept.get("bev"), kept.get("traversability"))
       if "tokens" in kept:
         pred = None
         if "waypoints" in kept:
@@ -211,7 +214,10 @@ class StudentModel(nn.Module):
       and self.policy.cfg.uses_waypoints
     ):
       teacher = _group(obs, GROUND_TRUTH)["waypoints"]
-    return self.policy.encode(inp, teacher, self.in_update, perception, planned)
+    rows = None if self.decode_traversability else ()
+    return self.policy.encode(
+      inp, teacher, self.in_update, perception, planned, traversability_rows=rows
+    )
 
   def recur(self, x: torch.Tensor) -> torch.Tensor:
     """One GRU step from the kept state on inputs x [B, I] (``encode``): actions."""
@@ -292,11 +298,14 @@ class StudentDistillation(Distillation):
     resumed run starts with an empty replay."""
     self.replay_rollouts = replay_rollouts
     self.freeze_perception = freeze_perception
-    """Hold ``FROZEN_PERCEPTION`` fixed (L_t is then logged, not learned)."""
+    """Hold ``FROZEN_PERCEPTION`` fixed. L_t then has no gradient: Î_t is not
+    decoded (the env need not store I_t, ``distillation_env_cfg``) and L_t is
+    not logged."""
     if freeze_perception:
       for name, p in self.student.policy.named_parameters():
         if name.startswith(FROZEN_PERCEPTION):
           p.requires_grad_(False)
+      self.student.decode_traversability = False
     self.freeze_waypoints = False
     """Also hold ``FROZEN_WAYPOINTS`` fixed (L_p is then logged on the free-running
     decoding, not learned): ``set_freeze_waypoints``."""
@@ -373,7 +382,9 @@ class StudentDistillation(Distillation):
         "cache_perception needs freeze_perception: a learning perception changes "
         "its features between the roll-out and the update"
       )
-    features = kept_features(out, self.freeze_waypoints)
+    features = kept_features(
+      out, self.freeze_waypoints, self.student.decode_traversability
+    )
     steps = self.storage.num_transitions_per_env
     batch = out.bev.shape[0]
     if self._kept is None or next(iter(self._kept.values())).shape[1] != batch:
@@ -440,6 +451,9 @@ class StudentDistillation(Distillation):
       # A predictor that does not learn gets no labels (``distillation_env_cfg``):
       # L_p is not measured.
       del out["waypoints"]
+    if not self.student.decode_traversability:
+      # A frozen perception: Î_t is not decoded, L_t is not measured.
+      del out["traversability"]
     # L_bc over the teacher actions' own spread (their per-joint variance over the
     # newest roll-out, averaged as the MSE averages): 1 is as good as always
     # predicting their mean; comparable across teachers and terrains.
@@ -476,7 +490,7 @@ class StudentDistillation(Distillation):
       truth = _group(obs, GROUND_TRUTH)
       aux = self.student.policy.auxiliary_losses(
         out,
-        truth["traversability"],
+        truth.get("traversability") if self.student.decode_traversability else None,
         truth.get("waypoints"),
         truth["stability"].reshape(-1),
         frozen_waypoints=self.freeze_waypoints,
@@ -579,18 +593,21 @@ class StudentDistillation(Distillation):
     self.student.detach_hidden_state()
 
 
-def kept_features(out: StudentOutput, planned: bool) -> dict[str, torch.Tensor]:
+def kept_features(
+  out: StudentOutput, planned: bool, traversability: bool = True
+) -> dict[str, torch.Tensor]:
   """What a roll-out step keeps for the update of a frozen perception, by name,
-  each [B, ...]: F_bev ``bev`` and the Î_t logits ``traversability``; with
-  ``planned`` (a frozen token projection and waypoint predictor too) the Î_t
-  logits, the ``tokens`` and, for the variants with waypoints, the free-running
-  ``waypoints`` q̂_k and ``latents`` x̂_k instead: everything before the part that
-  learns."""
+  each [B, ...]: F_bev ``bev`` and the Î_t logits ``traversability`` (only with
+  ``traversability``: the roll-out decoded them); with ``planned`` (a frozen token
+  projection and waypoint predictor too) the Î_t logits, the ``tokens`` and, for the
+  variants with waypoints, the free-running ``waypoints`` q̂_k and ``latents`` x̂_k
+  instead: everything before the part that learns."""
+  trav = {"traversability": out.traversability_logits} if traversability else {}
   if not planned:
-    return {"bev": out.bev, "traversability": out.traversability_logits}
+    return {"bev": out.bev, **trav}
   if out.tokens is None:
     raise RuntimeError("the student's roll-out step gave no tokens to keep")
-  kept = {"traversability": out.traversability_logits, "tokens": out.tokens}
+  kept = {**trav, "tokens": out.tokens}
   if out.waypoints is not None:
     kept["waypoints"] = out.waypoints.waypoints
     kept["latents"] = out.waypoints.latents

@@ -8,16 +8,26 @@ from pathlib import Path
 from mjlab.rl import MjlabOnPolicyRunner
 
 from focusnav.io import atomic_path, check_state_dict_fits
-from focusnav.learning.checkpoint import load_checkpoint
+from focusnav.learning.checkpoint import (
+  ACTOR_HISTORY,
+  actor_history_of,
+  actor_history_of_env,
+  check_history_fits,
+  load_checkpoint,
+)
 
 
 class OracleRunner(MjlabOnPolicyRunner):
-  """mjlab's runner whose checkpoints are written atomically and that refuses a
-  checkpoint that does not fit the task, naming the tensor."""
+  """mjlab's runner whose checkpoints are written atomically, record the actor's
+  observation history, and that refuses a checkpoint that does not fit the task,
+  naming the tensor."""
 
   def save(self, path: str, infos=None) -> None:
     """mjlab's ``save`` into a temporary file renamed over ``path``; the model upload
-    (``upload_model``) then sends the renamed file."""
+    (``upload_model``) then sends the renamed file. ``infos`` gains the actor group's
+    history (``ACTOR_HISTORY``), which every later reader of the checkpoint needs to
+    build the observation the actor was trained on."""
+    infos = {**(infos or {}), ACTOR_HISTORY: actor_history_of_env(self.env)}
     upload = self.cfg.get("upload_model", False)
     self.cfg["upload_model"] = False
     try:
@@ -30,8 +40,8 @@ class OracleRunner(MjlabOnPolicyRunner):
 
   def load(self, path: str, load_cfg=None, strict: bool = True, map_location=None):
     """mjlab's ``load`` from the file's bytes, read once. If it fails, the checkpoint
-    is examined for the reason (missing file, foreign file, a tensor of another
-    shape) and that is raised instead."""
+    is examined for the reason (missing file, foreign file, another observation
+    history of the actor, a tensor of another shape) and that is raised instead."""
     path = Path(path)
     if not path.is_file():
       raise FileNotFoundError(f"checkpoint not found: {path}")
@@ -46,6 +56,7 @@ class OracleRunner(MjlabOnPolicyRunner):
     """Raise ``CheckpointMismatchError`` if ``raw`` (the bytes of ``path``) is not a
     checkpoint of this runner's shapes; return if it is."""
     data = load_checkpoint(path, raw)
+    check_history_fits(actor_history_of(data), self.env, path)
     check_state_dict_fits(
       self.alg.actor.state_dict(), data["actor_state_dict"], "actor"
     )

@@ -15,6 +15,7 @@ to the goal); g_n = c_t[:, :2] also starts the waypoint decoder.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import torch
@@ -207,6 +208,7 @@ class StudentPolicy(nn.Module):
     hidden: torch.Tensor | None = None,
     teacher_waypoints: torch.Tensor | None = None,
     sample_gate: bool | None = None,
+    traversability_rows: Sequence[int] | None = None,
   ) -> StudentOutput:
     """One student step.
 
@@ -221,18 +223,37 @@ class StudentPolicy(nn.Module):
         second, teacher-forced decoding (``waypoints_forced``) for L_p only.
       sample_gate: Sample the Gumbel gate (True) or threshold it (False); None
         follows the module's train / eval mode.
+      traversability_rows: Decode Î_t only for these samples (``perceive``); the
+        actions do not read Î_t. None: all of them.
     """
-    x, out = self.encode(inp, teacher_waypoints, sample_gate)
+    x, out = self.encode(
+      inp, teacher_waypoints, sample_gate, traversability_rows=traversability_rows
+    )
     out.actions, out.hidden = self.policy(x, hidden)
     return out
 
-  def perceive(self, inp: StudentInput) -> tuple[torch.Tensor, torch.Tensor]:
+  def perceive(
+    self, inp: StudentInput, rows: Sequence[int] | None = None
+  ) -> tuple[torch.Tensor, torch.Tensor]:
     """The perception of a step: (F_bev [B, C, H, W], Î_t logits [B, H_t, W_t]),
-    the BEV encoder and the traversability decoder (eq. 6-7's inputs)."""
+    the BEV encoder and the traversability decoder (eq. 6-7's inputs).
+
+    Args:
+      rows: Decode Î_t only for these samples (an evaluation's recorded envs); the
+        other rows of the logits are NaN. None: all of them. The decoder works on
+        each sample alone, so a row is the same either way.
+    """
     if inp.points is None:
       raise ValueError("no cloud in this input: its perception must be given")
     bev, fine = self.bev.features(inp.points, inp.mask, inp.source)
-    return bev, self.traversability(bev, fine)
+    if rows is None:
+      return bev, self.traversability(bev, fine)
+    b, _, h, w = bev.shape
+    logits = bev.new_full((b, 2 * h, 2 * w), float("nan"))
+    if len(rows):
+      idx = torch.as_tensor(list(rows), dtype=torch.long, device=bev.device)
+      logits[idx] = self.traversability(bev[idx], None if fine is None else fine[idx])
+    return bev, logits
 
   def encode(
     self,
@@ -241,6 +262,7 @@ class StudentPolicy(nn.Module):
     sample_gate: bool | None = None,
     perception: tuple[torch.Tensor | None, torch.Tensor] | None = None,
     planned: PlannedFeatures | None = None,
+    traversability_rows: Sequence[int] | None = None,
   ) -> tuple[torch.Tensor, StudentOutput]:
     """Everything of a step before the GRU, which holds the only state: (the GRU's
     input [B, I] = [m_h, S_p, c_t], the step's output with ``actions`` and
@@ -256,6 +278,7 @@ class StudentPolicy(nn.Module):
         before with the same parameters (a frozen token projection's and waypoint
         predictor's, kept from the roll-out; needs ``perception`` for Î_t). No
         teacher-forced decoding is made then (``waypoints_forced`` stays None).
+      traversability_rows: ``perceive``'s ``rows``, when it runs here.
     """
     if planned is not None:
       if perception is None:
@@ -263,7 +286,11 @@ class StudentPolicy(nn.Module):
       bev, trav = perception
       tokens, pred = planned.tokens, planned.waypoints
     else:
-      bev, trav = perception if perception is not None else self.perceive(inp)
+      bev, trav = (
+        perception
+        if perception is not None
+        else self.perceive(inp, traversability_rows)
+      )
       tokens = self.tokens(bev)
       pred = None
     gate = gate_logits = attention = forced = None
@@ -304,7 +331,7 @@ class StudentPolicy(nn.Module):
   def auxiliary_losses(
     self,
     out: StudentOutput,
-    traversability: torch.Tensor,
+    traversability: torch.Tensor | None,
     waypoints: torch.Tensor | None = None,
     stability: torch.Tensor | None = None,
     frozen_waypoints: bool = False,
@@ -314,7 +341,8 @@ class StudentPolicy(nn.Module):
     Args:
       out: ``forward`` output, given ``teacher_waypoints`` when the variant
         predicts waypoints (L_p reads its ``waypoints_forced``).
-      traversability: [B, H_t, W_t] I_t in {0, 1}.
+      traversability: [B, H_t, W_t] I_t in {0, 1}; None: L_t is 0 (a frozen
+        perception's roll-out decodes no Î_t and stores no I_t).
       waypoints: [B, N, 2] ground-truth q_k (variants with waypoints).
       stability: [B] S_m (the focusnav variant).
       frozen_waypoints: The waypoint predictor is held fixed (no teacher-forced
@@ -323,8 +351,17 @@ class StudentPolicy(nn.Module):
         ``waypoints`` (the labels left out of the roll-out).
     """
     cfg = self.cfg
-    l_t = traversability_loss(out.traversability_logits, traversability)
-    zero = l_t.new_zeros(())
+    ref = next(
+      t
+      for t in (out.traversability_logits, out.tokens, out.bev, out.gate_logits)
+      if t is not None
+    )
+    zero = ref.new_zeros(())
+    l_t = (
+      zero
+      if traversability is None
+      else traversability_loss(out.traversability_logits, traversability)
+    )
     l_p = l_g = zero
     if out.waypoints is not None and not (frozen_waypoints and waypoints is None):
       if waypoints is None:

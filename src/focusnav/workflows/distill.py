@@ -132,7 +132,18 @@ def run_distill(task: str, cfg: DistillConfig) -> Path:
   learns_waypoints = (
     StudentModelCfg(method=cfg.method).uses_waypoints and not cfg.freeze_waypoints
   )
-  env_cfg = distillation_env_cfg(cfg.env, pilot, learns_waypoints)
+  env_cfg = distillation_env_cfg(
+    cfg.env, pilot, learns_waypoints, traversability_labels=not cfg.freeze_perception
+  )
+  if not pilot:  # the teacher group as the oracle's actor was trained to read it
+    from focusnav.learning.checkpoint import actor_history_of
+    from focusnav.learning.distill_runner import teacher_history
+    from focusnav.tasks.nav.env_cfgs import with_observation_history
+
+    history = (
+      teacher_history(cfg.resume) if cfg.resume else actor_history_of(cfg.teacher)
+    )
+    env_cfg = with_observation_history(env_cfg, "teacher", history)
   if pilot:  # a placeholder for the runner to build, replaced by the pilot
     agent["obs_groups"]["teacher"] = ["teacher"]
     agent["teacher"] = {"class_name": "MLPModel", "hidden_dims": (8,)}

@@ -129,13 +129,21 @@ def _check_identity(out: Path, cfg: EvaluateConfig) -> None:
   write_json({"identity": ident, "config": asdict(cfg)}, path)
 
 
-def scenario_cfg(cfg: EvaluateConfig, scenario: str, student: bool, backend: str):
+def scenario_cfg(
+  cfg: EvaluateConfig,
+  scenario: str,
+  student: bool,
+  backend: str,
+  actor_history: dict[str, int] | None = None,
+):
   """The env config of one scenario for this evaluation (a student's: only what a
-  student and the recorder read, ``student_evaluation_env_cfg``)."""
+  student and the recorder read, ``student_evaluation_env_cfg``; an oracle's with
+  the actor's observation history its checkpoint was trained with, if any)."""
   from focusnav.tasks.nav.env_cfgs import (
     GOAL,
     scenario_env_cfg,
     student_evaluation_env_cfg,
+    with_observation_history,
   )
 
   env_cfg = scenario_env_cfg(
@@ -150,7 +158,16 @@ def scenario_cfg(cfg: EvaluateConfig, scenario: str, student: bool, backend: str
       term.mode = "reset"
   if cfg.goal_distance is not None:
     env_cfg.commands[GOAL].distance_range = tuple(cfg.goal_distance)
-  return student_evaluation_env_cfg(env_cfg) if student else env_cfg
+  if student:
+    return student_evaluation_env_cfg(env_cfg)
+  return with_observation_history(env_cfg, "actor", actor_history or {})
+
+
+def env_kind(policy) -> tuple[str, tuple[tuple[str, int], ...]]:
+  """The env a policy runs in: its world and the actor's observation history
+  (``OraclePolicy.actor_history``; none for the other policies), sortable."""
+  history = getattr(policy, "actor_history", None) or {}
+  return policy.world, tuple(sorted(history.items()))
 
 
 def evaluate_in_env(
@@ -260,11 +277,13 @@ def run_evaluate(cfg: EvaluateConfig, write_figures: bool = True) -> dict:
   t0 = time.time()
   with RecordWriter(records_path) as writer, CountBar(total, "episodes") as bar:
     bar.update_to(already)
+    # One world per kind of env a policy needs: the oracle's (by the actor's
+    # observation history) or the student's.
+    kinds = sorted({env_kind(p) for p in policies.values()})
     for sc in cfg.scenarios:
-      for world in ("oracle", "student"):
-        todo = [k for k, p in policies.items() if p.world == world]
-        if not todo:
-          continue
+      for kind in kinds:
+        world, history = kind[0], dict(kind[1])
+        todo = [k for k, p in policies.items() if env_kind(p) == kind]
         missing = [
           (k, seed)
           for k in todo
@@ -274,7 +293,9 @@ def run_evaluate(cfg: EvaluateConfig, write_figures: bool = True) -> dict:
         ]
         if not missing:
           continue
-        env = build_env(scenario_cfg(cfg, sc, world == "student", backend), device)
+        env = build_env(
+          scenario_cfg(cfg, sc, world == "student", backend, history), device
+        )
         try:
           for (method, i), seed in missing:
             spec = next(s for s in specs if s.method == method)
@@ -342,14 +363,21 @@ def write_outputs(out: str | Path, reference: str = "none", note: str = "") -> d
 
   from focusnav.evaluation.analysis import draw_all
   from focusnav.evaluation.fig11 import plot_fig11
+  from focusnav.evaluation.ordering import (
+    ORDER_METRICS,
+    method_ordering,
+    ordering_text,
+  )
   from focusnav.evaluation.report import write_report
   from focusnav.evaluation.table import (
     FIG11_SCENES,
+    METHOD_NAMES,
     table_csv,
     table_latex,
     table_markdown,
     with_paper_reference,
   )
+  from focusnav.io import write_json
 
   out = Path(out)
   path = out / "summary.json"
@@ -368,7 +396,24 @@ def write_outputs(out: str | Path, reference: str = "none", note: str = "") -> d
     figures.update(draw_all(out / ROLLOUTS, out / FIGURES))
   if any(_is_pilot_row(result, m) for m in summary):
     note = (note + " " if note else "") + PILOT_ROW_NOTE
-  write_report(out, table, figures, result.get("config", {}), note=note)
+  # The paper's ordering on success, and on the traverse rate (which still ranks the
+  # methods where few episodes succeed).
+  orderings = {
+    m: o for m in ORDER_METRICS if (o := method_ordering(summary, metric=m)) is not None
+  }
+  ordering_path = out / "ordering.json"
+  if orderings:
+    write_json(orderings, ordering_path)
+  elif ordering_path.is_file():
+    ordering_path.unlink()  # a folder re-evaluated without every method
+  write_report(
+    out,
+    table,
+    figures,
+    result.get("config", {}),
+    note=note,
+    ordering=" ".join(ordering_text(o, METHOD_NAMES) for o in orderings.values()),
+  )
   return figures
 
 

@@ -137,7 +137,12 @@ def export_oracle(cfg: ExportConfig) -> tuple[Path, float]:
   if task not in task_ids():
     raise ValueError(f"unknown task {task!r}; choose one of {task_ids()}")
   task = task.removesuffix("-Play")
-  env_cfg = load_env_cfg(task, play=True)
+  from focusnav.learning.checkpoint import actor_history_of
+  from focusnav.tasks.nav.env_cfgs import with_observation_history
+
+  env_cfg = with_observation_history(
+    load_env_cfg(task, play=True), "actor", actor_history_of(cfg.checkpoint)
+  )
   env_cfg.scene.num_envs = 1
   env_cfg.scene.terrain.terrain_generator.num_rows = 1
   env_cfg.sim.backend = choose_backend(None, "cpu")

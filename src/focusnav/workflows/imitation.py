@@ -72,6 +72,13 @@ def run_imitation(cfg: ImitationConfig) -> dict:
   device = cfg.device or default_device()
   backend = choose_backend(cfg.backend, device)
   env_cfg = student_task_cfg(cfg.num_envs, backend, cfg.num_rows)
+  if not pilot:  # the teacher group as the oracle's actor was trained to read it
+    from focusnav.learning.checkpoint import actor_history_of
+    from focusnav.tasks.nav.env_cfgs import with_observation_history
+
+    env_cfg = with_observation_history(
+      env_cfg, "teacher", actor_history_of(cfg.teacher)
+    )
   env_cfg.seed = cfg.seed
   agent = load_rl_cfg(STUDENT_ROUGH)
   env = build_env(env_cfg, device, agent.clip_actions)

@@ -101,7 +101,14 @@ class PipelinePreset:
   publish_evaluation: str | None = None
   """A committed folder for the evaluation stage's folder (records, tables, Fig. 11,
   the report), published and restored like the checkpoints: the evaluation resumes
-  from its records."""
+  from its records. The Fig. 11 stage's folder goes to its ``fig11/``."""
+  fig11_episodes: int = 0
+  """Episodes per Fig. 11 scene, evaluation seed and policy of a ``fig11`` stage
+  after the evaluation: the teacher's row and each method's best training seed
+  (``best_training_seeds``) on ``FIG11_SCENES``. 0: no such stage (a preset whose
+  ``scenarios`` hold the scenes evaluates them for every seed)."""
+  fig11_seeds: int = 1
+  """Evaluation seeds of the ``fig11`` stage (``seed``, ``seed + 1``, ...)."""
 
 
 PRESETS: dict[str, PipelinePreset] = {
@@ -170,6 +177,8 @@ PRESETS: dict[str, PipelinePreset] = {
     reference="paper",
     publish="results/students_cpu",
     publish_evaluation="results/table1_cpu",
+    fig11_episodes=30,
+    fig11_seeds=1,
     gait_iterations=400,
     gait_envs=32,
     gait=GaitCfg(
@@ -184,8 +193,10 @@ PRESETS: dict[str, PipelinePreset] = {
       "per training seed a gait warm start of about 20 min (2.7-3.8 s an "
       "iteration), then about 35 min per student (300 iterations of 6.2-7.4 s), on "
       "one of 2 CPU cores (two runs with --seeds use both): 12 students, then the "
-      "evaluation of 13 policies x 360 episodes (not yet timed at this size). It "
-      "spans sessions; each rerun continues where the last stopped"
+      "evaluation of 13 policies x 360 episodes (4-8 s a student episode, about 2 s "
+      "a pilot's, beside another run), then Fig. 11's six scenes for the pilot and "
+      "each method's best seed (5 x 180 episodes). It spans sessions; each rerun "
+      "continues where the last stopped"
     ),
   ),
   "paper": PipelinePreset(
@@ -511,6 +522,84 @@ def _evaluate(
   }
 
 
+FIG11 = "fig11"
+"""The Fig. 11 stage's name and folder (under ``--out`` and ``publish_evaluation``)."""
+
+
+def best_training_seeds(
+  records: list[dict], methods: tuple[str, ...], scenarios: tuple[str, ...]
+) -> dict[str, int]:
+  """Each method's best training seed (its records' ``checkpoint``): the highest
+  success over ``scenarios``' episodes, then the highest traverse rate, then the
+  lowest seed.
+
+  Raises:
+    ValueError: A method has no records on those scenarios.
+  """
+  out = {}
+  for m in methods:
+    by: dict[int, list[dict]] = {}
+    for r in records:
+      if r["method"] == m and r["scenario"] in scenarios:
+        by.setdefault(int(r["checkpoint"]), []).append(r)
+    if not by:
+      raise ValueError(f"no evaluation records of {m} on {', '.join(scenarios)}")
+
+    def score(k: int, rows=by) -> tuple[float, float, int]:
+      n = len(rows[k])
+      success = sum(float(r["success"]) for r in rows[k]) / n
+      traverse = sum(float(r["traverse_rate"]) for r in rows[k]) / n
+      return (success, traverse, -k)
+
+    out[m] = max(by, key=score)
+  return out
+
+
+def _fig11(
+  p: PipelinePreset,
+  out: Path,
+  cfg: PipelineConfig,
+  policies: dict[str, list[str]],
+  backend,
+  device,
+  scenes: tuple[str, ...] | None = None,
+) -> dict:
+  """Fig. 11's scenes for the teacher's row and each method's best training seed
+  (chosen on the evaluation's records of ``p.scenarios``), in ``out/fig11``."""
+  from focusnav.evaluation.records import read_records
+  from focusnav.workflows.evaluate import RECORDS, EvaluateConfig, run_evaluate
+
+  records = read_records(out / "evaluate" / RECORDS)
+  best = best_training_seeds(records, cfg.methods, p.scenarios)
+  chosen = {
+    m: [paths[best[m]]] if m in best else paths for m, paths in policies.items()
+  }
+  folder = out / FIG11
+  result = run_evaluate(
+    EvaluateConfig(
+      policy=tuple(f"{m}={','.join(paths)}" for m, paths in chosen.items()),
+      scenarios=scenes or FIG11_SCENES,
+      episodes=p.fig11_episodes,
+      seeds=tuple(cfg.seed + i for i in range(p.fig11_seeds)),
+      num_envs=p.eval_envs,
+      num_rows=p.num_rows,
+      goal_distance=p.goal_distance,
+      out=str(folder),
+      reference=p.reference,
+      record_cloud=False,
+      backend=backend,
+      device=device,
+    ),
+    write_figures=scenes is None,
+  )
+  return {
+    "folder": str(folder),
+    "report": str(folder / "report.html"),
+    "best_training_seeds": best,
+    "episodes": result["episodes"],
+  }
+
+
 def run_pipeline(cfg: PipelineConfig) -> dict:
   """Run (or continue) every stage; returns ``pipeline.json``'s content."""
   from focusnav.models.config import METHODS
@@ -528,7 +617,20 @@ def run_pipeline(cfg: PipelineConfig) -> dict:
       f"--seeds {' '.join(map(str, cfg.seeds))}: preset {cfg.preset} has training "
       f"seeds 0 to {p.training_seeds - 1}, each named once"
     )
-  unknown = [sc for sc in cfg.eval_scenarios if sc not in p.scenarios]
+  # A share of the Fig. 11 stage: its scenes only, once the evaluation is done.
+  fig11_share = (
+    p.fig11_episodes > 0
+    and bool(cfg.eval_scenarios)
+    and all(sc in FIG11_SCENES and sc not in p.scenarios for sc in cfg.eval_scenarios)
+  )
+  if fig11_share and cfg.seeds:
+    raise ValueError(
+      "--eval-scenarios of Fig. 11's scenes take every training seed's evaluation: "
+      "leave out --seeds"
+    )
+  unknown = [
+    sc for sc in cfg.eval_scenarios if sc not in p.scenarios and not fig11_share
+  ]
   if cfg.eval_scenarios and cfg.seeds and seeds != tuple(range(len(seeds))):
     raise ValueError(
       f"--seeds {' '.join(map(str, seeds))} with --eval-scenarios: a share of the "
@@ -539,6 +641,11 @@ def run_pipeline(cfg: PipelineConfig) -> dict:
     raise ValueError(
       f"--eval-scenarios {' '.join(cfg.eval_scenarios)}: preset {cfg.preset} "
       f"evaluates {' '.join(p.scenarios)}, each named once"
+      + (
+        f" (or a share of its Fig. 11 stage: {' '.join(FIG11_SCENES)})"
+        if p.fig11_episodes
+        else ""
+      )
     )
   device = cfg.device or default_device()
   backend = choose_backend(cfg.backend, device)
@@ -561,8 +668,8 @@ def run_pipeline(cfg: PipelineConfig) -> dict:
       from focusnav.workflows import publish
 
       publish.publish(folders)
-      if p.publish_evaluation and name == "evaluate":
-        publish.publish_evaluation(out / "evaluate", p.publish_evaluation)
+      if p.publish_evaluation and name in ("evaluate", FIG11):
+        _publish_evaluations(p, out)
     return stages[name]
 
   init = cfg.init or p.init
@@ -583,17 +690,16 @@ def run_pipeline(cfg: PipelineConfig) -> dict:
       print(f"[pipeline] published {len(copied)} checkpoints to {p.publish}")
       for c in copied:
         print(f"  {c}")
-      if p.publish_evaluation and publish.publish_evaluation(
-        out / "evaluate", p.publish_evaluation
-      ):
-        print(f"[pipeline] published the evaluation to {p.publish_evaluation}")
+      if p.publish_evaluation:
+        for folder in _publish_evaluations(p, out):
+          print(f"[pipeline] published {folder}")
       return state
     for path in publish.restore(folders):
       print(f"[pipeline] restored {path} from {p.publish}")
-    if p.publish_evaluation and publish.restore_evaluation(
-      out / "evaluate", p.publish_evaluation
-    ):
-      print(f"[pipeline] restored the evaluation's records from {p.publish_evaluation}")
+    if p.publish_evaluation:
+      for run, published in _evaluation_folders(p, out):
+        if publish.restore_evaluation(run, published):
+          print(f"[pipeline] restored the records of {run} from {published}")
   elif cfg.publish_only:
     raise ValueError(f"preset {cfg.preset} has no publish folder")
   print(f"[pipeline] preset {cfg.preset} -> {out} ({p.expected_hours})")
@@ -643,6 +749,18 @@ def run_pipeline(cfg: PipelineConfig) -> dict:
     # The published copies are what is evaluated: their paths, recorded with every
     # episode, stay the same in a later session's run folder (restored elsewhere).
     policies = _published_policies(policies, folders, cfg.methods, seeds)
+  if fig11_share:
+    if not stages.get("evaluate", {}).get("done"):
+      raise ValueError(
+        "a share of the Fig. 11 stage chooses each method's best training seed on "
+        "the whole evaluation: run the evaluation first (without --eval-scenarios)"
+      )
+    _fig11(p, out, cfg, policies, backend, device, tuple(cfg.eval_scenarios))
+    print(
+      f"[pipeline] Fig. 11: evaluated {' '.join(cfg.eval_scenarios)}; a run without "
+      "--eval-scenarios runs the rest and draws the figure"
+    )
+    return state
   if len(seeds) < p.training_seeds or (
     cfg.eval_scenarios and set(cfg.eval_scenarios) != set(p.scenarios)
   ):
@@ -656,4 +774,27 @@ def run_pipeline(cfg: PipelineConfig) -> dict:
     )
     return state
   stage("evaluate", lambda: _evaluate(p, out, cfg, policies, backend, device))
+  if p.fig11_episodes > 0:
+    stage(FIG11, lambda: _fig11(p, out, cfg, policies, backend, device))
   return state
+
+
+def _evaluation_folders(p: PipelinePreset, out: Path) -> list[tuple[Path, Path]]:
+  """(run folder, published folder) of the evaluation and the Fig. 11 stage."""
+  assert p.publish_evaluation is not None
+  pairs = [(out / "evaluate", Path(p.publish_evaluation))]
+  if p.fig11_episodes > 0:
+    pairs.append((out / FIG11, Path(p.publish_evaluation) / FIG11))
+  return pairs
+
+
+def _publish_evaluations(p: PipelinePreset, out: Path) -> list[Path]:
+  """Publish the evaluation folders that hold more records than their published
+  copies; returns the published folders written."""
+  from focusnav.workflows import publish
+
+  return [
+    published
+    for run, published in _evaluation_folders(p, out)
+    if publish.publish_evaluation(run, published)
+  ]

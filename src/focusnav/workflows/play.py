@@ -119,6 +119,8 @@ def play(
     raise FileNotFoundError(f"checkpoint not found: {checkpoint}")  # before the world
   if viewer and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
     raise RuntimeError("--viewer needs a display; use --video on a headless machine")
+  if not is_builtin(checkpoint):
+    env_cfg = _as_trained(env_cfg, checkpoint)
   env = build_env(env_cfg, device, agent_cfg.clip_actions)
   try:
     policy = _policy_for(checkpoint, task, env, agent_cfg, device)
@@ -161,6 +163,23 @@ def play(
   except BaseException:
     env.close()
     raise
+
+
+def _as_trained(env_cfg, checkpoint: str):
+  """``env_cfg`` with the actor's observation history an oracle checkpoint was
+  trained with, on the group its actor reads (``actor``, or ``teacher`` in a student
+  task); unchanged for other files."""
+  from focusnav.io import read_checkpoint_file
+  from focusnav.learning.checkpoint import actor_history_of
+  from focusnav.tasks.nav.env_cfgs import with_observation_history
+
+  group = next((g for g in ("actor", "teacher") if g in env_cfg.observations), None)
+  if Path(checkpoint).suffix == ".onnx" or group is None:
+    return env_cfg
+  data = read_checkpoint_file(checkpoint)
+  if not isinstance(data, dict) or "actor_state_dict" not in data:
+    return env_cfg
+  return with_observation_history(env_cfg, group, actor_history_of(data))
 
 
 def run_play(task: str, cfg: PlayConfig) -> dict:

@@ -46,12 +46,15 @@ KICKSTART_TEACHERS = ("pilot",)
 KICKSTART_ALGORITHM = "focusnav.learning.kickstart:KickstartPPO"
 
 
-def saved_kickstart(path: str | os.PathLike) -> KickstartCfg | None:
-  """The kickstart schedule a ``focusnav train`` checkpoint was trained with (None
-  for a plain PPO checkpoint)."""
+def saved_kickstart(path_or_data: str | os.PathLike | dict) -> KickstartCfg | None:
+  """The kickstart schedule a ``focusnav train`` checkpoint (a path or its loaded
+  dict) was trained with (None for a plain PPO checkpoint)."""
   from focusnav.learning.checkpoint import load_checkpoint
 
-  state = load_checkpoint(path).get("kickstart")
+  data = (
+    path_or_data if isinstance(path_or_data, dict) else load_checkpoint(path_or_data)
+  )
+  state = data.get("kickstart")
   if state is None:
     return None
   saved = dict(state["cfg"])
@@ -85,7 +88,10 @@ def run_train(task: str, cfg: TrainConfig) -> Path:
   if cfg.smoke:
     cpu_smoke(cfg.agent)
   if cfg.resume:
-    saved = saved_kickstart(cfg.resume)
+    from focusnav.learning.checkpoint import actor_history_of, load_checkpoint
+
+    data = load_checkpoint(cfg.resume)  # read once for the schedule and the history
+    saved = saved_kickstart(data)
     if saved is not None:
       cfg.kickstart, cfg.kick = cfg.kickstart or "pilot", saved
     elif cfg.kickstart is not None:
@@ -93,6 +99,16 @@ def run_train(task: str, cfg: TrainConfig) -> Path:
         f"{cfg.resume} was trained without --kickstart; resume it without the flag "
         "or start a new run"
       )
+    from focusnav.tasks.nav.env_cfgs import (
+      observation_history,
+      with_observation_history,
+    )
+
+    history = actor_history_of(data)
+    if history and not observation_history(cfg.env, "actor"):
+      # The actor's input as it was trained (the runner's load refuses another).
+      cfg.env = with_observation_history(cfg.env, "actor", history)
+      print(f"[focusnav] the actor's observation history from {cfg.resume}: {history}")
   device = cfg.device or default_device()
   rank = int(os.environ.get("RANK", "0"))
   cfg.agent.seed += rank  # torchrun: each process samples different episodes

@@ -473,7 +473,10 @@ for the runner's placeholder teacher)."""
 
 
 def distillation_env_cfg(
-  cfg: NavEnvCfg, pilot_teacher: bool, waypoint_labels: bool
+  cfg: NavEnvCfg,
+  pilot_teacher: bool,
+  waypoint_labels: bool,
+  traversability_labels: bool = True,
 ) -> NavEnvCfg:
   """A copy of a student task's config with only what a distillation reads.
 
@@ -485,6 +488,9 @@ def distillation_env_cfg(
     waypoint_labels: The update reads the ground-truth waypoints (a variant with
       waypoints whose predictor learns); without, the planner's labels are left
       out of ``ground_truth``.
+    traversability_labels: The update reads I_t (a traversability decoder that
+      learns); without, I_t is left out of ``ground_truth`` too (a frozen
+      perception's L_t has no gradient).
 
   Raises:
     ValueError: ``cfg`` has no ``ground_truth`` group (not a student task's).
@@ -500,6 +506,8 @@ def distillation_env_cfg(
       out.observations.pop(name, None)
   if not waypoint_labels:
     out.observations["ground_truth"].terms.pop("waypoints", None)
+  if not traversability_labels:
+    out.observations["ground_truth"].terms.pop("traversability", None)
   return out
 
 
@@ -514,3 +522,57 @@ def student_evaluation_env_cfg(cfg: NavEnvCfg) -> NavEnvCfg:
     ValueError: ``cfg`` is not a student task's config.
   """
   return distillation_env_cfg(cfg, pilot_teacher=True, waypoint_labels=False)
+
+
+def with_observation_history(
+  cfg: NavEnvCfg, group: str, history: dict[str, int]
+) -> NavEnvCfg:
+  """A copy of ``cfg`` whose ``group`` keeps the given per-term history (``{term:
+  frames}``, flattened oldest to newest, mjlab's layout), as an oracle checkpoint
+  trained with ``--env.observations.actor.history-length`` reads its actor group
+  (``focusnav.learning.checkpoint.actor_history_of``). ``{}`` returns ``cfg``.
+
+  Raises:
+    ValueError: ``group`` or one of the terms is not in ``cfg``.
+  """
+  if not history:
+    return cfg
+  if group not in cfg.observations:
+    raise ValueError(
+      f"observation group {group!r} not in the env ({sorted(cfg.observations)})"
+    )
+  out = copy.deepcopy(cfg)
+  terms = out.observations[group].terms
+  unknown = sorted(set(history) - set(terms))
+  if unknown:
+    raise ValueError(
+      f"the checkpoint's history names terms {unknown} that group {group!r} lacks "
+      f"({sorted(terms)})"
+    )
+  out.observations[group].history_length = None  # the per-term lengths rule
+  for name, frames in history.items():
+    if frames < 1:
+      raise ValueError(f"history of {group}/{name} must be >= 1 frame, got {frames}")
+    # A copy of the term: groups may share term objects (mjlab's G1 actor and
+    # critic do), and only this group's gets the history.
+    terms[name] = dataclasses.replace(
+      terms[name], history_length=int(frames), flatten_history_dim=True
+    )
+  return out
+
+
+def observation_history(cfg: NavEnvCfg, group: str) -> dict[str, int]:
+  """``{term: frames}`` of the terms of ``group`` that ``cfg`` gives a history (a
+  group-level ``history_length`` for all its terms, else each term's own), as mjlab's
+  observation manager resolves them; ``{}`` for none or no such group."""
+  if group not in cfg.observations:
+    return {}
+  g = cfg.observations[group]
+  out = {}
+  for name, term in g.terms.items():
+    if term is None:
+      continue
+    frames = g.history_length if g.history_length is not None else term.history_length
+    if frames > 0:
+      out[name] = int(frames)
+  return out
