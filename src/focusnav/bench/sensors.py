@@ -1,7 +1,8 @@
 """Sensor benchmark, per env count: (a) rays/s of the LiDAR + depth casting of the
 chosen backend next to MuJoCo Warp's kernel and ``mujoco.mj_multiRay`` on the same
 scene and rays, (b) student vs oracle env-steps/s in alternating windows of one
-process, (c) where the student's env step goes."""
+process (the student task whole, and as a distillation from the pilot steps it),
+(c) where the student's env step goes."""
 
 from __future__ import annotations
 
@@ -26,6 +27,10 @@ class SensorBenchConfig:
   """On ``mujoco-c``, also time the student with its sensors on MuJoCo Warp."""
   multiray_envs: int = 4
   """Envs whose rays also go through ``mj_multiRay`` (one core, env by env)."""
+  distillation_env: bool = True
+  """Also time the student task as a distillation from the pilot with a frozen
+  perception and waypoints builds it (``distillation_env_cfg``: no maps, no critic
+  inputs, no planner labels, no I_t), in the same alternating windows."""
   steps: int = 20
   """Env steps per timing window."""
   rounds: int = 5
@@ -208,11 +213,26 @@ def _breakdown(timed: TimedEnv, steps: int) -> dict:
   return out
 
 
+def _distillation_cfg(env_cfg):
+  """What a distillation from the pilot with a frozen perception and waypoints
+  steps (the ``students-cpu`` preset's env)."""
+  from focusnav.tasks.nav.env_cfgs import distillation_env_cfg
+
+  return distillation_env_cfg(
+    env_cfg, pilot_teacher=True, waypoint_labels=False, traversability_labels=False
+  )
+
+
 def _one_count(cfg: SensorBenchConfig, n: int, device: str) -> dict:
   from focusnav.tasks.nav import ORACLE_ROUGH, STUDENT_ROUGH
 
   student = TimedEnv(STUDENT_ROUGH, n, device, cfg.warmup, backend=cfg.backend)
   oracle = TimedEnv(ORACLE_ROUGH, n, device, cfg.warmup, backend=cfg.backend)
+  lean = None
+  if cfg.distillation_env:
+    lean = TimedEnv(
+      STUDENT_ROUGH, n, device, cfg.warmup, backend=cfg.backend, edit=_distillation_cfg
+    )
   # On the C backend, the same student with its sensors on MuJoCo Warp: the baseline
   # of the CPU casting path, timed in the same alternating windows.
   casting = getattr(student.env.sim, "_casting", None)
@@ -230,6 +250,8 @@ def _one_count(cfg: SensorBenchConfig, n: int, device: str) -> dict:
   for _ in range(cfg.rounds):
     oracle.window(cfg.steps)
     student.window(cfg.steps)
+    if lean is not None:
+      lean.window(cfg.steps)
     if on_warp is not None:
       on_warp.window(cfg.steps)
   out = {
@@ -247,6 +269,12 @@ def _one_count(cfg: SensorBenchConfig, n: int, device: str) -> dict:
     "student_step_ms": _breakdown(student, cfg.steps),
     "oracle_step_ms": _breakdown(oracle, cfg.steps),
   }
+  if lean is not None:
+    out["distillation_env_steps_per_s"] = round(lean.median, 1)
+    out["distillation_over_oracle"] = round(lean.median / oracle.median, 3)
+    out["distillation_window_ratios"] = window_ratios(lean.rates, oracle.rates)
+    out["distillation_step_ms"] = _breakdown(lean, cfg.steps)
+    lean.close()
   if on_warp is not None:
     out["student_warp_sensors_env_steps_per_s"] = round(on_warp.median, 1)
     out["cpu_over_warp_sensors"] = round(student.median / on_warp.median, 3)
