@@ -819,7 +819,7 @@ observations:
         delay_hold_prob: 0.0
         delay_update_period: 0
         delay_per_env_phase: true
-        history_length: 0
+        history_length: 10
         flatten_history_dim: true
       base_ang_vel:
         func: mjlab.envs.mdp.observations.builtin_sensor
@@ -838,7 +838,7 @@ observations:
         delay_hold_prob: 0.0
         delay_update_period: 0
         delay_per_env_phase: true
-        history_length: 0
+        history_length: 10
         flatten_history_dim: true
       projected_gravity:
         func: mjlab.envs.mdp.observations.projected_gravity
@@ -856,7 +856,7 @@ observations:
         delay_hold_prob: 0.0
         delay_update_period: 0
         delay_per_env_phase: true
-        history_length: 0
+        history_length: 10
         flatten_history_dim: true
       joint_pos:
         func: mjlab.envs.mdp.observations.joint_pos_rel
@@ -875,7 +875,7 @@ observations:
         delay_hold_prob: 0.0
         delay_update_period: 0
         delay_per_env_phase: true
-        history_length: 0
+        history_length: 10
         flatten_history_dim: true
       joint_vel:
         func: mjlab.envs.mdp.observations.joint_vel_rel
@@ -893,7 +893,7 @@ observations:
         delay_hold_prob: 0.0
         delay_update_period: 0
         delay_per_env_phase: true
-        history_length: 0
+        history_length: 10
         flatten_history_dim: true
       actions:
         func: mjlab.envs.mdp.observations.last_action
@@ -907,7 +907,7 @@ observations:
         delay_hold_prob: 0.0
         delay_update_period: 0
         delay_per_env_phase: true
-        history_length: 0
+        history_length: 10
         flatten_history_dim: true
       command:
         func: mjlab.envs.mdp.observations.generated_commands
@@ -922,12 +922,12 @@ observations:
         delay_hold_prob: 0.0
         delay_update_period: 0
         delay_per_env_phase: true
-        history_length: 0
+        history_length: 10
         flatten_history_dim: true
     concatenate_terms: true
     concatenate_dim: -1
     enable_corruption: true
-    history_length: 10
+    history_length: null
     flatten_history_dim: true
     nan_policy: disabled
     nan_check_per_term: true
