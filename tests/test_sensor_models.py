@@ -178,6 +178,23 @@ def test_voxel_downsampling_equals_slow_reference():
     torch.testing.assert_close(small[b].norm(dim=-1).sort().values, full_d[b])
 
 
+def test_an_envs_voxels_do_not_depend_on_the_other_envs_in_the_batch():
+  """Voxels at equal distances from the centre (a symmetric scene) keep one order
+  whichever envs share the call: env b's output is the same alone or in a batch."""
+  torch.manual_seed(2)
+  ring = torch.tensor(
+    [[x, y, 0.0] for x in (-0.6, -0.2, 0.2, 0.6) for y in (-0.6, -0.2, 0.2, 0.6)]
+  )  # 16 voxel centres in three rings, each of equal distance from the origin
+  n_env = 64
+  pts = ring.repeat(3, 1).expand(n_env, 48, 3)
+  valid = torch.rand(n_env, 48) > 0.3
+  whole, whole_mask = voxel_downsample(pts, valid, 0.4, 16)
+  for b in range(n_env):
+    alone, alone_mask = voxel_downsample(pts[b : b + 1], valid[b : b + 1], 0.4, 16)
+    assert torch.equal(alone_mask[0], whole_mask[b])
+    assert torch.equal(alone[0], whole[b])
+
+
 def test_flat_ground_at_zero_is_one_layer_of_voxels_despite_rounding():
   """Hits on z = 0 with float noise of either sign fall in one voxel layer."""
   torch.manual_seed(1)

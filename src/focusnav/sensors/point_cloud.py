@@ -69,7 +69,9 @@ def voxel_downsample(
     valid: [B, N] bool.
     voxel: Voxel side [m].
     max_points: Output size M; if more voxels are occupied, those whose centroid is
-      nearest ``center`` are kept.
+      nearest ``center`` are kept. Voxels come nearest first; equal distances keep
+      the order of the voxels' cells, so an env's output does not depend on which
+      other envs share the call.
     center: [B, 3] reference of "nearest" (default the origin).
 
   Returns:
@@ -104,7 +106,7 @@ def voxel_downsample(
   # Nearest first within each batch: sort by (batch, distance).
   ref = centroid if center is None else centroid - center[vb]
   dist = ref.norm(dim=-1).double()
-  order = torch.argsort(vb.double() * 1e6 + dist)
+  order = torch.argsort(vb.double() * 1e6 + dist, stable=True)
   vb, centroid = vb[order], centroid[order]
   first = torch.searchsorted(vb, torch.arange(b, device=dev))
   rank = torch.arange(u, device=dev) - first[vb]
