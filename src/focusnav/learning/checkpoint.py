@@ -68,7 +68,12 @@ def actor_history_of(path_or_data: str | os.PathLike | dict) -> dict[str, int]:
     path_or_data if isinstance(path_or_data, dict) else load_checkpoint(path_or_data)
   )
   infos = data.get("infos") or {}
-  return {str(k): int(v) for k, v in (infos.get(ACTOR_HISTORY) or {}).items()}
+  return history_dict(infos.get(ACTOR_HISTORY))
+
+
+def history_dict(saved) -> dict[str, int]:
+  """A saved observation history (``{term: frames}``, or None) as plain types."""
+  return {str(k): int(v) for k, v in (saved or {}).items()}
 
 
 def actor_group(env) -> str:

@@ -7,17 +7,22 @@ and a teacher load that names what does not fit.
 
 from __future__ import annotations
 
-import io
 from pathlib import Path
 
 import torch
 from mjlab.rl import MjlabOnPolicyRunner
 
-from focusnav.io import CheckpointMismatchError, atomic_path, check_state_dict_fits
+from focusnav.io import (
+  CheckpointMismatchError,
+  atomic_path,
+  check_state_dict_fits,
+  read_checkpoint_file,
+)
 from focusnav.learning.checkpoint import (
   actor_history_of,
   actor_history_of_env,
   check_history_fits,
+  history_dict,
 )
 
 TEACHER_HISTORY = "teacher_history"
@@ -81,12 +86,8 @@ class DistillRunner(MjlabOnPolicyRunner):
     ``load``: it takes the student's ``model_state_dict`` entry for a legacy PPO
     checkpoint and rewrites it."""
     path = Path(path)
-    if not path.is_file():
-      raise FileNotFoundError(f"checkpoint not found: {path}")
-    data = torch.load(
-      io.BytesIO(path.read_bytes()), map_location="cpu", weights_only=False
-    )
-    if "student_state_dict" not in data:
+    data = read_checkpoint_file(path)
+    if not isinstance(data, dict) or "student_state_dict" not in data:
       raise CheckpointMismatchError(f"{path} is not a distillation checkpoint")
     check_state_dict_fits(
       self.alg.student.state_dict(), data["student_state_dict"], "student"
@@ -105,20 +106,12 @@ class DistillRunner(MjlabOnPolicyRunner):
 def teacher_history(path: str | Path) -> dict[str, int]:
   """The teacher's observation history a distillation checkpoint was run with
   (``{}`` for none, the pilot, or a checkpoint from before the key existed)."""
-  data = torch.load(
-    io.BytesIO(Path(path).read_bytes()), map_location="cpu", weights_only=False
-  )
-  saved = data.get(TEACHER_HISTORY) if isinstance(data, dict) else None
-  return {str(k): int(v) for k, v in (saved or {}).items()}
+  data = read_checkpoint_file(path)
+  return history_dict(data.get(TEACHER_HISTORY) if isinstance(data, dict) else None)
 
 
 def teacher_kind(path: str | Path) -> str:
   """Which teacher a distillation checkpoint was distilled from (``pilot`` or
   ``oracle``; ``oracle`` for checkpoints written before the key existed)."""
-  path = Path(path)
-  if not path.is_file():
-    raise FileNotFoundError(f"checkpoint not found: {path}")
-  data = torch.load(
-    io.BytesIO(path.read_bytes()), map_location="cpu", weights_only=False
-  )
+  data = read_checkpoint_file(path)
   return str(data.get("teacher_kind", "oracle")) if isinstance(data, dict) else "oracle"
