@@ -267,6 +267,36 @@ def test_mixing_draws_resume_from_the_checkpoint():
   assert not torch.equal(torch.rand(8, generator=fresh._gen), expected)
 
 
+def test_a_checkpoint_of_another_generator_kind_resumes(recwarn):
+  """A CUDA generator's state (16 bytes: seed, offset) cannot ``set_state`` into a
+  CPU generator: today's learners draw on the CPU, and a CUDA state of an older
+  checkpoint seeds them deterministically instead of failing."""
+  alg, obs = _algorithm(beta=0.5)
+  assert alg._gen.device.type == "cpu" and alg._replay_gen.device.type == "cpu"
+  saved = alg.save()
+  cuda_like = torch.tensor(
+    list((1234).to_bytes(8, "little")) + list((64).to_bytes(8, "little")),
+    dtype=torch.uint8,
+  )
+  with pytest.raises(RuntimeError):
+    torch.Generator().set_state(cuda_like)  # what the old load did
+  saved["dagger_generator"] = cuda_like
+  runs = []
+  for _ in range(2):
+    other, _ = _algorithm(beta=0.5)
+    other.load(saved, None, True)
+    runs.append(torch.rand(8, generator=other._gen))
+  assert torch.equal(runs[0], runs[1])
+  assert any("another device" in str(w.message) for w in recwarn.list)
+  # Draws for another device come from the same CPU stream, moved there.
+  from focusnav.learning import rng
+
+  a, b = rng.cpu_generator(3), rng.cpu_generator(3)
+  on_meta = rng.rand(a, (4, 1), "meta")
+  assert on_meta.device.type == "meta" and on_meta.shape == (4, 1)
+  assert torch.equal(rng.rand(a, (4,), "cpu"), torch.rand(8, generator=b)[4:])
+
+
 def test_the_student_reads_only_its_own_group():
   """Privileged groups (the teacher's, the labels) never reach the student's action:
   changing them leaves its actions and GRU state as they were."""

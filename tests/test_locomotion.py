@@ -313,3 +313,35 @@ def test_the_pilot_goes_round_the_pillar_to_a_goal_behind_it():
     assert ep["collisions"] == 0.0 and ep["success_collision_free"] == 1.0
   finally:
     env.close()
+
+
+def test_the_pilots_reset_takes_dones_on_another_device():
+  """``focusnav gait`` hands CPU dones to a pilot whose state is on the env's device
+  (CUDA; the ``meta`` device stands in for it here)."""
+  from focusnav.locomotion.env_pilot import PilotPolicy
+
+  class Driver:
+    def reset(self, dones):
+      self.dones = dones
+
+  policy = PilotPolicy()
+  policy.driver = Driver()
+  policy.prev = torch.ones(4, 3, device="meta")
+  policy._dirty = torch.zeros(4, dtype=torch.bool, device="meta")
+  policy.reset(torch.tensor([True, False, False, True]))
+  assert policy.prev.device.type == "meta" and policy._dirty.device.type == "meta"
+  # The same on one device, where the values can be read.
+  policy.prev = torch.ones(4, 3)
+  policy._dirty = torch.zeros(4, dtype=torch.bool)
+  policy.reset(torch.tensor([True, False, False, True]))
+  assert policy.prev[:, 0].tolist() == [0.0, 1.0, 1.0, 0.0]
+  assert policy._dirty.tolist() == [True, False, False, True]
+
+
+def test_student_states_reset_with_dones_on_another_device():
+  from focusnav.models.policy import GruPolicy
+
+  gru = GruPolicy(5, 8, 3)
+  gru.state = torch.ones(4, 8, device="meta")
+  gru.reset(torch.tensor([True, False, False, False]))
+  assert gru.state.device.type == "meta"

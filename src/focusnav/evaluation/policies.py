@@ -99,7 +99,8 @@ class StudentTorchPolicy:
 
   def reset(self, dones: torch.Tensor) -> None:
     if self.hidden is not None:
-      self.hidden = self.hidden * (~dones.bool()).unsqueeze(-1).to(self.hidden.dtype)
+      keep = (~dones.bool()).unsqueeze(-1).to(self.hidden.device, self.hidden.dtype)
+      self.hidden = self.hidden * keep
 
   __call__ = act  # as ``focusnav play``'s roll-out calls a policy
 

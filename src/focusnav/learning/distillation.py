@@ -37,6 +37,8 @@ from rsl_rl.storage import RolloutStorage
 from tensordict import TensorDict
 from torch import nn
 
+from focusnav.learning import rng
+from focusnav.learning.rng import cpu_generator
 from focusnav.models.checkpoint import cfg_from_dict
 from focusnav.models.policy import (
   PlannedFeatures,
@@ -232,7 +234,7 @@ class StudentModel(nn.Module):
       if dones is None:
         self.hidden = torch.zeros_like(self.hidden)
       else:
-        keep = (~dones.bool()).to(self.hidden.dtype).unsqueeze(-1)
+        keep = (~dones.bool()).to(self.hidden.device, self.hidden.dtype).unsqueeze(-1)
         self.hidden = self.hidden * keep
 
   def get_hidden_state(self):
@@ -327,12 +329,9 @@ class StudentDistillation(Distillation):
     self.window_steps = WINDOW_STEPS
     """Steps of a window encoded in one batch (1: step by step; the losses are the
     same for any value; ``focusnav bench distill`` times them)."""
-    self._gen = torch.Generator(device=self.device).manual_seed(
-      mixing_seed(seed, self.gpu_global_rank)
-    )
-    self._replay_gen = torch.Generator().manual_seed(
-      mixing_seed(seed, self.gpu_global_rank) + 1
-    )
+    # CPU generators (draws moved to the device): a checkpoint resumes on any device.
+    self._gen = cpu_generator(mixing_seed(seed, self.gpu_global_rank))
+    self._replay_gen = cpu_generator(mixing_seed(seed, self.gpu_global_rank) + 1)
     for p in self.teacher.parameters():
       p.requires_grad_(False)
 
@@ -364,7 +363,7 @@ class StudentDistillation(Distillation):
     if self.beta <= 0.0:
       executed = student
     else:
-      pick = torch.rand(student.shape[0], 1, device=student.device, generator=self._gen)
+      pick = rng.rand(self._gen, (student.shape[0], 1), student.device)
       executed = torch.where(pick < self.beta, teacher, student)
     told = getattr(self.teacher, "executed", None)
     if callable(told):  # a teacher with state of its own (the pilot's prior)
@@ -534,9 +533,11 @@ class StudentDistillation(Distillation):
     if "dagger_beta" in loaded_dict:
       self.beta = float(loaded_dict["dagger_beta"])
     if "dagger_generator" in loaded_dict:
-      self._gen.set_state(loaded_dict["dagger_generator"])
+      rng.restore_generator(self._gen, loaded_dict["dagger_generator"], "DAgger mixing")
     if "dagger_replay_generator" in loaded_dict:
-      self._replay_gen.set_state(loaded_dict["dagger_replay_generator"])
+      rng.restore_generator(
+        self._replay_gen, loaded_dict["dagger_replay_generator"], "DAgger replay"
+      )
     return load_iteration
 
   @staticmethod

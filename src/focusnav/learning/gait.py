@@ -32,6 +32,7 @@ from dataclasses import dataclass
 
 import torch
 
+from focusnav.learning import rng
 from focusnav.models.policy import GruPolicy
 
 

@@ -42,6 +42,9 @@ import torch
 from rsl_rl.algorithms import PPO
 from tensordict import TensorDict
 
+from focusnav.learning import rng
+from focusnav.learning.rng import cpu_generator
+
 KICKSTART_KEY = "kickstart"
 """Observation key of the pilot's action [B, A] stored with each transition."""
 
@@ -197,7 +200,8 @@ class KickstartPPO(PPO):
     """The pilot (``focusnav.locomotion.teacher.PilotTeacher``) or another model
     that maps an observation to actions [B, A]."""
     self.replay: deque[TensorDict] = deque(maxlen=cfg.replay_iterations)
-    self._gen = torch.Generator(device=self.device).manual_seed(cfg.seed)
+    # A CPU generator (draws moved to the device): a checkpoint resumes on any device.
+    self._gen = cpu_generator(cfg.seed)
     self._actor_optimizer = torch.optim.Adam(
       self.actor.parameters(), lr=cfg.warm_start_learning_rate
     )
@@ -242,7 +246,7 @@ class KickstartPPO(PPO):
     actions = super().act(obs)
     if self.phase == "warm_start":
       mean = self.transition.distribution_params[0]
-      pick = torch.rand(actions.shape[0], 1, device=self.device, generator=self._gen)
+      pick = rng.rand(self._gen, (actions.shape[0], 1), self.device)
       actions = torch.where(pick < self.beta, teacher, mean)
     told = getattr(self.teacher, "executed", None)
     if callable(told) and self.needs_teacher:  # the prior's previous-action input
@@ -304,7 +308,7 @@ class KickstartPPO(PPO):
     steps = self.kick.warm_start_epochs * self.kick.warm_start_mini_batches
     bc = 0.0
     for _ in range(steps):
-      idx = torch.randint(n, (per_batch,), device=self.device, generator=self._gen)
+      idx = rng.randint(self._gen, n, (per_batch,), self.device)
       batch = data[idx]
       mean = self.actor(batch)
       loss = kickstart_distance(mean, batch[KICKSTART_KEY])
@@ -365,7 +369,7 @@ class KickstartPPO(PPO):
     state = loaded_dict.get("kickstart")
     if state is not None and (load_cfg is None or load_cfg.get("iteration", False)):
       self.iteration = int(state["iteration"])
-      self._gen.set_state(state["generator"])
+      rng.restore_generator(self._gen, state["generator"], "kickstart mixing")
       self._actor_optimizer.load_state_dict(state["actor_optimizer"])
     return result
 

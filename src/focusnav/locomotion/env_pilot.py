@@ -96,7 +96,7 @@ class PriorDriver:
     self.prior.set_previous_targets(target)
 
   def reset(self, dones: torch.Tensor) -> None:
-    ids = dones.nonzero().squeeze(-1)
+    ids = dones.bool().nonzero().squeeze(-1)
     if len(ids):
       self.prior.reset(ids.to(self.prior.device))
 
@@ -250,11 +250,12 @@ class PilotPolicy:
     return self.driver.actions(self.plan())
 
   def reset(self, dones: torch.Tensor) -> None:
+    """Forget the envs of ``dones`` [B] (on any device: ``focusnav gait`` hands CPU
+    dones to a policy whose state lives on the env's device)."""
     if self.driver is not None:
       self.driver.reset(dones)
-      self.prev = torch.where(
-        dones.bool()[:, None], torch.zeros_like(self.prev), self.prev
-      )
-      self._dirty |= dones.bool().to(self._dirty.device)  # new goals, new fields
+      done = dones.bool().to(self.prev.device)
+      self.prev = torch.where(done[:, None], torch.zeros_like(self.prev), self.prev)
+      self._dirty |= done.to(self._dirty.device)  # new goals, new fields
 
   __call__ = act

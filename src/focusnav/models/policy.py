@@ -160,7 +160,8 @@ class GruPolicy(nn.Module):
     if dones is None:
       self.state = torch.zeros_like(self.state)
     else:
-      self.state = self.state * (~dones.bool()).unsqueeze(-1).to(self.state.dtype)
+      keep = (~dones.bool()).unsqueeze(-1).to(self.state.device, self.state.dtype)
+      self.state = self.state * keep
 
 
 class StudentPolicy(nn.Module):
