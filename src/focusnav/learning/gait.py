@@ -230,4 +230,4 @@ class GaitLearner:
     self.optimizer.load_state_dict(state["optimizer"])
     self.beta = float(state["beta"])
     self.iteration = int(state["iteration"])
-    self._gen.set_state(state["generator"])
+    rng.restore_generator(self._gen, state["generator"], "gait warm start")
