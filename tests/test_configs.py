@@ -67,3 +67,33 @@ def test_atomic_writes_leave_no_temporary_file_and_the_usual_mode(tmp_path):
       raise RuntimeError("crash while writing")
   assert path.read_text() == '{\n  "a": 1\n}\n'  # the old file stays whole
   assert sorted(p.name for p in (tmp_path / "out").iterdir()) == ["r.json"]
+
+
+def test_protocol_v2_in_every_task_and_scenario():
+  """Foot friction U[0.5, 1.25] and the v2 time budget in training and evaluation
+  configs alike; every task's metrics see the terminal state."""
+  from mjlab.tasks.registry import list_tasks, load_env_cfg
+
+  import focusnav.tasks  # noqa: F401  (registers the tasks)
+  from focusnav.protocol import FOOT_FRICTION_RANGE, SPEED_RANGE, TIME_SLACK
+  from focusnav.tasks.nav.env_cfgs import (
+    GOAL,
+    distillation_env_cfg,
+    scenario_env_cfg,
+    student_env_cfg,
+  )
+  from focusnav.terrains.presets import SCENARIOS
+
+  assert FOOT_FRICTION_RANGE == (0.5, 1.25) and SPEED_RANGE == (0.4, 0.6)
+  cfgs = {t: load_env_cfg(t) for t in list_tasks() if t.startswith("FocusNav")}
+  assert len(cfgs) >= 8
+  cfgs.update({f"scenario {n}": scenario_env_cfg(n) for n in SCENARIOS})
+  cfgs["student flat"] = student_env_cfg("flat")
+  cfgs["distillation"] = distillation_env_cfg(student_env_cfg("flat"), True, True)
+  for name, cfg in cfgs.items():
+    friction = cfg.events["foot_friction"].params["ranges"]
+    assert tuple(friction) == FOOT_FRICTION_RANGE, name
+    goal = cfg.commands[GOAL]
+    assert tuple(goal.speed_range) == SPEED_RANGE and goal.time_slack == TIME_SLACK
+    assert goal.turn_rate == 1.0, name
+    assert "goal_terminal_state" in cfg.recorders, name

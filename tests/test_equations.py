@@ -166,3 +166,19 @@ def test_obstacle_segments_stay_in_tile_and_cross_line():
   # for most segments (clipping to the tile may cut a few short).
   crosses = (a[:, 1] * b[:, 1] <= 0).float().mean()
   assert crosses > 0.9
+
+
+def test_the_time_budget_of_protocol_v2_by_hand():
+  """T_max = L_geo / v + |bearing| / omega + slack, rounded up to the step."""
+  from focusnav.protocol import required_speed, time_budget
+
+  t = time_budget(
+    torch.tensor([2.0, 3.0, 1.0]),
+    torch.tensor([0.0, -math.pi / 2, 3 * math.pi]),  # the last wraps to pi
+    torch.tensor([0.5, 0.4, 0.6]),
+    step_dt=0.02,
+  )
+  # 2 / 0.5 + 0 + 1 = 5; 3 / 0.4 + pi / 2 + 1 = 10.0708 -> 10.08; 1 / 0.6 + pi + 1.
+  want = [5.0, 10.08, math.ceil((1 / 0.6 + math.pi + 1) / 0.02) * 0.02]
+  assert t.tolist() == pytest.approx(want, abs=1e-5)
+  assert (required_speed(torch.tensor([2.0, 3.0, 1.0]), t) <= 0.6).all()

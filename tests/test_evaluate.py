@@ -58,6 +58,54 @@ def test_each_env_runs_its_own_quota_and_episodes_do_not_depend_on_the_env_count
   assert not counted & {s for _, _, s in spares}
 
 
+class _LengthsEnv:
+  """A stand-in env of two envs whose episodes have known lengths: env 0's end
+  after 1 step and fail, env 1's after 3 steps and succeed (``rollout``'s
+  interface only: ``unwrapped``, ``reset``, ``step``)."""
+
+  from types import SimpleNamespace as _NS
+
+  def __init__(self):
+    ns = self._NS
+    self.num_envs = 2
+    self.steps = [0, 0]
+    self.term = ns(
+      cfg=ns(obstacle_names=(), record_episodes=False),
+      episode_log=[],
+      start_w=torch.zeros(2, 3),
+      goal_w=torch.ones(2, 3),
+      robot=ns(data=ns(root_link_pos_w=torch.zeros(2, 3))),
+    )
+    manager = ns(get_term=lambda name: self.term)
+    self.unwrapped = ns(num_envs=2, command_manager=manager, scene={})
+
+  def reset(self):
+    return None, None
+
+  def step(self, actions):
+    del actions
+    dones = torch.zeros(2, dtype=torch.bool)
+    for e, length in ((0, 1), (1, 3)):
+      self.steps[e] += 1
+      if self.steps[e] == length:
+        self.steps[e] = 0
+        dones[e] = True
+        self.term.episode_log.append({"env": e, "success": float(e == 1)})
+    return None, None, dones, None
+
+
+def test_play_counts_each_envs_first_episodes_not_the_first_to_finish():
+  """Keeping the first 4 episodes to finish would take env 0's three short failures
+  and one success (25 %); each env's quota of 2 gives the true 50 %."""
+  from focusnav.evaluation.rollout import env_quotas, rollout
+
+  assert env_quotas(5, 2) == [3, 2] and env_quotas(4, 8) == [1] * 4 + [0] * 4
+  env = _LengthsEnv()
+  episodes, _ = rollout(env, lambda obs: torch.zeros(2, 1), 4)
+  assert sorted(e["env"] for e in episodes) == [0, 0, 1, 1]
+  assert np.mean([e["success"] for e in episodes]) == 0.5
+
+
 def test_a_resumed_plan_skips_the_recorded_episodes():
   plan = EpisodePlan(
     seed=0, num_episodes=6, num_envs=2, num_tiles=4, skip=frozenset({0, 4})
@@ -532,6 +580,35 @@ def test_evaluate_writes_records_summary_and_tables_and_resumes(tmp_path):
   cfg.num_rows = 3  # another world under the same folder is refused
   with pytest.raises(ValueError, match="another world setting"):
     run_evaluate(cfg)
+  # Why the episodes ended: every "early" one fell; protocol v2 in the footnotes.
+  o = s["early"]["flat-static"]["outcomes"]
+  assert (o["success"], o["fall"], o["time_out"]) == (0.0, 100.0, 0.0)
+  assert o["time_out_traverse"] is None and 0.0 < o["required_speed"] <= 0.6
+  assert "Episodes of protocol v2" in (out / "table.md").read_text()
+  assert 'id="why"' in (out / "report.html").read_text()
+  assert stored["protocol"] == "v2"
+  # A folder of protocol v1 (its identity has no protocol) is refused.
+  ident = json.loads((out / "evaluate.json").read_text())
+  del ident["identity"]["protocol"]
+  (out / "evaluate.json").write_text(json.dumps(ident))
+  cfg.num_rows = 2
+  with pytest.raises(ValueError, match="protocol v1"):
+    run_evaluate(cfg)
+
+
+def test_outcomes_by_hand():
+  from focusnav.evaluation.table import outcomes
+
+  rows = [
+    {"success": 1.0, "failed": 0.0, "traverse_rate": 1.0},
+    {"success": 0.0, "failed": 1.0, "traverse_rate": 0.2},
+    {"success": 0.0, "failed": 0.0, "traverse_rate": 0.5},
+    {"success": 0.0, "failed": 0.0, "traverse_rate": 0.7},
+  ]
+  o = outcomes(rows)
+  assert (o["success"], o["fall"], o["time_out"]) == (25.0, 25.0, 50.0)
+  assert o["time_out_traverse"] == pytest.approx(60.0)
+  assert o["required_speed"] is None
 
 
 def test_fig11_draws_a_bar_group_per_scene(tmp_path):
@@ -679,8 +756,10 @@ def test_the_report_is_one_self_contained_page(tmp_path):
   assert len(p.images) == 1 and p.images[0].startswith("data:image/png;base64,")
   assert not p.links  # nothing fetched from elsewhere
   # Table 1: 2 header rows + per block (2) a block row, 2 methods and 4 paper rows;
-  # then every scenario of the run: a header row and one per method (not the paper's).
-  assert p.rows == 2 + 2 * (1 + 2 + 4) + 1 + 2
+  # then every scenario of the run: a header row and one per method (not the paper's);
+  # then why the episodes ended: a header row (these hand-made entries have no
+  # outcomes).
+  assert p.rows == 2 + 2 * (1 + 2 + 4) + 1 + 2 + 1
   assert "90.00 ± 1.00" in p.cells and "FocusNav (paper)" in p.cells
 
 

@@ -166,3 +166,110 @@ def test_collision_events_per_second_on_a_scripted_contact(known_env):
   assert ep["success_collision_free"] == 0.0
   assert ep["collision_frequency"] == pytest.approx(100.0 / ep["duration_s"], rel=1e-4)
   assert ep["collisions"] == 1.0
+
+
+def _hold_until_done(env, xy_per_step, tilt=0.0):
+  """Place every env's robot at ``xy_per_step(k)`` before step k (1-based) until env 0's
+  episode ends; returns (steps, env 0's task reward rate per step)."""
+  task = env.reward_manager.active_terms.index("task")
+  rates = []
+  for k in range(1, 10_000):
+    place(env, xy_per_step(k), tilt)
+    _, _, terminated, timed_out, _ = env.step(zero_action(env))
+    rates.append(float(env.reward_manager._step_reward[0, task]))
+    if terminated[0] or timed_out[0]:
+      return k, rates
+  raise AssertionError("the episode never ended")
+
+
+def test_the_time_budget_of_protocol_v2_on_hand_made_episodes(known_env):
+  """T_max = L_geo / v + |bearing_0| / (1 rad/s) + 1 s, rounded up to the step."""
+  env = known_env
+  dt = env.step_dt
+  term = env.command_manager.get_term(GOAL)
+  ids = torch.arange(env.num_envs)
+
+  def budget(start, goal):
+    env.reset()
+    env.scene["obstacle_0"].park(ids)
+    origin = env.scene.env_origins[:, :2]
+    term.start_w[:, :2] = origin + torch.tensor(start)
+    term.start_yaw[:] = 0.0  # the known scene spawns facing +x
+    term.set_goal(ids, origin + torch.tensor(goal))
+    return float(term.t_max[0]), float(term.budget_speed[0]), float(term.geodesic0[0])
+
+  def by_hand(length, bearing, v):
+    return math.ceil((length / v + abs(bearing) + 1.0) / dt - 1e-6) * dt
+
+  # Straight ahead.
+  t, v, geo = budget((0.0, 0.0), (1.5, 0.0))
+  assert 0.4 <= v <= 0.6
+  assert geo == pytest.approx(1.5, abs=0.1)
+  assert t == pytest.approx(by_hand(geo, 0.0, v), abs=1e-4)
+  # Around the pillar: the geodesic (the reference Dijkstra's), not the line.
+  start, goal = (1.3, -1.0), (2.7, -1.0)
+  t, v, geo = budget(start, goal)
+  assert geo == pytest.approx(reference_geodesic(goal, [start])[0], abs=0.02)
+  assert geo > math.dist(start, goal) + 0.3
+  assert t == pytest.approx(by_hand(geo, 0.0, v), abs=1e-4)
+  # Behind the robot: pi seconds of turning on top.
+  t, v, geo = budget((0.0, 0.0), (-1.5, 0.0))
+  assert t == pytest.approx(by_hand(geo, math.pi, v), abs=1e-4)
+  # No episode asks more than 0.6 m/s along its path, and T_max is whole steps.
+  assert 1.5 / t < 0.6
+  assert t / dt == pytest.approx(round(t / dt), abs=1e-3)
+
+
+def test_the_time_out_ends_on_the_state_at_t_max_and_eq2_pays_its_window_once(
+  known_env,
+):
+  """An episode of T_max = 100 steps lasts 100 steps; its last state (the one at
+  T_max) is rewarded and observed; eq. 2 pays T_r / dt steps, not one more."""
+  env = known_env
+  dt = env.step_dt
+  term = env.command_manager.get_term(GOAL)
+  ids = torch.arange(env.num_envs)
+  params = env.reward_manager.get_term_cfg("task").params
+  saved = dict(params)
+  params.update(window_fraction=0.0, min_window=0.49)  # T_r = 0.49 s
+  try:
+    env.reset()
+    env.scene["obstacle_0"].park(ids)
+    origin = env.scene.env_origins[:, :2]
+    term.start_w[:, :2] = origin
+    term.set_goal(ids, origin + torch.tensor([1.0, 0.0]))
+    term.t_max[:] = 100 * dt
+    term.time_left[:] = 100 * dt
+    n_log = len(term.episode_log)
+    # Held 1 m short of the goal, and at the goal on the 100th (last) step only.
+    steps, rates = _hold_until_done(env, lambda k: (1.0, 0.0) if k == 100 else (0, 0))
+    ep = term.episode_log[n_log:][0]
+  finally:
+    params.clear()
+    params.update(saved)
+  assert steps == 100
+  assert ep["duration_s"] == pytest.approx(100 * dt, rel=1e-5)
+  assert ep["success"] == 1.0  # the arrival at T_max counts, and it is the last state
+  weight = env.reward_manager.get_term_cfg("task").weight
+  window = [r for r in rates if r > 0]
+  # t > T_max - T_r: states 76..100 (1.52 s .. 2.00 s), 25 steps of it.
+  assert len(window) == 25
+  integral = sum(rates[:-1]) / weight * dt
+  assert integral == pytest.approx(24 * dt * 0.5 / 0.49, rel=1e-3)  # 1 / (1 + 1 m^2)
+  assert rates[-1] / weight == pytest.approx(1.0 / 0.49, rel=1e-3)  # at the goal
+
+
+def test_an_episode_that_ends_on_its_first_step_is_recorded_as_a_failure(known_env):
+  env = known_env
+  term = env.command_manager.get_term(GOAL)
+  env.reset()
+  env.scene["obstacle_0"].park(torch.arange(env.num_envs))
+  n_log = len(term.episode_log)
+  steps, _ = _hold_until_done(env, lambda k: (0.0, 0.0), tilt=math.pi / 2)
+  assert steps == 1
+  eps = term.episode_log[n_log:]
+  assert [e["env"] for e in eps] == [0, 1]
+  for ep in eps:
+    assert ep["failed"] == 1.0 and ep["success"] == 0.0
+    assert ep["duration_s"] == pytest.approx(env.step_dt, rel=1e-5)
+    assert ep["traverse_rate"] == pytest.approx(0.0, abs=0.03)

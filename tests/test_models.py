@@ -444,3 +444,55 @@ def test_a_few_steps_on_a_fixed_batch_drive_each_loss_down(method):
     assert float(last.gate) < float(first.gate)
   else:
     assert float(last.gate) == 0.0
+
+
+def test_patch_centres_follow_a_one_hot_voxel_through_the_encoders_strides():
+  """A voxel pushed through the 3D convolution with a centre-tap kernel lights the
+  BEV cell centred on it; the cell's centre (and each patch's mean of its cells) is
+  where ``patch_centres`` puts it, half a voxel short of the old formula."""
+  from focusnav.models.bev_encoder import BEVEncoder
+  from focusnav.models.checkpoint import cfg_from_dict, cfg_to_dict
+  from focusnav.models.policy import patch_centres
+
+  cfg = StudentModelCfg()
+  enc = BEVEncoder(cfg)
+  conv = enc.conv3d
+  with torch.no_grad():
+    conv.weight.zero_()
+    conv.bias.zero_()
+    conv.weight[0, 0, 1, 1, 1] = 1.0  # the kernel's centre tap
+  d, h, w = cfg.grid.shape
+  r = cfg.grid.xy_resolution
+  x0, y0 = cfg.grid.x_range[0], cfg.grid.y_range[0]
+  bh, bw = cfg.bev_shape
+  cell_x = torch.full((bh,), float("nan"))
+  cell_y = torch.full((bw,), float("nan"))
+  for i in range(h):  # voxel row i -> the BEV row it lights, if any
+    vox = torch.zeros(1, cfg.vfe_channels, d, h, w)
+    vox[0, 0, 2, i, 4] = 1.0
+    out = conv(vox)[0, 0].amax(dim=0)  # P_z
+    lit = (out > 0.5).nonzero()
+    if len(lit):
+      ((o, _),) = lit.tolist()
+      cell_x[o] = x0 + (i + 0.5) * r
+  for j in range(w):
+    vox = torch.zeros(1, cfg.vfe_channels, d, h, w)
+    vox[0, 0, 2, 4, j] = 1.0
+    lit = (conv(vox)[0, 0].amax(dim=0) > 0.5).nonzero()
+    if len(lit):
+      ((_, o),) = lit.tolist()
+      cell_y[o] = y0 + (j + 0.5) * r
+  assert torch.isfinite(cell_x).all() and torch.isfinite(cell_y).all()
+  p = cfg.patch
+  want_x = cell_x.reshape(-1, p).mean(dim=1)
+  want_y = cell_y.reshape(-1, p).mean(dim=1)
+  gx, gy = torch.meshgrid(want_x, want_y, indexing="ij")
+  got = patch_centres(cfg)
+  torch.testing.assert_close(got, torch.stack([gx, gy], -1).reshape(-1, 2))
+  # The default grid: the first patch at x0 + 1.5 voxels, not 2.
+  assert float(got[0, 0]) == pytest.approx(x0 + 1.5 * r)
+  # An old checkpoint's config keeps its (legacy) centres, half a voxel further.
+  old = cfg_to_dict(cfg)
+  del old["patch_centres"]
+  legacy = patch_centres(cfg_from_dict(old))
+  torch.testing.assert_close(legacy - got, torch.full_like(got, 0.5 * r))

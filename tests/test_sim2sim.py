@@ -238,7 +238,8 @@ def test_episode_metrics_of_scripted_episodes():
     meter.add((x, 0.0), upright, still, False)
   r = meter.finish(failed=False)
   assert r["success"] == 0 and r["traverse_rate"] == pytest.approx(0.5, abs=0.03)
-  assert r["stability"] == pytest.approx(1.0) and r["duration_s"] == pytest.approx(1.02)
+  # 50 states added, the time-out's last one among them: 50 steps.
+  assert r["stability"] == pytest.approx(1.0) and r["duration_s"] == pytest.approx(1.0)
   # Reaches the goal at the 4th step, touching an obstacle twice (two onsets), then
   # touches again after arrival (ignored: final at arrival): success, traverse 1,
   # collision frequency 100 * 2 / (4 * 0.02 s) = 2500 (the arrival step was seen).
@@ -260,6 +261,18 @@ def test_episode_metrics_of_scripted_episodes():
   assert r["success"] == 0 and r["failed"] == 1.0
   assert r["traverse_rate"] == pytest.approx(0.8, abs=0.03)
   assert r["stability"] == pytest.approx(0.5, abs=1e-4)
+  # A fall's last state at the goal counts for the position, not as an arrival; the
+  # duration is the steps run (a NaN's step ran but added no state).
+  meter = _open_tile_meter()
+  meter.add((1.0, 0.0), upright, still, False)
+  meter.add((2.0, 0.0), upright, still, False, can_arrive=False)
+  r = meter.finish(failed=True, steps_run=3)
+  assert (
+    r["success"] == 0
+    and r["failed"] == 1.0
+    and r["traverse_rate"] == pytest.approx(1.0, abs=0.05)
+  )
+  assert r["duration_s"] == pytest.approx(3 * 0.02)
 
 
 def test_scene_files_round_trip_and_refuse_other_formats(tmp_path):

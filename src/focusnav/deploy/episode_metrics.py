@@ -58,14 +58,23 @@ class EpisodeMeter:
     self._colliding = False
     self.last_xy = None
 
-  def add(self, base_xy, projected_gravity, ang_vel_b, obstacle_contact: bool) -> None:
+  def add(
+    self,
+    base_xy,
+    projected_gravity,
+    ang_vel_b,
+    obstacle_contact: bool,
+    can_arrive: bool = True,
+  ) -> None:
     """One step's state: base position [2] (world), gravity [3] and angular velocity
-    [3] in the base frame, and whether the robot touches an obstacle."""
+    [3] in the base frame, and whether the robot touches an obstacle; a failure's
+    last state is added with ``can_arrive`` False (it counts, but not as an arrival)."""
     if self.reached:  # final at arrival
       return
     xy = np.asarray(base_xy, dtype=np.float64)[:2]
     self.last_xy = xy
-    self.reached |= bool(np.linalg.norm(self.goal - xy) < self.radius)
+    if can_arrive:
+      self.reached |= bool(np.linalg.norm(self.goal - xy) < self.radius)
     s_m = stability_metric(
       torch.as_tensor(np.asarray(projected_gravity), dtype=torch.float32)[None],
       torch.as_tensor(np.asarray(ang_vel_b), dtype=torch.float32)[None],
@@ -82,10 +91,11 @@ class EpisodeMeter:
     goal = torch.as_tensor(self.goal - self.centre, dtype=torch.float32)
     return float(distance_from_field(self.field, rel[None], goal[None], *self.geo)[0])
 
-  def finish(self, failed: bool) -> dict[str, float]:
-    """The episode's metrics (the training task counts the unseen terminal step of
-    a failure or time-out in the duration, as here; an arrival step was seen).
-    ``failed``: the episode ended in a failure (one after arrival does not count)."""
+  def finish(self, failed: bool, steps_run: int | None = None) -> dict[str, float]:
+    """The episode's metrics. ``failed``: the episode ended in a failure (one
+    after arrival does not count); ``steps_run``: the control steps it ran (its
+    duration, as the training task's; default the steps added), up to its arrival
+    when it arrived."""
     failed = bool(failed) and not self.reached
     success = self.reached
     if self.last_xy is None:
@@ -93,7 +103,8 @@ class EpisodeMeter:
     else:
       progress = 1.0 - self.remaining(self.last_xy) / self.geodesic0
     traverse = 1.0 if success else min(max(progress, 0.0), 1.0)
-    duration = (self.steps + (0 if self.reached else 1)) * self.dt
+    run = self.steps if self.reached or steps_run is None else steps_run
+    duration = max(run, 1) * self.dt
     return {
       "success": float(success),
       "success_collision_free": float(success and self.collisions == 0),

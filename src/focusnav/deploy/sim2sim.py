@@ -478,7 +478,8 @@ def run_episode(
     episode.goal, episode.tile_center, field, episode.geodesic0, info.control_dt,
     info.success_radius, info.tile_half, info.metric_cell, info.clearance,
   )  # fmt: skip
-  budget = int(math.ceil(episode.t_max / info.control_dt - 1e-6)) + 1
+  # As the task's time-out: the episode's last state is the one at T_max.
+  budget = max(1, int(math.ceil(episode.t_max / info.control_dt - 1e-6)))
   steps = budget if max_steps is None else min(budget, max_steps)
   reason = "time_out"
   wall = 0.0
@@ -497,24 +498,27 @@ def run_episode(
     if not (np.isfinite(d.qpos).all() and np.isfinite(d.qvel).all()):
       reason = "nan"
       break
-    if np.abs(d.qvel).max() > 1.0e3:
-      reason = "blow_up"
-      break
     quat = robot.imu().orientation
     obstacle, illegal = robot.contacts()
-    if math.radians(tilt_deg(quat)) > info.fall_angle:
-      reason = "fell_over"
-      break
-    if illegal:
-      reason = "illegal_contact"
-      break
-    if episode.t_max - (k - 1) * info.control_dt <= 1e-6:
-      break
+    failure = None
+    if np.abs(d.qvel).max() > 1.0e3:
+      failure = "blow_up"
+    elif math.radians(tilt_deg(quat)) > info.fall_angle:
+      failure = "fell_over"
+    elif illegal:
+      failure = "illegal_contact"
     _, ang = robot.base_velocity()
     gravity = quat_rotate_inverse(quat, np.array([0.0, 0.0, -1.0]))
-    meter.add(robot.odometry().position, gravity, ang, obstacle)
+    # Every state counts, a failure's last one too (not as an arrival), as the
+    # task's metrics count the terminal state.
+    meter.add(robot.odometry().position, gravity, ang, obstacle, failure is None)
+    if failure is not None:
+      reason = failure
+      break
     if meter.reached:  # the evaluation's episodes end at arrival
       reason = "arrived"
+      break
+    if episode.t_max - k * info.control_dt <= 1e-6:
       break
   else:
     reason = "time_out" if max_steps is None or steps == budget else "max_steps"
@@ -526,5 +530,5 @@ def run_episode(
     "steps": k,
     "end": reason,
     "wall_s": wall,
-    **meter.finish(failed),
+    **meter.finish(failed, k),
   }

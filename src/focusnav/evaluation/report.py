@@ -95,6 +95,35 @@ def scenarios_html(summary: dict) -> str:
   return '<table id="scenarios">' + "".join(rows) + "</table>"
 
 
+def outcomes_html(summary: dict) -> str:
+  """Why each method's episodes ended, per scenario (``table.outcomes``): the shares
+  of successes, falls and time-outs, and how far the time-outs got."""
+  rows = [
+    "<tr><th>Method</th><th>Scenario</th><th>success (%)</th><th>falls (%)</th>"
+    "<th>time-outs (%)</th><th>time-outs' traverse (%)</th>"
+    "<th>asked speed, median (m/s)</th><th>episodes</th></tr>"
+  ]
+
+  def fmt(v, digits=1):
+    return "-" if v is None else f"{v:.{digits}f}"
+
+  for method in row_order(summary):
+    if method.endswith(PAPER_SUFFIX):
+      continue
+    for sc, e in summary[method].items():
+      o = e.get("outcomes")
+      if o is None:
+        continue
+      rows.append(
+        f'<tr><td class="method">{html.escape(METHOD_NAMES.get(method, method))}</td>'
+        f"<td>{html.escape(sc)}</td><td>{fmt(o['success'])}</td>"
+        f"<td>{fmt(o['fall'])}</td><td>{fmt(o['time_out'])}</td>"
+        f"<td>{fmt(o['time_out_traverse'])}</td>"
+        f"<td>{fmt(o['required_speed'], 2)}</td><td>{e.get('episodes', '-')}</td></tr>"
+      )
+  return '<table id="outcomes">' + "".join(rows) + "</table>"
+
+
 def write_report(
   out_dir: str | Path,
   summary: dict,
@@ -125,6 +154,8 @@ def write_report(
     parts.append(f"<p>{html.escape(ordering)}</p>")
   parts.append("<h2>Every scenario of this run</h2>")
   parts.append(scenarios_html(summary))
+  parts.append('<h2 id="why">Why the episodes ended</h2>')
+  parts.append(outcomes_html(summary))
   captions = {
     "fig11": "Fig. 11 in simulation: success without fall or collision per scene",
     "fig6a": "Fig. 6a: predicted traversability beside the ground truth, cloud overlaid",

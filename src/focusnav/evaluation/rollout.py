@@ -30,6 +30,13 @@ def _snapshot(t: torch.Tensor) -> np.ndarray:
   return t.detach().cpu().numpy().copy()
 
 
+def env_quotas(num_episodes: int, num_envs: int) -> list[int]:
+  """Episodes each env contributes: ``num_episodes`` spread as evenly as the envs
+  allow (the first ones take one more)."""
+  base, extra = divmod(num_episodes, num_envs)
+  return [base + (e < extra) for e in range(num_envs)]
+
+
 def rollout(
   env,
   policy: Callable[[object], torch.Tensor],
@@ -38,19 +45,29 @@ def rollout(
   progress: Callable[[int, int], None] | None = None,
   on_step: Callable[[], None] | None = None,
 ) -> tuple[list[dict[str, float]], Track]:
-  """Step ``env`` (an ``RslRlVecEnvWrapper``) until ``num_episodes`` episodes finished
-  (``on_step`` is called after every step: video frames, a viewer).
+  """Step ``env`` (an ``RslRlVecEnvWrapper``) until each env finished its quota of
+  the ``num_episodes`` episodes (``env_quotas``; ``on_step`` is called after every
+  step: video frames, a viewer).
 
-  Returns the finished episodes' metrics (from the goal command's episode log) and the
-  track of env 0's first episode.
+  Each env counts its first episodes only, as ``focusnav evaluate`` does: keeping
+  the first episodes to *finish* over-samples the short ones (early falls, near
+  goals), which biases success.
+
+  Returns the counted episodes' metrics (from the goal command's episode log, which
+  it empties as it goes, in the order they finished) and the track of env 0's first
+  episode.
   """
   base = env.unwrapped
   term = base.command_manager.get_term(GOAL)
   obstacle_names = list(term.cfg.obstacle_names)
-  log_start = len(term.episode_log)
+  quota = env_quotas(num_episodes, base.num_envs)
+  counted = [0] * base.num_envs
+  episodes: list[dict[str, float]] = []
   track = Track(obstacles_xy={n: [] for n in obstacle_names})
+  term.cfg.record_episodes = True
   with torch.inference_mode():
     obs, _ = env.reset()
+  term.episode_log.clear()  # taken step by step below
   track.start_xy = _snapshot(term.start_w[0, :2])
   track.goal_xy = _snapshot(term.goal_w[0, :2])
   recording = True
@@ -68,13 +85,18 @@ def rollout(
       on_step()
     if recording and bool(dones[0]):
       recording = False
-    done_count = len(term.episode_log) - log_start
+    for record in term.episode_log:
+      e = int(record["env"])
+      if counted[e] < quota[e]:
+        counted[e] += 1
+        episodes.append(record)
+    term.episode_log.clear()
     if progress is not None:
-      progress(min(done_count, num_episodes), num_episodes)
-    if done_count >= num_episodes:
+      progress(len(episodes), num_episodes)
+    if len(episodes) >= num_episodes:
       break
     del step
-  return term.episode_log[log_start : log_start + num_episodes], track
+  return episodes, track
 
 
 def summarize(episodes: list[dict[str, float]]) -> dict[str, dict[str, float]]:

@@ -154,6 +154,7 @@ def summarize(
       "seeds": seeds,
       "spread_over": spread,
     }
+    entry["outcomes"] = outcomes(rows)
     for m in metrics:
       if by is None and m == POOLED:
         vals = np.array([_value(rows, m)])
@@ -166,6 +167,34 @@ def summarize(
       entry[m] = {"mean": float(vals.mean()), "std": std, "n": len(vals)}
     out[method][scenario] = entry
   return dict(out)
+
+
+def outcomes(rows: list[dict]) -> dict[str, float | None]:
+  """Why the episodes of ``rows`` ended, as shares in %: ``success``, ``fall`` (a
+  failure: a fall, an illegal contact, the simulator), ``time_out`` (neither), with
+  ``time_out_traverse`` the mean traverse rate of the time-outs in % (None without
+  any), and ``required_speed`` the median geodesic length over the time budget
+  [m/s] (None where the records do not hold it)."""
+  n = max(len(rows), 1)
+  success = [r for r in rows if r["success"] >= 0.5]
+  fall = [r for r in rows if r["success"] < 0.5 and r.get("failed", 0.0) >= 0.5]
+  time_out = [r for r in rows if r["success"] < 0.5 and r.get("failed", 0.0) < 0.5]
+  speeds = [
+    r["geodesic0_m"] / max(r["t_max_s"], 1e-9)
+    for r in rows
+    if "geodesic0_m" in r and "t_max_s" in r
+  ]
+  return {
+    "success": 100.0 * len(success) / n,
+    "fall": 100.0 * len(fall) / n,
+    "time_out": 100.0 * len(time_out) / n,
+    "time_out_traverse": (
+      100.0 * float(np.mean([r["traverse_rate"] for r in time_out]))
+      if time_out
+      else None
+    ),
+    "required_speed": float(np.median(speeds)) if speeds else None,
+  }
 
 
 def over_budget_share(records: Iterable[dict], top_speed: float) -> dict[str, float]:

@@ -14,6 +14,9 @@ from torch import nn
 from focusnav.grid import BevGridCfg
 from focusnav.models.config import StudentModelCfg
 
+CONV3D_GEOMETRY = (3, 2, 1)
+"""(kernel, stride, padding) of ``BEVEncoder.conv3d`` on every axis."""
+
 VFE_INPUTS = 7
 """Per-point VFE features: xyz, offset to the voxel centroid, source tag."""
 
@@ -117,7 +120,8 @@ class BEVEncoder(nn.Module):
     super().__init__()
     c3, cb = cfg.conv3d_channels, cfg.bev_channels
     self.vfe = VoxelFeatureEncoding(cfg.grid, cfg.vfe_channels)
-    self.conv3d = nn.Conv3d(cfg.vfe_channels, c3, 3, stride=2, padding=1)
+    kernel, stride, padding = CONV3D_GEOMETRY
+    self.conv3d = nn.Conv3d(cfg.vfe_channels, c3, kernel, stride, padding)
     self.fine = nn.Conv2d(c3, cb, 3, padding=1)
     self.coarse = nn.Sequential(
       nn.Conv2d(c3, 2 * cb, 3, stride=2, padding=1),

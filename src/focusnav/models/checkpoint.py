@@ -17,6 +17,8 @@ from focusnav.models.config import StudentModelCfg
 from focusnav.models.policy import StudentPolicy
 
 FORMAT = "focusnav-student-v1"
+NOT_SIZES = ("patch_centres",)
+"""Model config fields a checkpoint may differ in from the model asked for."""
 
 
 def cfg_to_dict(cfg: StudentModelCfg) -> dict:
@@ -28,7 +30,11 @@ def _tuples(data: dict) -> dict:
 
 
 def cfg_from_dict(data: dict) -> StudentModelCfg:
+  """The model config saved with a checkpoint. One saved before the patch centres
+  followed the 3D convolution's geometry gets ``patch_centres="legacy"``: the
+  positional encoding it was trained with."""
   data = dict(data)
+  data.setdefault("patch_centres", "legacy")
   grid = BevGridCfg(**_tuples(data.pop("grid")))
   return StudentModelCfg(**_tuples(data), grid=grid)
 
@@ -74,8 +80,11 @@ def load_student(
     )
   else:
     want, have = cfg_to_dict(cfg), cfg_to_dict(stored)
+    # Not a size: the same weights take either set of patch centres (the asked one).
     diff = [
-      f"{k}: checkpoint {have[k]}, asked {want[k]}" for k in want if have[k] != want[k]
+      f"{k}: checkpoint {have[k]}, asked {want[k]}"
+      for k in want
+      if have[k] != want[k] and k not in NOT_SIZES
     ]
     if diff:
       raise CheckpointMismatchError(

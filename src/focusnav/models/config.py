@@ -42,6 +42,11 @@ class StudentModelCfg:
   resolution (the VFE grid's max over z, before the stride-2 convolution), for
   obstacles one or two cells wide. False: the decoder reads F_bev alone (the
   checkpoints made before this option)."""
+  patch_centres: Literal["conv", "legacy"] = "conv"
+  """Where the positional encoding puts each BEV patch: ``conv``, at the centre of
+  the voxels the stride-2 3D convolution centres its cells on (``patch_centres``);
+  ``legacy``, half a voxel further along x and y (the checkpoints made before,
+  which keep the encoding they were trained with)."""
   patch: int = 2
   """F_bev cells per BEV patch side. F_bev is half the voxel grid: the default grid
   (5 m x 4 m at 0.125 m, 40 x 32 voxels) gives a 20 x 16 F_bev and, with 2, 10 x 8
@@ -74,6 +79,10 @@ class StudentModelCfg:
   """lambda_3 of eq. 15 (gate)."""
 
   def __post_init__(self) -> None:
+    if self.patch_centres not in ("conv", "legacy"):
+      raise ValueError(
+        f"unknown patch_centres {self.patch_centres!r}; use 'conv' or 'legacy'"
+      )
     if self.method not in METHODS:
       raise ValueError(f"unknown method {self.method!r}; use one of {METHODS}")
     if self.d_model % self.num_heads:

@@ -28,6 +28,7 @@ from focusnav.models.attention import (
   WaypointGuidedCrossAttention,
 )
 from focusnav.models.bev_encoder import (
+  CONV3D_GEOMETRY,
   BEVEncoder,
   TraversabilityDecoder,
   traversability_loss,
@@ -175,7 +176,7 @@ class StudentPolicy(nn.Module):
     self.traversability = TraversabilityDecoder(cfg)
     self.patch_embed = nn.Linear(cfg.bev_channels * cfg.patch**2, d)
     self.pe = MetricPositionEmbedding(d, cfg.pe_wavelengths)
-    self.register_buffer("centres", _patch_centres(cfg), persistent=False)
+    self.register_buffer("centres", patch_centres(cfg), persistent=False)
     self.waypoint_predictor = (
       WaypointPredictor(cfg, self.pe) if cfg.uses_waypoints else None
     )
@@ -384,11 +385,37 @@ class StudentPolicy(nn.Module):
     return AuxiliaryLosses(l_t, l_p, l_g, total)
 
 
-def _patch_centres(cfg: StudentModelCfg) -> torch.Tensor:
-  """[T, 2] (x, y) of each BEV patch centre in the yaw frame [m], row-major."""
+def conv_cell_centres(
+  n_out: int, kernel: int, stride: int, padding: int
+) -> torch.Tensor:
+  """[n_out] the input index each output cell of a convolution is centred on:
+  o * stride - padding + (kernel - 1) / 2 (an index, fractional for even kernels)."""
+  return torch.arange(n_out) * stride - padding + (kernel - 1) / 2
+
+
+def patch_centres(cfg: StudentModelCfg) -> torch.Tensor:
+  """[T, 2] (x, y) of each BEV patch centre in the yaw frame [m], row-major.
+
+  A BEV cell o is centred on voxel o * 2 - 1 + 1 = 2o of the stride-2 3D
+  convolution (kernel 3, padding 1), at x0 + (2o + 0.5) r; a patch is the mean of its
+  ``patch`` x ``patch`` cells. ``legacy`` configs take x0 + (k + 0.5) * patch side,
+  half a voxel further.
+  """
   rows, cols = cfg.patch_grid
-  size = cfg.patch_size_m
-  x = cfg.grid.x_range[0] + (torch.arange(rows) + 0.5) * size
-  y = cfg.grid.y_range[0] + (torch.arange(cols) + 0.5) * size
+  if cfg.patch_centres == "legacy":
+    size = cfg.patch_size_m
+    x = cfg.grid.x_range[0] + (torch.arange(rows) + 0.5) * size
+    y = cfg.grid.y_range[0] + (torch.arange(cols) + 0.5) * size
+  else:
+    r, p = cfg.grid.xy_resolution, cfg.patch
+    h, w = cfg.bev_shape
+
+    def axis(lo: float, n_cells: int, n_patches: int) -> torch.Tensor:
+      voxel = conv_cell_centres(n_cells, *CONV3D_GEOMETRY)
+      cell = lo + (voxel + 0.5) * r  # [n_cells] BEV cell centres [m]
+      return cell.reshape(n_patches, p).mean(dim=1)
+
+    x = axis(cfg.grid.x_range[0], h, rows)
+    y = axis(cfg.grid.y_range[0], w, cols)
   gx, gy = torch.meshgrid(x, y, indexing="ij")
-  return torch.stack([gx, gy], dim=-1).reshape(-1, 2)
+  return torch.stack([gx, gy], dim=-1).reshape(-1, 2).float()

@@ -104,8 +104,12 @@ def parse_policies(specs: tuple[str, ...]) -> list[PolicySpec]:
 
 
 def _identity(cfg: EvaluateConfig) -> dict:
-  """What the episodes depend on besides the seed and the index."""
+  """What the episodes depend on besides the seed and the index: the protocol
+  (``focusnav.protocol``) and the world's settings."""
+  from focusnav.protocol import PROTOCOL
+
   return {
+    "protocol": PROTOCOL,
     "num_rows": cfg.num_rows,
     "goal_distance": list(cfg.goal_distance) if cfg.goal_distance else None,
   }
@@ -115,11 +119,13 @@ def _check_identity(out: Path, cfg: EvaluateConfig) -> None:
   import json
 
   from focusnav.io import write_json
+  from focusnav.protocol import check_protocol
 
   path = out / IDENTITY
   ident = _identity(cfg)
   if path.is_file():
     stored = json.loads(path.read_text()).get("identity")
+    check_protocol(stored.get("protocol"), str(out))
     if stored != ident:
       diff = {k: (stored.get(k), v) for k, v in ident.items() if stored.get(k) != v}
       raise ValueError(
@@ -341,6 +347,7 @@ def run_evaluate(cfg: EvaluateConfig, write_figures: bool = True) -> dict:
   ]
   summary = summarize(records)
   result = {
+    "protocol": _identity(cfg)["protocol"],
     "summary": summary,
     "episodes": len(records),
     "wall_time_s": round(time.time() - t0, 1),
@@ -385,10 +392,14 @@ def write_outputs(out: str | Path, reference: str = "none", note: str = "") -> d
     raise FileNotFoundError(f"{path}: not an evaluation folder (run focusnav evaluate)")
   result = json.loads(path.read_text())
   summary = result["summary"]
+  protocol = result.get("protocol", "v1")
   table = with_paper_reference(summary) if reference == "paper" else summary
-  (out / "table.md").write_text(table_markdown(table))
+  footnote = f"\nEpisodes of protocol {protocol} (docs/evaluation.md).\n"
+  (out / "table.md").write_text(table_markdown(table) + footnote)
   (out / "table.csv").write_text(table_csv(table))
-  (out / "table.tex").write_text(table_latex(table))
+  (out / "table.tex").write_text(
+    table_latex(table) + f"% Episodes of protocol {protocol} (docs/evaluation.md).\n"
+  )
   figures: dict[str, list[str]] = {}
   if any(sc in FIG11_SCENES for s in summary.values() for sc in s):
     figures["fig11"] = [str(plot_fig11(summary, out / "fig11.png"))]
@@ -396,6 +407,7 @@ def write_outputs(out: str | Path, reference: str = "none", note: str = "") -> d
     figures.update(draw_all(out / ROLLOUTS, out / FIGURES))
   if any(_is_pilot_row(result, m) for m in summary):
     note = (note + " " if note else "") + PILOT_ROW_NOTE
+  note = (note + " " if note else "") + f"Episodes of protocol {protocol}."
   # The paper's ordering on success, and on the traverse rate (which still ranks the
   # methods where few episodes succeed).
   orderings = {

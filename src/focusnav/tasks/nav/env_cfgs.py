@@ -22,6 +22,7 @@ from mjlab.envs import ManagerBasedRlEnvCfg
 from mjlab.envs import mdp as envs_mdp
 from mjlab.managers.curriculum_manager import CurriculumTermCfg
 from mjlab.managers.observation_manager import ObservationGroupCfg, ObservationTermCfg
+from mjlab.managers.recorder_manager import RecorderTermCfg
 from mjlab.managers.reward_manager import RewardTermCfg
 from mjlab.managers.termination_manager import TerminationTermCfg
 from mjlab.sensor import ObjRef
@@ -31,6 +32,7 @@ from mjlab.tasks.velocity.config.g1.env_cfgs import unitree_g1_rough_env_cfg
 from focusnav.geom_groups import OBSTACLE_GROUPS, TERRAIN_GROUP
 from focusnav.grid import BevGridCfg
 from focusnav.obstacles import make_moving_obstacle_cfgs
+from focusnav.protocol import FOOT_FRICTION_RANGE
 from focusnav.robots import BASE_BODY
 from focusnav.sensors.group_contact import GroupContactSensorCfg
 from focusnav.sensors.map_pattern import MapGridPatternCfg
@@ -186,6 +188,15 @@ def oracle_env_cfg(
     GAIT: mdp.GaitCommandCfg(goal_command_name=GOAL),
   }
   cfg.commands[GAIT].success_radius = cfg.commands[GOAL].success_radius
+  # The metrics see each episode's terminal state (an arrival at T_max, a fall).
+  cfg.recorders = {
+    "goal_terminal_state": RecorderTermCfg(
+      func=mdp.GoalTerminalState, params={"command_name": GOAL}
+    )
+  }
+  # Protocol v2: the feet's friction on the range the locomotion prior was trained
+  # on (mjlab's default reaches 0.3), in training and evaluation alike.
+  cfg.events["foot_friction"].params["ranges"] = FOOT_FRICTION_RANGE
 
   # Observations: proprioception + c_t (1D) and the two maps (2D, [B, 2, H, W]).
   for group in ("actor", "critic"):

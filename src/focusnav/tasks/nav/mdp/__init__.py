@@ -9,6 +9,7 @@ from focusnav.tasks.nav.mdp.observations import (
   stability,
   traversability_map,
 )
+from focusnav.tasks.nav.mdp.recorders import GoalTerminalState
 from focusnav.tasks.nav.mdp.rewards import (
   obstacle_collision,
   track_target_orientation,
@@ -25,6 +26,7 @@ __all__ = [
   "GaitCommandCfg",
   "GoalCommand",
   "GoalCommandCfg",
+  "GoalTerminalState",
   "goal_reached",
   "goal_time_out",
   "obstacle_collision",

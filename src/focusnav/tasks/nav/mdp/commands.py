@@ -19,6 +19,7 @@ from mjlab.utils.lab_api.math import quat_apply_inverse, yaw_quat
 
 from focusnav.geom_groups import PILLAR_GROUP, TERRAIN_GROUP
 from focusnav.obstacles.trajectories import sample_segments
+from focusnav.protocol import SPEED_RANGE, TIME_SLACK, TURN_RATE, time_budget
 from focusnav.sensors.raycast import BatchRaycaster
 from focusnav.stability import stability_metric
 from focusnav.tasks.nav.mdp.contacts import obstacle_contact
@@ -80,9 +81,12 @@ class GoalCommandCfg(CommandTermCfg):
   """Redraws of such a goal before the last draw is kept."""
   heading_range: tuple[float, float] = (-math.pi, math.pi)
   """Goal bearing in the robot yaw frame [rad]."""
-  speed_range: tuple[float, float] = (0.4, 1.0)
-  """T_max = distance / v + time_slack with v drawn from this range [m/s]."""
-  time_slack: float = 2.0
+  speed_range: tuple[float, float] = SPEED_RANGE
+  """v of T_max = L_geo / v + |bearing_0| / turn_rate + time_slack (protocol v2,
+  ``focusnav.protocol.time_budget``), drawn per episode [m/s]."""
+  turn_rate: float = TURN_RATE
+  """omega_turn of T_max [rad/s]."""
+  time_slack: float = TIME_SLACK
   """Extra time added to T_max [s]."""
   success_radius: float = 0.3
   """epsilon of §III-A: reached when |p_xy| < epsilon [m]."""
@@ -146,6 +150,10 @@ class GoalCommand(CommandTerm):
     """[B] time budget T_max [s]."""
     self.distance0 = torch.ones(n, device=dev)
     """[B] straight-line distance to the (projected) goal at episode start [m]."""
+    self.budget_speed = torch.full((n,), float(cfg.speed_range[0]), device=dev)
+    """[B] the episode's v of the time budget [m/s]."""
+    self.start_yaw = torch.zeros(n, device=dev)
+    """[B] the robot's yaw at episode start, world frame [rad]."""
     self.projected = torch.zeros(n, dtype=torch.bool, device=dev)
     """[B] whether the reachability layer moved this episode's goal."""
     self._command = torch.zeros(n, 4, device=dev)
@@ -261,18 +269,39 @@ class GoalCommand(CommandTerm):
         break
 
     self.start_w[env_ids] = start
+    self.start_yaw[env_ids] = yaw
     self.goal_w[env_ids, :2] = goal_xy
     self.goal_w[env_ids, 2] = goal_z
     self.projected[env_ids] = projected
     d0 = (goal_xy - start[:, :2]).norm(dim=-1).clamp(min=1e-3)
-    speed = torch.empty(k, device=self.device).uniform_(*cfg.speed_range)
+    self.budget_speed[env_ids] = torch.empty(k, device=self.device).uniform_(
+      *cfg.speed_range
+    )
     self.distance0[env_ids] = d0
-    self.t_max[env_ids] = d0 / speed + cfg.time_slack
-    self.time_left[env_ids] = self.t_max[env_ids]
     self.last_distance[env_ids] = d0
     self.last_xy[env_ids] = start[:, :2]
-    self._plan_tile(env_ids)
+    self._plan_tile(env_ids)  # geodesic0, which the budget reads
+    self._set_budget(env_ids, keep_elapsed=False)
     self._resample_obstacles(env_ids, start, goal_xy, center)
+
+  def _set_budget(self, env_ids: torch.Tensor, keep_elapsed: bool) -> None:
+    """T_max of envs ``env_ids`` from their start, goal, geodesic0 and v (protocol
+    v2), and the time left: T_max less the time already spent in the episode
+    (``keep_elapsed``) or all of it (a new episode)."""
+    cfg = self.cfg
+    rel = self.goal_w[env_ids, :2] - self.start_w[env_ids, :2]
+    bearing = torch.atan2(rel[:, 1], rel[:, 0]) - self.start_yaw[env_ids]
+    elapsed = self.time_elapsed[env_ids] if keep_elapsed else 0.0
+    t_max = time_budget(
+      self.geodesic0[env_ids],
+      bearing,
+      self.budget_speed[env_ids],
+      self._env.step_dt,
+      cfg.turn_rate,
+      cfg.time_slack,
+    )
+    self.t_max[env_ids] = t_max
+    self.time_left[env_ids] = t_max - elapsed
 
   def _distance_to_tile_edge(
     self, start_xy: torch.Tensor, direction: torch.Tensor, center: torch.Tensor
@@ -318,7 +347,18 @@ class GoalCommand(CommandTerm):
     goal_xy = torch.where(
       moved.unsqueeze(-1), pts[rows, idx], start[:, :2] + dist.unsqueeze(-1) * direction
     )
-    goal_z = torch.nan_to_num(ground_z[rows, idx], nan=float(start[:, 2].mean()))
+    # No ground under the goal (a gap, the void): the ground of the nearest sample
+    # before it along the line that has one, else (none at all) the env's own start
+    # height; never another env's.
+    order = torch.arange(m, device=self.device).expand_as(ground_z)
+    found = torch.isfinite(ground_z) & (order <= idx[:, None])
+    nearest = torch.where(found, order, torch.full_like(order, -1)).amax(dim=1)
+    behind = torch.where(
+      nearest >= 0, ground_z[rows, nearest.clamp(min=0)], start[:, 2]
+    )
+    goal_z = torch.where(
+      torch.isfinite(ground_z[rows, idx]), ground_z[rows, idx], behind
+    )
     return goal_xy, goal_z, moved
 
   def _probe(
@@ -400,13 +440,16 @@ class GoalCommand(CommandTerm):
 
   def set_goal(self, env_ids: torch.Tensor, goal_xy: torch.Tensor) -> None:
     """Put the goal of envs ``env_ids`` at world ``goal_xy`` [K, 2] (scripted episodes,
-    evaluation): the time budget and the distances of the metrics follow it."""
+    perception frames): the distances of the metrics and the time budget follow it
+    (T_max from ``start_w``, ``start_yaw`` and the episode's v; the time already
+    spent is kept)."""
     start = self.start_w[env_ids]
     self.goal_w[env_ids, :2] = goal_xy
     d0 = (goal_xy - start[:, :2]).norm(dim=-1).clamp(min=1e-3)
     self.distance0[env_ids] = d0
     self.last_distance[env_ids] = d0
     self._plan_tile(env_ids)
+    self._set_budget(env_ids, keep_elapsed=True)
     self._update_command(None)
 
   def _tile_cells(self) -> tuple[torch.Tensor, int]:
@@ -539,29 +582,68 @@ class GoalCommand(CommandTerm):
   def _update_metrics(self) -> None:
     """Unused: metrics accumulate in ``_accumulate``, called from ``compute``."""
 
-  def _accumulate(self, mask: torch.Tensor) -> None:
+  def _accumulate(
+    self,
+    mask: torch.Tensor,
+    can_arrive: torch.Tensor | None = None,
+    state: tuple[torch.Tensor, torch.Tensor, torch.Tensor] | None = None,
+  ) -> None:
     """Add this step's state to the episode metrics of envs in ``mask`` [B] bool
-    (with ``end_at_arrival``, not of envs that arrived at an earlier step)."""
+    (with ``end_at_arrival``, not of envs that arrived at an earlier step); only
+    envs in ``can_arrive`` [B] (default ``mask``) may count it as an arrival.
+    ``state``: (base xy [B, 2] world, projected gravity [B, 3] and angular velocity
+    [B, 3] in the base frame), default the robot's data."""
     if self.cfg.end_at_arrival:
       mask = mask & ~self.reached
-    data = self.robot.data
-    dist = (self.goal_w[:, :2] - data.root_link_pos_w[:, :2]).norm(dim=-1)
+    arrive = mask if can_arrive is None else mask & can_arrive
+    if state is None:
+      data = self.robot.data
+      state = (
+        data.root_link_pos_w[:, :2],
+        data.projected_gravity_b,
+        data.root_link_ang_vel_b,
+      )
+    xy, gravity_b, ang_vel_b = state
+    dist = (self.goal_w[:, :2] - xy).norm(dim=-1)
     self.last_distance = torch.where(mask, dist, self.last_distance)
-    self.last_xy = torch.where(
-      mask.unsqueeze(-1), data.root_link_pos_w[:, :2], self.last_xy
-    )
-    self.reached |= mask & (dist < self.cfg.success_radius)
+    self.last_xy = torch.where(mask.unsqueeze(-1), xy, self.last_xy)
+    self.reached |= arrive & (dist < self.cfg.success_radius)
     k = self.cfg.stability_k or ()
-    s_m = stability_metric(data.projected_gravity_b, data.root_link_ang_vel_b, *k)
+    s_m = stability_metric(gravity_b, ang_vel_b, *k)
     self._stability_sum += torch.where(mask, s_m, torch.zeros_like(s_m))
     self._steps += mask.float()
     colliding = obstacle_contact(self._env, self.cfg.collision_sensor_names) & mask
     self._collision_events += (colliding & ~self._colliding).float()
     self._colliding = torch.where(mask, colliding, self._colliding)
 
+  def observe_terminal(self, env_ids: torch.Tensor) -> None:
+    """Add the terminal state of envs ``env_ids`` [K], about to be reset, to their
+    episode metrics (``GoalTerminalState``, mjlab's pre-reset hook): mjlab resets a
+    finished env before commands update, so without it an arrival at the last step
+    (the state at T_max) would not count, nor would a fall's last state."""
+    if len(env_ids) == 0:
+      return
+    # The state from qpos / qvel: the derived quantities (body positions, velocities)
+    # are one physics substep old here, before the step's closing forward().
+    robot = self.robot
+    pose = root_pose_from_qpos(robot)
+    xy, quat = pose[:, :2], pose[:, 3:7]
+    ang_vel_b = robot.data.data.qvel[:, robot.indexing.free_joint_v_adr][:, 3:6]
+    down = torch.tensor([0.0, 0.0, -1.0], device=self.device).expand(len(quat), 3)
+    gravity_b = quat_apply_inverse(quat, down)
+    mask = torch.zeros(self.num_envs, dtype=torch.bool, device=self.device)
+    mask[env_ids] = True
+    # A NaN state (the simulator's failure) says nothing: not added.
+    mask &= torch.isfinite(pose).all(dim=-1) & torch.isfinite(ang_vel_b).all(dim=-1)
+    # A failure's last state (a fall, an illegal contact) counts, but not as an arrival.
+    failing = self._env.termination_manager.terminated
+    self._accumulate(mask, can_arrive=mask & ~failing, state=(xy, gravity_b, ang_vel_b))
+
   def reset(self, env_ids: torch.Tensor | slice | None) -> dict[str, float]:
     assert isinstance(env_ids, torch.Tensor)
-    ran = env_ids[self._steps[env_ids] > 0]
+    # Every env that stepped ran an episode, one that ended on its first step too
+    # (a spawn blow-up, an illegal contact): it is recorded, as a failure.
+    ran = env_ids[self._env.episode_length_buf[env_ids] > 0]
     if len(ran) > 0:
       self._finish_episodes(ran)
     self.reached[env_ids] = False
@@ -580,11 +662,12 @@ class GoalCommand(CommandTerm):
     remaining = self._geodesic_to_goal(ids, self.last_xy[ids])
     progress = (1.0 - remaining / self.geodesic0[ids]).clamp(0.0, 1.0)
     traverse = torch.where(success, torch.ones_like(progress), progress)
-    # mjlab resets a finished env before commands update, so the command never sees the
-    # terminal step's state; the step itself still counts towards the duration. An
-    # episode final at arrival lasted up to its arrival step, which was seen.
-    seen_end = reached & torch.as_tensor(self.cfg.end_at_arrival, device=self.device)
-    duration = (self._steps[ids] + (~seen_end).float()) * self._env.step_dt
+    # The episode's env steps (the terminal one included: ``observe_terminal`` adds
+    # its state); an episode final at arrival lasted up to its arrival step.
+    steps = self._env.episode_length_buf[ids].to(self._steps.dtype)
+    if self.cfg.end_at_arrival:
+      steps = torch.where(reached, self._steps[ids], steps)
+    duration = steps.clamp(min=1) * self._env.step_dt
     collision = 100.0 * self._collision_events[ids] / duration
     stability = self._stability_sum[ids] / self._steps[ids].clamp(min=1)
     values = {
@@ -601,6 +684,7 @@ class GoalCommand(CommandTerm):
     rows = torch.stack(
       [
         *values.values(),
+        ids.to(duration.dtype),
         duration,
         self._collision_events[ids],
         self.t_max[ids],
@@ -612,8 +696,11 @@ class GoalCommand(CommandTerm):
     ).tolist()
     keys = [
       *values,
+      "env",
       *("duration_s", "collisions", "t_max_s", "distance0_m", "geodesic0_m", "failed"),
     ]
     for row in rows:
-      self.episode_log.append(dict(zip(keys, row, strict=True)))
+      record = dict(zip(keys, row, strict=True))
+      record["env"] = int(record["env"])
+      self.episode_log.append(record)
     del self.episode_log[: -self.cfg.episode_log_size]

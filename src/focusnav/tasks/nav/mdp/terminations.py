@@ -12,8 +12,18 @@ if TYPE_CHECKING:
 
 
 def goal_time_out(env: ManagerBasedRlEnv, command_name: str) -> torch.Tensor:
-  """[B] True once t >= T_max of the episode's goal."""
-  return env.command_manager.get_term(command_name).time_left <= 1e-6
+  """[B] True where this step's state is the one at T_max (t >= T_max after it).
+
+  Terminations run before the command counts the step's time down, so the step's
+  state is at ``time_elapsed + step_dt``: an episode lasts ceil(T_max / dt) steps,
+  its last state (rewarded, and observed by the metrics through the pre-reset hook)
+  the one at T_max when T_max is a whole number of steps, as protocol v2's is.
+  """
+  term = env.command_manager.get_term(command_name)
+  # Counted in whole steps (float32's running time_left drifts by microseconds over
+  # an episode); a time_left spent from outside (scripted episodes) ends it too.
+  steps = torch.ceil(term.t_max / env.step_dt - 1e-3)
+  return (env.episode_length_buf >= steps) | (term.time_left - env.step_dt <= 1e-6)
 
 
 def goal_reached(env: ManagerBasedRlEnv, command_name: str) -> torch.Tensor:
