@@ -701,3 +701,16 @@ def test_roll_outs_side_by_side_make_one_batch_per_pass():
   assert int(state["step"]) == 3 * 2 * 2
   with pytest.raises(ValueError, match="replay_rollouts"):
     _algorithm(rollouts_per_batch=2)
+
+
+def test_a_resumed_distillation_seeds_its_env_past_the_episodes_it_ran(tmp_path):
+  from focusnav.io import CheckpointMismatchError
+  from focusnav.learning.distill_runner import resumed_env_seed
+
+  assert resumed_env_seed(42, None) == 42
+  path = tmp_path / "model_9.pt"
+  torch.save({"iter": 9, "student_state_dict": {}}, path)
+  assert resumed_env_seed(42, str(path)) == 52  # goes on with iteration 10
+  torch.save({"weights": 1}, tmp_path / "other.pt")
+  with pytest.raises(CheckpointMismatchError):
+    resumed_env_seed(42, str(tmp_path / "other.pt"))

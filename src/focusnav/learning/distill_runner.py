@@ -115,3 +115,15 @@ def teacher_kind(path: str | Path) -> str:
   ``oracle``; ``oracle`` for checkpoints written before the key existed)."""
   data = read_checkpoint_file(path)
   return str(data.get("teacher_kind", "oracle")) if isinstance(data, dict) else "oracle"
+
+
+def resumed_env_seed(seed: int, resume: str | None) -> int:
+  """The env seed of a distillation run: ``seed``, plus the iteration a resumed
+  run goes on from (the checkpoint's ``iter`` + 1), so that a resumed run meets
+  fresh episodes instead of replaying its first ones (as ``focusnav gait`` does)."""
+  if not resume:
+    return seed
+  data = read_checkpoint_file(Path(resume))
+  if not isinstance(data, dict) or "iter" not in data:
+    raise CheckpointMismatchError(f"{resume} is not a distillation checkpoint")
+  return seed + int(data["iter"]) + 1

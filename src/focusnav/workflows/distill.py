@@ -119,8 +119,10 @@ def run_distill(task: str, cfg: DistillConfig) -> Path:
     device,
     cfg.save_interval,
   )
-  agent["algorithm"]["seed"] = cfg.seed  # DAgger's mixing draws
-  cfg.env.seed = cfg.seed
+  agent["algorithm"]["seed"] = cfg.seed  # DAgger's mixing draws (their state resumes)
+  from focusnav.learning.distill_runner import resumed_env_seed
+
+  cfg.env.seed = resumed_env_seed(cfg.seed, cfg.resume)  # fresh episodes on resume
   pilot = cfg.teacher == PILOT_TEACHER or (
     bool(cfg.resume) and teacher_kind(cfg.resume) == PILOT_TEACHER
   )
