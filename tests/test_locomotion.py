@@ -345,3 +345,81 @@ def test_student_states_reset_with_dones_on_another_device():
   gru.state = torch.ones(4, 8, device="meta")
   gru.reset(torch.tensor([True, False, False, False]))
   assert gru.state.device.type == "meta"
+
+
+def _pilot_episode(goal, obstacle=None, t_max=None, steps=900):
+  """The pilot on the known scene without the step (1 env, C backend), the robot at
+  the spawn facing +x, the goal at spawn + ``goal`` [m]; ``obstacle`` = (a, b, speed,
+  phase): obstacle_0's segment relative to the spawn (else parked); ``t_max`` [s]
+  (None: protocol v2's budget). Returns (the episode's record, the issued commands
+  [N, 3])."""
+  from conftest import known_scene_cfg
+
+  from focusnav.locomotion.env_pilot import PilotPolicy
+  from focusnav.tasks.nav.env_cfgs import GOAL
+  from focusnav.workflows.common import build_env
+
+  cfg = known_scene_cfg(num_envs=1, num_obstacles=1, step=False)
+  cfg.sim.backend = "mujoco-c"
+  env = build_env(cfg, "cpu")
+  try:
+    base = env.unwrapped
+    term = base.command_manager.get_term(GOAL)
+    ids = torch.arange(1)
+    origin = base.scene.env_origins[:, :2]
+    mover = base.scene["obstacle_0"]
+    if obstacle is None:
+      mover.park(ids)
+    else:
+      a, b, speed, phase = obstacle
+      mover.set_trajectory(
+        ids, origin + torch.tensor(a), origin + torch.tensor(b),
+        torch.tensor([speed]), torch.zeros(1), torch.tensor([phase]),
+      )  # fmt: skip
+    term.start_yaw[:] = 0.0
+    term.set_goal(ids, origin + torch.tensor(goal))
+    if t_max is not None:
+      term.t_max[:] = t_max
+      term.time_left[:] = t_max
+    n_log = len(term.episode_log)
+    policy = PilotPolicy()
+    policy.bind(env)
+    obs = env.get_observations()
+    commands = []
+    for _ in range(steps):
+      obs, _, dones, _ = env.step(policy.act(obs))
+      commands.append(policy.last_command[0].clone())
+      if dones.any():
+        break
+    return term.episode_log[n_log:][0], torch.stack(commands)
+  finally:
+    env.close()
+
+
+@pytest.mark.slow
+def test_the_pilot_turns_while_it_walks_to_a_goal_behind():
+  ep, cmd = _pilot_episode((-2.5, 0.0))
+  assert ep["success"] == 1.0 and ep["collisions"] == 0.0
+  # Within v2's budget (2.5 m / v + pi s + 1 s), and it walked while turning.
+  assert ep["duration_s"] <= ep["t_max_s"]
+  turning = cmd[:, 2].abs() > 0.5
+  assert bool((cmd[turning, 0] > 0.2).any())
+
+
+@pytest.mark.slow
+def test_the_pilot_waits_for_a_crossing_obstacle_then_passes():
+  # A person crossing 1.5 m ahead, right to left at 0.8 m/s, reaching the robot's
+  # line when the robot would.
+  crossing = ((1.5, -2.5), (1.5, 3.5), 0.8, 0.22)
+  ep, cmd = _pilot_episode((3.0, 0.5), crossing, t_max=15.0)
+  assert ep["success"] == 1.0 and ep["failed"] == 0.0
+  assert ep["collisions"] == 0.0
+
+
+@pytest.mark.slow
+def test_the_pilot_side_steps_a_head_on_obstacle():
+  # A person walking at the robot down its line to the goal at 0.6 m/s.
+  head_on = ((4.5, 0.3), (-2.5, 0.3), 0.6, 0.0)
+  ep, _ = _pilot_episode((3.5, 0.3), head_on, t_max=15.0)
+  assert ep["success"] == 1.0 and ep["failed"] == 0.0
+  assert ep["collisions"] == 0.0

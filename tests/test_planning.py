@@ -191,3 +191,16 @@ def test_the_waypoints_lie_on_free_cells_and_the_horizon_caps_them():
   cells = cell_of(q, grid)
   rows = torch.arange(8)[:, None]
   assert trav[rows, cells[..., 0], cells[..., 1]].float().mean() > 0.95
+
+
+def test_wide_regions_drop_strips_a_step_wide_and_keep_wider_parts():
+  from focusnav.planning import wide_regions
+
+  mask = torch.zeros(1, 30, 30, dtype=torch.bool)
+  mask[0, 5:25, 3:6] = True  # a strip 3 cells wide (a trench crossed in a step)
+  mask[0, 10:20, 15:25] = True  # a 10 x 10 block (a pit)
+  wide = wide_regions(mask, 4.0)
+  assert not wide[0, :, :10].any()  # the strip is gone
+  assert wide[0, 12:18, 17:23].all()  # the pit's inside stays
+  assert not (wide & ~mask).any()  # never more than the mask
+  assert torch.equal(wide_regions(mask, 1.0), mask)  # nothing narrower than a cell

@@ -171,7 +171,9 @@ class PilotPolicy:
     ).expand(base.num_envs, len(self.obstacles))
     self.candidates = candidate_commands(self.cfg, dev)
     self.prev = torch.zeros(base.num_envs, 3, device=dev)
-    steps = int(round(self.cfg.horizon / self.cfg.rollout_dt))
+    steps = int(
+      round(max(self.cfg.horizon, self.cfg.obstacle_horizon) / self.cfg.rollout_dt)
+    )
     self.times = (
       torch.arange(1, steps + 1, device=dev, dtype=torch.float32) * self.cfg.rollout_dt
     )

@@ -10,8 +10,10 @@ a blind locomotion policy tracks it. It sees what no student sees:
 - the moving obstacles' exact future positions (their segments, speeds and phases);
 - the goal command c_t and the robot's pose.
 
-Each control step it scores a fan of constant commands (a dynamic-window search) by
-rolling a unicycle model forward over ``horizon`` seconds:
+Each control step it scores a fan of constant commands (a dynamic-window search:
+forward, backing off, side steps, turns) by rolling a unicycle model forward over
+``horizon`` seconds against the static world and ``obstacle_horizon`` seconds against
+the moving obstacles:
 
 - progress: the best geodesic distance left along the roll-out, a little worse the
   later it comes (the field, so pillars and dead ends are gone round, not into);
@@ -23,7 +25,8 @@ rolling a unicycle model forward over ``horizon`` seconds:
 - smoothness: a small cost on the change from the last command.
 
 Commands that turn hard at speed are refused (the prior topples), and forward speed
-is capped: low while the path is behind (it turns in place), ``approach_speed`` near
+is capped: low while the path is behind (it turns on a tight arc, walking slowly),
+``approach_speed`` near
 the goal, else the top speed (a time-budget rule clipped to [``min_speed``, 1], with
 ``min_speed`` 1 by default: the prior walks slower than most budgets ask). The
 chosen command is then rate-limited (the prior is tracked better without jumps) and
@@ -45,15 +48,18 @@ class PilotCfg:
   on flat-static / flat-dynamic episodes)."""
 
   horizon: float = 1.6
-  """Roll-out length [s]."""
+  """Roll-out length scored against the static world [s]."""
+  obstacle_horizon: float = 3.2
+  """Roll-out length scored against the moving obstacles [s] (at least
+  ``horizon``): long enough to let a crossing obstacle pass, or to go behind it."""
   rollout_dt: float = 0.2
   """Roll-out step [s]."""
-  speeds: tuple[float, ...] = (0.0, 0.15, 0.3, 0.45, 0.6, 0.75, 0.9, 1.0)
-  """Forward speeds tried [m/s]."""
+  speeds: tuple[float, ...] = (-0.3, 0.0, 0.15, 0.3, 0.45, 0.6, 0.75, 0.9, 1.0)
+  """Forward speeds tried [m/s] (a negative one backs off from a head-on obstacle)."""
   yaw_rates: tuple[float, ...] = (-1.0, -0.6, -0.3, -0.1, 0.0, 0.1, 0.3, 0.6, 1.0)
   """Yaw rates tried [rad/s]."""
-  lateral: tuple[float, ...] = (-0.25, 0.0, 0.25)
-  """Lateral speeds tried [m/s] (side steps past an obstacle)."""
+  lateral: tuple[float, ...] = (-0.5, 0.0, 0.5)
+  """Lateral speeds tried [m/s] (side steps out of an obstacle's way)."""
   min_speed: float = 1.0
   """Lowest top speed the time budget sets [m/s]."""
   max_speed: float = 1.0
@@ -63,17 +69,23 @@ class PilotCfg:
   extra_clearance: float = 0.2
   """Static obstacles are kept this much farther than the field's clearance where
   there is room (``planning_field``) [m]."""
-  robot_radius: float = 0.3
-  """The robot's footprint against moving obstacles [m]."""
+  robot_radius: float = 0.35
+  """The robot's footprint against moving obstacles [m] (its arms swing out to
+  about this: a head-on pass at 0.5 m between centres touched a 0.25 m person)."""
   obstacle_margin: float = 0.3
   """Clearance beyond contact below which an obstacle costs [m]."""
-  obstacle_weight: float = 4.0
-  contact_horizon: float = 0.8
+  obstacle_weight: float = 8.0
+  """Cost per metre of intrusion into the margin (squared, summed over time)."""
+  contact_horizon: float = 1.2
   """Roll-out time within which a predicted contact costs 20 [s] (later ones cost
   through the margin only: there is time to react)."""
-  """Cost per metre of intrusion into the margin (squared, summed over time)."""
   turn_in_place: float = 1.0
-  """Heading error to the path beyond which forward speed is capped at 0.15 [rad]."""
+  """Heading error to the path beyond which forward speed is capped at
+  ``turn_speed`` [rad]."""
+  turn_speed: float = 0.3
+  """Forward speed cap while the path is behind [m/s]: the prior turns while it
+  walks slowly (up to 1 - coupling x 0.3 = 0.85 rad/s here), so it turns on a tight
+  arc instead of stopping to turn."""
   heading_weight: float = 1.5
   """Cost per radian of heading error to the path left at the roll-out's end."""
   lateral_weight: float = 1.0
@@ -258,8 +270,8 @@ def plan_command(
     field: [B, M, M] geodesic distance to the goal over the tile [m] (inf: blocked).
     tile_half, cell: The field's half side and cell [m].
     obstacles: [B, O, T, 2] moving obstacles' centres relative to the tile's centre
-      at the roll-out times (``rollout_dt``, 2 ``rollout_dt``, ...; T steps) [m];
-      far away when parked. O may be 0.
+      at the roll-out times (``rollout_dt``, 2 ``rollout_dt``, ...; T steps, up to
+      ``obstacle_horizon``) [m]; far away when parked. O may be 0.
     obstacle_radius: [B, O] their footprint radii [m].
     time_left: [B] time budget left [s].
     prev_cmd: [B, 3] the last issued command.
@@ -273,6 +285,7 @@ def plan_command(
   dev = pos_rel.device
   b = pos_rel.shape[0]
   steps = int(round(cfg.horizon / cfg.rollout_dt))
+  long_steps = max(steps, int(round(cfg.obstacle_horizon / cfg.rollout_dt)))
   cand = candidate_commands(cfg, dev) if candidates is None else candidates
   k = cand.shape[0]
   remaining = field_lookup(field, pos_rel[:, None, :], tile_half, cell)[:, 0]
@@ -286,7 +299,7 @@ def plan_command(
   heading = path_heading(field, pos_rel, goal_rel, tile_half, cell, cfg.lookahead)
   err = wrap(heading - yaw)
   turning = err.abs() > cfg.turn_in_place
-  cap = torch.where(turning, torch.full_like(top, 0.15), top)  # [B]
+  cap = torch.where(turning, top.clamp(max=cfg.turn_speed), top)  # [B]
   # Slow on the approach, so that the last turn onto the goal fits in its radius.
   cap = torch.where(
     to_goal < cfg.approach_radius, cap.clamp(max=cfg.approach_speed), cap
@@ -294,7 +307,8 @@ def plan_command(
 
   cmd = cand.unsqueeze(0).expand(b, k, 3)
   track = torch.tensor(cfg.tracking, device=dev, dtype=cmd.dtype)
-  traj = unicycle_rollout(pos_rel, yaw, cmd * track, cfg.rollout_dt, steps)
+  long_traj = unicycle_rollout(pos_rel, yaw, cmd * track, cfg.rollout_dt, long_steps)
+  traj = long_traj[:, :, :steps]
   # Progress: the best geodesic distance left along the roll-out (passing the goal
   # is not penalised for what comes after), a little worse the later it comes; a
   # roll-out that comes within ``arrive_radius`` of the goal arrives.
@@ -313,12 +327,14 @@ def plan_command(
   bad = bad & ~here_blocked[:, None]
 
   if obstacles.shape[1] > 0:
-    gap = (traj[:, :, None] - obstacles[:, None]).norm(dim=-1)  # [B, K, O, T]
-    gap = gap - obstacle_radius[:, None, :, None] - cfg.robot_radius
+    n_obs = min(long_steps, obstacles.shape[2])
+    gap = (long_traj[:, :, None, :n_obs] - obstacles[:, None, :, :n_obs]).norm(dim=-1)
+    gap = gap - obstacle_radius[:, None, :, None] - cfg.robot_radius  # [B, K, O, T]
     intrude = (cfg.obstacle_margin - gap).clamp(min=0.0)
-    decay = torch.linspace(1.0, 0.2, steps, device=dev)  # the far future may change
+    decay = torch.linspace(1.0, 0.2, n_obs, device=dev)  # the far future may change
     cost = cost + cfg.obstacle_weight * (intrude.square() * decay).sum(dim=(-1, -2))
-    soon = t <= cfg.contact_horizon + 1e-6
+    t_obs = torch.arange(1, n_obs + 1, device=dev, dtype=value.dtype) * cfg.rollout_dt
+    soon = t_obs <= cfg.contact_horizon + 1e-6
     contact = (gap[..., soon] < 0).any(dim=-1).any(dim=-1)
     # A contact that the robot is already in at the first step cannot be avoided by
     # any command: penalise it, do not discard every candidate.

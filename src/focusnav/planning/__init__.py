@@ -8,6 +8,7 @@ from focusnav.planning.waypoints import (
   dilate,
   plan_waypoints,
   resample_polyline,
+  wide_regions,
 )
 
 __all__ = [
@@ -17,4 +18,5 @@ __all__ = [
   "neighbour_costs",
   "plan_waypoints",
   "resample_polyline",
+  "wide_regions",
 ]

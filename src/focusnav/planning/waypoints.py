@@ -53,6 +53,19 @@ def dilate(blocked: torch.Tensor, radius_cells: float) -> torch.Tensor:
   return hits.squeeze(1) > 0.5
 
 
+def wide_regions(mask: torch.Tensor, max_width_cells: float) -> torch.Tensor:
+  """[B, H, W] bool: the cells of ``mask`` [B, H, W] in parts wider than
+  ``max_width_cells``: a morphological opening (erosion, then dilation) with a disc
+  of radius ``max_width_cells / 2``, so that strips up to ``max_width_cells`` wide
+  vanish and wider parts stay (up to the disc's rounding at their corners)."""
+  r = max_width_cells / 2
+  if r < 1:
+    return mask.clone()
+  # The grid's border counts as inside (a strip along the edge is still a strip).
+  eroded = ~dilate(~mask, r)
+  return dilate(eroded, r) & mask
+
+
 def cell_of(xy: torch.Tensor, grid: BevGridCfg) -> torch.Tensor:
   """[..., 2] long (row, col) of the cells containing yaw-frame points [..., 2] (may
   lie outside the grid)."""

@@ -104,6 +104,10 @@ class GoalCommandCfg(CommandTermCfg):
   """Neighbourhood half-width for the gap test [m]."""
   clearance: float = 0.3
   """Non-traversable samples are dilated by this robot footprint radius [m]."""
+  step_over: float = 0.4
+  """Gaps up to this wide are stepped over (protocol v2): they do not block the
+  geodesic path of the traverse rate, the budget and the pilot (I_t still marks
+  them non-traversable: no foot goes in) [m]."""
   obstacle_names: tuple[str, ...] = ()
   """Moving-obstacle entities whose trajectories are resampled with the goal."""
   obstacle_cross_prob: float = 0.5
@@ -469,8 +473,8 @@ class GoalCommand(CommandTerm):
     static surface cache, dilated by the robot's ``clearance``); moving obstacles are
     transient and left out. This is the "planned travel distance" of the traverse rate.
     """
-    from focusnav.planning import dilate, geodesic_distance
-    from focusnav.tasks.nav.mdp.observations import elevation_and_traversability
+    from focusnav.planning import dilate, geodesic_distance, wide_regions
+    from focusnav.tasks.nav.mdp.observations import gap_cells
 
     cfg = self.cfg
     offsets, m = self._tile_cells()
@@ -480,14 +484,14 @@ class GoalCommand(CommandTerm):
     self.tile_center_w[env_ids] = centre
     xy = centre[:, None, None, :] + offsets  # [K, M, M, 2] world
     top, obstacle = self._static_surface(xy)
-    _, traversable = elevation_and_traversability(
-      top,
-      obstacle,
-      torch.zeros(len(env_ids), 1, 1, device=self.device),
-      cfg.gap_depth,
-      max(1, round(cfg.gap_radius / cfg.metric_cell)),
+    gap = gap_cells(
+      top, obstacle, cfg.gap_depth, max(1, round(cfg.gap_radius / cfg.metric_cell))
     )
-    blocked = dilate(traversable < 0.5, cfg.clearance / cfg.metric_cell)
+    # Obstacles, void and the gaps too wide to step over block the path; a narrow
+    # trench is crossed (I_t still marks it).
+    wide_gap = wide_regions(gap, cfg.step_over / cfg.metric_cell)
+    stop = torch.isnan(top) | obstacle | wide_gap
+    blocked = dilate(stop, cfg.clearance / cfg.metric_cell)
     goal = self._tile_cell(env_ids, self.goal_w[env_ids, :2])
     rows = torch.arange(len(env_ids), device=self.device)
     blocked[rows, goal[:, 0], goal[:, 1]] = False

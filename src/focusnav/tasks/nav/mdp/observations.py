@@ -42,14 +42,23 @@ def elevation_and_traversability(
     I_t [B, H, W]: 1.0 traversable, 0.0 non-traversable (obstacle, gap or void).
   """
   void = torch.isnan(top_z)
-  ground = torch.where(void | obstacle, torch.full_like(top_z, -1e3), top_z)
-  local_max = window_max(ground, gap_radius_cells)
-  gap = ~void & ~obstacle & ((local_max - ground) > gap_depth)
+  gap = gap_cells(top_z, obstacle, gap_depth, gap_radius_cells)
   traversable = ~(void | obstacle | gap)
   elevation = torch.where(
     void, torch.full_like(top_z, elevation_clip[0]), top_z - base_z
   )
   return elevation.clamp(*elevation_clip), traversable.float()
+
+
+def gap_cells(
+  top_z: torch.Tensor, obstacle: torch.Tensor, gap_depth: float, radius_cells: int
+) -> torch.Tensor:
+  """[B, H, W] bool: ground at least ``gap_depth`` lower than the highest ground
+  within ``radius_cells`` (obstacle tops are not ground; void is not a gap)."""
+  void = torch.isnan(top_z)
+  ground = torch.where(void | obstacle, torch.full_like(top_z, -1e3), top_z)
+  local_max = window_max(ground, radius_cells)
+  return ~void & ~obstacle & ((local_max - ground) > gap_depth)
 
 
 def window_max(x: torch.Tensor, radius: int) -> torch.Tensor:
