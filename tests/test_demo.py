@@ -34,7 +34,9 @@ def test_the_newest_student_plays_one_episode_with_its_track_and_video(tmp_path)
     policy.policy.head[-1].bias.fill_(4.0)
   for it in (5, 40):
     save_student(policy, folder / f"model_{it}.pt", teacher_kind="pilot")
-  cfg = DemoConfig(student_dir=str(folder), student_scenario="flat-static")
+  cfg = DemoConfig(
+    student_dir=str(folder), student_scenario="flat-static", video_size=(120, 160)
+  )
   out = _student_stage(cfg, tmp_path / "run", "mujoco-c", "cpu")
   assert out["checkpoint"].endswith("model_40.pt") and out["teacher"] == "pilot"
   assert "from the pilot" in out["note"] and "flat-static" in out["note"]
@@ -61,6 +63,9 @@ def test_a_video_that_needs_a_success_waits_for_one(tmp_path):
   above writes one that does not need a success)."""
   path = tmp_path / "a.mp4"
   assert (
-    policy_video("scripted:fall@3", "flat-static", path, 2, "mujoco-c", "cpu") is None
+    policy_video(
+      "scripted:fall@3", "flat-static", path, 2, "mujoco-c", "cpu", size=(120, 160)
+    )
+    is None
   )
   assert not path.exists()

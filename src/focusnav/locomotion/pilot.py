@@ -54,11 +54,11 @@ class PilotCfg:
   ``horizon``): long enough to let a crossing obstacle pass, or to go behind it."""
   rollout_dt: float = 0.2
   """Roll-out step [s]."""
-  speeds: tuple[float, ...] = (-0.3, 0.0, 0.15, 0.3, 0.45, 0.6, 0.75, 0.9, 1.0)
-  """Forward speeds tried [m/s] (a negative one backs off from a head-on obstacle)."""
+  speeds: tuple[float, ...] = (0.0, 0.15, 0.3, 0.45, 0.6, 0.75, 0.9, 1.0)
+  """Forward speeds tried [m/s] (0: stop and let an obstacle pass)."""
   yaw_rates: tuple[float, ...] = (-1.0, -0.6, -0.3, -0.1, 0.0, 0.1, 0.3, 0.6, 1.0)
   """Yaw rates tried [rad/s]."""
-  lateral: tuple[float, ...] = (-0.5, 0.0, 0.5)
+  lateral: tuple[float, ...] = (-0.25, 0.0, 0.25)
   """Lateral speeds tried [m/s] (side steps out of an obstacle's way)."""
   min_speed: float = 1.0
   """Lowest top speed the time budget sets [m/s]."""
@@ -70,13 +70,12 @@ class PilotCfg:
   """Static obstacles are kept this much farther than the field's clearance where
   there is room (``planning_field``) [m]."""
   robot_radius: float = 0.35
-  """The robot's footprint against moving obstacles [m] (its arms swing out to
-  about this: a head-on pass at 0.5 m between centres touched a 0.25 m person)."""
+  """The robot's footprint against moving obstacles [m]."""
   obstacle_margin: float = 0.3
   """Clearance beyond contact below which an obstacle costs [m]."""
-  obstacle_weight: float = 8.0
+  obstacle_weight: float = 4.0
   """Cost per metre of intrusion into the margin (squared, summed over time)."""
-  contact_horizon: float = 1.2
+  contact_horizon: float = 0.8
   """Roll-out time within which a predicted contact costs 20 [s] (later ones cost
   through the margin only: there is time to react)."""
   turn_in_place: float = 1.0

@@ -55,8 +55,17 @@ class DemoConfig:
   """Where the pilot (which walks) is evaluated; () skips it."""
   pilot_episodes: int = 8
   """Pilot episodes per scenario."""
-  video_tries: int = 4
-  """Episodes tried for the MP4 of a successful pilot episode (0: no video)."""
+  video_tries: int = 8
+  """Episodes tried for the MP4 of a successful pilot episode that passes a moving
+  obstacle (0: no video)."""
+  video_scenario: str = "flat-dynamic"
+  """Where the pilot's MP4 is taken (a scenario with moving obstacles)."""
+  video_size: tuple[int, int] = (480, 640)
+  """(height, width) of the MP4s [px]."""
+  pass_distance: float = 1.5
+  """The pilot's MP4 shows an episode in which a moving obstacle came within this
+  distance of the robot's base [m] (the first such success; any success when the
+  scenario has no moving obstacles)."""
   student_dir: str = "results/students_cpu/focusnav/seed0"
   """Folder of the committed FocusNav student (its newest ``model_<it>.pt`` is
   played); skipped when there is none."""
@@ -176,8 +185,9 @@ def _pilot_stage(cfg: DemoConfig, out: Path, backend: str, device: str) -> dict:
   video = None
   if cfg.video_tries > 0:
     video = policy_video(
-      "pilot", cfg.pilot_scenarios[0], folder / "pilot_success.mp4",
-      cfg.video_tries, backend, device,
+      "pilot", cfg.video_scenario, folder / "pilot_success.mp4",
+      cfg.video_tries, backend, device, size=tuple(cfg.video_size),
+      pass_distance=cfg.pass_distance,
     )  # fmt: skip
   return {
     "summary": summary,
@@ -227,7 +237,7 @@ def _student_stage(cfg: DemoConfig, out: Path, backend: str, device: str):
   if cfg.video_tries > 0:
     video = policy_video(
       str(checkpoint), cfg.student_scenario, out / "student" / "student.mp4", 1,
-      backend, device, need_success=False,
+      backend, device, need_success=False, size=tuple(cfg.video_size),
     )  # fmt: skip
   if video is not None:
     note += f" {video.path.name} shows this episode."
@@ -260,19 +270,24 @@ def policy_video(
   device: str,
   need_success: bool = True,
   seed: int = 0,
+  size: tuple[int, int] = (480, 640),
+  pass_distance: float | None = None,
 ) -> EpisodeVideo | None:
-  """An MP4 of the first of episodes 0 .. ``tries - 1`` of evaluation seed ``seed``
-  of the policy ``spec`` (an ``evaluate --policy`` path) on ``scenario`` that
-  succeeds, or of episode 0 when ``need_success`` is False (one env, offscreen);
-  None when none qualifies. These are the evaluation's own seeded episodes
-  (``focusnav.evaluation.episodes``) in a world of 2 rows: the demo's MP4 shows an
-  episode its report counts."""
+  """An MP4 (``size`` = (height, width), a camera following the robot) of the first
+  of episodes 0 .. ``tries - 1`` of evaluation seed ``seed`` of the policy ``spec``
+  (an ``evaluate --policy`` path) on ``scenario`` that succeeds, with a moving
+  obstacle passing within ``pass_distance`` of the robot's base if given (and the
+  scenario has any), or of episode 0 when ``need_success`` is False (one env,
+  offscreen); None when none qualifies. These are the evaluation's own seeded
+  episodes (``focusnav.evaluation.episodes``) in a world of 2 rows: the demo's MP4
+  shows an episode its report counts."""
   import torch
 
   from focusnav.evaluation.episodes import EpisodePlan
   from focusnav.evaluation.harness import num_tiles, run_episodes
   from focusnav.evaluation.policies import load_policy
   from focusnav.evaluation.video import OffscreenVideo
+  from focusnav.locomotion.env_pilot import PARKED_BELOW
   from focusnav.tasks.nav.env_cfgs import GOAL
   from focusnav.workflows.common import build_env
   from focusnav.workflows.evaluate import EvaluateConfig, scenario_cfg
@@ -286,14 +301,21 @@ def policy_video(
     base = env.unwrapped
     view = EnvZeroView(base)
     goal = base.command_manager.get_term(GOAL)
+    movers = [base.scene[n] for n in goal.cfg.obstacle_names]
+    robot = base.scene["robot"]
     for i in range(tries if need_success else 1):
-      frames = OffscreenVideo(view.model, (240, 320), view.base_body)
+      frames = OffscreenVideo(view.model, tuple(size), view.base_body)
       records: list[dict] = []
+      closest = [float("inf")]
 
-      def add_frame(env, policy, dones: torch.Tensor, frames=frames) -> None:
+      def add_frame(env, policy, dones: torch.Tensor, frames=frames, closest=closest):
         if not bool(dones[0]):
           view.sync()
           frames.add(view.data, goal.goal_w[0].cpu().numpy())
+          here = robot.data.root_link_pos_w[0, :2]
+          for o in movers:  # parked ones are far below and far away
+            if float(o.ground_z[0]) > PARKED_BELOW:
+              closest[0] = min(closest[0], float((o.pos_w[0, :2] - here).norm()))
 
       plan = EpisodePlan(
         seed=seed,
@@ -305,14 +327,16 @@ def policy_video(
       try:
         run_episodes(env, policy, plan, records.append, on_step=add_frame)
         (record,) = records
-        if record["success"] or not need_success:
+        passed = pass_distance is None or closest[0] <= pass_distance
+        passed = passed or not any(float(o.ground_z[0]) > PARKED_BELOW for o in movers)
+        if (record["success"] and passed) or not need_success:
           out = frames.write(path, 1.0 / (frames.every * base.step_dt))
           outcome = "a success" if record["success"] else "not a success"
           print(f"[demo] wrote {out} (episode {i} of seed {seed}: {outcome})")
           return EpisodeVideo(out, record)
       finally:
         frames.close()
-    print(f"[demo] no episode of {tries} succeeded: no video")
+    print(f"[demo] no episode of {tries} qualified: no video")
     return None
   finally:
     env.close()
