@@ -347,58 +347,83 @@ def test_student_states_reset_with_dones_on_another_device():
   assert gru.state.device.type == "meta"
 
 
-def _pilot_episode(goal, obstacle=None, t_max=None, steps=900):
-  """The pilot on the known scene without the step (1 env, C backend), the robot at
-  the spawn facing +x, the goal at spawn + ``goal`` [m]; ``obstacle`` = (a, b, speed,
-  phase): obstacle_0's segment relative to the spawn (else parked); ``t_max`` [s]
-  (None: protocol v2's budget). Returns (the episode's record, the issued commands
-  [N, 3])."""
+PILOT_SCENES = {
+  # A goal behind the robot.
+  "behind": dict(goal=(-2.5, 0.0), obstacle=None, t_max=None),
+  # A person crossing 1.5 m ahead, right to left at 0.8 m/s, reaching the robot's
+  # line when the robot would.
+  "crossing": dict(goal=(3.0, 0.5), obstacle=((1.5, -2.5), (1.5, 3.5), 0.8, 0.22),
+                   t_max=15.0),
+  # A person walking at the robot down its line to the goal at 0.6 m/s.
+  "head_on": dict(goal=(3.5, 0.3), obstacle=((4.5, 0.3), (-2.5, 0.3), 0.6, 0.0),
+                  t_max=15.0),
+}  # fmt: skip
+"""Scripted scenes of the pilot on the known scene without the step, spawn-relative
+[m]: the goal, obstacle_0's segment (a, b, speed, phase; None: parked) and T_max [s]
+(None: protocol v2's budget)."""
+
+
+@pytest.fixture(scope="module")
+def pilot_scenes():
+  """Each of ``PILOT_SCENES`` in an env of its own (one world, C backend), the robot
+  at the spawn facing +x, driven by the pilot until every env's episode ended:
+  {scene: (its record, the issued commands [N, 3])}."""
   from conftest import known_scene_cfg
 
   from focusnav.locomotion.env_pilot import PilotPolicy
   from focusnav.tasks.nav.env_cfgs import GOAL
   from focusnav.workflows.common import build_env
 
-  cfg = known_scene_cfg(num_envs=1, num_obstacles=1, step=False)
+  names = list(PILOT_SCENES)
+  n = len(names)
+  cfg = known_scene_cfg(num_envs=n, num_obstacles=1, step=False)
   cfg.sim.backend = "mujoco-c"
   env = build_env(cfg, "cpu")
   try:
     base = env.unwrapped
     term = base.command_manager.get_term(GOAL)
-    ids = torch.arange(1)
     origin = base.scene.env_origins[:, :2]
     mover = base.scene["obstacle_0"]
-    if obstacle is None:
-      mover.park(ids)
-    else:
-      a, b, speed, phase = obstacle
-      mover.set_trajectory(
-        ids, origin + torch.tensor(a), origin + torch.tensor(b),
-        torch.tensor([speed]), torch.zeros(1), torch.tensor([phase]),
-      )  # fmt: skip
     term.start_yaw[:] = 0.0
-    term.set_goal(ids, origin + torch.tensor(goal))
-    if t_max is not None:
-      term.t_max[:] = t_max
-      term.time_left[:] = t_max
-    n_log = len(term.episode_log)
+    for e, name in enumerate(names):
+      scene = PILOT_SCENES[name]
+      one = torch.tensor([e])
+      if scene["obstacle"] is None:
+        mover.park(one)
+      else:
+        a, b, speed, phase = scene["obstacle"]
+        mover.set_trajectory(
+          one, origin[one] + torch.tensor(a), origin[one] + torch.tensor(b),
+          torch.tensor([speed]), torch.zeros(1), torch.tensor([phase]),
+        )  # fmt: skip
+      term.set_goal(one, origin[one] + torch.tensor(scene["goal"]))
+      if scene["t_max"] is not None:
+        term.t_max[e] = scene["t_max"]
+        term.time_left[e] = scene["t_max"]
+    term.episode_log.clear()
     policy = PilotPolicy()
     policy.bind(env)
     obs = env.get_observations()
-    commands = []
-    for _ in range(steps):
+    commands, first = [], {}
+    for _ in range(900):
       obs, _, dones, _ = env.step(policy.act(obs))
-      commands.append(policy.last_command[0].clone())
-      if dones.any():
+      commands.append(policy.last_command.clone())
+      for record in term.episode_log:
+        first.setdefault(record["env"], (record, len(commands)))
+      term.episode_log.clear()
+      if len(first) == n:
         break
-    return term.episode_log[n_log:][0], torch.stack(commands)
+    issued = torch.stack(commands)  # [N, B, 3]
+    return {
+      name: (first[e][0], issued[: first[e][1], e]) for e, name in enumerate(names)
+    }
   finally:
     env.close()
 
 
 @pytest.mark.slow
-def test_the_pilot_turns_while_it_walks_to_a_goal_behind():
-  ep, cmd = _pilot_episode((-2.5, 0.0))
+def test_the_pilot_turns_while_it_walks_to_a_goal_behind(pilot_scenes):
+  ep, cmd = pilot_scenes["behind"]
   assert ep["success"] == 1.0 and ep["collisions"] == 0.0
   # Within v2's budget (2.5 m / v + pi s + 1 s), and it walked while turning.
   assert ep["duration_s"] <= ep["t_max_s"]
@@ -407,19 +432,14 @@ def test_the_pilot_turns_while_it_walks_to_a_goal_behind():
 
 
 @pytest.mark.slow
-def test_the_pilot_waits_for_a_crossing_obstacle_then_passes():
-  # A person crossing 1.5 m ahead, right to left at 0.8 m/s, reaching the robot's
-  # line when the robot would.
-  crossing = ((1.5, -2.5), (1.5, 3.5), 0.8, 0.22)
-  ep, cmd = _pilot_episode((3.0, 0.5), crossing, t_max=15.0)
+def test_the_pilot_waits_for_a_crossing_obstacle_then_passes(pilot_scenes):
+  ep, _ = pilot_scenes["crossing"]
   assert ep["success"] == 1.0 and ep["failed"] == 0.0
   assert ep["collisions"] == 0.0
 
 
 @pytest.mark.slow
-def test_the_pilot_side_steps_a_head_on_obstacle():
-  # A person walking at the robot down its line to the goal at 0.6 m/s.
-  head_on = ((4.5, 0.3), (-2.5, 0.3), 0.6, 0.0)
-  ep, _ = _pilot_episode((3.5, 0.3), head_on, t_max=15.0)
+def test_the_pilot_side_steps_a_head_on_obstacle(pilot_scenes):
+  ep, _ = pilot_scenes["head_on"]
   assert ep["success"] == 1.0 and ep["failed"] == 0.0
   assert ep["collisions"] == 0.0

@@ -95,9 +95,11 @@ def place(env, cfg: PlacementCfg, gen: torch.Generator) -> None:
   dist = uniform(b, lo=cfg.goal_distance[0], hi=cfg.goal_distance[1])
   dist = torch.minimum(dist, command._distance_to_tile_edge(xy, direction, centre))
   env.sim.forward()
-  command.set_goal(ids, xy + dist[:, None] * direction)
-  speed = uniform(b, lo=command.cfg.speed_range[0], hi=command.cfg.speed_range[1])
-  command.t_max[:] = command.distance0 / speed + command.cfg.time_slack
+  command.start_yaw[:] = yaw
+  command.budget_speed[:] = uniform(
+    b, lo=command.cfg.speed_range[0], hi=command.cfg.speed_range[1]
+  )
+  command.set_goal(ids, xy + dist[:, None] * direction)  # T_max of protocol v2
   command.time_left[:] = command.t_max * uniform(b, lo=0.5, hi=1.0)
   command.compute(0.0, ids)  # c_t with this time left
 
