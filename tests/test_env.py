@@ -575,3 +575,36 @@ def test_a_goal_projected_onto_its_start_is_drawn_again(known_env, monkeypatch):
   assert calls[1] == env.num_envs  # every env's first goal fell on its start
   away = (term.goal_w[:, :2] - term.start_w[:, :2]).norm(dim=-1)
   assert bool((away >= term.cfg.min_goal_distance).all()), away
+
+
+def test_every_goal_has_a_path_in_the_pillar_forests():
+  """Protocol v2: a goal the static world gives no path to (walled in by the dilated
+  pillars) is drawn again, so every episode is one a policy can finish."""
+  from focusnav.tasks.nav.env_cfgs import scenario_env_cfg
+  from focusnav.workflows.common import build_env
+
+  cfg = scenario_env_cfg("flat-static", num_envs=32, num_rows=5)
+  cfg.sim.backend = "mujoco-c"
+  env = build_env(cfg, "cpu")
+  try:
+    from focusnav.evaluation.harness import _place_on_tile, num_tiles
+    from focusnav.planning.geodesic import distance_from_field
+
+    base = env.unwrapped
+    term = base.command_manager.get_term(GOAL)
+    ids = torch.arange(32)
+    tiles = num_tiles(env)
+    for r in range(8):  # every tile, several goals each
+      for e in range(32):
+        _place_on_tile(base, e, (r * 32 + e) % tiles)
+      env.reset()
+      centre = term.tile_center_w
+      geo = distance_from_field(
+        term.geodesic_field(ids), term.start_w[:, :2] - centre,
+        term.goal_w[:, :2] - centre, term.cfg.tile_half, term.cfg.metric_cell,
+        term.cfg.clearance, fallback=False,
+      )  # fmt: skip
+      assert torch.isfinite(geo).all(), geo
+      assert torch.allclose(term.geodesic0, geo)
+  finally:
+    env.close()

@@ -112,13 +112,15 @@ def distance_from_field(
   tile_half: float,
   cell_size: float,
   clearance: float,
+  fallback: bool = True,
 ) -> torch.Tensor:
   """Geodesic distance to the goal from points off the grid's cell centres (the
   traverse rate's remaining distance).
 
   The smallest (distance of a nearby cell + straight line to its centre) over the
   cells within ``clearance`` (+ one cell) of the point, which itself may be blocked;
-  the straight-line distance to the goal where no nearby cell reaches it.
+  where no nearby cell reaches the goal, the straight-line distance (``fallback``)
+  or inf.
 
   Args:
     field: [K, M, M] distance of every cell to the goal (``geodesic_distance``) over a
@@ -145,5 +147,7 @@ def distance_from_field(
   )
   near = field[rows, ii, jj] + (centres - xy[:, None, :]).norm(dim=-1)
   total = near.min(dim=-1).values
+  if not fallback:
+    return total
   straight = (goal_xy - xy).norm(dim=-1)
   return torch.where(torch.isfinite(total), total, straight)

@@ -248,12 +248,47 @@ class GoalCommand(CommandTerm):
     yaw_q = yaw_quat(pose[:, 3:7])
     yaw = 2.0 * torch.atan2(yaw_q[:, 3], yaw_q[:, 0])
     center = self._env.scene.env_origins[env_ids, :2]
+    self.start_w[env_ids] = start
+    self.start_yaw[env_ids] = yaw
+    self.last_xy[env_ids] = start[:, :2]
+    self._place_goals(env_ids, *self._draw_goals(env_ids, start, yaw, center))
+    self._plan_tile(env_ids)
+    # A goal the static world gives no path to (walled in by dilated pillars, a
+    # trench too wide to step over) cannot be reached by any policy: draw again, up
+    # to ``goal_redraws`` times (the last draw stands).
+    for _ in range(cfg.goal_redraws):
+      path = self._geodesic_to_goal(env_ids, start[:, :2], fallback=False)
+      cut = ~torch.isfinite(path)
+      if not bool(cut.any()):
+        break
+      sel = cut.nonzero().squeeze(-1)
+      ids = env_ids[sel]
+      self._place_goals(ids, *self._draw_goals(ids, start[sel], yaw[sel], center[sel]))
+      self._plan_tile(ids)
+    self.budget_speed[env_ids] = torch.empty(k, device=self.device).uniform_(
+      *cfg.speed_range
+    )
+    self._set_budget(env_ids, keep_elapsed=False)  # reads geodesic0
+    self._resample_obstacles(env_ids, start, self.goal_w[env_ids, :2], center)
+
+  def _draw_goals(
+    self,
+    env_ids: torch.Tensor,
+    start: torch.Tensor,
+    yaw: torch.Tensor,
+    center: torch.Tensor,
+  ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Goals for envs ``env_ids`` [K] from their start [K, 3], yaw [K] and tile
+    centre [K, 2]: (xy [K, 2], ground z [K], projected [K]) inside the tile, off
+    non-traversable ground, at least ``min_goal_distance`` from the start (redrawn
+    up to ``goal_redraws`` times; the last draw stands)."""
+    cfg = self.cfg
+    k = len(env_ids)
     goal_xy = torch.zeros(k, 2, device=self.device)
     goal_z = torch.zeros(k, device=self.device)
     projected = torch.zeros(k, dtype=torch.bool, device=self.device)
     todo = torch.arange(k, device=self.device)
-    # A goal that projects (nearly) onto its start would succeed at once: draw again
-    # (up to ``goal_redraws`` times; the last draw stands).
+    # A goal that projects (nearly) onto its start would succeed at once.
     min_dist = min(cfg.min_goal_distance, cfg.distance_range[0])
     for attempt in range(cfg.goal_redraws + 1):
       n = len(todo)
@@ -271,22 +306,23 @@ class GoalCommand(CommandTerm):
       todo = todo[short]
       if len(todo) == 0 or attempt == cfg.goal_redraws:
         break
+    return goal_xy, goal_z, projected
 
-    self.start_w[env_ids] = start
-    self.start_yaw[env_ids] = yaw
+  def _place_goals(
+    self,
+    env_ids: torch.Tensor,
+    goal_xy: torch.Tensor,
+    goal_z: torch.Tensor,
+    projected: torch.Tensor,
+  ) -> None:
+    """Set the goals of envs ``env_ids`` and the distances that follow from them
+    (``start_w`` set)."""
     self.goal_w[env_ids, :2] = goal_xy
     self.goal_w[env_ids, 2] = goal_z
     self.projected[env_ids] = projected
-    d0 = (goal_xy - start[:, :2]).norm(dim=-1).clamp(min=1e-3)
-    self.budget_speed[env_ids] = torch.empty(k, device=self.device).uniform_(
-      *cfg.speed_range
-    )
+    d0 = (goal_xy - self.start_w[env_ids, :2]).norm(dim=-1).clamp(min=1e-3)
     self.distance0[env_ids] = d0
     self.last_distance[env_ids] = d0
-    self.last_xy[env_ids] = start[:, :2]
-    self._plan_tile(env_ids)  # geodesic0, which the budget reads
-    self._set_budget(env_ids, keep_elapsed=False)
-    self._resample_obstacles(env_ids, start, goal_xy, center)
 
   def _set_budget(self, env_ids: torch.Tensor, keep_elapsed: bool) -> None:
     """T_max of envs ``env_ids`` from their start, goal, geodesic0 and v (protocol
@@ -514,12 +550,13 @@ class GoalCommand(CommandTerm):
     return (rel / self.cfg.metric_cell).floor().long().clamp(0, m - 1)
 
   def _geodesic_to_goal(
-    self, env_ids: torch.Tensor, xy_w: torch.Tensor
+    self, env_ids: torch.Tensor, xy_w: torch.Tensor, fallback: bool = True
   ) -> torch.Tensor:
     """[K] geodesic distance from world points [K, 2] to their env's goal [m]: the
     smallest (distance of a nearby cell + straight line to its centre) over the cells
-    within the robot's clearance of the point (which itself may be blocked); the
-    straight-line distance where no cell nearby reaches the goal."""
+    within the robot's clearance of the point (which itself may be blocked); where
+    no cell nearby reaches the goal, the straight-line distance (``fallback``) or
+    inf."""
     from focusnav.planning.geodesic import distance_from_field
 
     assert self._field is not None
@@ -531,6 +568,7 @@ class GoalCommand(CommandTerm):
       self.cfg.tile_half,
       self.cfg.metric_cell,
       self.cfg.clearance,
+      fallback,
     )
 
   def crowd_size(self, env_ids: torch.Tensor) -> torch.Tensor:
