@@ -158,6 +158,9 @@ class GoalCommand(CommandTerm):
     """[B] the episode's v of the time budget [m/s]."""
     self.start_yaw = torch.zeros(n, device=dev)
     """[B] the robot's yaw at episode start, world frame [rad]."""
+    self._started = torch.zeros(n, dtype=torch.bool, device=dev)
+    """[B] whether the env's episode was ever sampled (an env stepped before its
+    first reset runs no episode)."""
     self.projected = torch.zeros(n, dtype=torch.bool, device=dev)
     """[B] whether the reachability layer moved this episode's goal."""
     self._command = torch.zeros(n, 4, device=dev)
@@ -251,6 +254,7 @@ class GoalCommand(CommandTerm):
     self.start_w[env_ids] = start
     self.start_yaw[env_ids] = yaw
     self.last_xy[env_ids] = start[:, :2]
+    self._started[env_ids] = True
     self._place_goals(env_ids, *self._draw_goals(env_ids, start, yaw, center))
     self._plan_tile(env_ids)
     # A goal the static world gives no path to (walled in by dilated pillars, a
@@ -685,7 +689,8 @@ class GoalCommand(CommandTerm):
     assert isinstance(env_ids, torch.Tensor)
     # Every env that stepped ran an episode, one that ended on its first step too
     # (a spawn blow-up, an illegal contact): it is recorded, as a failure.
-    ran = env_ids[self._env.episode_length_buf[env_ids] > 0]
+    stepped = self._env.episode_length_buf[env_ids] > 0
+    ran = env_ids[stepped & self._started[env_ids]]
     if len(ran) > 0:
       self._finish_episodes(ran)
     self.reached[env_ids] = False
