@@ -496,3 +496,39 @@ def test_patch_centres_follow_a_one_hot_voxel_through_the_encoders_strides():
   del old["patch_centres"]
   legacy = patch_centres(cfg_from_dict(old))
   torch.testing.assert_close(legacy - got, torch.full_like(got, 0.5 * r))
+
+
+@pytest.mark.parametrize("kind", ["fastsac", "ppo"])
+def test_the_prior_network_in_torch_equals_its_onnx(kind):
+  """The prior's MLP rebuilt from its ONNX weights gives onnxruntime's output (1e-5)
+  on observations spread like a walking robot's, and it can be trained."""
+  import onnxruntime as ort
+
+  from focusnav.locomotion.prior import load_prior_network, locate_prior
+
+  net = load_prior_network(kind)
+  gen = torch.Generator().manual_seed(0)
+  obs = torch.randn(64, 100, generator=gen) * 0.5
+  session = ort.InferenceSession(
+    str(locate_prior(kind)), providers=["CPUExecutionProvider"]
+  )
+  name = session.get_inputs()[0].name
+  want = np.concatenate([session.run(None, {name: o[None].numpy()})[0] for o in obs])
+  with torch.no_grad():
+    got = net(obs).numpy()
+  # Joint targets (default + 0.25 x output) within 1e-5 rad; the output itself
+  # within float32's precision of its magnitude (up to about 13 for fastsac).
+  np.testing.assert_allclose(0.25 * got, 0.25 * want, atol=1e-5, rtol=0)
+  np.testing.assert_allclose(got, want, atol=1e-5, rtol=1e-5)
+  assert all(p.requires_grad for p in net.parameters())
+  assert sum(p.numel() for p in net.parameters()) > 180_000
+
+
+def test_a_graph_of_another_kind_is_refused():
+  from focusnav.locomotion.prior import locate_prior
+  from focusnav.models.prior_net import PriorGraphError, PriorNetwork
+
+  with pytest.raises(PriorGraphError, match="not the ppo prior"):
+    PriorNetwork.from_onnx(locate_prior("fastsac"), "ppo")
+  with pytest.raises(ValueError, match="unknown prior kind"):
+    PriorNetwork("sac")

@@ -377,3 +377,12 @@ class LocoPrior:
     raw = torch.as_tensor(out, device=self.device).clamp(-ACTION_CLIP, ACTION_CLIP)
     self.last_output = raw
     return self.default_pose + ACTION_SCALE * raw
+
+
+def load_prior_network(name: str = DEFAULT_PRIOR):
+  """The installed prior ``name`` as a torch ``focusnav.models.prior_net.
+  PriorNetwork`` (located and SHA-256 checked by ``locate_prior``), to start an
+  action head from and fine-tune."""
+  from focusnav.models.prior_net import PriorNetwork
+
+  return PriorNetwork.from_onnx(locate_prior(name), name)
