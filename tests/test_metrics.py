@@ -223,7 +223,7 @@ def test_the_time_budget_of_protocol_v2_on_hand_made_episodes(known_env):
 def test_the_time_out_ends_on_the_state_at_t_max_and_eq2_pays_its_window_once(
   known_env,
 ):
-  """An episode of T_max = 100 steps lasts 100 steps; its last state (the one at
+  """An episode of T_max = 50 steps lasts 50 steps; its last state (the one at
   T_max) is rewarded and observed; eq. 2 pays T_r / dt steps, not one more."""
   env = known_env
   dt = env.step_dt
@@ -231,32 +231,32 @@ def test_the_time_out_ends_on_the_state_at_t_max_and_eq2_pays_its_window_once(
   ids = torch.arange(env.num_envs)
   params = env.reward_manager.get_term_cfg("task").params
   saved = dict(params)
-  params.update(window_fraction=0.0, min_window=0.49)  # T_r = 0.49 s
+  params.update(window_fraction=0.0, min_window=0.29)  # T_r = 0.29 s
   try:
     env.reset()
     env.scene["obstacle_0"].park(ids)
     origin = env.scene.env_origins[:, :2]
     term.start_w[:, :2] = origin
     term.set_goal(ids, origin + torch.tensor([1.0, 0.0]))
-    term.t_max[:] = 100 * dt
-    term.time_left[:] = 100 * dt
+    term.t_max[:] = 50 * dt
+    term.time_left[:] = 50 * dt
     n_log = len(term.episode_log)
-    # Held 1 m short of the goal, and at the goal on the 100th (last) step only.
-    steps, rates = _hold_until_done(env, lambda k: (1.0, 0.0) if k == 100 else (0, 0))
+    # Held 1 m short of the goal, and at the goal on the 50th (last) step only.
+    steps, rates = _hold_until_done(env, lambda k: (1.0, 0.0) if k == 50 else (0, 0))
     ep = term.episode_log[n_log:][0]
   finally:
     params.clear()
     params.update(saved)
-  assert steps == 100
-  assert ep["duration_s"] == pytest.approx(100 * dt, rel=1e-5)
+  assert steps == 50
+  assert ep["duration_s"] == pytest.approx(50 * dt, rel=1e-5)
   assert ep["success"] == 1.0  # the arrival at T_max counts, and it is the last state
   weight = env.reward_manager.get_term_cfg("task").weight
   window = [r for r in rates if r > 0]
-  # t > T_max - T_r: states 76..100 (1.52 s .. 2.00 s), 25 steps of it.
-  assert len(window) == 25
+  # t > T_max - T_r: states 36..50 (0.72 s .. 1.00 s), 15 steps of it.
+  assert len(window) == 15
   integral = sum(rates[:-1]) / weight * dt
-  assert integral == pytest.approx(24 * dt * 0.5 / 0.49, rel=1e-3)  # 1 / (1 + 1 m^2)
-  assert rates[-1] / weight == pytest.approx(1.0 / 0.49, rel=1e-3)  # at the goal
+  assert integral == pytest.approx(14 * dt * 0.5 / 0.29, rel=1e-3)  # 1 / (1 + 1 m^2)
+  assert rates[-1] / weight == pytest.approx(1.0 / 0.29, rel=1e-3)  # at the goal
 
 
 def test_an_episode_that_ends_on_its_first_step_is_recorded_as_a_failure(known_env):
