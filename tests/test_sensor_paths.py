@@ -57,6 +57,9 @@ def rough_c():
   env = ManagerBasedRlEnv(cfg, device="cpu")
   terrain = env.scene.terrain
   terrain.env_origins[:] = terrain.terrain_origins[1]  # env i on sub-terrain i
+  # One scene whatever ran before in this worker (the reset's poses, goals and
+  # obstacle tracks draw from torch's global generator).
+  torch.manual_seed(0)
   env.reset()
   yield env
   env.close()
