@@ -158,6 +158,9 @@ class GoalCommand(CommandTerm):
     """[B] the episode's v of the time budget [m/s]."""
     self.start_yaw = torch.zeros(n, device=dev)
     """[B] the robot's yaw at episode start, world frame [rad]."""
+    self.has_path = torch.ones(n, dtype=torch.bool, device=dev)
+    """[B] whether the static world gives the episode's goal a path from the start
+    (``_plan_tile``; ``geodesic0`` is the straight line where it does not)."""
     self._started = torch.zeros(n, dtype=torch.bool, device=dev)
     """[B] whether the env's episode was ever sampled (an env stepped before its
     first reset runs no episode)."""
@@ -261,8 +264,7 @@ class GoalCommand(CommandTerm):
     # trench too wide to step over) cannot be reached by any policy: draw again, up
     # to ``goal_redraws`` times (the last draw stands).
     for _ in range(cfg.goal_redraws):
-      path = self._geodesic_to_goal(env_ids, start[:, :2], fallback=False)
-      cut = ~torch.isfinite(path)
+      cut = ~self.has_path[env_ids]
       if not bool(cut.any()):
         break
       sel = cut.nonzero().squeeze(-1)
@@ -536,7 +538,8 @@ class GoalCommand(CommandTerm):
     rows = torch.arange(len(env_ids), device=self.device)
     blocked[rows, goal[:, 0], goal[:, 1]] = False
     self._field[env_ids] = geodesic_distance(blocked, goal, cfg.metric_cell)
-    geo0 = self._geodesic_to_goal(env_ids, self.start_w[env_ids, :2])
+    geo0 = self._geodesic_to_goal(env_ids, self.start_w[env_ids, :2], fallback=False)
+    self.has_path[env_ids] = torch.isfinite(geo0)
     self.geodesic0[env_ids] = torch.where(
       torch.isfinite(geo0), geo0, self.distance0[env_ids]
     ).clamp(min=1e-3)
