@@ -609,6 +609,21 @@ def test_outcomes_by_hand():
   assert (o["success"], o["fall"], o["time_out"]) == (25.0, 25.0, 50.0)
   assert o["time_out_traverse"] == pytest.approx(60.0)
   assert o["required_speed"] is None
+  assert o["walk_speed"] is None and o["time_out_waiting"] is None
+  # With the motion diagnostics: the time-outs' time shares and the walked speed.
+  motion = [
+    {"duration_s": 10.0, "path_m": 5.0, "turning_s": 0.0, "waiting_s": 0.0},
+    {"duration_s": 10.0, "path_m": 1.0, "turning_s": 0.0, "waiting_s": 0.0},
+    {"duration_s": 8.0, "path_m": 2.0, "turning_s": 2.0, "waiting_s": 4.0},
+    {"duration_s": 12.0, "path_m": 3.0, "turning_s": 0.0, "waiting_s": 3.0},
+  ]
+  for r, m in zip(rows, motion, strict=True):
+    r.update(m, stalled_s=1.0)
+  o = outcomes(rows)
+  assert o["walk_speed"] == pytest.approx((0.5 + 0.1 + 0.25 + 0.25) / 4)
+  assert o["time_out_turning"] == pytest.approx(100 * 2 / 20)
+  assert o["time_out_waiting"] == pytest.approx(100 * 7 / 20)
+  assert o["time_out_stalled"] == pytest.approx(100 * 2 / 20)
 
 
 def test_fig11_draws_a_bar_group_per_scene(tmp_path):

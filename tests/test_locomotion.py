@@ -251,32 +251,23 @@ def test_the_planner_lets_a_crossing_obstacle_pass():
 
 
 @pytest.mark.slow
-def test_the_prior_walks_on_a_plane():
-  from mjlab.envs import ManagerBasedRlEnv
-  from mjlab.tasks.velocity.config.g1.env_cfgs import unitree_g1_flat_env_cfg
+def test_the_prior_walks_on_a_plane_and_tracks_its_commands():
+  """``command_response`` (``focusnav bench pilot``): forward at 0.5 m/s and a turn
+  on the spot at 1 rad/s, tracked as the planner's model assumes (``PilotCfg.tracking``
+  within 0.15), with no fall; the yaw-frame speed agrees with the distance covered."""
+  from focusnav.bench.pilot import command_response
+  from focusnav.locomotion.pilot import PilotCfg
 
-  import focusnav.tasks  # noqa: F401  (the physics backend switch)
-  from focusnav.locomotion.env_pilot import PriorDriver, yaw_of
-
-  cfg = unitree_g1_flat_env_cfg(play=True)
-  cfg.scene.num_envs = 4
-  cfg.sim.backend = "mujoco-c"
-  env = ManagerBasedRlEnv(cfg, device="cpu")
-  try:
-    env.reset()
-    driver = PriorDriver(env)
-    robot = env.scene["robot"]
-    start = robot.data.root_link_pos_w[:, :2].clone()
-    yaw = yaw_of(robot.data.root_link_quat_w)
-    heading = torch.stack([yaw.cos(), yaw.sin()], dim=-1)  # each robot's own forward
-    cmd = torch.tensor([[0.5, 0.0, 0.0]]).repeat(4, 1)
-    for _ in range(250):  # 5 s
-      _, _, terminated, _, _ = env.step(driver.actions(cmd))
-      assert not terminated.any()
-    forward = ((robot.data.root_link_pos_w[:, :2] - start) * heading).sum(dim=-1)
-    assert bool((forward > 1.5).all()), forward
-  finally:
-    env.close()
+  rows = command_response(((0.5, 0.0, 0.0), (0.0, 0.0, 1.0)), 2, 2.0, warm=1.0)
+  walk, turn = rows
+  assert walk["falls"] == 0 and turn["falls"] == 0
+  track = PilotCfg().tracking
+  assert abs(walk["ratio"][0] - track[0]) < 0.15, walk
+  assert walk["planar_speed"] == pytest.approx(walk["achieved"][0], rel=0.1)
+  assert abs(walk["achieved"][2]) < 0.15
+  assert abs(turn["ratio"][2] - track[2]) < 0.15, turn
+  assert turn["planar_speed"] < 0.1
+  assert walk["lag_s"] is not None and 0.0 < walk["lag_s"] < 1.0
 
 
 @pytest.mark.slow

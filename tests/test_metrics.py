@@ -19,16 +19,18 @@ def zero_action(env):
   return torch.zeros(env.num_envs, env.action_manager.total_action_dim)
 
 
-def place(env, xy, tilt: float = 0.0):
-  """Every env's robot standing still at spawn height over spawn + ``xy`` [m],
-  tilted about its x axis by ``tilt`` [rad]."""
+def place(env, xy, tilt: float = 0.0, velocity=(0.0,) * 6):
+  """Every env's robot at spawn height over spawn + ``xy`` [m], tilted about its x
+  axis by ``tilt`` [rad], moving at ``velocity`` (linear, angular; world frame)."""
   ids = torch.arange(env.num_envs)
   robot = env.scene["robot"]
   pose = robot.data.default_root_state[ids, :7].clone()
   pose[:, :2] = env.scene.env_origins[:, :2] + torch.tensor(xy)
   pose[:, 3:7] = torch.tensor([math.cos(tilt / 2), math.sin(tilt / 2), 0.0, 0.0])
   robot.write_root_link_pose_to_sim(pose, env_ids=ids)
-  robot.write_root_link_velocity_to_sim(torch.zeros(len(ids), 6), env_ids=ids)
+  robot.write_root_link_velocity_to_sim(
+    torch.tensor([velocity], dtype=torch.float32).repeat(len(ids), 1), env_ids=ids
+  )
 
 
 def episode(env, start, goal, path, tilt=0.0, finish="timeout", on_step=None):
@@ -273,3 +275,55 @@ def test_an_episode_that_ends_on_its_first_step_is_recorded_as_a_failure(known_e
     assert ep["failed"] == 1.0 and ep["success"] == 0.0
     assert ep["duration_s"] == pytest.approx(env.step_dt, rel=1e-5)
     assert ep["traverse_rate"] == pytest.approx(0.0, abs=0.03)
+
+
+def _motion_episode(env, velocity, mover_at=None, steps=20):
+  """Env 0's record of an episode held at the spawn for ``steps`` steps at
+  ``velocity``, with the moving obstacle standing at spawn + ``mover_at`` [m] (None:
+  parked)."""
+  term = env.command_manager.get_term(GOAL)
+  ids = torch.arange(env.num_envs)
+  env.reset()
+  obstacle = env.scene["obstacle_0"]
+  origin = env.scene.env_origins[:, :2]
+  if mover_at is None:
+    obstacle.park(ids)
+  else:
+    at = origin + torch.tensor(mover_at)
+    obstacle.set_trajectory(ids, at, at, torch.zeros(2), torch.zeros(2))
+  term.set_goal(ids, origin + torch.tensor([3.0, 0.0]))
+  n_log = len(term.episode_log)
+  for _ in range(steps):
+    place(env, (0.0, 0.0), velocity=velocity)
+    env.step(zero_action(env))
+  term.time_left[:] = 0.0
+  place(env, (0.0, 0.0), velocity=velocity)
+  env.step(zero_action(env))
+  return term.episode_log[n_log:][0]
+
+
+def test_motion_diagnostics_on_scripted_episodes(known_env):
+  """Standing with nothing near stalls, turning on the spot turns, standing by a
+  mover waits, and a walk is counted as distance, never as standing."""
+  env = known_env
+  dt = env.step_dt
+  radius = env.scene["obstacle_0"].cfg.radius
+  stand = _motion_episode(env, (0.0,) * 6)
+  assert stand["stalled_s"] == pytest.approx(stand["duration_s"], abs=dt)
+  assert stand["turning_s"] == 0.0 and stand["waiting_s"] == 0.0
+  assert stand["path_m"] < 0.02
+  assert stand["end_xy"] == pytest.approx(
+    env.scene.env_origins[0, :2].tolist(), abs=0.02
+  )
+  turn = _motion_episode(env, (0.0, 0.0, 0.0, 0.0, 0.0, 1.0))
+  assert turn["turning_s"] == pytest.approx(turn["duration_s"], abs=2 * dt)
+  assert turn["stalled_s"] <= 2 * dt
+  wait = _motion_episode(env, (0.0,) * 6, mover_at=(0.0, radius + 0.6))
+  assert wait["waiting_s"] == pytest.approx(wait["duration_s"], abs=dt)
+  assert wait["stalled_s"] <= dt
+  far = _motion_episode(env, (0.0,) * 6, mover_at=(0.0, radius + 2.0))
+  assert far["waiting_s"] == 0.0
+  walk = _motion_episode(env, (0.5, 0.0, 0.0, 0.0, 0.0, 0.0))
+  assert walk["stalled_s"] + walk["turning_s"] + walk["waiting_s"] <= 2 * dt
+  # Placed back every step, the robot walks at 0.5 m/s without going anywhere.
+  assert walk["path_m"] == pytest.approx(0.5 * walk["duration_s"], rel=0.15)

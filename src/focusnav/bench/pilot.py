@@ -97,49 +97,124 @@ def _one(cfg: PilotBenchConfig, n: int) -> dict:
     env.close()
 
 
-def prior_top_speed(num_envs: int, seconds: float) -> dict:
-  """Mean and min planar speed [m/s] of the prior at (1, 0, 0) on mjlab's G1 flat
-  plane (randomised feet), after 2 s of acceleration, over the envs that did not
-  fall, and the falls."""
+RESPONSE_COMMANDS: tuple[tuple[float, float, float], ...] = (
+  (1.0, 0.0, 0.0),
+  (0.6, 0.0, 0.0),
+  (0.3, 0.0, 0.0),
+  (0.0, 0.25, 0.0),
+  (0.0, 0.0, 1.0),
+  (0.0, 0.0, 0.6),
+  (0.15, 0.0, 1.0),
+  (0.3, 0.0, 1.0),
+  (0.3, 0.0, 0.85),
+  (0.5, 0.0, 0.6),
+  (0.5, 0.0, 0.75),
+)
+"""The commands of the command-response measurement (v_x, v_y, w_z)."""
+
+
+def command_response(
+  commands: tuple[tuple[float, float, float], ...],
+  envs_per_command: int,
+  seconds: float,
+  warm: float = 2.0,
+) -> list[dict]:
+  """How the prior tracks constant commands on mjlab's G1 flat plane (feet at
+  protocol v2's friction): per command, from standing, the achieved forward and
+  lateral speed (yaw frame) and yaw rate over ``seconds`` after ``warm`` seconds,
+  their ratios to the command, the lag (time until the speed along the command's
+  main axis first reaches 63 % of its steady value) [s], and the falls. Means over
+  the envs that did not fall."""
+  import math
+
   import torch
   from mjlab.envs import ManagerBasedRlEnv
   from mjlab.tasks.velocity.config.g1.env_cfgs import unitree_g1_flat_env_cfg
 
   from focusnav.locomotion.env_pilot import PriorDriver
+  from focusnav.protocol import FOOT_FRICTION_RANGE
+  from focusnav.tasks.nav.mdp.observations import base_yaw
 
+  k = envs_per_command
+  n = k * len(commands)
   cfg = unitree_g1_flat_env_cfg(play=True)
-  cfg.scene.num_envs = num_envs
+  cfg.scene.num_envs = n
+  cfg.sim.backend = "mujoco-c"
+  cfg.events["foot_friction"].params["ranges"] = FOOT_FRICTION_RANGE
   env = ManagerBasedRlEnv(cfg, device="cpu")
   try:
     env.reset()
     driver = PriorDriver(env)
     robot = env.scene["robot"]
-    cmd = torch.tensor([[1.0, 0.0, 0.0]]).repeat(num_envs, 1)
-    falls = 0
-    fell = torch.zeros(num_envs, dtype=torch.bool)
-    warm = int(round(2.0 / env.step_dt))
-    steps = int(round(seconds / env.step_dt))
-    for k in range(warm + steps):
-      if k == warm:
+    cmd = torch.tensor(commands, dtype=torch.float32).repeat_interleave(k, dim=0)
+    fell = torch.zeros(n, dtype=torch.bool)
+    n_warm = int(round(warm / env.step_dt))
+    n_meas = int(round(seconds / env.step_dt))
+    body = []  # per step: [B, 3] (v_x, v_y yaw frame, w_z)
+    yaw_prev = base_yaw(robot.data.root_link_quat_w).clone()
+    yaw_sum = torch.zeros(n)
+    for step in range(n_warm + n_meas):
+      if step == n_warm:
         start = robot.data.root_link_pos_w[:, :2].clone()
-      _, _, terminated, timed_out, _ = env.step(driver.actions(cmd))
-      falls += int(terminated.sum())
+        yaw0 = yaw_sum.clone()
+      _, _, terminated, _, _ = env.step(driver.actions(cmd))
       fell |= terminated.cpu()
-      driver.reset(terminated | timed_out)
-    speed = (robot.data.root_link_pos_w[:, :2] - start).norm(dim=-1).cpu() / seconds
-    up = speed[~fell] if bool((~fell).any()) else speed
-    return {
-      "command": [1.0, 0.0, 0.0],
-      "mean_m_per_s": round(float(up.mean()), 3),
-      "min_m_per_s": round(float(up.min()), 3),
-      "over": "the envs that did not fall",
-      "falls": falls,
-      "envs_that_fell": int(fell.sum()),
-      "envs": num_envs,
-      "seconds": seconds,
-    }
+      d = robot.data
+      yaw = base_yaw(d.root_link_quat_w)
+      yaw_sum += torch.remainder(yaw - yaw_prev + math.pi, 2 * math.pi) - math.pi
+      yaw_prev = yaw.clone()
+      v = d.root_link_lin_vel_w[:, :2]
+      c, s = yaw.cos(), yaw.sin()
+      body.append(
+        torch.stack(
+          [c * v[:, 0] + s * v[:, 1], -s * v[:, 0] + c * v[:, 1], d.root_link_ang_vel_w[:, 2]],
+          dim=-1,
+        ).cpu()
+      )
+    hist = torch.stack(body)  # [T, B, 3]
+    moved = robot.data.root_link_pos_w[:, :2].cpu() - start.cpu()
+    yaw_rate = (yaw_sum - yaw0) / seconds
+    steady = hist[n_warm:].mean(dim=0)  # [B, 3]
+    rows = []
+    for i, command in enumerate(commands):
+      ids = torch.arange(i * k, (i + 1) * k)
+      up = ids[~fell[ids]]
+      axis = max(range(3), key=lambda a: abs(command[a]))
+      row = {"command": list(command), "falls": int(fell[ids].sum()), "envs": k}
+      if len(up):
+        vx, vy = steady[up, 0].mean(), steady[up, 1].mean()
+        wz = yaw_rate[up].mean()
+        target = 0.63 * steady[up, axis].mean()
+        sign = 1.0 if command[axis] >= 0 else -1.0
+        reach = (sign * hist[:, up, axis].mean(dim=1) >= sign * target).nonzero()
+        achieved = (float(vx), float(vy), float(wz))
+        row.update(
+          achieved=[round(a, 3) for a in achieved],
+          ratio=[
+            round(a / c, 3) if abs(c) > 1e-6 else None
+            for a, c in zip(achieved, command, strict=True)
+          ],
+          lag_s=round(float(reach[0, 0]) * env.step_dt, 2) if len(reach) else None,
+          planar_speed=round(float(moved[up].norm(dim=-1).mean() / seconds), 3),
+        )
+      rows.append(row)
+    return rows
   finally:
     env.close()
+
+
+def prior_top_speed(num_envs: int, seconds: float) -> dict:
+  """Mean planar speed [m/s] of the prior at (1, 0, 0) on mjlab's G1 flat plane
+  (``command_response``), and the falls."""
+  row = command_response(((1.0, 0.0, 0.0),), num_envs, seconds)[0]
+  return {
+    "command": row["command"],
+    "mean_m_per_s": row.get("planar_speed"),
+    "over": "the envs that did not fall",
+    "falls": row["falls"],
+    "envs": num_envs,
+    "seconds": seconds,
+  }
 
 
 def bench_pilot(cfg: PilotBenchConfig, progress=print) -> dict:
@@ -158,6 +233,15 @@ def bench_pilot(cfg: PilotBenchConfig, progress=print) -> dict:
     "target_share": 0.25,
   }
   if cfg.speed_envs > 0:
-    progress("[bench pilot] the prior's top speed")
-    result["prior_top_speed"] = prior_top_speed(cfg.speed_envs, cfg.speed_seconds)
+    progress("[bench pilot] the prior's response to constant commands")
+    rows = command_response(RESPONSE_COMMANDS, cfg.speed_envs, cfg.speed_seconds)
+    result["command_response"] = rows
+    top = rows[0]
+    result["prior_top_speed"] = {
+      "command": top["command"],
+      "mean_m_per_s": top.get("planar_speed"),
+      "falls": top["falls"],
+      "envs": cfg.speed_envs,
+      "seconds": cfg.speed_seconds,
+    }
   return finish(result, cfg.json)

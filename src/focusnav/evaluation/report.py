@@ -97,11 +97,14 @@ def scenarios_html(summary: dict) -> str:
 
 def outcomes_html(summary: dict) -> str:
   """Why each method's episodes ended, per scenario (``table.outcomes``): the shares
-  of successes, falls and time-outs, and how far the time-outs got."""
+  of successes, falls and time-outs, how far the time-outs got and where their
+  time went (turning in place, waiting by a moving obstacle, standing otherwise)."""
   rows = [
     "<tr><th>Method</th><th>Scenario</th><th>success (%)</th><th>falls (%)</th>"
     "<th>time-outs (%)</th><th>time-outs' traverse (%)</th>"
-    "<th>asked speed, median (m/s)</th><th>episodes</th></tr>"
+    "<th>time-outs turning / waiting / standing (% of their time)</th>"
+    "<th>asked speed, median (m/s)</th><th>walked speed, mean (m/s)</th>"
+    "<th>episodes</th></tr>"
   ]
 
   def fmt(v, digits=1):
@@ -114,12 +117,16 @@ def outcomes_html(summary: dict) -> str:
       o = e.get("outcomes")
       if o is None:
         continue
+      motion = " / ".join(
+        fmt(o.get(f"time_out_{k}")) for k in ("turning", "waiting", "stalled")
+      )
       rows.append(
         f'<tr><td class="method">{html.escape(METHOD_NAMES.get(method, method))}</td>'
         f"<td>{html.escape(sc)}</td><td>{fmt(o['success'])}</td>"
         f"<td>{fmt(o['fall'])}</td><td>{fmt(o['time_out'])}</td>"
-        f"<td>{fmt(o['time_out_traverse'])}</td>"
-        f"<td>{fmt(o['required_speed'], 2)}</td><td>{e.get('episodes', '-')}</td></tr>"
+        f"<td>{fmt(o['time_out_traverse'])}</td><td>{motion}</td>"
+        f"<td>{fmt(o['required_speed'], 2)}</td>"
+        f"<td>{fmt(o.get('walk_speed'), 2)}</td><td>{e.get('episodes', '-')}</td></tr>"
       )
   return '<table id="outcomes">' + "".join(rows) + "</table>"
 

@@ -174,11 +174,16 @@ def outcomes(rows: list[dict]) -> dict[str, float | None]:
   failure: a fall, an illegal contact, the simulator), ``time_out`` (neither), with
   ``time_out_traverse`` the mean traverse rate of the time-outs in % (None without
   any), and ``required_speed`` the median geodesic length over the time budget
-  [m/s] (None where the records do not hold it)."""
+  [m/s] (None where the records do not hold it). From records with the motion
+  diagnostics (``GoalCommand``'s ``MOTION_KEYS``): ``walk_speed`` the mean distance
+  walked over duration [m/s], and ``time_out_turning`` / ``_waiting`` /
+  ``_stalled`` the share of the time-outs' time spent turning in place, waiting by
+  a moving obstacle and standing otherwise [%] (None without them)."""
   n = max(len(rows), 1)
   success = [r for r in rows if r["success"] >= 0.5]
   fall = [r for r in rows if r["success"] < 0.5 and r.get("failed", 0.0) >= 0.5]
   time_out = [r for r in rows if r["success"] < 0.5 and r.get("failed", 0.0) < 0.5]
+  moved = [r for r in rows if "path_m" in r and "duration_s" in r]
   speeds = [
     r["geodesic0_m"] / max(r["t_max_s"], 1e-9)
     for r in rows
@@ -194,7 +199,27 @@ def outcomes(rows: list[dict]) -> dict[str, float | None]:
       else None
     ),
     "required_speed": float(np.median(speeds)) if speeds else None,
+    "walk_speed": (
+      float(np.mean([r["path_m"] / max(r["duration_s"], 1e-9) for r in moved]))
+      if moved
+      else None
+    ),
+    **{f"time_out_{k}": _time_share(time_out, f"{k}_s") for k in MOTION_SHARES},
   }
+
+
+MOTION_SHARES = ("turning", "waiting", "stalled")
+"""The motion diagnostics ``outcomes`` reports for the time-outs."""
+
+
+def _time_share(rows: list[dict], key: str) -> float | None:
+  """Share of the total duration of ``rows`` spent in ``key`` [%] (None where no
+  row holds it)."""
+  held = [r for r in rows if key in r]
+  total = sum(r["duration_s"] for r in held)
+  if not held or total <= 0:
+    return None
+  return 100.0 * sum(r[key] for r in held) / total
 
 
 def over_budget_share(records: Iterable[dict], top_speed: float) -> dict[str, float]:

@@ -44,6 +44,18 @@ METRIC_KEYS = (
 )
 """Episode metrics (paper §V-A); see ``GoalCommand._finish_episodes``."""
 
+SLOW_SPEED = 0.1
+"""Planar base speed below which the robot is not walking [m/s] (the motion
+diagnostics of ``GoalCommand._accumulate_motion``)."""
+TURNING_RATE = 0.3
+"""Yaw rate above which a robot that is not walking turns in place [rad/s]."""
+NEAR_MOVER = 1.0
+"""Clearance to a moving obstacle's footprint below which a robot that neither walks
+nor turns waits for it [m]."""
+MOTION_KEYS = ("turning_s", "waiting_s", "stalled_s", "path_m")
+"""Per-episode motion diagnostics (``episode_log``): time turning in place, waiting
+near a moving obstacle, standing otherwise [s], and the distance walked [m]."""
+
 
 def root_pose_from_qpos(asset: Entity) -> torch.Tensor:
   """[B, 7] root pose (pos, quat wxyz) read from qpos, valid right after a reset write."""
@@ -178,6 +190,8 @@ class GoalCommand(CommandTerm):
     self._stability_sum = torch.zeros(n, device=dev)
     self._collision_events = torch.zeros(n, device=dev)
     self._colliding = torch.zeros(n, dtype=torch.bool, device=dev)
+    self._motion = torch.zeros(n, len(MOTION_KEYS), device=dev)
+    """[B, 4] the running ``MOTION_KEYS`` of the episode."""
     self.last_distance = torch.ones(n, device=dev)
     """[B] distance to the goal at the last observed step [m]."""
     self.last_xy = torch.zeros(n, 2, device=dev)
@@ -233,6 +247,8 @@ class GoalCommand(CommandTerm):
       self.time_left -= dt
       advanced = torch.as_tensor(dt, device=self.device).expand(self.num_envs) > 0
       self._accumulate(advanced)
+      if self.cfg.record_episodes:
+        self._accumulate_motion(advanced, dt)
     else:
       self.time_left[env_ids] -= dt
     self._update_command(env_ids)
@@ -665,6 +681,32 @@ class GoalCommand(CommandTerm):
     self._collision_events += (colliding & ~self._colliding).float()
     self._colliding = torch.where(mask, colliding, self._colliding)
 
+  def _accumulate_motion(self, mask: torch.Tensor, dt) -> None:
+    """Add this step to the motion diagnostics (``MOTION_KEYS``) of envs in ``mask``
+    [B] over a step of ``dt`` [s] (scalar or [B]; with ``end_at_arrival``, until
+    arrival): a robot slower than
+    ``SLOW_SPEED`` turns in place (yaw rate above ``TURNING_RATE``), waits (a
+    moving obstacle's footprint within ``NEAR_MOVER``) or stalls (neither)."""
+    if self.cfg.end_at_arrival:
+      mask = mask & ~self.reached
+    data = self.robot.data
+    speed = data.root_link_lin_vel_w[:, :2].norm(dim=-1)
+    slow = speed < SLOW_SPEED
+    turning = slow & (data.root_link_ang_vel_w[:, 2].abs() > TURNING_RATE)
+    near = torch.zeros_like(slow)
+    xy = data.root_link_pos_w[:, :2]
+    for name in self.cfg.obstacle_names:
+      obstacle = self._env.scene[name]
+      active = obstacle.ground_z > -10.0  # parked ones sit far below the world
+      gap = (obstacle.pos_w[:, :2] - xy).norm(dim=-1) - obstacle.cfg.radius
+      near |= active & (gap < NEAR_MOVER)
+    waiting = slow & ~turning & near
+    stalled = slow & ~turning & ~near
+    dt = torch.as_tensor(dt, device=self.device, dtype=speed.dtype).expand_as(speed)
+    step = torch.stack([turning, waiting, stalled], dim=-1).to(speed.dtype)
+    step = torch.cat([step, speed[:, None]], dim=-1) * dt[:, None]
+    self._motion += torch.where(mask[:, None], step, torch.zeros_like(step))
+
   def observe_terminal(self, env_ids: torch.Tensor) -> None:
     """Add the terminal state of envs ``env_ids`` [K], about to be reset, to their
     episode metrics (``GoalTerminalState``, mjlab's pre-reset hook): mjlab resets a
@@ -701,6 +743,7 @@ class GoalCommand(CommandTerm):
     self._stability_sum[env_ids] = 0
     self._collision_events[env_ids] = 0
     self._colliding[env_ids] = False
+    self._motion[env_ids] = 0
     return super().reset(env_ids)
 
   def _finish_episodes(self, ids: torch.Tensor) -> None:
@@ -741,6 +784,9 @@ class GoalCommand(CommandTerm):
         self.distance0[ids],
         self.geodesic0[ids],
         failed.float(),
+        self.last_xy[ids, 0],
+        self.last_xy[ids, 1],
+        *self._motion[ids].unbind(-1),
       ],
       dim=-1,
     ).tolist()
@@ -748,9 +794,13 @@ class GoalCommand(CommandTerm):
       *values,
       "env",
       *("duration_s", "collisions", "t_max_s", "distance0_m", "geodesic0_m", "failed"),
+      "end_x",
+      "end_y",
+      *MOTION_KEYS,
     ]
     for row in rows:
       record = dict(zip(keys, row, strict=True))
       record["env"] = int(record["env"])
+      record["end_xy"] = [round(record.pop("end_x"), 4), round(record.pop("end_y"), 4)]
       self.episode_log.append(record)
     del self.episode_log[: -self.cfg.episode_log_size]
