@@ -167,7 +167,11 @@ def command_response(
       c, s = yaw.cos(), yaw.sin()
       body.append(
         torch.stack(
-          [c * v[:, 0] + s * v[:, 1], -s * v[:, 0] + c * v[:, 1], d.root_link_ang_vel_w[:, 2]],
+          [
+            c * v[:, 0] + s * v[:, 1],
+            -s * v[:, 0] + c * v[:, 1],
+            d.root_link_ang_vel_w[:, 2],
+          ],
           dim=-1,
         ).cpu()
       )

@@ -64,7 +64,7 @@ def example_inputs(policy: StudentPolicy, batch: int = 1, num_points: int = 4096
     (torch.rand(batch, num_points, generator=gen) > 0.5).long(),
     torch.randn(batch, cfg.proprio_dim, generator=gen),
     torch.randn(batch, cfg.command_dim, generator=gen),
-    torch.zeros(batch, cfg.gru_hidden),
+    torch.zeros(batch, policy.policy.hidden_size),
   )
 
 
@@ -105,6 +105,10 @@ def export_onnx(
   # keep only the graph's inputs' and outputs' own.
   model = onnx.load(str(tmp))
   _drop_inner_shapes(model.graph, top=True)
+  if policy.cfg.head == "prior":  # weights derived from holosoma's (Apache-2.0)
+    from focusnav.models.prior_head import NOTICE
+
+    onnx.helper.set_model_props(model, {"notice": NOTICE})
   onnx.save(model, str(tmp))
   policy.train(was_training)
   tmp.replace(path)

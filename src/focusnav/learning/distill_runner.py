@@ -57,6 +57,10 @@ class DistillRunner(MjlabOnPolicyRunner):
         teacher_kind=self.teacher_kind,
         **{TEACHER_HISTORY: actor_history_of_env(self.env, "teacher")},
       )
+      if policy.cfg.head == "prior":
+        from focusnav.models.prior_head import NOTICE
+
+        data["notice"] = NOTICE
       torch.save(data, tmp)
 
   @property

@@ -33,7 +33,9 @@ from dataclasses import dataclass
 import torch
 
 from focusnav.learning import rng
-from focusnav.models.policy import GruPolicy
+from focusnav.learning.optim import param_groups
+from focusnav.models.policy import GruPolicy, action_policy
+from focusnav.models.prior_head import PriorHeadPolicy, command_loss
 
 
 @dataclass
@@ -56,6 +58,12 @@ class GaitCfg:
   """Roll-outs per gradient step: the newest and this many minus one drawn at
   random from the replay."""
   max_grad_norm: float = 1.0
+  head_lr: float = 0.0
+  """Learning rate of a prior head's network (``--head prior``); 0 holds it fixed:
+  the gait is then the prior's and only the GRU and the latent command learn."""
+  lambda_cmd: float = 0.0
+  """Weight of L_cmd, the latent command against the pilot's issued one (a prior
+  head only; beyond the paper, 0 by default)."""
   seed: int = 0
 
   def __post_init__(self) -> None:
@@ -63,6 +71,8 @@ class GaitCfg:
       raise ValueError(f"beta_start must be in [0, 1], got {self.beta_start}")
     if not 0.0 < self.beta_decay <= 1.0:
       raise ValueError(f"beta_decay must be in (0, 1], got {self.beta_decay}")
+    if self.head_lr < 0.0 or self.lambda_cmd < 0.0:
+      raise ValueError("head_lr and lambda_cmd must be >= 0")
     for name in ("iterations", "num_steps_per_env", "epochs", "replay_rollouts"):
       if getattr(self, name) < 1:
         raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
@@ -87,20 +97,27 @@ def gait_input(
   return torch.cat([zeros, proprio, command], dim=-1)
 
 
-def gait_policy(model_cfg) -> GruPolicy:
-  """The GRU and head of a ``StudentPolicy`` of ``model_cfg`` (same sizes)."""
-  return GruPolicy(
-    model_cfg.d_model + model_cfg.proprio_dim + model_cfg.command_dim,
-    model_cfg.gru_hidden,
-    model_cfg.num_actions,
-  )
+def gait_policy(model_cfg) -> GruPolicy | PriorHeadPolicy:
+  """The GRU and head of a ``StudentPolicy`` of ``model_cfg`` (same sizes, same
+  head kind: ``focusnav.models.policy.action_policy``)."""
+  return action_policy(model_cfg)
 
 
 @torch.no_grad()
-def hand_over(student, gait: GruPolicy, map_dim: int) -> None:
-  """Copy ``gait`` into ``student.policy`` (a ``StudentPolicy``'s ``GruPolicy``) with
-  the input weights of m_h (the first ``map_dim`` columns) set to zero."""
-  target: GruPolicy = student.policy
+def hand_over(student, gait: GruPolicy | PriorHeadPolicy, map_dim: int) -> None:
+  """Copy ``gait`` into ``student.policy`` (a ``StudentPolicy``'s ``GruPolicy`` or
+  ``PriorHeadPolicy``, the same kind) with the input weights of m_h (the first
+  ``map_dim`` columns) set to zero.
+
+  Raises:
+    ValueError: The gait's head is not the student's kind.
+  """
+  target = student.policy
+  if type(target) is not type(gait):
+    raise ValueError(
+      f"the gait has a {type(gait).__name__}, the student a "
+      f"{type(target).__name__}: use the same --head for both"
+    )
   target.load_state_dict(gait.state_dict())
   target.cell.weight_ih[:, :map_dim] = 0.0
   target.state = None
@@ -118,18 +135,25 @@ class GaitRollout:
   """[T, B] 1.0 where the episode ended after the step."""
   hidden: torch.Tensor
   """[B, H] the GRU state before the first step."""
+  commands: torch.Tensor | None = None
+  """[T, B, 3] the pilot's issued commands (for L_cmd; None without)."""
 
 
-def run_rollout(policy: GruPolicy, rollout: GaitRollout) -> torch.Tensor:
-  """The GRU's actions [T, B, A] along a stored roll-out, from its start state,
-  the state zeroed after each done (with gradients)."""
+def run_rollout(
+  policy: GruPolicy | PriorHeadPolicy, rollout: GaitRollout
+) -> tuple[torch.Tensor, torch.Tensor | None]:
+  """The policy's actions [T, B, A] along a stored roll-out, from its start state,
+  the state zeroed after each done (with gradients), and a prior head's latent
+  commands [T, B, 3] (None for an MLP head)."""
   h = rollout.hidden
-  out = []
+  out, cmds = [], []
   for t in range(rollout.inputs.shape[0]):
     a, h = policy(rollout.inputs[t], h)
     out.append(a)
+    if isinstance(policy, PriorHeadPolicy):
+      cmds.append(policy.last_command)
     h = h * (1.0 - rollout.dones[t]).unsqueeze(-1)
-  return torch.stack(out)
+  return torch.stack(out), (torch.stack(cmds) if cmds else None)
 
 
 class GaitLearner:
@@ -143,7 +167,9 @@ class GaitLearner:
     self.policy = policy
     self.cfg = cfg
     self.num_envs = num_envs
-    self.optimizer = torch.optim.Adam(policy.parameters(), lr=cfg.learning_rate)
+    self.optimizer = torch.optim.Adam(
+      param_groups(policy, cfg.learning_rate, cfg.head_lr), lr=cfg.learning_rate
+    )
     self.beta = cfg.beta_start
     self.iteration = 0
     """Updates done."""
@@ -155,11 +181,24 @@ class GaitLearner:
     self._inputs: list[torch.Tensor] = []
     self._targets: list[torch.Tensor] = []
     self._dones: list[torch.Tensor] = []
+    self._commands: list[torch.Tensor] = []
 
   @torch.no_grad()
-  def act(self, inputs: torch.Tensor, teacher: torch.Tensor) -> torch.Tensor:
+  def act(
+    self,
+    inputs: torch.Tensor,
+    teacher: torch.Tensor,
+    command: torch.Tensor | None = None,
+  ) -> torch.Tensor:
     """The executed actions [B, A]: the teacher's ([B, A]) with probability beta per
-    env, else the GRU's on ``inputs`` [B, I]."""
+    env, else the GRU's on ``inputs`` [B, I]. ``command`` [B, 3]: the pilot's
+    issued command, kept for L_cmd (needed when ``lambda_cmd`` > 0)."""
+    if self.cfg.lambda_cmd > 0.0:
+      if command is None:
+        raise ValueError("lambda_cmd > 0 needs the teacher's command at every step")
+      if not isinstance(self.policy, PriorHeadPolicy):
+        raise ValueError("L_cmd needs a prior head (--head prior)")
+      self._commands.append(command.detach().clone())
     student, self.hidden = self.policy(inputs, self.hidden)
     self._inputs.append(inputs.clone())
     self._targets.append(teacher.clone())
@@ -183,9 +222,10 @@ class GaitLearner:
       torch.stack(self._targets),
       torch.stack(self._dones),
       self._start,
+      torch.stack(self._commands) if self._commands else None,
     )
     self.replay.append(newest)
-    self._inputs, self._targets, self._dones = [], [], []
+    self._inputs, self._targets, self._dones, self._commands = [], [], [], []
     self._start = self.hidden.clone()
     loss = torch.zeros(())
     for _ in range(self.cfg.epochs):
@@ -193,21 +233,27 @@ class GaitLearner:
         self.replay[int(torch.randint(len(self.replay), (), generator=self._gen))]
         for _ in range(self.cfg.rollouts_per_batch - 1)
       ]
+      use_cmd = self.cfg.lambda_cmd > 0.0
       batch = GaitRollout(
         torch.cat([p.inputs for p in picks], dim=1),
         torch.cat([p.targets for p in picks], dim=1),
         torch.cat([p.dones for p in picks], dim=1),
         torch.cat([p.hidden for p in picks], dim=0),
+        torch.cat([p.commands for p in picks], dim=1) if use_cmd else None,
       )
-      loss = (run_rollout(self.policy, batch) - batch.targets).square().mean()
+      actions, commands = run_rollout(self.policy, batch)
+      bc = (actions - batch.targets).square().mean()
+      l_cmd = command_loss(commands, batch.commands) if use_cmd else bc.new_zeros(())
+      loss = bc + self.cfg.lambda_cmd * l_cmd
       self.optimizer.zero_grad()
       loss.backward()
       torch.nn.utils.clip_grad_norm_(self.policy.parameters(), self.cfg.max_grad_norm)
       self.optimizer.step()
     spread = newest.targets.reshape(-1, newest.targets.shape[-1]).var(0).mean()
     out = {
-      "loss": float(loss.detach()),
-      "relative": float(loss.detach() / spread.clamp(min=1e-12)),
+      "loss": float(bc.detach()),
+      "relative": float(bc.detach() / spread.clamp(min=1e-12)),
+      "command_loss": float(l_cmd.detach()),
       "beta": self.beta,
     }
     self.beta *= self.cfg.beta_decay

@@ -101,6 +101,30 @@ class PriorDriver:
       self.prior.reset(ids.to(self.prior.device))
 
 
+def prior_action_scale(base_env, prior: str = DEFAULT_PRIOR) -> tuple[float, ...]:
+  """The env's joint-position action scale [29] for a student's prior head
+  (``focusnav.models.prior_head``), after ``PriorDriver``'s checks: the robot's
+  joints, PD gains and default pose are the prior's, so that the head's targets
+  (default pose + 0.25 x output) are the env's (offset + scale x action).
+
+  Raises:
+    PriorMismatchError: The robot or its action is not the prior's.
+  """
+  driver = PriorDriver(base_env, prior)
+  n = driver.action.action_dim
+
+  def per_joint(value) -> torch.Tensor:  # mjlab keeps a float or [B, A]
+    v = torch.as_tensor(value, dtype=torch.float32).cpu()
+    return v.expand(n) if v.ndim == 0 else v.reshape(-1, n)[0]
+
+  if not torch.allclose(
+    per_joint(driver.action.offset), driver.prior.default_pose.cpu(), atol=1e-6
+  ):
+    raise PriorMismatchError("the env's action offset is not the prior's default pose")
+  scale = per_joint(driver.action.scale)
+  return tuple(float(v) for v in scale.cpu())
+
+
 class LocoCommandPolicy:
   """The prior with a constant (v_x, v_y, w_z) for every env (``loco:VX,VY,WZ``)."""
 

@@ -17,8 +17,9 @@ from focusnav.models.config import StudentModelCfg
 from focusnav.models.policy import StudentPolicy
 
 FORMAT = "focusnav-student-v1"
-NOT_SIZES = ("patch_centres",)
-"""Model config fields a checkpoint may differ in from the model asked for."""
+NOT_SIZES = ("patch_centres", "action_scale")
+"""Model config fields a checkpoint may differ in from the model asked for (an
+asked ``action_scale`` of None takes the checkpoint's)."""
 
 
 def cfg_to_dict(cfg: StudentModelCfg) -> dict:
@@ -40,7 +41,12 @@ def cfg_from_dict(data: dict) -> StudentModelCfg:
 
 
 def save_student(policy: StudentPolicy, path: str | os.PathLike, **extra) -> None:
-  """Atomically write ``policy`` (weights + config) and any ``extra`` entries."""
+  """Atomically write ``policy`` (weights + config) and any ``extra`` entries; a
+  prior head's carries holosoma's attribution (``notice``)."""
+  if policy.cfg.head == "prior":
+    from focusnav.models.prior_head import NOTICE
+
+    extra.setdefault("notice", NOTICE)
   atomic_torch_save(
     {
       "format": FORMAT,
@@ -90,6 +96,8 @@ def load_student(
       raise CheckpointMismatchError(
         f"{path} was built with other sizes ({'; '.join(diff)})"
       )
+  if cfg.action_scale is None and stored.action_scale is not None:
+    cfg = dataclasses.replace(cfg, action_scale=stored.action_scale)
   policy = StudentPolicy(cfg)
   check_state_dict_fits(policy.state_dict(), data["model_state_dict"], str(path))
   policy.load_state_dict(data["model_state_dict"])

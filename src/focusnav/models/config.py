@@ -66,6 +66,18 @@ class StudentModelCfg:
   """WGSCA's query/key projections start as gain x identity, which makes the attention
   of an untrained query already sit around its waypoint (test_models)."""
   gru_hidden: int = 128
+  head: Literal["mlp", "prior"] = "mlp"
+  """The action head after the GRU: ``mlp`` (Linear, ELU, Linear to the 29 joint
+  targets, learned from scratch) or ``prior`` (the locomotion prior's network,
+  driven by a latent velocity command the GRU's output gives:
+  ``focusnav.models.prior_head``). Checkpoints made before the option are ``mlp``."""
+  prior: Literal["fastsac", "ppo"] = "fastsac"
+  """Which locomotion prior the ``prior`` head starts from."""
+  action_scale: tuple[float, ...] | None = None
+  """[num_actions] the env's joint-position action scale (target = default pose +
+  scale x action): the ``prior`` head maps the prior's joint targets into the env's
+  actions with it. The workflows take it from the env
+  (``focusnav.locomotion.env_pilot.prior_action_scale``); unused by ``mlp``."""
   gate_hidden: int = 64
   gumbel_tau: float = 1.0
   """Temperature tau of eq. 11."""
@@ -83,6 +95,10 @@ class StudentModelCfg:
       raise ValueError(
         f"unknown patch_centres {self.patch_centres!r}; use 'conv' or 'legacy'"
       )
+    if self.head not in ("mlp", "prior"):
+      raise ValueError(f"unknown head {self.head!r}; use 'mlp' or 'prior'")
+    if self.prior not in ("fastsac", "ppo"):
+      raise ValueError(f"unknown prior {self.prior!r}; use 'fastsac' or 'ppo'")
     if self.method not in METHODS:
       raise ValueError(f"unknown method {self.method!r}; use one of {METHODS}")
     if self.d_model % self.num_heads:

@@ -7,7 +7,8 @@
                            wgsca_only);  m^h = m_1 + g Σ_{k≥2} m_k
     pgca:                  Attn(query(S_p), tokens) ─> m^h
     gallant:               flatten(tokens) ─> m^h
-    all:                   GRU([m^h, S_p, c_t]) ─> actions (29 joint targets)
+    all:                   GRU([m^h, S_p, c_t]) ─> actions (29 joint targets), by
+                           an MLP head or the locomotion prior (``cfg.head``)
 
 The command c_t enters the GRU in every variant (the baselines have no other route
 to the goal); g_n = c_t[:, :2] also starts the waypoint decoder.
@@ -35,6 +36,7 @@ from focusnav.models.bev_encoder import (
 )
 from focusnav.models.config import StudentModelCfg
 from focusnav.models.gating import StabilityAwareGate, gate_loss, hybrid_map_embedding
+from focusnav.models.prior_head import PriorHeadPolicy
 from focusnav.models.waypoint_predictor import (
   WaypointPrediction,
   WaypointPredictor,
@@ -165,6 +167,36 @@ class GruPolicy(nn.Module):
       self.state = self.state * keep
 
 
+def action_policy(cfg: StudentModelCfg) -> GruPolicy | PriorHeadPolicy:
+  """The GRU and action head over [m_h, S_p, c_t] that ``cfg.head`` names: a
+  ``GruPolicy`` (``mlp``) or a ``PriorHeadPolicy`` whose network holds the installed
+  prior's weights (``prior``; needs ``cfg.action_scale``).
+
+  Raises:
+    ValueError: A ``prior`` head without the env's action scale, or with S_p or
+      actions of other sizes than the prior's.
+  """
+  width = cfg.d_model + cfg.proprio_dim + cfg.command_dim
+  if cfg.head == "mlp":
+    return GruPolicy(width, cfg.gru_hidden, cfg.num_actions)
+  from focusnav.locomotion.prior import load_prior_network
+  from focusnav.models.prior_head import PROPRIO_DIM
+
+  if cfg.action_scale is None:
+    raise ValueError(
+      "the prior head needs the env's action scale (StudentModelCfg.action_scale; "
+      "the workflows take it from the env)"
+    )
+  if cfg.proprio_dim != PROPRIO_DIM or cfg.num_actions != 29:
+    raise ValueError(
+      f"the prior head reads an S_p of {PROPRIO_DIM} and drives 29 joints; this "
+      f"student has {cfg.proprio_dim} and {cfg.num_actions}"
+    )
+  return PriorHeadPolicy(
+    width, cfg.gru_hidden, cfg.d_model, cfg.action_scale, load_prior_network(cfg.prior)
+  )
+
+
 class StudentPolicy(nn.Module):
   """FocusNav student or one of its baselines, chosen by ``cfg.method``."""
 
@@ -193,9 +225,7 @@ class StudentPolicy(nn.Module):
       if cfg.method == "gallant"
       else None
     )
-    self.policy = GruPolicy(
-      d + cfg.proprio_dim + cfg.command_dim, cfg.gru_hidden, cfg.num_actions
-    )
+    self.policy = action_policy(cfg)
 
   def tokens(self, bev: torch.Tensor) -> torch.Tensor:
     """F_bev [B, C, H, W] -> flattened BEV patches [B, T, d], row-major (x, then y)."""

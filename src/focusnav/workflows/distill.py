@@ -26,6 +26,17 @@ class DistillConfig:
   init_gait: str | None = None
   """A ``focusnav gait`` checkpoint whose GRU and head initialise the student's (the
   input weights of m_h at zero: the student starts as that blind walker)."""
+  head: str | None = None
+  """The action head after the GRU: ``mlp`` (learned from scratch) or ``prior`` (the
+  locomotion prior's network driven by a latent command from the GRU). None: the
+  head of the run it continues (``--resume``) or of the gait it starts from
+  (``--init-gait``), else ``mlp``."""
+  prior: str | None = None
+  """The locomotion prior of a ``prior`` head (fastsac or ppo; None: as ``head``,
+  else fastsac)."""
+  head_lr: float = 0.0
+  """Learning rate of a prior head's network; 0 holds it fixed (the gait stays the
+  prior's; only the GRU, its latent command and the perception learn)."""
   iterations: int = 2000
   num_steps_per_env: int = 24
   beta_start: float = 0.5
@@ -93,10 +104,15 @@ def run_distill(task: str, cfg: DistillConfig) -> Path:
     )
   if cfg.smoke:
     cfg.iterations, cfg.num_steps_per_env, cfg.save_interval = 2, 8, 1
+  if cfg.head_lr < 0.0:
+    raise ValueError(f"--head-lr must be >= 0, got {cfg.head_lr}")
   device = cfg.device or default_device()
+  head, prior = head_of(cfg.head, cfg.prior, cfg.resume, cfg.init_gait)
   overrides = {
     "grid": cfg.env.grid,
     "traversability_skip": traversability_skip_of(cfg.resume, cfg.init),
+    "head": head,
+    "prior": prior,
   }
   agent = student_distillation_cfg(
     cfg.method,
@@ -159,8 +175,21 @@ def run_distill(task: str, cfg: DistillConfig) -> Path:
   )
   env = build_env(env_cfg, device)
   try:
+    if head == "prior":
+      from focusnav.locomotion.env_pilot import prior_action_scale
+
+      scale = prior_action_scale(env.unwrapped, prior)
+      agent["student"]["model_cfg"]["action_scale"] = scale
     write_yaml(env_cfg, log_dir / "params" / "env.yaml")
     runner = DistillRunner(env, agent, str(log_dir), device)
+    if head == "prior":
+      from focusnav.learning.optim import param_groups
+
+      alg = runner.alg
+      alg.optimizer = type(alg.optimizer)(
+        param_groups(alg.student, cfg.learning_rate, cfg.head_lr),
+        lr=cfg.learning_rate,
+      )
     write_yaml(agent, log_dir / "params" / "agent.yaml")
     sizes = NestedRolloutStorage.bytes_per_env_step(env.get_observations())
     write_json(
@@ -208,6 +237,33 @@ def run_distill(task: str, cfg: DistillConfig) -> Path:
   finally:
     env.close()
   return log_dir
+
+
+def head_of(
+  head: str | None, prior: str | None, resume: str | None, init_gait: str | None
+) -> tuple[str, str]:
+  """(head, prior) of the student (``DistillConfig.head``): the asked ones, checked
+  against those of the run it continues or the gait it starts from, which fill in
+  what was not asked.
+
+  Raises:
+    ValueError: An asked head or prior that is not the checkpoint's.
+  """
+  from focusnav.io import read_checkpoint_file
+
+  source = resume or init_gait
+  if source:
+    saved = read_checkpoint_file(source).get("model_cfg") or {}
+    have = (saved.get("head", "mlp"), saved.get("prior", "fastsac"))
+    if (head or have[0]) != have[0] or (
+      have[0] == "prior" and (prior or have[1]) != have[1]
+    ):
+      raise ValueError(
+        f"{source} has a {have[0]!r} head ({have[1]}), not {head!r} ({prior}): "
+        "a student keeps the head it started with"
+      )
+    return have
+  return head or "mlp", prior or "fastsac"
 
 
 def traversability_skip_of(resume: str | None, init: str | None) -> bool:

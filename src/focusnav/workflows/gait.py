@@ -35,6 +35,12 @@ class GaitConfig:
   teacher: str = "pilot"
   """The teacher: ``pilot`` (the privileged pilot on the locomotion prior)."""
   gait: GaitCfg = field(default_factory=GaitCfg)
+  head: str = "mlp"
+  """The action head after the GRU: ``mlp`` (learned from scratch) or ``prior`` (the
+  locomotion prior's network driven by a latent command; ``--gait.head-lr`` 0 holds
+  it fixed). A student started from this gait takes the same ``--head``."""
+  prior: str = "fastsac"
+  """The locomotion prior a ``prior`` head starts from (fastsac or ppo)."""
   save_interval: int = 25
   smoke: bool = False
   """2 iterations of 8 steps, 2 gradient steps each (checks the run, learns nothing)."""
@@ -105,24 +111,53 @@ def run_gait(cfg: GaitConfig) -> Path:
   out = Path(cfg.out)
   out.mkdir(parents=True, exist_ok=True)
   device = cfg.device or default_device()
-  model_cfg = StudentModelCfg()
-  policy = gait_policy(model_cfg)
-  num_envs = cfg.env.scene.num_envs
-  learner = GaitLearner(policy, g, num_envs)
+  env_cfg = sensorless_student_env_cfg(cfg.env, keep_teacher=False)
   found = checkpoints(out)
-  if found:
-    saved = read_checkpoint_file(found[-1])
-    if saved.get("num_envs") != num_envs:
+  start = read_checkpoint_file(found[-1]) if found else None
+  if start is not None:
+    saved_cfg = start.get("model_cfg") or {}
+    have = (saved_cfg.get("head", "mlp"), saved_cfg.get("prior", "fastsac"))
+    want = (cfg.head, cfg.prior if cfg.head == "prior" else have[1])
+    if have != want:
       raise ValueError(
-        f"{found[-1]} was written with {saved.get('num_envs')} envs, not {num_envs}: "
-        "use the same --env.scene.num-envs or another --out"
+        f"{found[-1]} has a {have[0]!r} head ({have[1]}), not {cfg.head!r}: use the "
+        "same --head and --prior or another --out"
       )
-    learner.load_state_dict(saved["learner"])
-    print(f"[focusnav] gait: continuing {found[-1]} (iteration {learner.iteration})")
-    if learner.iteration >= g.iterations:
-      return found[-1]
+  # Fresh episodes on resume (the iteration the run goes on from).
+  env_cfg.seed = g.seed + (start["learner"]["iteration"] if start else 0)
+  env = build_env(env_cfg, device)
+  try:
+    model_cfg = StudentModelCfg(head=cfg.head, prior=cfg.prior)
+    if cfg.head == "prior":
+      from focusnav.locomotion.env_pilot import prior_action_scale
+
+      scale = prior_action_scale(env.unwrapped, cfg.prior)
+      model_cfg = StudentModelCfg(head=cfg.head, prior=cfg.prior, action_scale=scale)
+    policy = gait_policy(model_cfg)
+    num_envs = cfg.env.scene.num_envs
+    learner = GaitLearner(policy, g, num_envs)
+    if start is not None:
+      if start.get("num_envs") != num_envs:
+        raise ValueError(
+          f"{found[-1]} was written with {start.get('num_envs')} envs, not "
+          f"{num_envs}: use the same --env.scene.num-envs or another --out"
+        )
+      learner.load_state_dict(start["learner"])
+      print(f"[focusnav] gait: continuing {found[-1]} (iteration {learner.iteration})")
+      if learner.iteration >= g.iterations:
+        env.close()
+        return found[-1]
+  except BaseException:
+    env.close()
+    raise
   write_json(
-    {"gait": asdict(g), "teacher": cfg.teacher, "num_envs": num_envs},
+    {
+      "gait": asdict(g),
+      "teacher": cfg.teacher,
+      "num_envs": num_envs,
+      "head": cfg.head,
+      "prior": cfg.prior,
+    },
     out / "params.json",
   )
 
@@ -140,9 +175,6 @@ def run_gait(cfg: GaitConfig) -> Path:
     )
     return path
 
-  env_cfg = sensorless_student_env_cfg(cfg.env, keep_teacher=False)
-  env_cfg.seed = g.seed + learner.iteration  # a resumed run sees fresh episodes
-  env = build_env(env_cfg, device)
   last = found[-1] if found else None
   try:
     teacher = PilotTeacher(env)
@@ -159,7 +191,8 @@ def run_gait(cfg: GaitConfig) -> Path:
           x = gait_input(proprio, student["command"].cpu(), model_cfg.d_model)
           with torch.no_grad():
             target = teacher(obs).cpu()
-          executed = learner.act(x, target)
+          issued = teacher.pilot.last_command
+          executed = learner.act(x, target, None if issued is None else issued.cpu())
           teacher.executed(executed.to(device))
           obs, _, dones, extras = env.step(executed.to(device))
           dones = dones.cpu().bool()

@@ -235,6 +235,13 @@ class PipelineConfig:
   pipeline.json."""
   methods: tuple[str, ...] = ("focusnav", "wgsca_only", "pgca", "gallant")
   """Student variants distilled and evaluated."""
+  head: Literal["mlp", "prior"] = "mlp"
+  """The students' action head (``distill --head``): ``mlp`` learned from scratch,
+  or ``prior``, the locomotion prior driven by a latent command; the gait warm start
+  takes the same. One run folder holds one kind."""
+  head_lr: float = 0.0
+  """Learning rate of a ``prior`` head's network in the gait and the distillation
+  (0: held fixed)."""
   seed: int = 0
   backend: str | None = None
   """Physics backend; default mujoco-c on a CPU, warp on a GPU."""
@@ -420,6 +427,8 @@ def _distill(
     method=method,
     init=init,
     init_gait=init_gait,
+    head=cfg.head,
+    head_lr=cfg.head_lr,
     iterations=target - it,
     beta_start=p.beta_start,
     beta_decay=p.beta_decay,
@@ -481,12 +490,14 @@ def _gait(p: PipelinePreset, out: Path, cfg: PipelineConfig, backend, device, k:
     p.gait,
     iterations=2 if p.smoke else p.gait_iterations,
     seed=cfg.seed + k,
+    head_lr=cfg.head_lr,
   )
   last = run_gait(
     GaitConfig(
       env=student_task_cfg(p.gait_envs, backend, None),
       out=str(out / "gait" / f"seed{k}"),
       gait=gait,
+      head=cfg.head,
       smoke=p.smoke,
       device=device,
     )

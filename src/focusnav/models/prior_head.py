@@ -1,0 +1,188 @@
+"""An action head that is the locomotion prior: the GRU says where to walk, the
+prior's network how.
+
+``PriorHeadPolicy`` has ``GruPolicy``'s interface (one step ``forward(x, hidden)``,
+the rollout ``state``, ``reset``) over the same input x = [m_h, S_p, c_t]:
+
+    h_t   = GRU(x_t, h_{t-1})
+    u_t   = lo + (hi - lo) (tanh(W h_t + b) + 1) / 2         latent command (v_x, v_y, w_z)
+    clock = the prior's phase rule on u_t (``advance_phase``: a 1 s gait period, the
+            feet held at pi while |u_t| < 0.01)
+    o_t   = the prior's 100-float observation from S_p's own terms (previous action,
+            angular velocity, joint positions and velocities, gravity), u_t, clock
+    a_t   = ACTION_SCALE x prior(o_t) / s                    env actions [29]
+
+with [lo, hi] the command ranges the prior was trained on and s the env's per-joint
+action scale (mjlab's joint-position action: target = default pose + s x a; the
+prior's target is default pose + 0.25 x output, so the two default poses must be
+the same: ``focusnav.locomotion.env_pilot.prior_action_scale`` checks it). The head
+reads nothing but x.
+
+The recurrent state is [h_t, phase - (0, pi), standing] ([B, gru_hidden + 3]), so
+that zeros, which every caller resets a finished env's state to, are the prior's
+own reset (phase (0, pi), walking). The clock carries no gradient.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import torch
+from torch import nn
+
+from focusnav.locomotion.prior import (
+  ACTION_CLIP,
+  ACTION_SCALE,
+  advance_phase,
+  build_observation,
+)
+from focusnav.models.prior_net import ACT_DIM, PriorNetwork
+
+NOTICE = (
+  "This model's action head holds weights derived from holosoma's G1 locomotion "
+  "policy (holosoma-inference 0.1.3, Copyright Amazon.com, Inc. or its affiliates), "
+  "licensed under the Apache License, Version 2.0; modified by training in FocusNav."
+)
+"""The attribution a checkpoint or an export with a prior head carries (Apache-2.0,
+section 4: derived works keep the notice; the project's NOTICE file says the same)."""
+CLOCK_DIM = 3
+"""Entries of the recurrent state after the GRU's: phase - (0, pi) [2], standing [1]."""
+PROPRIO_LAYOUT = (
+  ("base_ang_vel", 3),
+  ("projected_gravity", 3),
+  ("joint_pos", 29),
+  ("joint_vel", 29),
+  ("actions", 29),
+)
+"""S_p as the head reads it (``focusnav.tasks.nav.env_cfgs.PROPRIO_TERMS``): IMU
+angular velocity [rad/s], projected gravity, joint positions minus the default pose
+(encoder reading) [rad], joint velocities [rad/s], the previous env action."""
+PROPRIO_DIM = sum(n for _, n in PROPRIO_LAYOUT)
+COMMAND_RANGE = ((-1.0, 1.0), (-1.0, 1.0), (-1.0, 1.0))
+"""[lo, hi] of (v_x [m/s], v_y [m/s], w_z [rad/s]): the ranges both G1 priors were
+trained on (their ONNX metadata's ``command_ranges``)."""
+_PHASE0 = (0.0, math.pi)
+
+
+class PriorHeadPolicy(nn.Module):
+  """GRU, latent command and the prior's network (module docstring).
+
+  Args:
+    input_dim: Width of x = [m_h, S_p, c_t].
+    hidden: GRU width.
+    proprio_start: Where S_p starts in x (the width of m_h).
+    action_scale: [29] the env's joint-position action scale s.
+    network: The prior's network (``PriorNetwork``; its weights are the prior's
+      when it comes from ``load_prior_network``).
+    command_range: [lo, hi] per command axis.
+  """
+
+  def __init__(
+    self,
+    input_dim: int,
+    hidden: int,
+    proprio_start: int,
+    action_scale: Sequence[float],
+    network: PriorNetwork,
+    command_range: Sequence[tuple[float, float]] = COMMAND_RANGE,
+  ) -> None:
+    super().__init__()
+    if len(action_scale) != ACT_DIM:
+      raise ValueError(
+        f"the prior head needs the env's action scale of {ACT_DIM} joints, got "
+        f"{len(action_scale)}"
+      )
+    if proprio_start + PROPRIO_DIM > input_dim:
+      raise ValueError(
+        f"an input of {input_dim} has no S_p of {PROPRIO_DIM} after {proprio_start}"
+      )
+    self.cell = nn.GRUCell(input_dim, hidden)
+    self.command = nn.Linear(hidden, 3)
+    """h_t -> the latent command before its bound."""
+    with torch.no_grad():  # starts near a zero command (standing still)
+      self.command.weight.mul_(0.1)
+      self.command.bias.zero_()
+    self.prior = network
+    self.gru_hidden = hidden
+    self.hidden_size = hidden + CLOCK_DIM
+    self.proprio_start = proprio_start
+    rng = torch.tensor(command_range, dtype=torch.float32)
+    self.register_buffer("command_lo", rng[:, 0].clone())
+    self.register_buffer("command_hi", rng[:, 1].clone())
+    self.register_buffer(
+      "action_scale", torch.tensor(list(action_scale), dtype=torch.float32)
+    )
+    self.register_buffer("phase0", torch.tensor(_PHASE0))
+    self.state: torch.Tensor | None = None
+    """[B, hidden_size] recurrent state of the ongoing rollout."""
+    self.last_command: torch.Tensor | None = None
+    """[B, 3] u_t of the last ``forward`` (with its gradient: L_cmd reads it)."""
+
+  def latent_command(self, h: torch.Tensor) -> torch.Tensor:
+    """u_t [B, 3] from the GRU output h [B, H], inside the prior's command ranges."""
+    unit = (torch.tanh(self.command(h)) + 1.0) * 0.5
+    return self.command_lo + (self.command_hi - self.command_lo) * unit
+
+  def split_proprio(self, x: torch.Tensor) -> dict[str, torch.Tensor]:
+    """S_p's terms (``PROPRIO_LAYOUT``) out of x [B, I]."""
+    out, i = {}, self.proprio_start
+    for name, n in PROPRIO_LAYOUT:
+      out[name] = x[:, i : i + n]
+      i += n
+    return out
+
+  def forward(
+    self,
+    x: torch.Tensor,
+    hidden: torch.Tensor | None,
+    command: torch.Tensor | None = None,
+  ) -> tuple[torch.Tensor, torch.Tensor]:
+    """x [B, I], hidden [B, H + 3] (None = zeros) -> actions [B, 29], hidden.
+
+    Args:
+      command: [B, 3] drive the prior with this command instead of u_t (tests:
+        the head then equals ``LocoPrior``).
+    """
+    if hidden is None:
+      hidden = x.new_zeros(x.shape[0], self.hidden_size)
+    h = self.cell(x, hidden[:, : self.gru_hidden])
+    clock = hidden[:, self.gru_hidden :].detach()
+    u = self.latent_command(h) if command is None else command
+    self.last_command = u
+    sp = self.split_proprio(x)
+    last_raw = (sp["actions"] * self.action_scale / ACTION_SCALE).clamp(
+      -ACTION_CLIP, ACTION_CLIP
+    )
+    phase, standing = advance_phase(
+      clock[:, :2] + self.phase0, clock[:, 2] > 0.5, u.detach()
+    )
+    obs = build_observation(
+      last_raw,
+      sp["base_ang_vel"],
+      u,
+      phase,
+      sp["joint_pos"],
+      sp["joint_vel"],
+      sp["projected_gravity"],
+    )
+    raw = self.prior(obs).clamp(-ACTION_CLIP, ACTION_CLIP)
+    actions = raw * ACTION_SCALE / self.action_scale
+    state = torch.cat([h, phase - self.phase0, standing.to(h.dtype)[:, None]], dim=-1)
+    return actions, state
+
+  def reset(self, dones: torch.Tensor | None = None) -> None:
+    """Zero the rollout state (GRU and clock) of finished envs, all if None."""
+    if self.state is None:
+      return
+    if dones is None:
+      self.state = torch.zeros_like(self.state)
+    else:
+      keep = (~dones.bool()).unsqueeze(-1).to(self.state.device, self.state.dtype)
+      self.state = self.state * keep
+
+
+def command_loss(command: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+  """L_cmd = mean over the batch of ||u_t - c*_t||², the latent command u_t [B, 3]
+  against the command the pilot issued c*_t [B, 3] (beyond the paper)."""
+  return (command - target).square().sum(dim=-1).mean()
