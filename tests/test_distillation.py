@@ -498,9 +498,9 @@ def test_replayed_roll_outs_feed_every_epoch_but_the_last():
   seen = []
   real = alg._window_loss
 
-  def spy(window, totals, start=0, perception=None):
+  def spy(window, totals, start=0, perception=None, commands=None):
     seen.append(window[0].observations)
-    return real(window, totals, start, perception)
+    return real(window, totals, start, perception, commands)
 
   alg._window_loss = spy
   history = []
@@ -681,9 +681,9 @@ def test_roll_outs_side_by_side_make_one_batch_per_pass():
   seen = []
   real = alg._window_loss
 
-  def spy(window, totals, start=0, kept=None):
+  def spy(window, totals, start=0, kept=None, commands=None):
     seen.append(window[0].observations)
-    return real(window, totals, start, kept)
+    return real(window, totals, start, kept, commands)
 
   alg._window_loss = spy
   for k in range(3):
@@ -714,3 +714,50 @@ def test_a_resumed_distillation_seeds_its_env_past_the_episodes_it_ran(tmp_path)
   torch.save({"weights": 1}, tmp_path / "other.pt")
   with pytest.raises(CheckpointMismatchError):
     resumed_env_seed(42, str(tmp_path / "other.pt"))
+
+
+class _CommandTeacher(MLPModel):
+  """A fixed teacher that also says which velocity command it issued (as the
+  pilot does): a fixed function of the student's command c_t."""
+
+  last_command = None
+
+  def forward(self, obs, *args, **kwargs):
+    self.last_command = torch.tanh(obs["student"]["command"][:, :3]) * 0.5
+    return super().forward(obs, *args, **kwargs)
+
+
+def test_l_cmd_trains_a_prior_heads_latent_command_towards_the_issued_one():
+  from focusnav.models.prior_head import PriorHeadPolicy, command_loss
+
+  torch.manual_seed(0)
+  obs = _obs()
+  groups = {"student": ["student"], "teacher": ["teacher"]}
+  cfg = StudentModelCfg(method="gallant", head="prior", action_scale=(0.5,) * A)
+  student = StudentModel(obs, groups, "student", A, cfg_to_dict(cfg), ("joint_pos",))
+  assert isinstance(student.policy.policy, PriorHeadPolicy)
+  teacher = _CommandTeacher(obs, groups, "teacher", A, hidden_dims=(32,))
+  storage = NestedRolloutStorage("distillation", B, 4, obs, [A], "cpu")
+  alg = StudentDistillation(
+    student, teacher, storage, gradient_length=2, learning_rate=3e-3, lambda_cmd=1.0
+  )
+  # the update's L_cmd on its first step, by hand: the latent command at step 0
+  # from zeros against the issued command
+  _rollout(alg, obs, 4)
+  assert torch.equal(alg._commands[0], teacher.last_command)
+  history = [alg.update()]
+  for _ in range(7):
+    _rollout(alg, obs, 4)
+    history.append(alg.update())
+  assert history[-1]["command"] < 0.5 * history[0]["command"]
+  with torch.no_grad():
+    x, _ = student.encode(obs)
+    student.policy.policy(x, None)
+    u = student.policy.policy.last_command
+  assert command_loss(u, teacher.last_command).item() < history[0]["command"]
+  # without the weight no command is kept or logged; an MLP head is refused one
+  plain, obs = _algorithm()
+  _rollout(plain, obs, 4)
+  assert plain._commands is None and "command" not in plain.update()
+  with pytest.raises(ValueError, match="prior head"):
+    _algorithm(lambda_cmd=1.0)

@@ -28,6 +28,9 @@ class DistillBenchConfig:
   """Timed iterations (median reported), after one untimed; the update alternates
   between batched and step-by-step windows."""
   method: str = "focusnav"
+  head: str = "mlp"
+  """The student's action head: ``mlp`` or ``prior`` (the locomotion prior, held
+  fixed, driven by a latent command: ``focusnav distill --head prior``)."""
   freeze_perception: bool = False
   """Time the update of a frozen perception instead: the roll-out's F_bev and Î_t
   kept for the update, alternating with the stored clouds encoded again (both with
@@ -111,21 +114,33 @@ def bench_distill(cfg: DistillBenchConfig, progress=print) -> dict:
   )
   device = cfg.device or default_device()
   backend = choose_backend(cfg.backend, device)
+  if cfg.head not in ("mlp", "prior"):
+    raise ValueError(f"unknown head {cfg.head!r}; use mlp or prior")
   env_cfg = student_task_cfg(cfg.num_envs, backend, cfg.terrain_rows)
-  agent = student_distillation_cfg(
-    cfg.method,
-    num_steps_per_env=cfg.num_steps_per_env,
-    model_overrides={"grid": env_cfg.grid},
-    freeze_perception=cfg.freeze_perception,
-  )
-  agent["device"] = device
   progress(
-    f"[bench distill] {cfg.method}, {cfg.num_envs} envs on {env_cfg.sim.backend}"
+    f"[bench distill] {cfg.method} ({cfg.head} head), {cfg.num_envs} envs on "
+    f"{env_cfg.sim.backend}"
   )
   env = build_env(env_cfg, device)
   try:
+    overrides = {"grid": env_cfg.grid, "head": cfg.head}
+    if cfg.head == "prior":
+      from focusnav.learning.optim import param_groups
+      from focusnav.locomotion.env_pilot import prior_action_scale
+
+      overrides["action_scale"] = prior_action_scale(env.unwrapped)
+    agent = student_distillation_cfg(
+      cfg.method,
+      num_steps_per_env=cfg.num_steps_per_env,
+      model_overrides=overrides,
+      freeze_perception=cfg.freeze_perception,
+    )
+    agent["device"] = device
     runner = DistillRunner(env, agent, None, device)
     alg = runner.alg
+    if cfg.head == "prior":  # held fixed, as distill's default --head-lr 0
+      lr = alg.optimizer.param_groups[0]["lr"]
+      alg.optimizer = type(alg.optimizer)(param_groups(alg.student, lr, 0.0), lr=lr)
     alg.teacher_loaded = True
     obs = env.get_observations().to(device)
     zeros = torch.zeros(cfg.num_envs, env.num_actions, device=device)
@@ -191,6 +206,7 @@ def bench_distill(cfg: DistillBenchConfig, progress=print) -> dict:
   return finish(
     {
       "method": cfg.method,
+      "head": cfg.head,
       "freeze_perception": cfg.freeze_perception,
       "freeze_waypoints": cfg.freeze_waypoints,
       "num_envs": cfg.num_envs,

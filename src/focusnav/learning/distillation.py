@@ -46,6 +46,7 @@ from focusnav.models.policy import (
   StudentOutput,
   StudentPolicy,
 )
+from focusnav.models.prior_head import PriorHeadPolicy, command_loss
 from focusnav.models.waypoint_predictor import WaypointPrediction
 
 WINDOW_STEPS = 4
@@ -280,9 +281,19 @@ class StudentDistillation(Distillation):
     replay_rollouts: int = 0,
     freeze_waypoints: bool = False,
     rollouts_per_batch: int = 1,
+    lambda_cmd: float = 0.0,
     **kwargs,
   ) -> None:
     super().__init__(student, teacher, storage, **kwargs)
+    if lambda_cmd < 0.0:
+      raise ValueError(f"lambda_cmd must be >= 0, got {lambda_cmd}")
+    if lambda_cmd > 0.0 and not isinstance(self.student.policy.policy, PriorHeadPolicy):
+      raise ValueError("lambda_cmd needs a student with a prior head (--head prior)")
+    self.lambda_cmd = lambda_cmd
+    """Weight of L_cmd: the prior head's latent command against the command the
+    teacher issued (the pilot's ``last_command``), beyond the paper."""
+    self._commands: torch.Tensor | None = None
+    """[T, B, 3] the teacher's issued commands of the stored steps (L_cmd)."""
     if not 0.0 <= beta_start <= 1.0:
       raise ValueError(f"beta_start must be in [0, 1], got {beta_start}")
     if not 0.0 <= beta_min <= beta_start:
@@ -358,6 +369,8 @@ class StudentDistillation(Distillation):
     self.transition.actions = student
     self.transition.privileged_actions = teacher
     self.transition.observations = obs
+    if self.lambda_cmd > 0.0:
+      self._keep_command()
     if self.cache_perception:
       self._keep(self.student.last_output)
     if self.beta <= 0.0:
@@ -369,6 +382,20 @@ class StudentDistillation(Distillation):
     if callable(told):  # a teacher with state of its own (the pilot's prior)
       told(executed)
     return executed
+
+  def _keep_command(self) -> None:
+    """Copy the command the teacher issued this step into the slot of the storage
+    step the transition goes to (L_cmd's target)."""
+    issued = getattr(self.teacher, "last_command", None)
+    if issued is None:
+      raise RuntimeError(
+        "lambda_cmd needs a teacher that issues velocity commands (the pilot)"
+      )
+    steps = self.storage.num_transitions_per_env
+    if self._commands is None or self._commands.shape[1] != issued.shape[0]:
+      with torch.inference_mode(False):  # the roll-out runs in inference mode
+        self._commands = issued.new_zeros(steps, *issued.shape)
+    self._commands[self.storage.step].copy_(issued.detach())
 
   def _keep(self, out: StudentOutput | None) -> None:
     """Copy this step's kept features (``kept_features``) into the slot of the
@@ -411,7 +438,13 @@ class StudentDistillation(Distillation):
     with ``replay_rollouts``, the epochs before the last pass over earlier
     roll-outs drawn from the replay."""
     self.num_updates += 1
-    totals = {"behavior": 0.0, "traversability": 0.0, "waypoints": 0.0, "gate": 0.0}
+    totals = {
+      "behavior": 0.0,
+      "traversability": 0.0,
+      "waypoints": 0.0,
+      "gate": 0.0,
+      "command": 0.0,
+    }
     cnt = 0
     newest = _Rollout.of(self, copy=self.replay_rollouts > 0)
     passes = [newest] * self.num_learning_epochs
@@ -434,7 +467,9 @@ class StudentDistillation(Distillation):
         steps = rollout.steps()
         for start in range(0, len(steps), self.gradient_length):
           window = steps[start : start + self.gradient_length]
-          self._step(self._window_loss(window, totals, start, rollout.kept))
+          self._step(
+            self._window_loss(window, totals, start, rollout.kept, rollout.commands)
+          )
           cnt += len(window)
     finally:
       self.student.in_update = False
@@ -453,6 +488,8 @@ class StudentDistillation(Distillation):
     if not self.student.decode_traversability:
       # A frozen perception: Î_t is not decoded, L_t is not measured.
       del out["traversability"]
+    if self.lambda_cmd <= 0.0:
+      del out["command"]  # no issued commands kept: L_cmd is not measured
     # L_bc over the teacher actions' own spread (their per-joint variance over the
     # newest roll-out, averaged as the MSE averages): 1 is as good as always
     # predicting their mean; comparable across teachers and terrains.
@@ -467,6 +504,7 @@ class StudentDistillation(Distillation):
     totals: dict[str, float],
     start: int = 0,
     kept: dict[str, torch.Tensor] | None = None,
+    commands: torch.Tensor | None = None,
   ) -> torch.Tensor:
     """L_total summed over the steps of one truncated-BPTT window (stored steps
     ``start``, ``start + 1``, ...). Everything before the GRU runs once for all the
@@ -474,7 +512,8 @@ class StudentDistillation(Distillation):
     window), so ``window_steps`` steps of samples can go through it in one batch,
     with the same sums; the GRU then steps through them in order, its state cut
     for the envs that finished. ``kept``: the roll-out's kept features [T, B, ...]
-    (``cache_perception``), or None to encode the clouds."""
+    (``cache_perception``), or None to encode the clouds. ``commands``: the
+    teacher's issued commands [T, B, 3] for L_cmd (``lambda_cmd``)."""
     steps = len(window)
     k = max(1, self.window_steps)
     loss, xs = 0, []
@@ -506,6 +545,11 @@ class StudentDistillation(Distillation):
       bc = self.loss_fn(actions, b.privileged_actions)
       loss = loss + bc
       totals["behavior"] += bc.item()
+      if self.lambda_cmd > 0.0 and commands is not None:
+        u = self.student.policy.policy.last_command
+        l_cmd = command_loss(u, commands[start + k])
+        loss = loss + self.lambda_cmd * l_cmd
+        totals["command"] += l_cmd.item()
       done = b.dones.view(-1)
       self.student.reset(done)
       self.student.detach_hidden_state(done)
@@ -626,6 +670,8 @@ class _Rollout:
   dones: torch.Tensor
   hidden: torch.Tensor | None
   kept: dict[str, torch.Tensor] | None
+  commands: torch.Tensor | None = None
+  """[T, B, 3] the teacher's issued commands (L_cmd), None without."""
 
   @staticmethod
   def of(alg: StudentDistillation, copy: bool) -> _Rollout:
@@ -636,8 +682,11 @@ class _Rollout:
     st = alg.storage
     kept = alg._kept if alg.cache_perception else None
     hidden = alg.last_hidden_states[0]
+    commands = alg._commands if alg.lambda_cmd > 0.0 else None
     if not copy:
-      return _Rollout(st.observations, st.privileged_actions, st.dones, hidden, kept)
+      return _Rollout(
+        st.observations, st.privileged_actions, st.dones, hidden, kept, commands
+      )
     obs = st.observations
     if kept is not None:
       obs = obs.exclude((alg.student.group, "cloud"))
@@ -647,6 +696,7 @@ class _Rollout:
       st.dones.clone(),
       None if hidden is None else hidden.detach().clone(),
       None if kept is None else {k: t.clone() for k, t in kept.items()},
+      None if commands is None else commands.clone(),
     )
 
   @staticmethod
@@ -672,12 +722,16 @@ class _Rollout:
       kept = {
         k: torch.cat([r.kept[k] for r in rollouts], dim=1) for k in rollouts[0].kept
       }
+    commands = None
+    if all(r.commands is not None for r in rollouts):
+      commands = torch.cat([r.commands for r in rollouts], dim=1)
     return _Rollout(
       torch.cat([r.observations for r in rollouts], dim=1),
       torch.cat([r.privileged_actions for r in rollouts], dim=1),
       torch.cat([r.dones for r in rollouts], dim=1),
       hidden,
       kept,
+      commands,
     )
 
   def steps(self) -> list:

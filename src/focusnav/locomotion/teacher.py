@@ -39,6 +39,12 @@ class PilotTeacher(nn.Module):
     with torch.no_grad():
       return self.pilot.act(None)
 
+  @property
+  def last_command(self) -> torch.Tensor | None:
+    """[B, 3] the (v_x, v_y, w_z) the pilot issued for its last actions (L_cmd's
+    target, ``focusnav distill --lambda-cmd``)."""
+    return self.pilot.last_command
+
   def executed(self, actions: torch.Tensor) -> None:
     """The env actions [B, A] that were executed this step (DAgger's mix): the
     prior's next observation holds them as its previous output."""

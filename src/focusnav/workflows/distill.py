@@ -37,6 +37,9 @@ class DistillConfig:
   head_lr: float = 0.0
   """Learning rate of a prior head's network; 0 holds it fixed (the gait stays the
   prior's; only the GRU, its latent command and the perception learn)."""
+  lambda_cmd: float = 0.0
+  """Weight of L_cmd, a prior head's latent command against the command the pilot
+  issued (``--teacher pilot``, ``--head prior``; beyond the paper)."""
   iterations: int = 2000
   num_steps_per_env: int = 24
   beta_start: float = 0.5
@@ -108,6 +111,8 @@ def run_distill(task: str, cfg: DistillConfig) -> Path:
     raise ValueError(f"--head-lr must be >= 0, got {cfg.head_lr}")
   device = cfg.device or default_device()
   head, prior = head_of(cfg.head, cfg.prior, cfg.resume, cfg.init_gait)
+  if cfg.lambda_cmd > 0.0 and head != "prior":
+    raise ValueError("--lambda-cmd needs a prior head (--head prior)")
   overrides = {
     "grid": cfg.env.grid,
     "traversability_skip": traversability_skip_of(cfg.resume, cfg.init),
@@ -129,6 +134,7 @@ def run_distill(task: str, cfg: DistillConfig) -> Path:
     replay_rollouts=cfg.replay_rollouts,
     freeze_waypoints=cfg.freeze_waypoints,
     rollouts_per_batch=cfg.rollouts_per_batch,
+    lambda_cmd=cfg.lambda_cmd,
   )
   agent["seed"], agent["device"], agent["save_interval"] = (
     cfg.seed,
@@ -142,6 +148,8 @@ def run_distill(task: str, cfg: DistillConfig) -> Path:
   pilot = cfg.teacher == PILOT_TEACHER or (
     bool(cfg.resume) and teacher_kind(cfg.resume) == PILOT_TEACHER
   )
+  if cfg.lambda_cmd > 0.0 and not pilot:
+    raise ValueError("--lambda-cmd needs the pilot as teacher (its issued commands)")
   # Only what the step's readers need: the pilot reads no oracle group, and the
   # planner's waypoints are read only by a waypoint predictor that learns.
   from focusnav.models.config import StudentModelCfg

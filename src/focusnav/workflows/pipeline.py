@@ -75,6 +75,9 @@ class PipelinePreset:
   distill_replay: int = 0
   """Roll-outs the students' updates replay (``distill --replay-rollouts``)."""
   distill_learning_rate: float = 3e-4
+  distill_lambda_cmd: float = 0.0
+  """L_cmd's weight in the students' distillation (``distill --lambda-cmd``; a
+  ``prior`` head from the pilot only)."""
   freeze_waypoints: bool = False
   """The students' token projection and waypoint predictor stay at ``init``'s too
   (``distill --freeze-waypoints``; needs ``freeze_perception``)."""
@@ -91,6 +94,10 @@ class PipelinePreset:
   """Iterations of the gait warm start (``focusnav gait``, the pilot as teacher) of
   each training seed, shared by that seed's methods (0: none)."""
   gait_envs: int = 32
+  head: Literal["mlp", "prior"] = "mlp"
+  """The students' action head (``distill --head``; the gait warm start takes the
+  same): ``mlp`` learned from scratch or ``prior``, the locomotion prior driven by a
+  latent command."""
   gait: GaitCfg = field(default_factory=GaitCfg)
   """The gait warm start's schedule (its ``iterations`` and ``seed`` are set by the
   stage)."""
@@ -235,10 +242,9 @@ class PipelineConfig:
   pipeline.json."""
   methods: tuple[str, ...] = ("focusnav", "wgsca_only", "pgca", "gallant")
   """Student variants distilled and evaluated."""
-  head: Literal["mlp", "prior"] = "mlp"
-  """The students' action head (``distill --head``): ``mlp`` learned from scratch,
-  or ``prior``, the locomotion prior driven by a latent command; the gait warm start
-  takes the same. One run folder holds one kind."""
+  head: Literal["mlp", "prior"] | None = None
+  """The students' action head, in place of the preset's (``PipelinePreset.head``).
+  One run folder holds one kind."""
   head_lr: float = 0.0
   """Learning rate of a ``prior`` head's network in the gait and the distillation
   (0: held fixed)."""
@@ -427,8 +433,9 @@ def _distill(
     method=method,
     init=init,
     init_gait=init_gait,
-    head=cfg.head,
+    head=cfg.head or p.head,
     head_lr=cfg.head_lr,
+    lambda_cmd=p.distill_lambda_cmd if (cfg.head or p.head) == "prior" else 0.0,
     iterations=target - it,
     beta_start=p.beta_start,
     beta_decay=p.beta_decay,
@@ -497,7 +504,7 @@ def _gait(p: PipelinePreset, out: Path, cfg: PipelineConfig, backend, device, k:
       env=student_task_cfg(p.gait_envs, backend, None),
       out=str(out / "gait" / f"seed{k}"),
       gait=gait,
-      head=cfg.head,
+      head=cfg.head or p.head,
       smoke=p.smoke,
       device=device,
     )

@@ -101,6 +101,7 @@ def student_distillation_cfg(
   replay_rollouts: int = 0,
   freeze_waypoints: bool = False,
   rollouts_per_batch: int = 1,
+  lambda_cmd: float = 0.0,
 ) -> dict:
   """rsl_rl runner config (a plain dict) of DAgger from the oracle to a student.
 
@@ -149,6 +150,7 @@ def student_distillation_cfg(
       "replay_rollouts": replay_rollouts,
       "freeze_waypoints": freeze_waypoints,
       "rollouts_per_batch": rollouts_per_batch,
+      "lambda_cmd": lambda_cmd,
     },
     "check_for_nan": True,
     "upload_model": False,
