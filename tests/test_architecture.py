@@ -45,6 +45,7 @@ PURE = (
   "focusnav.evaluation.report",
   "focusnav.locomotion.prior",
   "focusnav.locomotion.pilot",
+  "focusnav.prior_contract",
 )
 """Modules (and packages) that must not import the simulator layers."""
 

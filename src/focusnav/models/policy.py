@@ -179,8 +179,9 @@ def action_policy(cfg: StudentModelCfg) -> GruPolicy | PriorHeadPolicy:
   width = cfg.d_model + cfg.proprio_dim + cfg.command_dim
   if cfg.head == "mlp":
     return GruPolicy(width, cfg.gru_hidden, cfg.num_actions)
-  from focusnav.locomotion.prior import load_prior_network
   from focusnav.models.prior_head import PROPRIO_DIM
+  from focusnav.models.prior_net import PriorNetwork
+  from focusnav.prior_contract import locate_prior
 
   if cfg.action_scale is None:
     raise ValueError(
@@ -192,9 +193,8 @@ def action_policy(cfg: StudentModelCfg) -> GruPolicy | PriorHeadPolicy:
       f"the prior head reads an S_p of {PROPRIO_DIM} and drives 29 joints; this "
       f"student has {cfg.proprio_dim} and {cfg.num_actions}"
     )
-  return PriorHeadPolicy(
-    width, cfg.gru_hidden, cfg.d_model, cfg.action_scale, load_prior_network(cfg.prior)
-  )
+  network = PriorNetwork.from_onnx(locate_prior(cfg.prior), cfg.prior)
+  return PriorHeadPolicy(width, cfg.gru_hidden, cfg.d_model, cfg.action_scale, network)
 
 
 class StudentPolicy(nn.Module):

@@ -31,13 +31,13 @@ from collections.abc import Sequence
 import torch
 from torch import nn
 
-from focusnav.locomotion.prior import (
+from focusnav.models.prior_net import ACT_DIM, PriorNetwork
+from focusnav.prior_contract import (
   ACTION_CLIP,
   ACTION_SCALE,
   advance_phase,
   build_observation,
 )
-from focusnav.models.prior_net import ACT_DIM, PriorNetwork
 
 NOTICE = (
   "This model's action head holds weights derived from holosoma's G1 locomotion "
