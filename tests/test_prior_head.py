@@ -167,6 +167,8 @@ def test_a_checkpoint_of_each_head_saves_loads_and_resumes(tmp_path, head_kind):
     for p in student.policy.parameters():
       p.add_(0.01)
   save_student(student, tmp_path / "s.pt")
+  data = torch.load(tmp_path / "s.pt", weights_only=False)
+  assert ("notice" in data) == (head_kind == "prior")  # holosoma's attribution
   loaded = load_student(tmp_path / "s.pt")
   assert loaded.cfg.head == head_kind and type(loaded.policy) is type(student.policy)
   for (n, a), (_, b) in zip(
@@ -325,3 +327,38 @@ def test_the_export_holds_the_head_its_clock_and_the_notice(tmp_path):
     assert abs(hidden - want.hidden.numpy()).max() < 1e-5
     h = want.hidden
   assert float(h[0, -3]) != 0.0  # the clock moved
+
+
+@pytest.mark.slow
+def test_focusnav_gait_with_the_prior_head_runs_and_keeps_its_head(tmp_path):
+  """One iteration of 2 envs with L_cmd: the checkpoint holds a prior head (its
+  config with the env's action scale, holosoma's notice, L_cmd logged); the same
+  folder continued with another head is refused."""
+  import json
+
+  from focusnav.models.prior_head import NOTICE
+  from focusnav.workflows.common import student_task_cfg
+  from focusnav.workflows.gait import GaitConfig, load_gait, run_gait
+
+  def config(head):
+    g = GaitCfg(
+      iterations=1, num_steps_per_env=4, epochs=1, replay_rollouts=2,
+      rollouts_per_batch=1, lambda_cmd=1.0,
+    )  # fmt: skip
+    return GaitConfig(
+      env=student_task_cfg(2, "mujoco-c", 1),
+      out=str(tmp_path / "gait"),
+      gait=g,
+      head=head,
+      save_interval=1,
+      device="cpu",
+    )
+
+  last = run_gait(config("prior"))
+  policy, data = load_gait(last)
+  assert isinstance(policy, PriorHeadPolicy) and data["notice"] == NOTICE
+  assert len(data["model_cfg"]["action_scale"]) == 29
+  record = json.loads((tmp_path / "gait" / "metrics.jsonl").read_text().splitlines()[0])
+  assert record["command_loss"] > 0.0
+  with pytest.raises(ValueError, match="head"):
+    run_gait(config("mlp"))

@@ -93,6 +93,7 @@ def run_gait(cfg: GaitConfig) -> Path:
   from focusnav.locomotion.teacher import PILOT_TEACHER, PilotTeacher
   from focusnav.models.checkpoint import cfg_to_dict
   from focusnav.models.config import StudentModelCfg
+  from focusnav.models.prior_head import NOTICE
   from focusnav.progress import CountBar
   from focusnav.tasks.nav.env_cfgs import PROPRIO_TERMS, sensorless_student_env_cfg
 
@@ -170,6 +171,7 @@ def run_gait(cfg: GaitConfig) -> Path:
         "num_envs": num_envs,
         "model_cfg": cfg_to_dict(model_cfg),
         "learner": learner.state_dict(),
+        **({"notice": NOTICE} if cfg.head == "prior" else {}),
       },
       path,
     )
