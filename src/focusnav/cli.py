@@ -49,6 +49,9 @@ verbs:
                                 pretraining runs side by side: table, curves, data size
   evaluate --policy METHOD=PATH[,PATH] [--scenarios ...] [--episodes N] [--seeds S ...]
                                 Table 1 / Fig. 11: per-episode records, summary, tables
+  reward-audit [--task T] [--behaviours pilot stand ...] [--num-envs B]
+                                each reward term's return per episode for scripted
+                                behaviours on the same episodes
   imitation --teacher PATH --students PATH ...
                                 relative imitation error of students on a teacher roll-out
   pipeline [--preset smoke|cpu|paper] [--out DIR]
@@ -383,6 +386,18 @@ def evaluate_main(argv: list[str]) -> None:
   print(f"[focusnav] wrote {cfg.out}: episodes.jsonl, summary.json, table.md/.csv/.tex")
 
 
+def reward_audit_main(argv: list[str]) -> None:
+  from focusnav.workflows.reward_audit import RewardAuditConfig, run_reward_audit
+
+  cfg = _parse(RewardAuditConfig, argv, "reward-audit")
+  try:
+    run_reward_audit(cfg)
+  except (FileNotFoundError, ValueError) as exc:
+    _fail(str(exc), code=1)
+  print((Path(cfg.out) / "audit.md").read_text())
+  print(f"[focusnav] wrote {cfg.out}: audit.json, audit.md")
+
+
 def imitation_main(argv: list[str]) -> None:
   from focusnav.io import CheckpointMismatchError
   from focusnav.workflows.imitation import ImitationConfig, run_imitation
@@ -474,6 +489,7 @@ VERBS = {
   "analyze": analyze_main,
   "pipeline": pipeline_main,
   "imitation": imitation_main,
+  "reward-audit": reward_audit_main,
   "bench": bench_main,
 }
 

@@ -167,6 +167,47 @@ class LocoCommandPolicy:
   __call__ = act
 
 
+class AwayPolicy:
+  """The prior walking straight away from the goal (a behaviour of ``focusnav
+  reward-audit``): it turns until it faces away from the goal (w_z = 1.5 x the
+  heading error, bounded to 1 rad/s), then walks at ``speed``."""
+
+  world = "oracle"
+
+  def __init__(self, speed: float = 0.5) -> None:
+    self.speed = speed
+    self.driver: PriorDriver | None = None
+
+  def bind(self, env) -> None:
+    from focusnav.tasks.nav.env_cfgs import GOAL
+
+    base = env.unwrapped
+    self.driver = PriorDriver(base)
+    self.goal = base.command_manager.get_term(GOAL)
+
+  def command(self) -> torch.Tensor:
+    """[B, 3] this step's (v_x, v_y, w_z)."""
+    data = self.driver.robot.data
+    to_goal = self.goal.goal_w[:, :2] - data.root_link_pos_w[:, :2]
+    away = torch.atan2(to_goal[:, 1], to_goal[:, 0]) + math.pi
+    err = torch.remainder(away - yaw_of(data.root_link_quat_w) + math.pi, 2 * math.pi)
+    err = err - math.pi
+    w = (1.5 * err).clamp(-1.0, 1.0)
+    v = torch.where(err.abs() < 0.5, self.speed, 0.1)
+    return torch.stack([v, torch.zeros_like(v), w], dim=-1)
+
+  def act(self, obs) -> torch.Tensor:
+    del obs
+    assert self.driver is not None, "bind(env) first"
+    return self.driver.actions(self.command())
+
+  def reset(self, dones: torch.Tensor) -> None:
+    if self.driver is not None:
+      self.driver.reset(dones)
+
+  __call__ = act
+
+
 class PilotPolicy:
   """The privileged pilot: local planner + locomotion prior (``--policy pilot``).
 
