@@ -227,7 +227,6 @@ class GaitLearner:
     self.replay.append(newest)
     self._inputs, self._targets, self._dones, self._commands = [], [], [], []
     self._start = self.hidden.clone()
-    loss = torch.zeros(())
     for _ in range(self.cfg.epochs):
       picks = [newest] + [
         self.replay[int(torch.randint(len(self.replay), (), generator=self._gen))]
