@@ -544,3 +544,42 @@ def test_every_verb_takes_lists_of_names_as_words():
     assert _parse(sensors, argv, "bench sensors").num_envs == (16, 256)
   for argv in (["--seeds", "0", "2"], ["--seeds", "(0, 2)"]):
     assert _parse(PipelineConfig, argv, "pipeline").seeds == (0, 2)
+
+
+def test_a_verb_that_builds_an_env_picks_the_backend_for_its_device(capsys):
+  """Without --env.sim.backend, the C backend on a CPU (said in one line); a given
+  backend is kept."""
+  from types import SimpleNamespace
+
+  from focusnav.cli import _pick_backend
+
+  cfg = SimpleNamespace(env=SimpleNamespace(sim=SimpleNamespace(backend="warp")))
+  cfg.device = "cpu"
+  _pick_backend(cfg, ["--num-envs", "2"])
+  assert cfg.env.sim.backend == "mujoco-c"
+  assert "physics backend: mujoco-c on cpu" in capsys.readouterr().out
+  cfg.env.sim.backend = "warp"
+  _pick_backend(cfg, ["--env.sim.backend", "warp"])
+  _pick_backend(cfg, ["--env.sim.backend=warp"])
+  assert cfg.env.sim.backend == "warp" and capsys.readouterr().out == ""
+
+
+def test_warps_module_load_lines_are_hidden_unless_asked_for(monkeypatch):
+  import warp
+
+  import focusnav.tasks  # noqa: F401  (quiets Warp on import)
+  from focusnav.sim.warp_log import VERBOSE_ENV, quiet_warp
+
+  before = warp.config.log_level
+  try:
+    monkeypatch.delenv(VERBOSE_ENV, raising=False)
+    assert warp.config.log_level >= warp.LOG_WARNING
+    warp.config.log_level = warp.LOG_INFO
+    monkeypatch.setenv(VERBOSE_ENV, "1")
+    quiet_warp()
+    assert warp.config.log_level == warp.LOG_INFO  # asked for: kept
+    monkeypatch.setenv(VERBOSE_ENV, "0")
+    quiet_warp()
+    assert warp.config.log_level == warp.LOG_WARNING
+  finally:
+    warp.config.log_level = before

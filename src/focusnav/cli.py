@@ -103,7 +103,26 @@ def _parse_task_config(argv: list[str], verb: str, cls, play: bool):
     prog=f"focusnav {verb} {task}",
     config=_tyro_flags(),
   )
+  _pick_backend(cfg, rest)
   return task, cfg
+
+
+BACKEND_FLAG = "--env.sim.backend"
+
+
+def _pick_backend(cfg, argv: list[str]) -> None:
+  """Without ``--env.sim.backend``: the faster physics backend for the run's device
+  (MuJoCo C on a CPU, Warp on a GPU, as ``evaluate`` picks), said in one line."""
+  if any(a == BACKEND_FLAG or a.startswith(BACKEND_FLAG + "=") for a in argv):
+    return
+  from focusnav.workflows.common import choose_backend, default_device
+
+  device = getattr(cfg, "device", None) or default_device()
+  cfg.env.sim.backend = choose_backend(None, device)
+  print(
+    f"[focusnav] physics backend: {cfg.env.sim.backend} on {device} "
+    f"({BACKEND_FLAG} warp|mujoco-c to choose)"
+  )
 
 
 def _split_literals(argv: list[str]) -> list[str]:
@@ -174,6 +193,7 @@ def distill_main(argv: list[str]) -> None:
     prog=f"focusnav distill {task}",
     config=_tyro_flags(),
   )
+  _pick_backend(cfg, rest)
   try:
     run_dir = run_distill(task, cfg)
   except (CheckpointMismatchError, FileNotFoundError, ValueError) as exc:
@@ -196,6 +216,7 @@ def gait_main(argv: list[str]) -> None:
     prog=f"focusnav gait {task}",
     config=_tyro_flags(),
   )
+  _pick_backend(cfg, rest)
   try:
     path = run_gait(cfg)
   except (CheckpointMismatchError, FileNotFoundError, ValueError) as exc:
