@@ -197,3 +197,17 @@ def test_the_deploy_runtime_loads_without_mjlab_or_warp():
     [sys.executable, "-c", code], capture_output=True, text=True, check=True
   )
   assert out.stdout.strip() == "[]"
+
+
+def test_results_hold_outputs_only():
+  """No code under results/ (outputs, not programs), and nothing in the package
+  imports from there."""
+  root = PKG.parents[1] / "results"
+  scripts = sorted(str(p.relative_to(root)) for p in root.rglob("*.py"))
+  assert scripts == []
+  users = [
+    m
+    for m, path in MODULES.items()
+    if any(n.startswith("results") for n in _imports(path))
+  ]
+  assert users == []
