@@ -16,6 +16,7 @@ import numpy as np
 import torch
 
 from focusnav.io import CheckpointMismatchError
+from focusnav.models.recurrent import zero_finished
 
 World = Literal["oracle", "student"]
 
@@ -98,9 +99,7 @@ class StudentTorchPolicy:
     return out.actions
 
   def reset(self, dones: torch.Tensor) -> None:
-    if self.hidden is not None:
-      keep = (~dones.bool()).unsqueeze(-1).to(self.hidden.device, self.hidden.dtype)
-      self.hidden = self.hidden * keep
+    self.hidden = zero_finished(self.hidden, dones)
 
   __call__ = act  # as ``focusnav play``'s roll-out calls a policy
 

@@ -47,6 +47,7 @@ from focusnav.models.policy import (
   StudentPolicy,
 )
 from focusnav.models.prior_head import PriorHeadPolicy, command_loss
+from focusnav.models.recurrent import zero_finished
 from focusnav.models.waypoint_predictor import WaypointPrediction
 
 WINDOW_STEPS = 4
@@ -231,12 +232,8 @@ class StudentModel(nn.Module):
     """Zero the GRU state of finished envs (all when ``dones`` is None), or set it."""
     if hidden_state is not None:
       self.hidden = hidden_state
-    elif self.hidden is not None:
-      if dones is None:
-        self.hidden = torch.zeros_like(self.hidden)
-      else:
-        keep = (~dones.bool()).to(self.hidden.device, self.hidden.dtype).unsqueeze(-1)
-        self.hidden = self.hidden * keep
+    else:
+      self.hidden = zero_finished(self.hidden, dones)
 
   def get_hidden_state(self):
     return self.hidden

@@ -37,6 +37,7 @@ from focusnav.models.bev_encoder import (
 from focusnav.models.config import StudentModelCfg
 from focusnav.models.gating import StabilityAwareGate, gate_loss, hybrid_map_embedding
 from focusnav.models.prior_head import PriorHeadPolicy
+from focusnav.models.recurrent import zero_finished
 from focusnav.models.waypoint_predictor import (
   WaypointPrediction,
   WaypointPredictor,
@@ -158,13 +159,7 @@ class GruPolicy(nn.Module):
 
   def reset(self, dones: torch.Tensor | None = None) -> None:
     """Zero the rollout state of finished envs (``dones`` [B] bool), all if None."""
-    if self.state is None:
-      return
-    if dones is None:
-      self.state = torch.zeros_like(self.state)
-    else:
-      keep = (~dones.bool()).unsqueeze(-1).to(self.state.device, self.state.dtype)
-      self.state = self.state * keep
+    self.state = zero_finished(self.state, dones)
 
 
 def action_policy(cfg: StudentModelCfg) -> GruPolicy | PriorHeadPolicy:

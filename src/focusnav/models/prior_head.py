@@ -32,6 +32,7 @@ import torch
 from torch import nn
 
 from focusnav.models.prior_net import ACT_DIM, PriorNetwork
+from focusnav.models.recurrent import zero_finished
 from focusnav.prior_contract import (
   ACTION_CLIP,
   ACTION_SCALE,
@@ -173,13 +174,7 @@ class PriorHeadPolicy(nn.Module):
 
   def reset(self, dones: torch.Tensor | None = None) -> None:
     """Zero the rollout state (GRU and clock) of finished envs, all if None."""
-    if self.state is None:
-      return
-    if dones is None:
-      self.state = torch.zeros_like(self.state)
-    else:
-      keep = (~dones.bool()).unsqueeze(-1).to(self.state.device, self.state.dtype)
-      self.state = self.state * keep
+    self.state = zero_finished(self.state, dones)
 
 
 def command_loss(command: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
