@@ -125,7 +125,6 @@ def bench_distill(cfg: DistillBenchConfig, progress=print) -> dict:
   try:
     overrides = {"grid": env_cfg.grid, "head": cfg.head}
     if cfg.head == "prior":
-      from focusnav.learning.optim import param_groups
       from focusnav.locomotion.env_pilot import prior_action_scale
 
       overrides["action_scale"] = prior_action_scale(env.unwrapped)
@@ -139,8 +138,9 @@ def bench_distill(cfg: DistillBenchConfig, progress=print) -> dict:
     runner = DistillRunner(env, agent, None, device)
     alg = runner.alg
     if cfg.head == "prior":  # held fixed, as distill's default --head-lr 0
-      lr = alg.optimizer.param_groups[0]["lr"]
-      alg.optimizer = type(alg.optimizer)(param_groups(alg.student, lr, 0.0), lr=lr)
+      from focusnav.learning.optim import regroup_optimizer
+
+      regroup_optimizer(alg, 0.0)
     alg.teacher_loaded = True
     obs = env.get_observations().to(device)
     zeros = torch.zeros(cfg.num_envs, env.num_actions, device=device)

@@ -34,3 +34,11 @@ def param_groups(module: nn.Module, lr: float, head_lr: float) -> list[dict]:
   elif head:
     groups.append({"params": head, "lr": head_lr})
   return groups
+
+
+def regroup_optimizer(alg, head_lr: float) -> None:
+  """Give ``alg`` (an rsl_rl algorithm with ``optimizer`` over ``student``) a fresh
+  optimiser of the same class over ``param_groups`` at its own learning rate, the
+  prior head's network at ``head_lr`` (0: held fixed)."""
+  lr = alg.optimizer.param_groups[0]["lr"]
+  alg.optimizer = type(alg.optimizer)(param_groups(alg.student, lr, head_lr), lr=lr)

@@ -191,13 +191,9 @@ def run_distill(task: str, cfg: DistillConfig) -> Path:
     write_yaml(env_cfg, log_dir / "params" / "env.yaml")
     runner = DistillRunner(env, agent, str(log_dir), device)
     if head == "prior":
-      from focusnav.learning.optim import param_groups
+      from focusnav.learning.optim import regroup_optimizer
 
-      alg = runner.alg
-      alg.optimizer = type(alg.optimizer)(
-        param_groups(alg.student, cfg.learning_rate, cfg.head_lr),
-        lr=cfg.learning_rate,
-      )
+      regroup_optimizer(runner.alg, cfg.head_lr)
     write_yaml(agent, log_dir / "params" / "agent.yaml")
     sizes = NestedRolloutStorage.bytes_per_env_step(env.get_observations())
     write_json(

@@ -113,6 +113,7 @@ def run_gait(cfg: GaitConfig) -> Path:
   out.mkdir(parents=True, exist_ok=True)
   device = cfg.device or default_device()
   env_cfg = sensorless_student_env_cfg(cfg.env, keep_teacher=False)
+  num_envs = cfg.env.scene.num_envs
   found = checkpoints(out)
   start = read_checkpoint_file(found[-1]) if found else None
   if start is not None:
@@ -124,25 +125,24 @@ def run_gait(cfg: GaitConfig) -> Path:
         f"{found[-1]} has a {have[0]!r} head ({have[1]}), not {cfg.head!r}: use the "
         "same --head and --prior or another --out"
       )
+    if start.get("num_envs") != num_envs:
+      raise ValueError(
+        f"{found[-1]} was written with {start.get('num_envs')} envs, not "
+        f"{num_envs}: use the same --env.scene.num-envs or another --out"
+      )
   # Fresh episodes on resume (the iteration the run goes on from).
   env_cfg.seed = g.seed + (start["learner"]["iteration"] if start else 0)
   env = build_env(env_cfg, device)
   try:
-    model_cfg = StudentModelCfg(head=cfg.head, prior=cfg.prior)
+    scale = None
     if cfg.head == "prior":
       from focusnav.locomotion.env_pilot import prior_action_scale
 
       scale = prior_action_scale(env.unwrapped, cfg.prior)
-      model_cfg = StudentModelCfg(head=cfg.head, prior=cfg.prior, action_scale=scale)
+    model_cfg = StudentModelCfg(head=cfg.head, prior=cfg.prior, action_scale=scale)
     policy = gait_policy(model_cfg)
-    num_envs = cfg.env.scene.num_envs
     learner = GaitLearner(policy, g, num_envs)
     if start is not None:
-      if start.get("num_envs") != num_envs:
-        raise ValueError(
-          f"{found[-1]} was written with {start.get('num_envs')} envs, not "
-          f"{num_envs}: use the same --env.scene.num-envs or another --out"
-        )
       learner.load_state_dict(start["learner"])
       print(f"[focusnav] gait: continuing {found[-1]} (iteration {learner.iteration})")
       if learner.iteration >= g.iterations:
