@@ -57,21 +57,30 @@ def build_runner(task: str, env, agent_cfg, log_dir: str | None, device: str):
   return runner_class(task)(env, asdict(agent_cfg), log_dir, device)
 
 
+def sized_task_cfg(
+  task: str, num_envs: int, backend: str, num_rows: int | None, play: bool = False
+):
+  """Task ``task``'s env config at a size: ``num_envs`` envs on ``backend``,
+  ``num_rows`` terrain rows, all levels in use (None: the task's own terrain and
+  curriculum start)."""
+  from mjlab.tasks.registry import load_env_cfg
+
+  cfg = load_env_cfg(task, play=play)
+  cfg.scene.num_envs = num_envs
+  cfg.sim.backend = backend
+  gen = cfg.scene.terrain.terrain_generator
+  if num_rows is None or gen is None:
+    return cfg
+  gen.num_rows = num_rows
+  cfg.scene.terrain.max_init_terrain_level = num_rows - 1
+  return cfg
+
+
 def student_task_cfg(
   num_envs: int, backend: str, num_rows: int | None, play: bool = False
 ):
-  """The student task's env config (``FocusNav-Student-Rough-Unitree-G1``) at a size:
-  ``num_envs`` envs on ``backend``, ``num_rows`` terrain rows, all levels in use
-  (None: the task's own terrain and curriculum start, as ``focusnav distill``)."""
-  from mjlab.tasks.registry import load_env_cfg
-
+  """The student task's env config (``FocusNav-Student-Rough-Unitree-G1``) at a size
+  (``sized_task_cfg``), as ``focusnav distill`` builds it when ``num_rows`` is None."""
   from focusnav.tasks.nav import STUDENT_ROUGH
 
-  cfg = load_env_cfg(STUDENT_ROUGH, play=play)
-  cfg.scene.num_envs = num_envs
-  cfg.sim.backend = backend
-  if num_rows is None:
-    return cfg
-  cfg.scene.terrain.terrain_generator.num_rows = num_rows
-  cfg.scene.terrain.max_init_terrain_level = num_rows - 1
-  return cfg
+  return sized_task_cfg(STUDENT_ROUGH, num_envs, backend, num_rows, play)

@@ -71,21 +71,16 @@ def behaviour_policy(name: str):
 def audit_behaviour(cfg: RewardAuditConfig, name: str, device: str) -> tuple:
   """(``RewardLedger.summary``, the reward terms) of behaviour ``name``."""
   import torch
-  from mjlab.tasks.registry import load_env_cfg
 
   from focusnav.learning.reward_audit import RewardLedger
   from focusnav.progress import CountBar
-  from focusnav.workflows.common import build_env, choose_backend
+  from focusnav.workflows.common import build_env, choose_backend, sized_task_cfg
 
   policy = behaviour_policy(name)
-  env_cfg = load_env_cfg(cfg.task, play=False)
-  env_cfg.scene.num_envs = cfg.num_envs
-  env_cfg.sim.backend = choose_backend(cfg.backend, device)
+  env_cfg = sized_task_cfg(
+    cfg.task, cfg.num_envs, choose_backend(cfg.backend, device), cfg.num_rows
+  )
   env_cfg.seed = cfg.seed
-  gen = env_cfg.scene.terrain.terrain_generator
-  if gen is not None:
-    gen.num_rows = cfg.num_rows
-    env_cfg.scene.terrain.max_init_terrain_level = cfg.num_rows - 1
   env = build_env(env_cfg, device)
   try:
     base = env.unwrapped
