@@ -467,10 +467,11 @@ def test_a_rebuilt_world_takes_its_static_surface_from_the_first_cast(monkeypatc
   torch.testing.assert_close(stored["top"], first.top, rtol=0, atol=0, equal_nan=True)
 
 
-def test_a_failure_costs_the_termination_penalty_and_ends_the_alive_reward(known_env):
-  """Per-step reward rates (weight x value, before dt) of the survival terms: env 1's
-  pelvis on the floor terminates it (illegal contact), env 0 stands."""
-  from focusnav.tasks.nav.env_cfgs import ALIVE_WEIGHT, TERMINATION_WEIGHT
+def test_a_failure_costs_the_fall_penalty(known_env):
+  """Per-step reward rates (weight x value, before dt) of the fall penalty: env 1's
+  pelvis on the floor terminates it (illegal contact), env 0 stands; there is no
+  survival term."""
+  from focusnav.tasks.nav.env_cfgs import FALL_WEIGHT
 
   env = known_env
   env.reset()
@@ -484,10 +485,49 @@ def test_a_failure_costs_the_termination_penalty_and_ends_the_alive_reward(known
   assert terminated.tolist() == [False, True] and not timed_out.any()
   names = env.reward_manager.active_terms
   rates = env.reward_manager._step_reward
-  alive = rates[:, names.index("alive")].tolist()
-  term = rates[:, names.index("termination")].tolist()
-  assert alive == [ALIVE_WEIGHT, 0.0]
-  assert term == [0.0, TERMINATION_WEIGHT]
+  assert "alive" not in names
+  assert rates[:, names.index("fall")].tolist() == [0.0, FALL_WEIGHT]
+
+
+def test_shaping_terms_on_the_env_read_the_step_state(known_env):
+  """Gallant's terms through mjlab's reward manager, by hand: both robots pushed at
+  0.5 m/s along +x, env 0's goal 3 m ahead (velocity direction ~1, no stall), env
+  1's 3 m behind (~-1, no stall: 0.5 m/s is in the band); a second step with the
+  goals moved on top of the robots pays 1 in both and no stall."""
+  from focusnav.tasks.nav.mdp import no_moving_termination
+
+  env = known_env
+  ids = torch.arange(env.num_envs)
+  env.reset()
+  env.scene["obstacle_0"].park(ids)
+  robot = env.scene["robot"]
+  term = env.command_manager.get_term(GOAL)
+  here = robot.data.root_link_pos_w[:, :2].clone()
+  term.set_goal(ids, here + torch.tensor([[3.0, 0.0], [-3.0, 0.0]]))
+  vel = torch.zeros(env.num_envs, 6)
+  vel[:, 0] = 0.5
+  robot.write_root_link_velocity_to_sim(vel, env_ids=ids)
+  env.step(zero_action(env))
+  v = robot.data.root_link_lin_vel_w[:, :2]
+  r = _rates(env, ("velocity_direction", "stall"))
+  speed = v.norm(dim=-1)
+  to_goal = term.goal_w[:, :2] - robot.data.root_link_pos_w[:, :2]
+  cos = (v * to_goal).sum(-1) / speed.clamp(min=0.2) / to_goal.norm(dim=-1)
+  torch.testing.assert_close(r["velocity_direction"], 2.0 * cos)
+  assert (
+    float(r["velocity_direction"][0]) > 1.0 and float(r["velocity_direction"][1]) < -1.0
+  )
+  band = ((speed < 0.4) | (speed > 0.8)).float()
+  torch.testing.assert_close(r["stall"], -1.0 * band)
+  # Not moving: 4 s on the clock (time_left spent), still at the start.
+  term.time_left[:] = term.t_max - 4.5
+  term.start_w[:, :2] = robot.data.root_link_pos_w[:, :2]
+  term.start_w[1, 0] -= 1.5  # env 1 started 1.5 m back: it moved
+  term.reached[:] = False
+  term.turn_time[:] = 0.0
+  assert no_moving_termination(env, GOAL).tolist() == [True, False]
+  term.turn_time[0] = 1.0  # env 0 was granted 1 s to turn: not yet
+  assert no_moving_termination(env, GOAL).tolist() == [False, False]
 
 
 def _rates(env, names):

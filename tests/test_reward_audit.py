@@ -48,13 +48,12 @@ def test_an_unknown_behaviour_is_refused_before_any_env():
 
 @pytest.mark.slow
 def test_reward_audit_scores_a_scripted_fall_by_hand(tmp_path):
-  """fall@5 on 2 envs: 6 steps, held still then on its side. alive pays
-  dt x its weight on the 5 steps before the fall (not on the terminated one), the
-  termination dt x its weight once; the prior standing does not finish in 30 steps
-  and is not scored."""
+  """fall@5 on 2 envs: 6 steps, held still then on its side. The fall penalty
+  pays dt x its weight once; standing still far from the goal stalls on the 5
+  steps before; the prior standing does not finish in 30 steps and is not scored."""
   import json
 
-  from focusnav.tasks.nav.env_cfgs import ALIVE_WEIGHT, TERMINATION_WEIGHT
+  from focusnav.tasks.nav.env_cfgs import FALL_WEIGHT, GALLANT_WEIGHTS
   from focusnav.workflows.reward_audit import RewardAuditConfig, run_reward_audit
 
   data = run_reward_audit(
@@ -71,8 +70,9 @@ def test_reward_audit_scores_a_scripted_fall_by_hand(tmp_path):
   fall = data["behaviours"]["fall@5"]
   dt = 0.02
   assert fall["episodes"] == 2 and fall["mean_steps"] == 6
-  assert fall["alive"] == pytest.approx(5 * dt * ALIVE_WEIGHT)
-  assert fall["termination"] == pytest.approx(dt * TERMINATION_WEIGHT)
+  assert fall["fall"] == pytest.approx(dt * FALL_WEIGHT)
+  stall = dt * GALLANT_WEIGHTS["stall"]
+  assert 5 * stall - 1e-6 >= fall["stall"] >= 6 * stall - 1e-6
   assert fall["total"] == pytest.approx(sum(fall[t] for t in data["terms"]))
   assert data["behaviours"]["stand"]["episodes"] == 0
   assert json.loads((tmp_path / "audit.json").read_text())["terms"] == data["terms"]

@@ -181,17 +181,30 @@ class OraclePolicy:
     self.path = str(path)
     self.device = device
     self._policy = None
-    self.actor_history = actor_history_of(path)
+    from focusnav.learning.checkpoint import load_checkpoint
+    from focusnav.learning.prior_head_ppo import HEAD_INFO
+
+    data = load_checkpoint(path)
+    self.actor_history = actor_history_of(data)
     """{term: frames} of the actor group's observation history the checkpoint was
     trained with ({} for none): the env must keep the same."""
+    self.head = (data.get("infos") or {}).get(HEAD_INFO)
+    """The prior head's build info (None: rsl_rl's mlp actor)."""
 
   def bind(self, env) -> None:
     from dataclasses import asdict
 
+    from focusnav.learning.prior_head_ppo import prior_head_agent
     from focusnav.learning.runner import OracleRunner
     from focusnav.tasks.nav.rl_cfg import oracle_ppo_runner_cfg
 
-    runner = OracleRunner(env, asdict(oracle_ppo_runner_cfg()), None, self.device)
+    agent = asdict(oracle_ppo_runner_cfg())
+    if self.head is not None:
+      h = self.head
+      agent = prior_head_agent(
+        agent, h["action_scale"], h["proprio_slices"], h["prior"]
+      )
+    runner = OracleRunner(env, agent, None, self.device)
     runner.load(self.path, map_location=self.device)
     self._policy = runner.get_inference_policy(self.device)
 

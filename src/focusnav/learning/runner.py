@@ -16,11 +16,27 @@ from focusnav.learning.checkpoint import (
   load_checkpoint,
 )
 
+CURRICULUM_STATE = "curriculum_state"
+"""``infos`` key: {term name: state_dict()} of the env's stateful curriculum terms
+(the exploration bias's decay), restored on load so a resumed run continues them."""
+
+
+def curriculum_terms(env) -> dict:
+  """{name: term} of the env's curriculum terms that keep a ``state_dict``."""
+  manager = getattr(env.unwrapped, "curriculum_manager", None)
+  if manager is None or not hasattr(manager, "_term_cfgs"):
+    return {}
+  return {
+    name: cfg.func
+    for name, cfg in zip(manager.active_terms, manager._term_cfgs, strict=True)
+    if hasattr(cfg.func, "state_dict") and hasattr(cfg.func, "load_state_dict")
+  }
+
 
 class OracleRunner(MjlabOnPolicyRunner):
   """mjlab's runner whose checkpoints are written atomically, record the actor's
-  observation history, and that refuses a checkpoint that does not fit the task,
-  naming the tensor."""
+  observation history and the curricula's state, and that refuses a checkpoint that
+  does not fit the task, naming the tensor."""
 
   def save(self, path: str, infos=None) -> None:
     """mjlab's ``save`` into a temporary file renamed over ``path``; the model upload
@@ -28,6 +44,14 @@ class OracleRunner(MjlabOnPolicyRunner):
     history (``ACTOR_HISTORY``), which every later reader of the checkpoint needs to
     build the observation the actor was trained on."""
     infos = {**(infos or {}), ACTOR_HISTORY: actor_history_of_env(self.env)}
+    from focusnav.learning.prior_head_ppo import HEAD_INFO, head_info
+
+    head = head_info(self.alg.get_policy())
+    if head is not None:
+      infos[HEAD_INFO] = head
+    infos[CURRICULUM_STATE] = {
+      name: term.state_dict() for name, term in curriculum_terms(self.env).items()
+    }
     upload = self.cfg.get("upload_model", False)
     self.cfg["upload_model"] = False
     try:
@@ -47,10 +71,15 @@ class OracleRunner(MjlabOnPolicyRunner):
       raise FileNotFoundError(f"checkpoint not found: {path}")
     raw = path.read_bytes()
     try:
-      return super().load(io.BytesIO(raw), load_cfg, strict, map_location)
+      infos = super().load(io.BytesIO(raw), load_cfg, strict, map_location)
     except Exception:
       self._explain_mismatch(path, raw)
       raise
+    saved = (infos or {}).get(CURRICULUM_STATE, {})
+    for name, term in curriculum_terms(self.env).items():
+      if name in saved:  # older checkpoints: the schedule starts afresh
+        term.load_state_dict(saved[name])
+    return infos
 
   def _explain_mismatch(self, path: Path, raw: bytes) -> None:
     """Raise ``CheckpointMismatchError`` if ``raw`` (the bytes of ``path``) is not a

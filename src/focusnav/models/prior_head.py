@@ -122,8 +122,7 @@ class PriorHeadPolicy(nn.Module):
 
   def latent_command(self, h: torch.Tensor) -> torch.Tensor:
     """u_t [B, 3] from the GRU output h [B, H], inside the prior's command ranges."""
-    unit = (torch.tanh(self.command(h)) + 1.0) * 0.5
-    return self.command_lo + (self.command_hi - self.command_lo) * unit
+    return bounded_command(self.command(h), self.command_lo, self.command_hi)
 
   def split_proprio(self, x: torch.Tensor) -> dict[str, torch.Tensor]:
     """S_p's terms (``PROPRIO_LAYOUT``) out of x [B, I]."""
@@ -151,30 +150,63 @@ class PriorHeadPolicy(nn.Module):
     clock = hidden[:, self.gru_hidden :].detach()
     u = self.latent_command(h) if command is None else command
     self.last_command = u
-    sp = self.split_proprio(x)
-    last_raw = (sp["actions"] * self.action_scale / ACTION_SCALE).clamp(
-      -ACTION_CLIP, ACTION_CLIP
+    actions, clock = drive_prior(
+      self.prior, self.action_scale, self.split_proprio(x), u, clock
     )
-    phase, standing = advance_phase(
-      clock[:, :2] + self.phase0, clock[:, 2] > 0.5, u.detach()
-    )
-    obs = build_observation(
-      last_raw,
-      sp["base_ang_vel"],
-      u,
-      phase,
-      sp["joint_pos"],
-      sp["joint_vel"],
-      sp["projected_gravity"],
-    )
-    raw = self.prior(obs).clamp(-ACTION_CLIP, ACTION_CLIP)
-    actions = raw * ACTION_SCALE / self.action_scale
-    state = torch.cat([h, phase - self.phase0, standing.to(h.dtype)[:, None]], dim=-1)
-    return actions, state
+    return actions, torch.cat([h, clock.to(h.dtype)], dim=-1)
 
   def reset(self, dones: torch.Tensor | None = None) -> None:
     """Zero the rollout state (GRU and clock) of finished envs, all if None."""
     self.state = zero_finished(self.state, dones)
+
+
+def bounded_command(
+  pre: torch.Tensor, lo: torch.Tensor, hi: torch.Tensor
+) -> torch.Tensor:
+  """u = lo + (hi - lo) (tanh(pre) + 1) / 2: a command [B, 3] inside [lo, hi]."""
+  return lo + (hi - lo) * (torch.tanh(pre) + 1.0) * 0.5
+
+
+def drive_prior(
+  prior: nn.Module,
+  action_scale: torch.Tensor,
+  proprio: dict[str, torch.Tensor],
+  command: torch.Tensor,
+  clock: torch.Tensor,
+) -> tuple[torch.Tensor, torch.Tensor]:
+  """One step of the prior driven by ``command``: (env actions [B, 29], clock).
+
+  Args:
+    prior: The prior's network (``PriorNetwork``).
+    action_scale: [29] the env's joint-position action scale s.
+    proprio: S_p's terms (``PROPRIO_LAYOUT``'s names), each [B, n].
+    command: [B, 3] (v_x, v_y, w_z) the prior is told.
+    clock: [B, 3] the clock before the step: phase - (0, pi), standing (zeros:
+      the prior's reset). No gradient flows through it.
+
+  Returns:
+    actions = ACTION_SCALE x prior(o_t) / s and the clock after the step.
+  """
+  clock = clock.detach()
+  phase0 = clock.new_tensor(_PHASE0)
+  last_raw = (proprio["actions"] * action_scale / ACTION_SCALE).clamp(
+    -ACTION_CLIP, ACTION_CLIP
+  )
+  phase, standing = advance_phase(
+    clock[:, :2] + phase0, clock[:, 2] > 0.5, command.detach()
+  )
+  obs = build_observation(
+    last_raw,
+    proprio["base_ang_vel"],
+    command,
+    phase,
+    proprio["joint_pos"],
+    proprio["joint_vel"],
+    proprio["projected_gravity"],
+  )
+  raw = prior(obs).clamp(-ACTION_CLIP, ACTION_CLIP)
+  actions = raw * ACTION_SCALE / action_scale
+  return actions, torch.cat([phase - phase0, standing.to(phase.dtype)[:, None]], dim=-1)
 
 
 def command_loss(command: torch.Tensor, target: torch.Tensor) -> torch.Tensor:

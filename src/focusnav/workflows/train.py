@@ -40,8 +40,17 @@ class TrainConfig:
   reset_learning_rate: bool = False
   """With ``--resume``: continue at ``--agent.algorithm.learning-rate`` instead of
   the checkpoint's (which an adaptive schedule may have pinned at its floor)."""
+  head: str = "mlp"
+  """The actor's action head: ``mlp`` (rsl_rl's CNN + MLP, the paper's) or
+  ``prior`` (that MLP fills the locomotion prior's command slots and the frozen
+  prior drives the joints: ``focusnav.learning.prior_head_ppo``). A resumed run
+  keeps its checkpoint's head."""
+  init_std: float | None = None
+  """Initial action noise; default the head's (mlp: the agent config's 1.0, prior:
+  0.1)."""
 
 
+HEADS = ("mlp", "prior")
 KICKSTART_TEACHERS = ("pilot",)
 KICKSTART_ALGORITHM = "focusnav.learning.kickstart:KickstartPPO"
 
@@ -66,6 +75,17 @@ def agent_dict(cfg: TrainConfig) -> dict:
   """The runner config as rsl_rl reads it; with ``kickstart``, the algorithm is
   ``KickstartPPO`` with the schedule, and the actor starts at ``kick.init_std``."""
   agent = asdict(cfg.agent)
+  if cfg.head not in HEADS:
+    raise ValueError(f"unknown --head {cfg.head!r}; use one of {HEADS}")
+  if cfg.head == "prior" and cfg.kickstart is not None:
+    raise ValueError(
+      "--head prior starts from the prior's gait already; --kickstart is for the "
+      "mlp head (a kickstarted prior-head run is not built)"
+    )
+  if cfg.init_std is not None:
+    if cfg.init_std <= 0:
+      raise ValueError(f"--init-std must be > 0, got {cfg.init_std}")
+    agent["actor"]["distribution_cfg"]["init_std"] = cfg.init_std
   if cfg.kickstart is None:
     return agent
   if cfg.kickstart not in KICKSTART_TEACHERS:
@@ -78,6 +98,24 @@ def agent_dict(cfg: TrainConfig) -> dict:
   distribution["init_std"] = cfg.kick.init_std
   agent["actor"]["distribution_cfg"] = distribution
   return agent
+
+
+def _with_prior_head(agent: dict, env, init_std: float | None) -> dict:
+  """``agent`` with a ``PriorHeadActor`` over the env's actor observation."""
+  from focusnav.learning.prior_head_ppo import (
+    INIT_STD,
+    prior_head_agent,
+    proprio_slices_of,
+  )
+  from focusnav.locomotion.env_pilot import prior_action_scale
+
+  group = agent["obs_groups"]["actor"][0]
+  return prior_head_agent(
+    agent,
+    prior_action_scale(env.unwrapped),
+    proprio_slices_of(env, group),
+    init_std=init_std if init_std is not None else INIT_STD,
+  )
 
 
 def run_train(task: str, cfg: TrainConfig) -> Path:
@@ -99,11 +137,19 @@ def run_train(task: str, cfg: TrainConfig) -> Path:
         f"{cfg.resume} was trained without --kickstart; resume it without the flag "
         "or start a new run"
       )
+    from focusnav.learning.prior_head_ppo import HEAD_INFO
     from focusnav.tasks.nav.env_cfgs import (
       observation_history,
       with_observation_history,
     )
 
+    saved_head = (data.get("infos") or {}).get(HEAD_INFO, {}).get("head", "mlp")
+    if cfg.head != "mlp" and cfg.head != saved_head:
+      raise ValueError(
+        f"{cfg.resume} has a {saved_head!r} head, not --head {cfg.head!r}; resume it "
+        "without the flag or start a new run"
+      )
+    cfg.head = saved_head
     history = actor_history_of(data)
     if history and not observation_history(cfg.env, "actor"):
       # The actor's input as it was trained (the runner's load refuses another).
@@ -129,6 +175,9 @@ def run_train(task: str, cfg: TrainConfig) -> Path:
     write_yaml(cfg.agent, log_dir / "params" / "agent.yaml")
     if cfg.kickstart is not None:
       write_yaml(cfg.kick, log_dir / "params" / "kickstart.yaml")
+    if cfg.head == "prior":
+      agent = _with_prior_head(agent, env, cfg.init_std)
+      print("[focusnav] the actor's action head is the locomotion prior (frozen)")
     runner = runner_class(task)(env, agent, str(log_dir), device)
     if cfg.kickstart is not None:
       from focusnav.locomotion.teacher import PilotTeacher

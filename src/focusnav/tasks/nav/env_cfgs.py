@@ -86,12 +86,23 @@ def _nav_env_cfg(base: ManagerBasedRlEnvCfg, grid: BevGridCfg) -> NavEnvCfg:
   return NavEnvCfg(**values, grid=grid)
 
 
-ALIVE_WEIGHT = 6.0
-"""Reward per second alive (mjlab's ``is_alive``; every step until a failure)."""
+FALL_WEIGHT = -500.0
+"""Reward rate of a failure's step (a fall, illegal contact, NaN or blow-up; not a
+time-out, not ``no_moving``); with the env step's dt (0.02 s) a fall costs 10, more
+than walking away from the goal for a whole episode loses (``docs/reward.md``)."""
 
-TERMINATION_WEIGHT = -200.0
-"""Reward rate of a failure's step (mjlab's ``is_terminated``: not a time-out); with
-the env step's dt (0.02 s) a fall costs 4."""
+GALLANT_WEIGHTS = {"velocity_direction": 2.0, "reaching_target": 1.0, "stall": -1.0}
+"""Gallant's task-shaping weights (its G1 navigation config), per second."""
+
+NO_MOVING = "no_moving"
+"""Termination name: under 1 m from the start after ``NO_MOVING_AFTER`` s plus the
+budget's turn time (training only)."""
+
+NO_MOVING_AFTER = 6.0
+"""[s] Gallant checks 1 m after 4 s. The G1 prior turns on the spot and starts
+slowly: on 24 first episodes of the flat oracle task the pilot was still within
+1 m of its start in 9 (4 s + turn time), 3 (6 s + turn time) and 1 (8 s + turn
+time); 6 s keeps the check close to Gallant's and cuts few of the pilot's episodes."""
 
 _VELOCITY_ONLY_REWARDS = ("track_linear_velocity", "track_angular_velocity")
 """mjlab's G1 rewards that only make sense for a twist command: dropped."""
@@ -241,12 +252,24 @@ def oracle_env_cfg(
     weight=-2.0,
     params={"sensor_names": tuple(contact_names)},
   )
-  # Survival. The goal reward pays only in its final window, and the dense velocity
-  # terms it replaces paid up to 6/s; without these the regularisers (about 7/s for
-  # a fresh policy, mostly the action rate) make the shortest episode the best one.
-  cfg.rewards["alive"] = RewardTermCfg(func=envs_mdp.is_alive, weight=ALIVE_WEIGHT)
-  cfg.rewards["termination"] = RewardTermCfg(
-    func=envs_mdp.is_terminated, weight=TERMINATION_WEIGHT
+  # Gallant's task shaping; no survival term (Gallant has none). The velocity
+  # direction is Rudin et al.'s exploration bias: its weight decays once eq. 2 pays
+  # half its maximum (the ``velocity_bias`` curriculum below).
+  cfg.rewards["velocity_direction"] = RewardTermCfg(
+    func=mdp.velocity_direction,
+    weight=GALLANT_WEIGHTS["velocity_direction"],
+    params={"command_name": GOAL},
+  )
+  cfg.rewards["reaching_target"] = RewardTermCfg(
+    func=mdp.reaching_target,
+    weight=GALLANT_WEIGHTS["reaching_target"],
+    params={"command_name": GOAL, "radius": 0.2, "window": 2.0},
+  )
+  cfg.rewards["stall"] = RewardTermCfg(
+    func=mdp.stall, weight=GALLANT_WEIGHTS["stall"], params={"command_name": GOAL}
+  )
+  cfg.rewards["fall"] = RewardTermCfg(
+    func=mdp.failed, weight=FALL_WEIGHT, params={"exclude": (NO_MOVING,)}
   )
 
   # Terminations: fall (orientation, illegal contact), NaN or blow-up, time budget.
@@ -258,14 +281,29 @@ def oracle_env_cfg(
   )
   cfg.terminations["nan_detection"] = TerminationTermCfg(func=envs_mdp.nan_detection)
   cfg.terminations["state_blow_up"] = TerminationTermCfg(func=mdp.state_blow_up)
+  cfg.terminations[NO_MOVING] = TerminationTermCfg(
+    func=mdp.no_moving_termination,
+    params={"command_name": GOAL, "min_displacement": 1.0, "after": NO_MOVING_AFTER},
+  )
   cfg.terminations["fell_over"].params["limit_angle"] = math.radians(60.0)
   cfg.episode_length_s = 20.0
 
-  # Curriculum on navigation outcome.
+  # Curricula: terrain level on navigation outcome; the exploration bias's decay.
   cfg.curriculum = {
     "terrain_levels": CurriculumTermCfg(
       func=terrain_levels_nav, params={"command_name": GOAL}
-    )
+    ),
+    "velocity_bias": CurriculumTermCfg(
+      func=mdp.VelocityBiasDecay,
+      params={
+        "bias_name": "velocity_direction",
+        "task_name": "task",
+        "task_max": 1.0,
+        "threshold": 0.5,
+        "decay_steps": 2400,
+        "horizon": 200.0,
+      },
+    ),
   }
 
   if play:
@@ -276,6 +314,7 @@ def oracle_env_cfg(
     )
     cfg.observations["actor"].enable_corruption = False
     cfg.events.pop("push_robot", None)
+    cfg.terminations.pop(NO_MOVING)  # evaluation runs every episode to T_max
     cfg.curriculum = {}
   out = _nav_env_cfg(cfg, grid)
   sync_crowd(out)
@@ -355,7 +394,8 @@ def student_env_cfg(
   waypoint_clearance: float = 0.25,
   crowd: bool = False,
 ) -> NavEnvCfg:
-  """The oracle's world and rewards seen through the student's sensors (paper §IV-A).
+  """The oracle's world and rewards seen through the student's sensors (paper §IV-A),
+  without the ``no_moving`` termination.
 
   Observation groups:
     student: dict of S_p terms (``PROPRIO_TERMS``), ``command`` c_t [B, 4] and
@@ -385,6 +425,9 @@ def student_env_cfg(
     grid=grid,
     crowd=crowd,
   )
+  # Distillation learns from the teacher's actions, not from the reward: an episode
+  # is not cut for standing still, since the pilot waits for crossing obstacles.
+  cfg.terminations.pop(NO_MOVING, None)
   noisy = (not play) if noise is None else noise
   dt = cfg.sim.mujoco.timestep * cfg.decimation
   cfg.scene.sensors = (

@@ -1,5 +1,6 @@
 """MDP terms of the navigation tasks."""
 
+from focusnav.tasks.nav.mdp.bias_decay import VelocityBiasDecay
 from focusnav.tasks.nav.mdp.commands import GoalCommand, GoalCommandCfg
 from focusnav.tasks.nav.mdp.gait_command import GaitCommand, GaitCommandCfg
 from focusnav.tasks.nav.mdp.observations import (
@@ -14,6 +15,13 @@ from focusnav.tasks.nav.mdp.rewards import (
   obstacle_collision,
   track_target_orientation,
   track_target_position,
+)
+from focusnav.tasks.nav.mdp.shaping import (
+  failed,
+  no_moving_termination,
+  reaching_target,
+  stall,
+  velocity_direction,
 )
 from focusnav.tasks.nav.mdp.terminations import (
   goal_reached,
@@ -35,6 +43,12 @@ __all__ = [
   "privileged_maps",
   "stability",
   "traversability_map",
+  "VelocityBiasDecay",
+  "failed",
+  "no_moving_termination",
+  "reaching_target",
+  "stall",
+  "velocity_direction",
   "state_blow_up",
   "track_target_orientation",
   "track_target_position",

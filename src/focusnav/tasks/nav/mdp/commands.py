@@ -164,6 +164,9 @@ class GoalCommand(CommandTerm):
     """[B, 3] robot position at episode start, world frame [m]."""
     self.t_max = torch.ones(n, device=dev)
     """[B] time budget T_max [s]."""
+    self.turn_time = torch.zeros(n, device=dev)
+    """[B] the part of T_max granted for turning towards the goal at the start,
+    |initial bearing| / omega_turn [s] (the no-moving check grants it too)."""
     self.distance0 = torch.ones(n, device=dev)
     """[B] straight-line distance to the (projected) goal at episode start [m]."""
     self.budget_speed = torch.full((n,), float(cfg.speed_range[0]), device=dev)
@@ -354,6 +357,8 @@ class GoalCommand(CommandTerm):
     rel = self.goal_w[env_ids, :2] - self.start_w[env_ids, :2]
     bearing = torch.atan2(rel[:, 1], rel[:, 0]) - self.start_yaw[env_ids]
     elapsed = self.time_elapsed[env_ids] if keep_elapsed else 0.0
+    wrapped = torch.atan2(torch.sin(bearing), torch.cos(bearing))
+    self.turn_time[env_ids] = wrapped.abs() / cfg.turn_rate
     t_max = time_budget(
       self.geodesic0[env_ids],
       bearing,

@@ -1,0 +1,272 @@
+"""PPO for a GuideOracle whose actor's action head is the locomotion prior.
+
+``PriorHeadActor`` is rsl_rl's ``CNNModel`` (a CNN over the maps, an MLP over its
+features and the actor's 1D observation: proprioception and c_t) whose MLP says
+what to put in the prior's command slots; the prior's network, frozen, says how:
+
+    u_t = lo + (hi - lo) (tanh(MLP([obs, CNN(maps)])) + 1) / 2    (v_x, v_y, w_z)
+    mean_t = ACTION_SCALE x prior(o(S_p, u_t, clock_t)) / s         env actions [29]
+    a_t ~ N(mean_t, sigma)                                          sigma starts small
+
+(``focusnav.models.prior_head.drive_prior``). PPO then starts from a robot that
+walks and steers, and learns where to go. The MLP's last layer starts at 0.1 x its
+initialisation with a zero bias, so u_0 is near zero: the robot first marches on
+the spot.
+
+The prior's gait clock is the one piece of state. It lives in the algorithm
+(``PriorClockPPO``), not in the model: each step the clock before the step travels
+with the observation under ``CLOCK_KEY`` (as the kickstart's teacher actions do), so
+PPO's update recomputes every stored step's action mean with the clock that step
+used, and rsl_rl's feedforward PPO stays as it is. Outside training (``play``,
+``evaluate``) the actor keeps its own clock, advanced by each forward and zeroed by
+``reset(dones)``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import torch
+from rsl_rl.algorithms import PPO
+from rsl_rl.models import CNNModel
+from rsl_rl.modules import MLP
+from tensordict import TensorDict
+
+from focusnav.models.prior_head import (
+  CLOCK_DIM,
+  COMMAND_RANGE,
+  PROPRIO_LAYOUT,
+  bounded_command,
+  drive_prior,
+)
+
+CLOCK_KEY = "prior_clock"
+"""Observation key of the prior's clock before the step [B, 3] (phase - (0, pi),
+standing), stored with each transition; no observation group of the env has it."""
+
+ACTOR_CLASS = "focusnav.learning.prior_head_ppo:PriorHeadActor"
+ALGORITHM_CLASS = "focusnav.learning.prior_head_ppo:PriorClockPPO"
+INIT_STD = 0.1
+"""Initial action noise of a prior-head actor (env action units; the mlp oracle
+starts at 1.0): PPO explores around the prior's gait instead of drowning it."""
+
+
+class PriorHeadActor(CNNModel):
+  """rsl_rl ``CNNModel`` with the prior as its action head (module docstring).
+
+  Args (beyond ``CNNModel``'s):
+    action_scale: [29] the env's joint-position action scale s.
+    proprio_slices: {S_p term: (start, size)} in the 1D actor observation (the
+      first 1D group), for every term of ``PROPRIO_LAYOUT``.
+    prior: Which installed prior's weights the head holds (``fastsac``, ``ppo``).
+    train_prior: Let PPO update the prior's network too (default frozen).
+  """
+
+  def __init__(
+    self,
+    obs: TensorDict,
+    obs_groups: dict[str, list[str]],
+    obs_set: str,
+    output_dim: int,
+    hidden_dims: Sequence[int] = (512, 256, 128),
+    activation: str = "elu",
+    obs_normalization: bool = False,
+    distribution_cfg: dict | None = None,
+    cnn_cfg: dict | None = None,
+    cnns=None,
+    *,
+    action_scale: Sequence[float],
+    proprio_slices: dict[str, Sequence[int]],
+    prior: str = "fastsac",
+    train_prior: bool = False,
+  ) -> None:
+    from focusnav.models.prior_net import ACT_DIM, PriorNetwork
+    from focusnav.prior_contract import locate_prior
+
+    if output_dim != ACT_DIM or len(action_scale) != ACT_DIM:
+      raise ValueError(
+        f"the prior head drives {ACT_DIM} joints; this env has {output_dim} actions "
+        f"and an action scale of {len(action_scale)}"
+      )
+    missing = [name for name, _ in PROPRIO_LAYOUT if name not in proprio_slices]
+    if missing:
+      raise ValueError(f"the actor's observation has no {missing} for the prior head")
+    for name, n in PROPRIO_LAYOUT:
+      if int(proprio_slices[name][1]) != n:
+        raise ValueError(
+          f"the prior head reads {n} values of {name!r}, the actor has "
+          f"{proprio_slices[name][1]} (an observation history?)"
+        )
+    super().__init__(
+      obs,
+      obs_groups,
+      obs_set,
+      output_dim,
+      tuple(hidden_dims),
+      activation,
+      obs_normalization,
+      distribution_cfg,
+      cnn_cfg,
+      cnns,
+    )
+    self.mlp = MLP(self._get_latent_dim(), 3, tuple(hidden_dims), activation)
+    last = [m for m in self.mlp.modules() if isinstance(m, torch.nn.Linear)][-1]
+    with torch.no_grad():  # u_0 near zero: the prior marching on the spot
+      last.weight.mul_(0.1)
+      last.bias.zero_()
+    self.prior = PriorNetwork.from_onnx(locate_prior(prior), prior)
+    self.prior.requires_grad_(train_prior)
+    self.prior_name = prior
+    rng = torch.tensor(COMMAND_RANGE, dtype=torch.float32)
+    self.register_buffer("command_lo", rng[:, 0].clone())
+    self.register_buffer("command_hi", rng[:, 1].clone())
+    self.register_buffer(
+      "action_scale", torch.tensor(list(action_scale), dtype=torch.float32)
+    )
+    self.proprio_slices = {k: (int(v[0]), int(v[1])) for k, v in proprio_slices.items()}
+    self.last_command: torch.Tensor | None = None
+    """[B, 3] u_t of the last forward."""
+    self.next_clock: torch.Tensor | None = None
+    """[B, 3] the clock after the last forward's step."""
+    self.clock: torch.Tensor | None = None
+    """[B, 3] the clock of inference (observations without ``CLOCK_KEY``)."""
+
+  def forward(self, obs, masks=None, hidden_state=None, stochastic_output=False):
+    latent = self.get_latent(obs, masks, hidden_state)
+    u = bounded_command(self.mlp(latent), self.command_lo, self.command_hi)
+    flat = obs[self.obs_groups[0]]
+    proprio = {k: flat[:, a : a + n] for k, (a, n) in self.proprio_slices.items()}
+    if CLOCK_KEY in obs.keys():
+      clock = obs[CLOCK_KEY]
+    else:
+      if self.clock is None or self.clock.shape[0] != u.shape[0]:
+        self.clock = u.new_zeros(u.shape[0], CLOCK_DIM)
+      clock = self.clock
+    mean, nxt = drive_prior(self.prior, self.action_scale, proprio, u, clock)
+    self.last_command, self.next_clock = u, nxt
+    if CLOCK_KEY not in obs.keys():
+      self.clock = nxt
+    if stochastic_output:
+      self.distribution.update(mean)
+      return self.distribution.sample()
+    return mean
+
+  def reset(self, dones=None, hidden_state=None) -> None:
+    """Zero the inference clock of finished envs (all if None): the prior's reset."""
+    if self.clock is None:
+      return
+    if dones is None:
+      self.clock = None
+    else:
+      self.clock = self.clock * (~dones.bool()).to(self.clock.dtype)[:, None]
+
+  def as_jit(self):
+    raise NotImplementedError("export of a prior-head oracle is not built yet")
+
+  def as_onnx(self, verbose: bool = False):
+    raise NotImplementedError("export of a prior-head oracle is not built yet")
+
+
+class PriorClockPPO(PPO):
+  """rsl_rl's PPO with the prior head's clock carried beside the roll-out (module
+  docstring): the clock goes into each step's observation before the actor acts,
+  advances with the action's latent command and is zeroed for finished envs."""
+
+  clock: torch.Tensor | None = None
+
+  def act(self, obs: TensorDict) -> torch.Tensor:
+    n = obs.batch_size[0]
+    if self.clock is None or self.clock.shape[0] != n:
+      self.clock = torch.zeros(n, CLOCK_DIM, device=self.device)
+    obs = obs.copy()
+    obs[CLOCK_KEY] = self.clock
+    actions = super().act(obs)
+    self.clock = getattr(self, "_raw_actor", self.actor).next_clock.detach()
+    return actions
+
+  def process_env_step(self, obs, rewards, dones, extras) -> None:
+    super().process_env_step(obs, rewards, dones, extras)
+    self.clock = self.clock * (~dones.bool()).to(self.clock.dtype)[:, None]
+
+  def compute_returns(self, obs: TensorDict) -> None:
+    obs = obs.copy()
+    obs[CLOCK_KEY] = self.clock
+    super().compute_returns(obs)
+
+  @staticmethod
+  def construct_algorithm(
+    obs: TensorDict, env, cfg: dict, device: str
+  ) -> PriorClockPPO:
+    """PPO's construction with room for ``CLOCK_KEY`` in the stored observations."""
+    obs = obs.copy()
+    obs[CLOCK_KEY] = torch.zeros(obs.batch_size[0], CLOCK_DIM, device=obs.device)
+    alg = PPO.construct_algorithm(obs, env, cfg, device)
+    if not isinstance(alg, PriorClockPPO):
+      raise TypeError(f"{type(alg).__name__} is not PriorClockPPO")
+    if not isinstance(alg.actor, PriorHeadActor):
+      raise TypeError(
+        f"PriorClockPPO needs a PriorHeadActor, got {type(alg.actor).__name__}"
+      )
+    return alg
+
+
+def proprio_slices_of(env, group: str = "actor") -> dict[str, tuple[int, int]]:
+  """{term: (start, size)} of the S_p terms in the env's 1D observation ``group``."""
+  manager = env.unwrapped.observation_manager
+  names = manager.active_terms[group]
+  dims = manager.group_obs_term_dim[group]
+  out, start = {}, 0
+  for name, dim in zip(names, dims, strict=True):
+    size = int(torch.tensor(dim).prod())
+    out[name] = (start, size)
+    start += size
+  return {name: out[name] for name, _ in PROPRIO_LAYOUT if name in out}
+
+
+HEAD_INFO = "actor_head"
+"""Checkpoint ``infos`` key of a prior-head oracle: what ``prior_head_agent`` needs
+to build its actor again (``head``, ``prior``, ``action_scale``, ``proprio_slices``)
+and holosoma's notice."""
+
+
+def prior_head_agent(
+  agent: dict,
+  action_scale: Sequence[float],
+  proprio_slices: dict[str, Sequence[int]],
+  prior: str = "fastsac",
+  init_std: float = INIT_STD,
+) -> dict:
+  """The PPO runner config ``agent`` (a plain dict, as rsl_rl reads it) with the
+  actor a ``PriorHeadActor`` and the algorithm ``PriorClockPPO``."""
+  import copy
+
+  agent = copy.deepcopy(agent)
+  actor = agent["actor"]
+  actor["class_name"] = ACTOR_CLASS
+  actor["action_scale"] = [float(v) for v in action_scale]
+  actor["proprio_slices"] = {
+    k: [int(a), int(n)] for k, (a, n) in proprio_slices.items()
+  }
+  actor["prior"] = prior
+  distribution = dict(actor.get("distribution_cfg") or {})
+  distribution["init_std"] = float(init_std)
+  actor["distribution_cfg"] = distribution
+  for key in ("rnn_type", "rnn_hidden_dim", "rnn_num_layers"):
+    actor.pop(key, None)
+  agent["algorithm"]["class_name"] = ALGORITHM_CLASS
+  return agent
+
+
+def head_info(actor) -> dict | None:
+  """``HEAD_INFO`` of a prior-head actor (None for any other actor)."""
+  from focusnav.models.prior_head import NOTICE
+
+  if not isinstance(actor, PriorHeadActor):
+    return None
+  return {
+    "head": "prior",
+    "prior": actor.prior_name,
+    "action_scale": [float(v) for v in actor.action_scale.cpu()],
+    "proprio_slices": {k: list(v) for k, v in actor.proprio_slices.items()},
+    "notice": NOTICE,
+  }

@@ -1,0 +1,226 @@
+"""PPO from the prior head (``focusnav.learning.prior_head_ppo``): the clock travels
+with the roll-out, so PPO's update sees each step's action as it was drawn; a run
+trains, saves its head and the bias decay's state, resumes both, and evaluates."""
+
+import math
+from types import SimpleNamespace
+
+import pytest
+import torch
+from tensordict import TensorDict
+
+from focusnav.learning.prior_head_ppo import (
+  ALGORITHM_CLASS,
+  CLOCK_KEY,
+  PriorClockPPO,
+  PriorHeadActor,
+  prior_head_agent,
+)
+from focusnav.models.prior_head import PROPRIO_LAYOUT
+from focusnav.prior_contract import GAIT_PERIOD, POLICY_DT
+
+B = 3
+ACTOR_TERMS = (("base_lin_vel", 3), *PROPRIO_LAYOUT, ("command", 4))
+"""The oracle's actor group, in order (100 values)."""
+
+
+def _slices():
+  out, start = {}, 0
+  for name, n in ACTOR_TERMS:
+    out[name] = (start, n)
+    start += n
+  return {name: out[name] for name, _ in PROPRIO_LAYOUT}
+
+
+def _obs(seed: int = 0) -> TensorDict:
+  g = torch.Generator().manual_seed(seed)
+  return TensorDict(
+    {
+      "actor": 0.1 * torch.randn(B, 100, generator=g),
+      "critic": 0.1 * torch.randn(B, 103, generator=g),
+      "maps": torch.rand(B, 2, 40, 32, generator=g),
+    },
+    batch_size=[B],
+  )
+
+
+def _agent() -> dict:
+  from dataclasses import asdict
+
+  from focusnav.tasks.nav.rl_cfg import cpu_smoke, oracle_ppo_runner_cfg
+
+  agent = asdict(cpu_smoke(oracle_ppo_runner_cfg()))
+  agent["multi_gpu"] = None
+  for key in ("rnn_type", "rnn_hidden_dim", "rnn_num_layers"):  # as mjlab's runner
+    agent["critic"].pop(key, None)
+  return prior_head_agent(agent, [0.5] * 29, _slices())
+
+
+def _algorithm(walk: bool = True) -> PriorClockPPO:
+  """PPO on a fake env of B envs; ``walk``: the command layer's bias set so that
+  u ~ (0.46, 0, 0) (it starts near zero: the prior standing)."""
+  agent = _agent()
+  assert agent["algorithm"]["class_name"] == ALGORITHM_CLASS
+  env = SimpleNamespace(num_envs=B, num_actions=29)
+  alg = PriorClockPPO.construct_algorithm(_obs(), env, agent, "cpu")
+  if walk:
+    last = [m for m in alg.actor.mlp.modules() if isinstance(m, torch.nn.Linear)][-1]
+    with torch.no_grad():
+      last.bias.copy_(torch.tensor([0.5, 0.0, 0.0]))
+  return alg
+
+
+def test_the_clock_advances_with_each_step_and_resets_with_the_episode():
+  """The stored clock of step t is the clock before it; after a step a walking
+  env's phase has moved by 2 pi dt / period; a finished env's clock is zeros
+  again, the prior's reset."""
+  torch.manual_seed(0)
+  alg = _algorithm()
+  assert isinstance(alg.actor, PriorHeadActor)
+  assert not any(p.requires_grad for p in alg.actor.prior.parameters())
+  obs = _obs()
+  alg.act(obs)
+  assert torch.equal(alg.transition.observations[CLOCK_KEY], torch.zeros(B, 3))
+  step = 2 * math.pi * POLICY_DT / GAIT_PERIOD
+  assert (alg.clock[:, 2] == 0).all()  # walking
+  phase = alg.clock[:, :2] + torch.tensor([0.0, math.pi])  # the feet's phases
+  start = torch.tensor([0.0, math.pi])
+  want = torch.atan2(torch.sin(start + step), torch.cos(start + step))
+  torch.testing.assert_close(phase, want.expand(B, 2))
+  alg.process_env_step(
+    obs, torch.zeros(B), torch.tensor([0, 1, 0]), {"time_outs": torch.zeros(B)}
+  )
+  assert torch.equal(alg.clock[1], torch.zeros(3)) and bool(
+    alg.clock[0].abs().sum() > 0
+  )
+
+
+def test_the_head_starts_with_the_prior_standing():
+  """u_0 is near zero (the command layer's last weights at 0.1 x, zero bias): the
+  prior's phase rule holds the feet, so the clock says standing."""
+  torch.manual_seed(0)
+  alg = _algorithm(walk=False)
+  alg.act(_obs())
+  assert alg.actor.last_command.abs().max() < 0.01
+  assert (alg.clock[:, 2] == 1).all()
+
+
+def test_ppos_first_update_sees_the_actions_as_they_were_drawn():
+  """Recomputing a stored step's log-probability with the stored clock gives the
+  roll-out's exactly (ratio 1, the normaliser held still); without the clock (the
+  inference clock, zeros) the third step's mean is another."""
+  torch.manual_seed(0)
+  alg = _algorithm()
+  stored = []
+  for t in range(3):
+    obs = _obs(t)
+    alg.act(obs)
+    stored.append(
+      (
+        alg.transition.observations,
+        alg.transition.actions,
+        alg.transition.actions_log_prob,
+      )
+    )
+    alg.transition.clear()  # no env step: the normaliser's statistics stay put
+  actor = alg.actor
+  for obs, actions, log_prob in stored:
+    actor(obs, stochastic_output=True)
+    torch.testing.assert_close(actor.get_output_log_prob(actions), log_prob)
+  obs2 = stored[2][0].copy()
+  with_clock = actor(obs2)
+  del obs2[CLOCK_KEY]
+  actor.reset()
+  assert not torch.allclose(actor(obs2), with_clock)
+
+
+def test_a_kickstarted_prior_head_run_and_a_bad_head_are_refused():
+  from mjlab.tasks.registry import load_env_cfg, load_rl_cfg
+
+  from focusnav.tasks.nav import ORACLE_FLAT
+  from focusnav.workflows.train import TrainConfig, agent_dict
+
+  cfg = TrainConfig(env=load_env_cfg(ORACLE_FLAT), agent=load_rl_cfg(ORACLE_FLAT))
+  cfg.head, cfg.kickstart = "prior", "pilot"
+  with pytest.raises(ValueError, match="kickstart"):
+    agent_dict(cfg)
+  cfg.head, cfg.kickstart = "resnet", None
+  with pytest.raises(ValueError, match="unknown --head"):
+    agent_dict(cfg)
+
+
+@pytest.mark.slow
+def test_train_with_the_prior_head_saves_resumes_and_evaluates(tmp_path):
+  """Two smoke iterations with ``--head prior``; the checkpoint names the head (with
+  holosoma's notice) and holds the bias decay's state; a resume without the flag
+  keeps the head and continues the decay from the state it finds; the evaluation
+  loads the checkpoint into a prior-head actor whose clock resets with the episode."""
+  from mjlab.tasks.registry import load_env_cfg, load_rl_cfg
+
+  from focusnav.evaluation.policies import OraclePolicy, load_policy
+  from focusnav.io import atomic_torch_save
+  from focusnav.learning.checkpoint import checkpoints_in
+  from focusnav.learning.prior_head_ppo import HEAD_INFO
+  from focusnav.learning.runner import CURRICULUM_STATE
+  from focusnav.models.prior_head import NOTICE
+  from focusnav.tasks.nav import ORACLE_FLAT
+  from focusnav.workflows.common import build_env
+  from focusnav.workflows.train import TrainConfig, run_train
+
+  def small(log_root):
+    env = load_env_cfg(ORACLE_FLAT)
+    env.scene.num_envs = 2
+    env.scene.terrain.terrain_generator.num_rows = 1
+    env.scene.terrain.max_init_terrain_level = 0
+    env.sim.backend = "mujoco-c"
+    cfg = TrainConfig(env=env, agent=load_rl_cfg(ORACLE_FLAT), log_root=str(log_root))
+    cfg.smoke, cfg.device = True, "cpu"
+    cfg.agent.max_iterations = 2
+    return cfg
+
+  cfg = small(tmp_path / "a")
+  cfg.head = "prior"
+  first = checkpoints_in(run_train(ORACLE_FLAT, cfg))[-1]
+  data = torch.load(first, weights_only=False)
+  head = data["infos"][HEAD_INFO]
+  assert head["head"] == "prior" and head["notice"] == NOTICE
+  assert any(k.startswith("prior.") for k in data["actor_state_dict"])
+  state = data["infos"][CURRICULUM_STATE]["velocity_bias"]
+  assert set(state) == {"mean_task", "episodes", "progress"}
+  state.update(progress=100.0, mean_task=7.0, episodes=40)  # a run well into the decay
+  atomic_torch_save(data, first)
+
+  resumed = small(tmp_path / "b")
+  resumed.resume = str(first)
+  second = checkpoints_in(run_train(ORACLE_FLAT, resumed))[-1]
+  data2 = torch.load(second, weights_only=False)
+  assert resumed.head == "prior" and data2["infos"][HEAD_INFO]["head"] == "prior"
+  state2 = data2["infos"][CURRICULUM_STATE]["velocity_bias"]
+  steps = (  # the env steps the resumed run made
+    data2["infos"]["env_state"]["common_step_counter"]
+    - data["infos"]["env_state"]["common_step_counter"]
+  )
+  assert steps >= resumed.agent.num_steps_per_env
+  assert state2["progress"] == pytest.approx(100.0 + steps)
+  assert state2["episodes"] >= 40
+
+  policy = load_policy(str(second))
+  assert isinstance(policy, OraclePolicy) and policy.head["head"] == "prior"
+  play = load_env_cfg(ORACLE_FLAT, play=True)
+  play.scene.num_envs = 2
+  play.scene.terrain.terrain_generator.num_rows = 1
+  play.sim.backend = "mujoco-c"
+  env = build_env(play, "cpu")
+  try:
+    policy.bind(env)
+    obs = env.get_observations()
+    for _ in range(3):
+      actions = policy.act(obs)
+      assert actions.shape == (2, 29) and torch.isfinite(actions).all()
+      obs, *_ = env.step(actions)
+    actor = policy._policy
+    assert bool(actor.clock[:, :2].abs().sum() > 0)
+    policy.reset(torch.tensor([True, False]))
+    assert torch.equal(actor.clock[0], torch.zeros(3))
+  finally:
+    env.close()
