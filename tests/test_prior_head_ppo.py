@@ -224,3 +224,7 @@ def test_train_with_the_prior_head_saves_resumes_and_evaluates(tmp_path):
     assert torch.equal(actor.clock[0], torch.zeros(3))
   finally:
     env.close()
+  from focusnav.learning.prior_head_ppo import refuse_prior_head
+
+  with pytest.raises(NotImplementedError, match="prior-head oracle"):
+    refuse_prior_head(second, "the ONNX export")

@@ -77,3 +77,36 @@ def test_reward_audit_scores_a_scripted_fall_by_hand(tmp_path):
   assert data["behaviours"]["stand"]["episodes"] == 0
   assert json.loads((tmp_path / "audit.json").read_text())["terms"] == data["terms"]
   assert "fall@5" in (tmp_path / "audit.md").read_text()
+
+
+ORDER_MARGIN = 2.0
+"""The least gap between two behaviours' mean totals the ordering test accepts; the
+24-episode audit in docs/reward.md has gaps of 5.7 and more."""
+
+
+@pytest.mark.slow
+def test_the_reward_ranks_arriving_over_arriving_late_standing_walking_away_falling(
+  tmp_path,
+):
+  """The audit's order on 3 short episodes (goals 1.5-2.5 m away): pilot > late
+  pilot > stand still > walk away > fall, each by ORDER_MARGIN or more."""
+  from focusnav.workflows.reward_audit import (
+    BEHAVIOURS,
+    RewardAuditConfig,
+    run_reward_audit,
+  )
+
+  data = run_reward_audit(
+    RewardAuditConfig(
+      num_envs=3,
+      num_rows=1,
+      goal_distance=(1.5, 2.5),
+      backend="mujoco-c",
+      out=str(tmp_path),
+      device="cpu",
+    )
+  )
+  totals = [data["behaviours"][b]["total"] for b in BEHAVIOURS]
+  assert all(data["behaviours"][b]["episodes"] == 3 for b in BEHAVIOURS)
+  gaps = [a - b for a, b in zip(totals, totals[1:], strict=False)]
+  assert min(gaps) >= ORDER_MARGIN, dict(zip(BEHAVIOURS, totals, strict=True))

@@ -270,3 +270,23 @@ def head_info(actor) -> dict | None:
     "proprio_slices": {k: list(v) for k, v in actor.proprio_slices.items()},
     "notice": NOTICE,
   }
+
+
+def saved_head(path_or_data) -> dict | None:
+  """``HEAD_INFO`` of a ``focusnav train`` checkpoint (a path or its loaded dict);
+  None for an mlp actor."""
+  from focusnav.learning.checkpoint import load_checkpoint
+
+  data = (
+    path_or_data if isinstance(path_or_data, dict) else load_checkpoint(path_or_data)
+  )
+  return (data.get("infos") or {}).get(HEAD_INFO)
+
+
+def refuse_prior_head(path, what: str) -> None:
+  """Raise ``NotImplementedError`` naming ``what`` if checkpoint ``path`` holds a
+  prior-head actor (export and distillation read only the mlp actor so far)."""
+  if saved_head(path) is not None:
+    raise NotImplementedError(
+      f"{path} is a prior-head oracle (--head prior); {what} of one is not built yet"
+    )

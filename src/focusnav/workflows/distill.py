@@ -161,6 +161,10 @@ def run_distill(task: str, cfg: DistillConfig) -> Path:
   env_cfg = distillation_env_cfg(
     cfg.env, pilot, learns_waypoints, traversability_labels=not cfg.freeze_perception
   )
+  if not pilot and cfg.teacher and not cfg.resume:
+    from focusnav.learning.prior_head_ppo import refuse_prior_head
+
+    refuse_prior_head(cfg.teacher, "distillation from")
   if not pilot:  # the teacher group as the oracle's actor was trained to read it
     from focusnav.learning.checkpoint import actor_history_of
     from focusnav.learning.distill_runner import teacher_history

@@ -138,6 +138,9 @@ def export_oracle(cfg: ExportConfig) -> tuple[Path, float]:
     raise ValueError(f"unknown task {task!r}; choose one of {task_ids()}")
   task = task.removesuffix("-Play")
   from focusnav.learning.checkpoint import actor_history_of
+  from focusnav.learning.prior_head_ppo import refuse_prior_head
+
+  refuse_prior_head(cfg.checkpoint, "the ONNX export")
   from focusnav.tasks.nav.env_cfgs import with_observation_history
 
   env_cfg = with_observation_history(

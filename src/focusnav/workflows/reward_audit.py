@@ -38,6 +38,9 @@ class RewardAuditConfig:
   """Physics backend; default mujoco-c on a CPU, warp on a GPU."""
   num_rows: int = 2
   """Terrain rows."""
+  goal_distance: tuple[float, float] | None = None
+  """Draw goals this far from the start [m] (None: the task's range); short goals
+  make short episodes (the ordering test)."""
   out: str = "runs/reward_audit"
   """Folder for ``audit.json`` and ``audit.md``."""
   device: str | None = None
@@ -81,6 +84,8 @@ def audit_behaviour(cfg: RewardAuditConfig, name: str, device: str) -> tuple:
     cfg.task, cfg.num_envs, choose_backend(cfg.backend, device), cfg.num_rows
   )
   env_cfg.seed = cfg.seed
+  if cfg.goal_distance is not None:
+    env_cfg.commands["goal"].distance_range = tuple(cfg.goal_distance)
   env = build_env(env_cfg, device)
   try:
     base = env.unwrapped
@@ -114,6 +119,13 @@ def run_reward_audit(cfg: RewardAuditConfig) -> dict:
 
   if cfg.num_envs < 1:
     raise ValueError(f"--num-envs must be >= 1, got {cfg.num_envs}")
+  if (
+    cfg.goal_distance is not None
+    and not 0 < cfg.goal_distance[0] <= cfg.goal_distance[1]
+  ):
+    raise ValueError(
+      f"--goal-distance must be 0 < near <= far, got {cfg.goal_distance}"
+    )
   for name in cfg.behaviours:
     behaviour_policy(name)  # an unknown one fails before any env is built
   device = cfg.device or default_device()
@@ -126,6 +138,7 @@ def run_reward_audit(cfg: RewardAuditConfig) -> dict:
     "task": cfg.task,
     "seed": cfg.seed,
     "num_envs": cfg.num_envs,
+    "goal_distance": cfg.goal_distance,
     "terms": terms,
     "behaviours": results,
   }
