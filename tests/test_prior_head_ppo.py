@@ -12,6 +12,7 @@ from tensordict import TensorDict
 from focusnav.learning.prior_head_ppo import (
   ALGORITHM_CLASS,
   CLOCK_KEY,
+  SAMPLE_KEY,
   PriorClockPPO,
   PriorHeadActor,
   prior_head_agent,
@@ -58,7 +59,7 @@ def _agent() -> dict:
 
 def _algorithm(walk: bool = True) -> PriorClockPPO:
   """PPO on a fake env of B envs; ``walk``: the command layer's bias set so that
-  u ~ (0.46, 0, 0) (it starts near zero: the prior standing)."""
+  the mean command is (0.46, 0, 0) (it starts near zero: the prior standing)."""
   agent = _agent()
   assert agent["algorithm"]["class_name"] == ALGORITHM_CLASS
   env = SimpleNamespace(num_envs=B, num_actions=29)
@@ -95,43 +96,54 @@ def test_the_clock_advances_with_each_step_and_resets_with_the_episode():
   )
 
 
-def test_the_head_starts_with_the_prior_standing():
-  """u_0 is near zero (the command layer's last weights at 0.1 x, zero bias): the
-  prior's phase rule holds the feet, so the clock says standing."""
+def test_the_mean_command_starts_near_zero_and_the_prior_stands():
+  """z_0's mean is near zero (the command layer's last weights at 0.1 x, zero bias):
+  with the mean command the prior's phase rule holds the feet, so the clock says
+  standing; the roll-out draws commands around it with sigma 0.5."""
   torch.manual_seed(0)
   alg = _algorithm(walk=False)
+  actor = alg.actor
+  actor(_obs())  # the mean policy (inference clock)
+  assert actor.last_command.abs().max() < 0.01 and (actor.clock[:, 2] == 1).all()
   alg.act(_obs())
-  assert alg.actor.last_command.abs().max() < 0.01
-  assert (alg.clock[:, 2] == 1).all()
+  torch.testing.assert_close(actor.output_std, torch.full((B, 3), 0.5))
+  assert actor.last_draw.abs().max() > 0.05
 
 
-def test_ppos_first_update_sees_the_actions_as_they_were_drawn():
-  """Recomputing a stored step's log-probability with the stored clock gives the
-  roll-out's exactly (ratio 1, the normaliser held still); without the clock (the
-  inference clock, zeros) the third step's mean is another."""
+def test_ppos_update_scores_the_stored_command_draws():
+  """The roll-out stores each step's draw z_t and clock with its observation; on
+  those stored observations the actor's log-probability equals the roll-out's (ratio
+  1, the normaliser held still) and is the log-density of z_t under the command
+  Gaussian, whatever env actions are passed; without them (inference) the actor
+  returns the prior driven by the mean command."""
   torch.manual_seed(0)
   alg = _algorithm()
   stored = []
   for t in range(3):
     obs = _obs(t)
     alg.act(obs)
-    stored.append(
-      (
-        alg.transition.observations,
-        alg.transition.actions,
-        alg.transition.actions_log_prob,
-      )
-    )
-    alg.transition.clear()  # no env step: the normaliser's statistics stay put
+    tr = alg.transition
+    assert SAMPLE_KEY in tr.observations.keys() and CLOCK_KEY in tr.observations.keys()
+    stored.append((tr.observations, tr.actions, tr.actions_log_prob))
+    tr.clear()  # no env step: the normaliser's statistics stay put
   actor = alg.actor
   for obs, actions, log_prob in stored:
     actor(obs, stochastic_output=True)
     torch.testing.assert_close(actor.get_output_log_prob(actions), log_prob)
+    torch.testing.assert_close(
+      actor.get_output_log_prob(torch.zeros_like(actions)), log_prob
+    )
+    mean, std = actor.output_mean, actor.output_std
+    z = obs[SAMPLE_KEY]
+    by_hand = (
+      -((z - mean) ** 2) / (2 * std**2) - std.log() - 0.5 * math.log(2 * math.pi)
+    ).sum(-1)
+    torch.testing.assert_close(log_prob, by_hand)
   obs2 = stored[2][0].copy()
-  with_clock = actor(obs2)
-  del obs2[CLOCK_KEY]
-  actor.reset()
-  assert not torch.allclose(actor(obs2), with_clock)
+  del obs2[SAMPLE_KEY]
+  executed = actor(obs2, stochastic_output=False)
+  assert executed.shape == (B, 29) and torch.isfinite(executed).all()
+  assert not torch.allclose(executed, stored[2][1])  # the draw was not the mean
 
 
 def test_a_kickstarted_prior_head_run_and_a_bad_head_are_refused():

@@ -4,22 +4,25 @@
 features and the actor's 1D observation: proprioception and c_t) whose MLP says
 what to put in the prior's command slots; the prior's network, frozen, says how:
 
-    u_t = lo + (hi - lo) (tanh(MLP([obs, CNN(maps)])) + 1) / 2    (v_x, v_y, w_z)
-    mean_t = ACTION_SCALE x prior(o(S_p, u_t, clock_t)) / s         env actions [29]
-    a_t ~ N(mean_t, sigma)                                          sigma starts small
+    z_t ~ N(MLP([obs, CNN(maps)]), sigma)                     pre-bound command [3]
+    u_t = lo + (hi - lo) (tanh(z_t) + 1) / 2                  (v_x, v_y, w_z)
+    a_t = ACTION_SCALE x prior(o(S_p, u_t, clock_t)) / s      env actions [29]
 
-(``focusnav.models.prior_head.drive_prior``). PPO then starts from a robot that
-walks and steers, and learns where to go. The MLP's last layer starts at 0.1 x its
-initialisation with a zero bias, so u_0 is near zero: the robot first marches on
-the spot.
+(``focusnav.models.prior_head.drive_prior``). PPO's Gaussian is over z_t, the
+command, not over the 29 joint targets: exploring means walking somewhere else, not
+shaking the joints of a gait that only walks where it is told. The env still gets
+the 29 joint targets (the prior is part of the actor). PPO then starts from a robot
+that walks and steers and learns where to go. The MLP's last layer starts at 0.1 x
+its initialisation with a zero bias, so z_0's mean is near zero: the mean policy
+first stands, and the noise (sigma 0.5 at the start, ``INIT_STD``) walks it around.
 
-The prior's gait clock is the one piece of state. It lives in the algorithm
-(``PriorClockPPO``), not in the model: each step the clock before the step travels
-with the observation under ``CLOCK_KEY`` (as the kickstart's teacher actions do), so
-PPO's update recomputes every stored step's action mean with the clock that step
-used, and rsl_rl's feedforward PPO stays as it is. Outside training (``play``,
-``evaluate``) the actor keeps its own clock, advanced by each forward and zeroed by
-``reset(dones)``.
+The draw z_t and the prior's gait clock are the state PPO must see again at its
+update. Both live in the algorithm (``PriorClockPPO``) and travel with each step's
+observation (``SAMPLE_KEY``, ``CLOCK_KEY``), as the kickstart's teacher actions do.
+PPO's update then evaluates each stored draw's log-probability under the current
+command distribution, and rsl_rl's feedforward PPO stays as it is. Outside
+training (``play``, ``evaluate``) the actor uses the mean command and keeps its own
+clock, advanced by each forward and zeroed by ``reset(dones)``.
 """
 
 from __future__ import annotations
@@ -29,7 +32,6 @@ from collections.abc import Sequence
 import torch
 from rsl_rl.algorithms import PPO
 from rsl_rl.models import CNNModel
-from rsl_rl.modules import MLP
 from tensordict import TensorDict
 
 from focusnav.models.prior_head import (
@@ -43,12 +45,15 @@ from focusnav.models.prior_head import (
 CLOCK_KEY = "prior_clock"
 """Observation key of the prior's clock before the step [B, 3] (phase - (0, pi),
 standing), stored with each transition; no observation group of the env has it."""
+SAMPLE_KEY = "prior_command_draw"
+"""Observation key of the step's draw z_t [B, 3] (the pre-bound command), stored
+with each transition: PPO's update scores it."""
 
 ACTOR_CLASS = "focusnav.learning.prior_head_ppo:PriorHeadActor"
 ALGORITHM_CLASS = "focusnav.learning.prior_head_ppo:PriorClockPPO"
-INIT_STD = 0.1
-"""Initial action noise of a prior-head actor (env action units; the mlp oracle
-starts at 1.0): PPO explores around the prior's gait instead of drowning it."""
+INIT_STD = 0.5
+"""Initial noise of a prior-head actor's pre-bound command z_t (u = tanh(z) on the
+prior's +-1 ranges: one sigma is +-0.46 m/s or rad/s)."""
 
 
 class PriorHeadActor(CNNModel):
@@ -97,11 +102,11 @@ class PriorHeadActor(CNNModel):
           f"the prior head reads {n} values of {name!r}, the actor has "
           f"{proprio_slices[name][1]} (an observation history?)"
         )
-    super().__init__(
+    super().__init__(  # the MLP and the Gaussian are over the 3 command slots
       obs,
       obs_groups,
       obs_set,
-      output_dim,
+      3,
       tuple(hidden_dims),
       activation,
       obs_normalization,
@@ -109,9 +114,8 @@ class PriorHeadActor(CNNModel):
       cnn_cfg,
       cnns,
     )
-    self.mlp = MLP(self._get_latent_dim(), 3, tuple(hidden_dims), activation)
     last = [m for m in self.mlp.modules() if isinstance(m, torch.nn.Linear)][-1]
-    with torch.no_grad():  # u_0 near zero: the prior marching on the spot
+    with torch.no_grad():  # z_0's mean near zero: the mean policy stands
       last.weight.mul_(0.1)
       last.bias.zero_()
     self.prior = PriorNetwork.from_onnx(locate_prior(prior), prior)
@@ -126,30 +130,47 @@ class PriorHeadActor(CNNModel):
     self.proprio_slices = {k: (int(v[0]), int(v[1])) for k, v in proprio_slices.items()}
     self.last_command: torch.Tensor | None = None
     """[B, 3] u_t of the last forward."""
+    self.last_draw: torch.Tensor | None = None
+    """[B, 3] z_t of the last stochastic forward."""
     self.next_clock: torch.Tensor | None = None
     """[B, 3] the clock after the last forward's step."""
     self.clock: torch.Tensor | None = None
     """[B, 3] the clock of inference (observations without ``CLOCK_KEY``)."""
 
   def forward(self, obs, masks=None, hidden_state=None, stochastic_output=False):
-    latent = self.get_latent(obs, masks, hidden_state)
-    u = bounded_command(self.mlp(latent), self.command_lo, self.command_hi)
+    """Env actions [B, 29]: the prior driven by the mean command, or with
+    ``stochastic_output`` by a draw z_t (the stored one when ``obs`` has
+    ``SAMPLE_KEY``: PPO's update, which reads only the distribution; the prior is
+    then not run and zeros are returned)."""
+    keys = obs.keys()
+    z = self.mlp(self.get_latent(obs, masks, hidden_state))
+    if stochastic_output:
+      self.distribution.update(z)
+      if SAMPLE_KEY in keys:
+        self.last_draw = obs[SAMPLE_KEY]
+        return z.new_zeros(z.shape[0], len(self.action_scale))
+      z = self.distribution.sample()
+      self.last_draw = z.detach()
+    u = bounded_command(z, self.command_lo, self.command_hi)
     flat = obs[self.obs_groups[0]]
     proprio = {k: flat[:, a : a + n] for k, (a, n) in self.proprio_slices.items()}
-    if CLOCK_KEY in obs.keys():
+    if CLOCK_KEY in keys:
       clock = obs[CLOCK_KEY]
     else:
       if self.clock is None or self.clock.shape[0] != u.shape[0]:
         self.clock = u.new_zeros(u.shape[0], CLOCK_DIM)
       clock = self.clock
-    mean, nxt = drive_prior(self.prior, self.action_scale, proprio, u, clock)
+    actions, nxt = drive_prior(self.prior, self.action_scale, proprio, u, clock)
     self.last_command, self.next_clock = u, nxt
-    if CLOCK_KEY not in obs.keys():
+    if CLOCK_KEY not in keys:
       self.clock = nxt
-    if stochastic_output:
-      self.distribution.update(mean)
-      return self.distribution.sample()
-    return mean
+    return actions
+
+  def get_output_log_prob(self, outputs: torch.Tensor) -> torch.Tensor:
+    """Log-probability of the last forward's draw z_t (not of ``outputs``, the
+    env actions, which are a deterministic function of it)."""
+    del outputs
+    return self.distribution.log_prob(self.last_draw)
 
   def reset(self, dones=None, hidden_state=None) -> None:
     """Zero the inference clock of finished envs (all if None): the prior's reset."""
@@ -181,7 +202,9 @@ class PriorClockPPO(PPO):
     obs = obs.copy()
     obs[CLOCK_KEY] = self.clock
     actions = super().act(obs)
-    self.clock = getattr(self, "_raw_actor", self.actor).next_clock.detach()
+    actor = getattr(self, "_raw_actor", self.actor)
+    obs[SAMPLE_KEY] = actor.last_draw  # the stored transition is this TensorDict
+    self.clock = actor.next_clock.detach()
     return actions
 
   def process_env_step(self, obs, rewards, dones, extras) -> None:
@@ -200,6 +223,7 @@ class PriorClockPPO(PPO):
     """PPO's construction with room for ``CLOCK_KEY`` in the stored observations."""
     obs = obs.copy()
     obs[CLOCK_KEY] = torch.zeros(obs.batch_size[0], CLOCK_DIM, device=obs.device)
+    obs[SAMPLE_KEY] = torch.zeros(obs.batch_size[0], 3, device=obs.device)
     alg = PPO.construct_algorithm(obs, env, cfg, device)
     if not isinstance(alg, PriorClockPPO):
       raise TypeError(f"{type(alg).__name__} is not PriorClockPPO")
