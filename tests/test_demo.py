@@ -69,3 +69,28 @@ def test_a_video_that_needs_a_success_waits_for_one(tmp_path):
     is None
   )
   assert not path.exists()
+
+
+def test_the_index_leads_with_the_pilot_and_links_every_report(tmp_path):
+  """index.html: the pilot's section (video, report) before the student's before
+  the oracle's smoke check, with paths relative to the run folder; a missing
+  student says so."""
+  from focusnav.workflows.demo import write_index
+
+  pilot = {
+    "note": "the pilot <walks>",
+    "report": str(tmp_path / "pilot" / "report.html"),
+    "video": str(tmp_path / "pilot" / "pilot_success.mp4"),
+  }
+  page = write_index(tmp_path, pilot, None, str(tmp_path / "evaluate" / "report.html"))
+  text = page.read_text()
+  assert page == tmp_path / "index.html"
+  i_pilot, i_student, i_oracle = (
+    text.index("1. The pilot"),
+    text.index("2. The student"),
+    text.index("3. The oracle"),
+  )
+  assert i_pilot < i_student < i_oracle
+  assert '<video src="pilot/pilot_success.mp4"' in text
+  assert 'href="pilot/report.html"' in text and 'href="evaluate/report.html"' in text
+  assert "the pilot &lt;walks&gt;" in text and "No committed student" in text

@@ -1,5 +1,7 @@
-"""``make demo``: a small CPU run of the whole oracle pipeline, with pictures; then the
-pilot walking and the committed FocusNav student on one episode."""
+"""``make demo``: what walks first, then what is being built. The pilot walking (its
+report and an MP4), the committed FocusNav student on one episode (report, MP4),
+then a smoke check of the oracle's PPO pipeline (a few CPU iterations, evaluated on
+one episode per scenario); one ``index.html`` links the three."""
 
 from __future__ import annotations
 
@@ -13,9 +15,9 @@ from focusnav.io import write_json
 from focusnav.workflows.common import choose_backend, default_device
 
 DISCLAIMER = (
-  "NOTE: this is a few PPO iterations on a CPU with a handful of envs. It checks the\n"
-  "pipeline end to end; it does NOT make a walking policy. The metrics below are those\n"
-  "of an untrained robot, not the paper's results. Train on a GPU with\n"
+  "NOTE: the oracle stage is a few PPO iterations on a CPU with a handful of envs. It\n"
+  "checks the pipeline end to end; it does NOT make a walking policy. Its metrics are\n"
+  "those of an untrained robot, not the paper's results. Train on a GPU with\n"
   "`focusnav train FocusNav-Oracle-Rough-Unitree-G1 --env.scene.num-envs 4096`."
 )
 
@@ -31,8 +33,9 @@ PILOT_NOTE = (
 
 @dataclass
 class DemoConfig:
-  """Small CPU demo: train the oracle briefly, then evaluate one episode per scenario
-  (with a held-still robot beside it) and write ``report.html``."""
+  """Small CPU demo: the pilot walking, the committed student on one episode, then
+  the oracle trained briefly and evaluated on one episode per scenario (with a
+  held-still robot beside it); ``index.html`` links the three reports."""
 
   num_envs: int = 4
   """Training envs."""
@@ -74,10 +77,11 @@ class DemoConfig:
 
 
 def run_demo(cfg: DemoConfig) -> Path:
-  """Train briefly on the rough world, then evaluate one episode in each scenario.
+  """The pilot, the student, then the oracle's smoke check (module docstring).
 
-  Returns the run directory: ``metrics.json``, the training run under ``train/`` and
-  the evaluation under ``evaluate/`` (tables, top-down tracks, ``report.html``).
+  Returns the run directory: ``index.html``, ``metrics.json``, ``pilot/`` and
+  ``student/`` (reports, MP4s), the training run under ``train/`` and its
+  evaluation under ``evaluate/`` (tables, top-down tracks, ``report.html``).
   """
   from mjlab.tasks.registry import load_env_cfg, load_rl_cfg
 
@@ -91,10 +95,12 @@ def run_demo(cfg: DemoConfig) -> Path:
   device = cfg.device or default_device()
   out = Path(cfg.out) / datetime.now().strftime("%Y-%m-%d_%H-%M-%S")
   out.mkdir(parents=True, exist_ok=True)
-  print(DISCLAIMER)
-
   backend = choose_backend(cfg.backend, device)
   print(f"[demo] physics backend: {backend} on {device}")
+  pilot = _pilot_stage(cfg, out, backend, device) if cfg.pilot_scenarios else None
+  student = _student_stage(cfg, out, backend, device)
+
+  print(DISCLAIMER)
   env_cfg = load_env_cfg(ORACLE_ROUGH)
   env_cfg.sim.backend = backend
   env_cfg.scene.num_envs = cfg.num_envs
@@ -106,11 +112,10 @@ def run_demo(cfg: DemoConfig) -> Path:
   train = TrainConfig(
     env=env_cfg, agent=agent, log_root=str(out / "train"), smoke=True, device=device
   )
-  print(f"[demo] 1/3 training {ORACLE_ROUGH} for {cfg.iterations} PPO iterations")
+  print(f"[demo] 3/3 the oracle's smoke check: {cfg.iterations} PPO iterations")
   run_dir = run_train(ORACLE_ROUGH, train)
   checkpoint = checkpoints_in(run_dir)[-1]
-
-  print(f"[demo] 2/3 evaluating it on {len(cfg.scenarios)} scenarios (1 episode each)")
+  print(f"[demo] evaluating it on {len(cfg.scenarios)} scenarios (1 episode each)")
   evaluation = run_evaluate(
     EvaluateConfig(
       policy=(f"oracle={checkpoint}", "stand=scripted:stand"),
@@ -125,8 +130,6 @@ def run_demo(cfg: DemoConfig) -> Path:
     write_figures=False,
   )
   write_outputs(out / "evaluate", note=DISCLAIMER.replace("\n", " "))
-  pilot = _pilot_stage(cfg, out, backend, device) if cfg.pilot_scenarios else None
-  student = _student_stage(cfg, out, backend, device)
   metrics = {
     "note": DISCLAIMER,
     "checkpoint": str(checkpoint),
@@ -140,16 +143,73 @@ def run_demo(cfg: DemoConfig) -> Path:
     "wall_time_s": round(time.time() - t0, 1),
   }
   write_json(metrics, out / "metrics.json")
-  print(format_summary(evaluation["summary"]))
+  index = write_index(out, pilot, student, str(out / "evaluate" / "report.html"))
+  metrics["index"] = str(index)
+  write_json(metrics, out / "metrics.json")
   if pilot is not None:
     print(format_summary(pilot["summary"]))
     print(PILOT_NOTE)
   if student is not None:
     print(format_summary(student["summary"]))
     print(student["note"])
+  print(format_summary(evaluation["summary"]))
   print(DISCLAIMER)
-  print(f"[demo] wrote {out} ({metrics['wall_time_s']} s); open {metrics['report']}")
+  print(f"[demo] wrote {out} ({metrics['wall_time_s']} s); open {index}")
   return out
+
+
+def write_index(
+  out: Path, pilot: dict | None, student: dict | None, oracle_report: str
+) -> Path:
+  """``<out>/index.html``: the pilot's MP4 and report first, then the student's,
+  then the oracle's smoke check, each with what it shows (paths relative to
+  ``out``, so the folder can be moved)."""
+  import html
+  import os
+
+  def rel(path: str | None) -> str | None:
+    return None if path is None else os.path.relpath(path, out)
+
+  def section(title: str, note: str, report: str | None, video: str | None) -> str:
+    parts = [f"<h2>{html.escape(title)}</h2>", f"<p>{html.escape(note)}</p>"]
+    if video is not None:
+      parts.append(
+        f'<video src="{html.escape(rel(video))}" controls loop muted width="640">'
+        "</video>"
+      )
+    if report is not None:
+      parts.append(f'<p><a href="{html.escape(rel(report))}">report</a></p>')
+    return "\n".join(parts)
+
+  body = ["<h1>FocusNav demo</h1>"]
+  if pilot is not None:
+    body.append(
+      section("1. The pilot walking", pilot["note"], pilot["report"], pilot["video"])
+    )
+  else:
+    body.append("<h2>1. The pilot</h2><p>Skipped (no pilot scenarios).</p>")
+  if student is not None:
+    body.append(
+      section(
+        "2. The committed FocusNav student",
+        student["note"],
+        student["report"],
+        student["video"],
+      )
+    )
+  else:
+    body.append("<h2>2. The student</h2><p>No committed student: skipped.</p>")
+  body.append(
+    section(
+      "3. The oracle's smoke check", DISCLAIMER.replace("\n", " "), oracle_report, None
+    )
+  )
+  path = out / "index.html"
+  path.write_text(
+    "<!doctype html><html><head><meta charset='utf-8'><title>FocusNav demo</title>"
+    "</head><body>\n" + "\n".join(body) + "\n</body></html>\n"
+  )
+  return path
 
 
 def _pilot_stage(cfg: DemoConfig, out: Path, backend: str, device: str) -> dict:
@@ -158,7 +218,7 @@ def _pilot_stage(cfg: DemoConfig, out: Path, backend: str, device: str) -> dict:
   from focusnav.workflows.evaluate import EvaluateConfig, run_evaluate, write_outputs
 
   folder = out / "pilot"
-  print(f"[demo] 3/3 the pilot on {', '.join(cfg.pilot_scenarios)}")
+  print(f"[demo] 1/3 the pilot on {', '.join(cfg.pilot_scenarios)}")
   result = run_evaluate(
     EvaluateConfig(
       policy=("pilot=pilot",),
@@ -212,7 +272,7 @@ def _student_stage(cfg: DemoConfig, out: Path, backend: str, device: str):
     return None
   checkpoint = found[-1]
   teacher = teacher_kind(checkpoint)
-  print(f"[demo] the FocusNav student {checkpoint} on {cfg.student_scenario}")
+  print(f"[demo] 2/3 the FocusNav student {checkpoint} on {cfg.student_scenario}")
   result = run_evaluate(
     EvaluateConfig(
       policy=(f"focusnav={checkpoint}",),
