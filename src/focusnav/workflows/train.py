@@ -46,8 +46,8 @@ class TrainConfig:
   prior drives the joints: ``focusnav.learning.prior_head_ppo``). A resumed run
   keeps its checkpoint's head."""
   init_std: float | None = None
-  """Initial action noise; default the head's (mlp: the agent config's 1.0, prior:
-  0.1)."""
+  """Initial policy noise; default the head's (mlp: the agent config's 1.0 on the
+  joint targets; prior: 0.5 on the pre-bound command slots)."""
 
 
 HEADS = ("mlp", "prior")
