@@ -12,6 +12,9 @@ from tensordict import TensorDict
 from focusnav.learning.prior_head_ppo import (
   ALGORITHM_CLASS,
   CLOCK_KEY,
+  INIT_STD,
+  NOISE_KEY,
+  NOISE_TIME,
   SAMPLE_KEY,
   PriorClockPPO,
   PriorHeadActor,
@@ -99,31 +102,44 @@ def test_the_clock_advances_with_each_step_and_resets_with_the_episode():
 def test_the_mean_command_starts_near_zero_and_the_prior_stands():
   """z_0's mean is near zero (the command layer's last weights at 0.1 x, zero bias):
   with the mean command the prior's phase rule holds the feet, so the clock says
-  standing; the roll-out draws commands around it with sigma 0.5."""
+  standing; the roll-out draws commands around it, the noise's innovation at
+  0.5 x sqrt(1 - rho^2) (a stationary std of 0.5), rho = exp(-0.02 / 0.5)."""
   torch.manual_seed(0)
   alg = _algorithm(walk=False)
   actor = alg.actor
   actor(_obs())  # the mean policy (inference clock)
   assert actor.last_command.abs().max() < 0.01 and (actor.clock[:, 2] == 1).all()
   alg.act(_obs())
-  torch.testing.assert_close(actor.output_std, torch.full((B, 3), 0.5))
+  rho = math.exp(-0.02 / NOISE_TIME)
+  assert actor.rho == pytest.approx(rho)
+  innovation = INIT_STD * math.sqrt(1 - rho**2)
+  torch.testing.assert_close(actor.output_std, torch.full((B, 3), innovation))
   assert actor.last_draw.abs().max() > 0.05
 
 
 def test_ppos_update_scores_the_stored_command_draws():
-  """The roll-out stores each step's draw z_t and clock with its observation; on
+  """The roll-out stores each step's draw z_t, the noise before it and the clock
+  with its observation; each step's stored noise is the last draw less its mean; on
   those stored observations the actor's log-probability equals the roll-out's (ratio
-  1, the normaliser held still) and is the log-density of z_t under the command
-  Gaussian, whatever env actions are passed; without them (inference) the actor
+  1, the normaliser held still) and is the log-density of z_t under N(mean + rho x
+  noise, sigma), whatever env actions are passed; without them (inference) the actor
   returns the prior driven by the mean command."""
   torch.manual_seed(0)
   alg = _algorithm()
-  stored = []
+  stored, means = [], []
   for t in range(3):
     obs = _obs(t)
     alg.act(obs)
     tr = alg.transition
     assert SAMPLE_KEY in tr.observations.keys() and CLOCK_KEY in tr.observations.keys()
+    if stored:
+      prev = stored[-1][0]
+      torch.testing.assert_close(
+        tr.observations[NOISE_KEY], prev[SAMPLE_KEY] - means[-1]
+      )
+    else:
+      assert torch.equal(tr.observations[NOISE_KEY], torch.zeros(B, 3))
+    means.append(alg.actor.last_mean.clone())
     stored.append((tr.observations, tr.actions, tr.actions_log_prob))
     tr.clear()  # no env step: the normaliser's statistics stay put
   actor = alg.actor
@@ -134,6 +150,7 @@ def test_ppos_update_scores_the_stored_command_draws():
       actor.get_output_log_prob(torch.zeros_like(actions)), log_prob
     )
     mean, std = actor.output_mean, actor.output_std
+    torch.testing.assert_close(mean, actor.last_mean + actor.rho * obs[NOISE_KEY])
     z = obs[SAMPLE_KEY]
     by_hand = (
       -((z - mean) ** 2) / (2 * std**2) - std.log() - 0.5 * math.log(2 * math.pi)

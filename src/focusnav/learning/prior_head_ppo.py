@@ -4,21 +4,28 @@
 features and the actor's 1D observation: proprioception and c_t) whose MLP says
 what to put in the prior's command slots; the prior's network, frozen, says how:
 
-    z_t ~ N(MLP([obs, CNN(maps)]), sigma)                     pre-bound command [3]
+    z_t = m_t + n_t,  m_t = MLP([obs, CNN(maps)])             pre-bound command [3]
+    n_t = rho n_{t-1} + sigma e_t,  e_t ~ N(0, 1)             correlated noise
     u_t = lo + (hi - lo) (tanh(z_t) + 1) / 2                  (v_x, v_y, w_z)
     a_t = ACTION_SCALE x prior(o(S_p, u_t, clock_t)) / s      env actions [29]
 
 (``focusnav.models.prior_head.drive_prior``). PPO's Gaussian is over z_t, the
 command, not over the 29 joint targets: exploring means walking somewhere else, not
 shaking the joints of a gait that only walks where it is told. The env still gets
-the 29 joint targets (the prior is part of the actor). PPO then starts from a robot
-that walks and steers and learns where to go. The MLP's last layer starts at 0.1 x
+the 29 joint targets (the prior is part of the actor). The noise is correlated over
+time (rho = exp(-dt / tau), tau = 0.5 s: ``NOISE_TIME``): white noise at 50 Hz
+averages out in the gait, and the robot hardly leaves its start. Given the last
+step's noise n_{t-1}, the draw is Gaussian, N(m_t + rho n_{t-1}, sigma): PPO's
+policy per step, with n_{t-1} part of what it conditions on. PPO then starts from a
+robot that walks and steers and learns where to go. The MLP's last layer starts at 0.1 x
 its initialisation with a zero bias, so z_0's mean is near zero: the mean policy
-first stands, and the noise (sigma 0.5 at the start, ``INIT_STD``) walks it around.
+first stands, and the noise (a stationary std of 0.5 at the start, ``INIT_STD``)
+walks it around.
 
-The draw z_t and the prior's gait clock are the state PPO must see again at its
-update. Both live in the algorithm (``PriorClockPPO``) and travel with each step's
-observation (``SAMPLE_KEY``, ``CLOCK_KEY``), as the kickstart's teacher actions do.
+The draw z_t, the noise before it and the prior's gait clock are the state PPO
+must see again at its update. They live in the algorithm (``PriorClockPPO``) and
+travel with each step's observation (``SAMPLE_KEY``, ``NOISE_KEY``, ``CLOCK_KEY``),
+as the kickstart's teacher actions do.
 PPO's update then evaluates each stored draw's log-probability under the current
 command distribution, and rsl_rl's feedforward PPO stays as it is. Outside
 training (``play``, ``evaluate``) the actor uses the mean command and keeps its own
@@ -27,6 +34,7 @@ clock, advanced by each forward and zeroed by ``reset(dones)``.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 import torch
@@ -45,6 +53,9 @@ from focusnav.models.prior_head import (
 CLOCK_KEY = "prior_clock"
 """Observation key of the prior's clock before the step [B, 3] (phase - (0, pi),
 standing), stored with each transition; no observation group of the env has it."""
+NOISE_KEY = "prior_command_noise"
+"""Observation key of the command noise of the step before [B, 3] (z - mean),
+stored with each transition: the step's draw is Gaussian around mean + rho x it."""
 SAMPLE_KEY = "prior_command_draw"
 """Observation key of the step's draw z_t [B, 3] (the pre-bound command), stored
 with each transition: PPO's update scores it."""
@@ -52,8 +63,18 @@ with each transition: PPO's update scores it."""
 ACTOR_CLASS = "focusnav.learning.prior_head_ppo:PriorHeadActor"
 ALGORITHM_CLASS = "focusnav.learning.prior_head_ppo:PriorClockPPO"
 INIT_STD = 0.5
-"""Initial noise of a prior-head actor's pre-bound command z_t (u = tanh(z) on the
-prior's +-1 ranges: one sigma is +-0.46 m/s or rad/s)."""
+"""Initial stationary noise of a prior-head actor's pre-bound command z_t (u =
+tanh(z) on the prior's +-1 ranges: one sigma is +-0.46 m/s or rad/s)."""
+NOISE_TIME = 0.5
+"""[s] Correlation time tau of the command noise: rho = exp(-dt / tau) per step."""
+POLICY_DT = 0.02
+"""[s] The env step the correlation is counted in."""
+
+
+def noise_rho(tau: float, dt: float = POLICY_DT) -> float:
+  """rho = exp(-dt / tau): the share of the noise a step keeps (0 for tau <= 0:
+  white noise)."""
+  return math.exp(-dt / tau) if tau > 0 else 0.0
 
 
 class PriorHeadActor(CNNModel):
@@ -65,6 +86,7 @@ class PriorHeadActor(CNNModel):
       first 1D group), for every term of ``PROPRIO_LAYOUT``.
     prior: Which installed prior's weights the head holds (``fastsac``, ``ppo``).
     train_prior: Let PPO update the prior's network too (default frozen).
+    noise_time: tau of the command noise [s] (0: white noise).
   """
 
   def __init__(
@@ -84,6 +106,7 @@ class PriorHeadActor(CNNModel):
     proprio_slices: dict[str, Sequence[int]],
     prior: str = "fastsac",
     train_prior: bool = False,
+    noise_time: float = NOISE_TIME,
   ) -> None:
     from focusnav.models.prior_net import ACT_DIM, PriorNetwork
     from focusnav.prior_contract import locate_prior
@@ -121,6 +144,8 @@ class PriorHeadActor(CNNModel):
     self.prior = PriorNetwork.from_onnx(locate_prior(prior), prior)
     self.prior.requires_grad_(train_prior)
     self.prior_name = prior
+    self.rho = noise_rho(noise_time)
+    """Share of the command noise a step keeps."""
     rng = torch.tensor(COMMAND_RANGE, dtype=torch.float32)
     self.register_buffer("command_lo", rng[:, 0].clone())
     self.register_buffer("command_hi", rng[:, 1].clone())
@@ -132,6 +157,8 @@ class PriorHeadActor(CNNModel):
     """[B, 3] u_t of the last forward."""
     self.last_draw: torch.Tensor | None = None
     """[B, 3] z_t of the last stochastic forward."""
+    self.last_mean: torch.Tensor | None = None
+    """[B, 3] the MLP's mean command (pre-bound) of the last stochastic forward."""
     self.next_clock: torch.Tensor | None = None
     """[B, 3] the clock after the last forward's step."""
     self.clock: torch.Tensor | None = None
@@ -139,12 +166,15 @@ class PriorHeadActor(CNNModel):
 
   def forward(self, obs, masks=None, hidden_state=None, stochastic_output=False):
     """Env actions [B, 29]: the prior driven by the mean command, or with
-    ``stochastic_output`` by a draw z_t (the stored one when ``obs`` has
-    ``SAMPLE_KEY``: PPO's update, which reads only the distribution; the prior is
-    then not run and zeros are returned)."""
+    ``stochastic_output`` by a draw z_t ~ N(mean + rho x noise_{t-1}, sigma) (the
+    stored draw when ``obs`` has ``SAMPLE_KEY``: PPO's update, which reads only the
+    distribution; the prior is then not run and zeros are returned)."""
     keys = obs.keys()
     z = self.mlp(self.get_latent(obs, masks, hidden_state))
     if stochastic_output:
+      self.last_mean = z.detach()
+      if NOISE_KEY in keys:
+        z = z + self.rho * obs[NOISE_KEY]
       self.distribution.update(z)
       if SAMPLE_KEY in keys:
         self.last_draw = obs[SAMPLE_KEY]
@@ -194,26 +224,34 @@ class PriorClockPPO(PPO):
   advances with the action's latent command and is zeroed for finished envs."""
 
   clock: torch.Tensor | None = None
+  noise: torch.Tensor | None = None
+  """[B, 3] the command noise of the last step (draw - mean), zeroed at resets."""
 
   def act(self, obs: TensorDict) -> torch.Tensor:
     n = obs.batch_size[0]
     if self.clock is None or self.clock.shape[0] != n:
       self.clock = torch.zeros(n, CLOCK_DIM, device=self.device)
+      self.noise = torch.zeros(n, 3, device=self.device)
     obs = obs.copy()
     obs[CLOCK_KEY] = self.clock
+    obs[NOISE_KEY] = self.noise
     actions = super().act(obs)
     actor = getattr(self, "_raw_actor", self.actor)
     obs[SAMPLE_KEY] = actor.last_draw  # the stored transition is this TensorDict
     self.clock = actor.next_clock.detach()
+    self.noise = (actor.last_draw - actor.last_mean).detach()
     return actions
 
   def process_env_step(self, obs, rewards, dones, extras) -> None:
     super().process_env_step(obs, rewards, dones, extras)
-    self.clock = self.clock * (~dones.bool()).to(self.clock.dtype)[:, None]
+    keep = (~dones.bool()).to(self.clock.dtype)[:, None]
+    self.clock = self.clock * keep
+    self.noise = self.noise * keep
 
   def compute_returns(self, obs: TensorDict) -> None:
     obs = obs.copy()
     obs[CLOCK_KEY] = self.clock
+    obs[NOISE_KEY] = self.noise
     super().compute_returns(obs)
 
   @staticmethod
@@ -224,6 +262,7 @@ class PriorClockPPO(PPO):
     obs = obs.copy()
     obs[CLOCK_KEY] = torch.zeros(obs.batch_size[0], CLOCK_DIM, device=obs.device)
     obs[SAMPLE_KEY] = torch.zeros(obs.batch_size[0], 3, device=obs.device)
+    obs[NOISE_KEY] = torch.zeros(obs.batch_size[0], 3, device=obs.device)
     alg = PPO.construct_algorithm(obs, env, cfg, device)
     if not isinstance(alg, PriorClockPPO):
       raise TypeError(f"{type(alg).__name__} is not PriorClockPPO")
@@ -259,9 +298,11 @@ def prior_head_agent(
   proprio_slices: dict[str, Sequence[int]],
   prior: str = "fastsac",
   init_std: float = INIT_STD,
+  noise_time: float = NOISE_TIME,
 ) -> dict:
   """The PPO runner config ``agent`` (a plain dict, as rsl_rl reads it) with the
-  actor a ``PriorHeadActor`` and the algorithm ``PriorClockPPO``."""
+  actor a ``PriorHeadActor`` and the algorithm ``PriorClockPPO``; ``init_std`` is
+  the command noise's stationary std, ``noise_time`` its correlation time [s]."""
   import copy
 
   agent = copy.deepcopy(agent)
@@ -272,8 +313,12 @@ def prior_head_agent(
     k: [int(a), int(n)] for k, (a, n) in proprio_slices.items()
   }
   actor["prior"] = prior
+  actor["noise_time"] = float(noise_time)
   distribution = dict(actor.get("distribution_cfg") or {})
-  distribution["init_std"] = float(init_std)
+  # The Gaussian's std is the noise's innovation: stationary std x sqrt(1 - rho^2).
+  distribution["init_std"] = float(init_std) * math.sqrt(
+    1.0 - noise_rho(noise_time) ** 2
+  )
   actor["distribution_cfg"] = distribution
   for key in ("rnn_type", "rnn_hidden_dim", "rnn_num_layers"):
     actor.pop(key, None)
@@ -292,6 +337,7 @@ def head_info(actor) -> dict | None:
     "prior": actor.prior_name,
     "action_scale": [float(v) for v in actor.action_scale.cpu()],
     "proprio_slices": {k: list(v) for k, v in actor.proprio_slices.items()},
+    "noise_rho": actor.rho,
     "notice": NOTICE,
   }
 
