@@ -1,5 +1,7 @@
 """The oracle task on a tiny known scene: maps, reachability, obstacles, time, NaN."""
 
+import math
+
 import mujoco
 import numpy as np
 import pytest
@@ -64,6 +66,36 @@ def test_maps_see_known_step_and_pillar(known_env):
   assert bool(blocked[edge < -0.04].all()) and not bool(blocked[edge > 0.04].any())
   assert int((edge < -0.04).sum()) >= 4
   assert float(m[1][cell(PILLAR_XY[0] + PILLAR_HALF + 0.1, PILLAR_XY[1])]) == 1.0
+
+
+def test_supersampled_labels_block_every_cell_the_pillar_touches(known_env):
+  """The same known pillar with labels on a 4 x 4 lattice per cell: every cell the
+  centre rule blocks, and every cell whose square reaches into the pillar by more
+  than an eighth of a cell (less the cache's 0.05 m sampling); nothing farther than
+  half a cell's diagonal (plus that sampling) from it."""
+  from focusnav.tasks.nav.mdp.observations import privileged_maps
+
+  env = known_env
+  env.reset()
+  env.scene["obstacle_0"].park(torch.arange(env.num_envs))
+  env.step(zero_action(env))
+  term = privileged_maps(None, env)
+  centre = term(env, obstacle_names=("obstacle_0",))[0, 1] == 0
+  lattice = term(env, obstacle_names=("obstacle_0",), supersample=4)[0, 1] == 0
+  robot = env.scene["robot"].data
+  q = robot.root_link_quat_w[0]
+  yaw = torch.atan2(2 * (q[0] * q[3] + q[1] * q[2]), 1 - 2 * (q[2] ** 2 + q[3] ** 2))
+  c = GRID.cell_centers()
+  rel = robot.root_link_pos_w[0, :2] - env.scene.env_origins[0, :2]
+  x = rel[0] + yaw.cos() * c[..., 0] - yaw.sin() * c[..., 1] - PILLAR_XY[0]
+  y = rel[1] + yaw.sin() * c[..., 0] + yaw.cos() * c[..., 1] - PILLAR_XY[1]
+  edge = torch.maximum(x.abs(), y.abs()) - PILLAR_HALF
+  r = GRID.xy_resolution
+  assert bool(lattice[centre].all())  # here the pillar's sides lie near cell edges
+  assert bool(lattice[edge < 3 / 8 * r - 0.05].all())
+  assert not bool(lattice[edge > r / 2 * math.sqrt(2) + 0.05].any())
+  with pytest.raises(ValueError, match="cache"):
+    term(env, source="rays", supersample=2)
 
 
 def test_moving_obstacle_mapped_at_current_pose(known_env):

@@ -393,6 +393,7 @@ def student_env_cfg(
   num_waypoints: int = 5,
   waypoint_clearance: float = 0.25,
   crowd: bool = False,
+  label_supersample: int = 1,
 ) -> NavEnvCfg:
   """The oracle's world and rewards seen through the student's sensors (paper §IV-A),
   without the ``no_moving`` termination.
@@ -413,6 +414,9 @@ def student_env_cfg(
     grid: As ``oracle_env_cfg``; the cloud is cropped to it.
     num_waypoints: N of the ground-truth waypoints (the student's N).
     waypoint_clearance: The robot's footprint radius for the waypoint planner [m].
+    label_supersample: k: the labels I_t and q_k mark a cell blocked when any of a
+      k x k lattice of points inside it lands on an obstacle (1: its centre alone,
+      as the oracle's own maps, which stay so).
   """
   from focusnav.sensors.noise import SensorNoiseCfg, exact
   from focusnav.sensors.student_sensors import DepthCameraSensorCfg, LidarSensorCfg
@@ -463,7 +467,8 @@ def student_env_cfg(
     concatenate_terms=False,
     enable_corruption=actor.enable_corruption,
   )
-  maps_params = cfg.observations["maps"].terms["maps"].params
+  maps_params = dict(cfg.observations["maps"].terms["maps"].params)
+  maps_params["supersample"] = label_supersample
   cfg.observations["ground_truth"] = ObservationGroupCfg(
     terms={
       "traversability": ObservationTermCfg(

@@ -99,6 +99,68 @@ def base_yaw(quat: torch.Tensor) -> torch.Tensor:
   )
 
 
+def subcell_offsets(k: int, cell: float) -> torch.Tensor:
+  """[k * k, 2] offsets of a k x k lattice of points inside a cell of side ``cell``
+  from its centre, in the cell's own frame: ((i + 0.5) / k - 0.5) x cell."""
+  u = (torch.arange(k, dtype=torch.float32) + 0.5) / k - 0.5
+  gx, gy = torch.meshgrid(u, u, indexing="ij")
+  return torch.stack([gx.reshape(-1), gy.reshape(-1)], dim=-1) * cell
+
+
+def footprint_covers(
+  rel: torch.Tensor,
+  half: torch.Tensor,
+  cylinder: torch.Tensor,
+  offsets: torch.Tensor | None = None,
+) -> torch.Tensor:
+  """Whether a footprint covers a cell: [...] bool.
+
+  Args:
+    rel: [..., 2] the cell's centre less the footprint's centre, world frame [m].
+    half: [..., 2] the footprint's half extents (a disc's radius twice) [m],
+      broadcastable to ``rel``.
+    cylinder: [...] bool, a disc (else an axis-aligned box: the obstacles do not
+      turn), broadcastable.
+    offsets: [..., K, 2] sub-cell points from the cell's centre, world frame
+      (``subcell_offsets`` rotated by the yaw): covered when any of them is inside;
+      None: when the centre is.
+  """
+  if offsets is None:
+    disc = rel.square().sum(-1) <= half[..., 0] ** 2
+    box = (rel.abs() <= half).all(-1)
+  else:
+    pts = rel[..., None, :] + offsets
+    disc = (pts.square().sum(-1) <= half[..., None, 0] ** 2).any(-1)
+    box = (pts.abs() <= half[..., None, :]).all(-1).any(-1)
+  return torch.where(cylinder, disc, box)
+
+
+def _rotated_offsets(
+  off: torch.Tensor, c: torch.Tensor, s: torch.Tensor
+) -> torch.Tensor:
+  """Yaw-frame offsets [K, 2] in the world frame of each env: [B, K, 2]."""
+  off = off.to(c.device)
+  c, s = c.view(-1, 1), s.view(-1, 1)
+  return torch.stack(
+    [c * off[:, 0] - s * off[:, 1], s * off[:, 0] + c * off[:, 1]], dim=-1
+  )
+
+
+def _any_obstacle(cache, xy, offsets, top, obstacle):
+  """A cell whose K sub-cell points (``offsets`` [B, K, 2], world) land on a static
+  obstacle anywhere is an obstacle, topped at the highest of those points' obstacle
+  tops; other cells keep their centre's surface (gaps and void as before)."""
+  b, h, w, _ = xy.shape
+  pts = xy.view(b, h * w, 1, 2) + offsets[:, None]  # [B, H*W, K, 2]
+  sub_top, sub_obs = cache.sample(pts)
+  hit = sub_obs.any(-1).view(b, h, w)
+  ob_top = torch.where(sub_obs, sub_top, torch.full_like(sub_top, -math.inf))
+  ob_top = ob_top.amax(-1).view(b, h, w)
+  new = hit & ~obstacle
+  top = torch.where(new, ob_top, top)
+  return top, obstacle | hit
+
+
 class _MapMemo:
   """The last maps computed on a simulation and the state they were computed from.
 
@@ -164,7 +226,7 @@ class privileged_maps:
     obstacle = (ids >= 0) & self._is_obstacle[ids.clamp(min=0)]
     return top.view(-1, *shape), obstacle.view(-1, *shape), data.pos_w[:, 2]
 
-  def _surface_from_cache(self, env, grid, obstacle_names, resolution):
+  def _surface_from_cache(self, env, grid, obstacle_names, resolution, supersample=1):
     if self._cache is None:
       self._cache = _surface_cache(env.sim, resolution)
       self._centres = grid.cell_centers(env.device)  # [H, W, 2] yaw frame
@@ -181,19 +243,27 @@ class privileged_maps:
       dim=-1,
     )  # [B, H, W, 2] world
     top, obstacle = self._cache.sample(xy)
+    offsets = None
+    if supersample > 1:
+      offsets = _rotated_offsets(subcell_offsets(supersample, grid.xy_resolution), c, s)
+      top, obstacle = _any_obstacle(self._cache, xy, offsets, top, obstacle)
     if obstacle_names:
       top, obstacle = self._draw_obstacles(
-        env, obstacle_names, grid, xy, top, obstacle, pos, c, s
+        env, obstacle_names, grid, xy, top, obstacle, pos, c, s, offsets
       )
     return top, obstacle, pos[:, 2]
 
-  def _draw_obstacles(self, env, names, grid, xy, top, obstacle, pos, c, s):
+  def _draw_obstacles(
+    self, env, names, grid, xy, top, obstacle, pos, c, s, sub_offsets=None
+  ):
     """The moving obstacles' footprints, topped at their heights, where above the
     surface: a cell's height becomes the highest of its surface (void = none) and the
     tops of the obstacles covering it, and it is an obstacle if any of those tops is
-    above its surface. Only a window of cells around each obstacle is tested (the
-    footprint fits in it), all obstacles at once; ``top`` and ``obstacle`` [B, H, W]
-    are updated in place and returned."""
+    above its surface. A footprint covers a cell when it holds the cell's centre, or
+    with ``sub_offsets`` [B, K, 2] (world-frame sub-cell offsets) any of its K points.
+    Only a window of cells around each obstacle is tested (the footprint fits in
+    it), all obstacles at once; ``top`` and ``obstacle`` [B, H, W] are updated in
+    place and returned."""
     b, h, w = top.shape
     res = grid.xy_resolution
     dev = top.device
@@ -229,9 +299,8 @@ class privileged_maps:
       xy.reshape(b, -1, 2), 1, flat.reshape(b, -1, 1).expand(-1, -1, 2)
     ).view(*valid.shape, 2)
     rel = cell - ob_pos[:, :, None, :2]  # [B, O, M, 2]
-    disc = rel.square().sum(-1) <= half[..., 0] ** 2
-    box = (rel.abs() <= half).all(-1)  # axis-aligned (the obstacles do not turn)
-    keep = torch.where(cyl, disc, box) & valid
+    sub = None if sub_offsets is None else sub_offsets[:, None, None]  # [B,1,1,K,2]
+    keep = footprint_covers(rel, half, cyl, sub) & valid
     # The covered cells, as indices into the flattened [B * H * W] maps.
     g = (torch.arange(b, device=dev).view(b, 1, 1) * (h * w) + flat)[keep]
     ob_top = (ob_pos[..., 2] + height)[..., None].expand(keep.shape)[keep]
@@ -255,8 +324,11 @@ class privileged_maps:
     source: str = "cache",
     obstacle_names: tuple[str, ...] = (),
     resolution: float = 0.05,
+    supersample: int = 1,
   ) -> torch.Tensor:
     grid = env.cfg.grid
+    if supersample > 1 and source != "cache":
+      raise ValueError("supersampled maps need source='cache'")
     if source == "rays":
       top, obstacle, base_z = self._surface_from_rays(env, sensor_name, grid.map_shape)
       return self._maps(top, obstacle, base_z, gap_depth, gap_radius_cells)
@@ -265,12 +337,12 @@ class privileged_maps:
     robot = env.scene["robot"].data
     state = [robot.root_link_pos_w, robot.root_link_quat_w]
     state += [env.scene[name].pos_w for name in obstacle_names]
-    key = (gap_depth, gap_radius_cells, tuple(obstacle_names), resolution)
+    key = (gap_depth, gap_radius_cells, tuple(obstacle_names), resolution, supersample)
     memo = _MAP_MEMOS.setdefault(env.sim, _MapMemo())
     maps = memo.get(key, state)
     if maps is None:
       top, obstacle, base_z = self._surface_from_cache(
-        env, grid, obstacle_names, resolution
+        env, grid, obstacle_names, resolution, supersample
       )
       maps = self._maps(top, obstacle, base_z, gap_depth, gap_radius_cells)
       memo.put(key, state, maps)
