@@ -128,6 +128,19 @@ def test_kickstart_reaches_the_teacher_stage(tmp_path, monkeypatch):
   assert task == p.teacher_task and train_cfg.kickstart == "pilot"
   assert train_cfg.kick == p.kick and train_cfg.kick is not p.kick  # a copy
   assert pipeline.PRESETS["paper"].kick.replay_iterations == 2
+  assert train_cfg.head == p.teacher_head == "mlp"
+
+
+def test_the_teacher_head_reaches_the_teacher_stage(tmp_path, monkeypatch):
+  import focusnav.workflows.train as train
+
+  seen = []
+  monkeypatch.setattr(train, "run_train", lambda task, cfg: seen.append(cfg))
+  monkeypatch.setattr(pipeline, "_last_checkpoint", lambda root: (None, 0))
+  p = pipeline.PRESETS["smoke"]
+  cfg = PipelineConfig(out=str(tmp_path), teacher_head="prior", device="cpu")
+  pipeline._teacher(p, tmp_path, cfg, "mujoco-c", "cpu")
+  assert [c.head for c in seen] == ["prior"]
 
 
 def test_a_rerun_keeps_the_kickstart_flag(tmp_path, fake_stages):

@@ -44,6 +44,9 @@ class PipelineConfig:
   head: Literal["mlp", "prior"] | None = None
   """The students' action head, in place of the preset's (``PipelinePreset.head``).
   One run folder holds one kind."""
+  teacher_head: Literal["mlp", "prior"] | None = None
+  """The teacher's action head, in place of the preset's
+  (``PipelinePreset.teacher_head``); a resumed teacher keeps its checkpoint's."""
   head_lr: float = 0.0
   """Learning rate of a ``prior`` head's network in the gait and the distillation
   (0: held fixed)."""
@@ -154,6 +157,7 @@ def _teacher(p: PipelinePreset, out: Path, cfg: PipelineConfig, backend, device)
     device=device,
     kickstart=cfg.kickstart,
     kick=replace(p.kick),  # a copy: the run sets its seed
+    head=cfg.teacher_head or p.teacher_head,
   )
   run_train(p.teacher_task, train)
   last, it = _last_checkpoint(root)

@@ -79,6 +79,9 @@ class PipelinePreset:
   """Iterations of the gait warm start (``focusnav gait``, the pilot as teacher) of
   each training seed, shared by that seed's methods (0: none)."""
   gait_envs: int = 32
+  teacher_head: Literal["mlp", "prior"] = "mlp"
+  """The teacher's action head (``focusnav train --head``): ``mlp`` or ``prior``,
+  PPO filling the frozen locomotion prior's command slots."""
   head: Literal["mlp", "prior"] = "mlp"
   """The students' action head (``distill --head``; the gait warm start takes the
   same): ``mlp`` learned from scratch or ``prior``, the locomotion prior driven by a
