@@ -257,3 +257,48 @@ def test_train_with_the_prior_head_saves_resumes_and_evaluates(tmp_path):
 
   with pytest.raises(NotImplementedError, match="prior-head oracle"):
     refuse_prior_head(second, "the ONNX export")
+
+
+def test_the_steering_law_by_hand():
+  """Goal 2 m ahead: v_x 0.6, no turn. Goal 1 m to the left (e_yaw pi/2): turn at
+  the 0.8 rad/s cap, no forward speed (cos 0). Goal 0.4 m ahead at 30 degrees:
+  v_x = 0.6 cos(30 deg) x 0.4 / 0.5, w_z = pi / 6. Within 0.3 m: all zero."""
+  from focusnav.learning.prior_head_ppo import steering_command
+
+  e = math.pi / 6
+  c = torch.tensor(
+    [
+      [2.0, 0.0, 0.0, 5.0],
+      [0.0, 1.0, math.pi / 2, 5.0],
+      [0.4 * math.cos(e), 0.4 * math.sin(e), e, 5.0],
+      [0.1, 0.1, math.pi / 4, 5.0],
+    ]
+  )
+  want = torch.tensor(
+    [
+      [0.6, 0.0, 0.0],
+      [0.0, 0.0, 0.8],
+      [0.6 * math.cos(e) * 0.8, 0.0, e],
+      [0.0, 0.0, 0.0],
+    ]
+  )
+  torch.testing.assert_close(steering_command(c), want, atol=1e-6, rtol=0)
+
+
+def test_with_the_steering_law_the_mean_command_is_the_laws():
+  """The actor's learned command starts near zero, so with the steering law its
+  mean command is the law's (up to the bound's 95 % clip)."""
+  from focusnav.learning.prior_head_ppo import steering_command
+
+  torch.manual_seed(0)
+  agent = _agent()
+  agent["actor"]["command_slice"] = [96, 4]  # c_t closes the oracle's actor group
+  alg = PriorClockPPO.construct_algorithm(
+    _obs(), SimpleNamespace(num_envs=B, num_actions=29), agent, "cpu"
+  )
+  obs = _obs()
+  obs["actor"][:, 96:] = torch.tensor([[2.0, 0.5, 0.245, 5.0]] * B)
+  alg.actor(obs)
+  torch.testing.assert_close(
+    alg.actor.last_command, steering_command(obs["actor"][:, 96:]), atol=0.02, rtol=0
+  )

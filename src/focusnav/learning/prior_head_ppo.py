@@ -77,6 +77,45 @@ def noise_rho(tau: float, dt: float = POLICY_DT) -> float:
   return math.exp(-dt / tau) if tau > 0 else 0.0
 
 
+STEER_SPEED = 0.6
+"""[m/s] The steering law's walking speed (inside the prior's range and the
+protocol's 0.4-0.6 m/s budget speeds)."""
+STEER_GAIN = 1.0
+"""[1/s] The steering law's yaw rate per radian of heading error."""
+STEER_MAX_TURN = 0.8
+"""[rad/s] The steering law's largest yaw rate."""
+
+
+def steering_command(
+  command: torch.Tensor, success_radius: float = 0.3
+) -> torch.Tensor:
+  """A proportional steering law from c_t: the base command [B, 3] the actor's
+  learned command is added to (beyond the paper).
+
+      w_z = clip(STEER_GAIN e_yaw, +-STEER_MAX_TURN)
+      v_x = STEER_SPEED max(cos e_yaw, 0) min(|p_xy| / 0.5 m, 1)
+      v_y = 0;  all zero within ``success_radius`` of the goal
+
+  Args:
+    command: [B, 4] c_t = (p_x, p_y, e_yaw, t_remaining), yaw frame (m, rad, s).
+  """
+  dist = command[:, :2].norm(dim=-1)
+  e_yaw = command[:, 2]
+  w = (STEER_GAIN * e_yaw).clamp(-STEER_MAX_TURN, STEER_MAX_TURN)
+  v = STEER_SPEED * e_yaw.cos().clamp(min=0.0) * (dist / 0.5).clamp(max=1.0)
+  out = torch.stack([v, torch.zeros_like(v), w], dim=-1)
+  return torch.where((dist < success_radius)[:, None], torch.zeros_like(out), out)
+
+
+def unbound_command(
+  u: torch.Tensor, lo: torch.Tensor, hi: torch.Tensor
+) -> torch.Tensor:
+  """The inverse of ``bounded_command``: z with bound(z) = u, u clipped to 95 % of
+  [lo, hi]'s half width around its middle first (a finite z)."""
+  unit = 2.0 * (u - lo) / (hi - lo) - 1.0
+  return torch.atanh(unit.clamp(-0.95, 0.95))
+
+
 class PriorHeadActor(CNNModel):
   """rsl_rl ``CNNModel`` with the prior as its action head (module docstring).
 
@@ -87,6 +126,10 @@ class PriorHeadActor(CNNModel):
     prior: Which installed prior's weights the head holds (``fastsac``, ``ppo``).
     train_prior: Let PPO update the prior's network too (default frozen).
     noise_time: tau of the command noise [s] (0: white noise).
+    command_slice: (start, 4) of c_t in the 1D actor observation: the learned
+      command is then added (before the bound) to ``steering_command``'s, so PPO
+      starts from a robot that walks to its goal in a straight line; None: no
+      steering law.
   """
 
   def __init__(
@@ -107,6 +150,7 @@ class PriorHeadActor(CNNModel):
     prior: str = "fastsac",
     train_prior: bool = False,
     noise_time: float = NOISE_TIME,
+    command_slice: Sequence[int] | None = None,
   ) -> None:
     from focusnav.models.prior_net import ACT_DIM, PriorNetwork
     from focusnav.prior_contract import locate_prior
@@ -146,6 +190,9 @@ class PriorHeadActor(CNNModel):
     self.prior_name = prior
     self.rho = noise_rho(noise_time)
     """Share of the command noise a step keeps."""
+    self.command_slice = (
+      None if command_slice is None else tuple(map(int, command_slice))
+    )
     rng = torch.tensor(COMMAND_RANGE, dtype=torch.float32)
     self.register_buffer("command_lo", rng[:, 0].clone())
     self.register_buffer("command_hi", rng[:, 1].clone())
@@ -181,8 +228,12 @@ class PriorHeadActor(CNNModel):
         return z.new_zeros(z.shape[0], len(self.action_scale))
       z = self.distribution.sample()
       self.last_draw = z.detach()
-    u = bounded_command(z, self.command_lo, self.command_hi)
     flat = obs[self.obs_groups[0]]
+    if self.command_slice is not None:
+      a, n = self.command_slice
+      base = steering_command(flat[:, a : a + n])
+      z = z + unbound_command(base, self.command_lo, self.command_hi)
+    u = bounded_command(z, self.command_lo, self.command_hi)
     proprio = {k: flat[:, a : a + n] for k, (a, n) in self.proprio_slices.items()}
     if CLOCK_KEY in keys:
       clock = obs[CLOCK_KEY]
@@ -286,6 +337,20 @@ def proprio_slices_of(env, group: str = "actor") -> dict[str, tuple[int, int]]:
   return {name: out[name] for name, _ in PROPRIO_LAYOUT if name in out}
 
 
+def command_slice_of(env, group: str = "actor") -> tuple[int, int]:
+  """(start, size) of c_t (the ``command`` term) in the env's 1D ``group``."""
+  manager = env.unwrapped.observation_manager
+  start = 0
+  for name, dim in zip(
+    manager.active_terms[group], manager.group_obs_term_dim[group], strict=True
+  ):
+    size = int(torch.tensor(dim).prod())
+    if name == "command":
+      return (start, size)
+    start += size
+  raise ValueError(f"observation group {group!r} has no 'command' term")
+
+
 HEAD_INFO = "actor_head"
 """Checkpoint ``infos`` key of a prior-head oracle: what ``prior_head_agent`` needs
 to build its actor again (``head``, ``prior``, ``action_scale``, ``proprio_slices``)
@@ -299,6 +364,7 @@ def prior_head_agent(
   prior: str = "fastsac",
   init_std: float = INIT_STD,
   noise_time: float = NOISE_TIME,
+  command_slice: Sequence[int] | None = None,
 ) -> dict:
   """The PPO runner config ``agent`` (a plain dict, as rsl_rl reads it) with the
   actor a ``PriorHeadActor`` and the algorithm ``PriorClockPPO``; ``init_std`` is
@@ -314,6 +380,9 @@ def prior_head_agent(
   }
   actor["prior"] = prior
   actor["noise_time"] = float(noise_time)
+  actor["command_slice"] = (
+    None if command_slice is None else [int(v) for v in command_slice]
+  )
   distribution = dict(actor.get("distribution_cfg") or {})
   # The Gaussian's std is the noise's innovation: stationary std x sqrt(1 - rho^2).
   distribution["init_std"] = float(init_std) * math.sqrt(
@@ -338,6 +407,7 @@ def head_info(actor) -> dict | None:
     "action_scale": [float(v) for v in actor.action_scale.cpu()],
     "proprio_slices": {k: list(v) for k, v in actor.proprio_slices.items()},
     "noise_rho": actor.rho,
+    "command_slice": None if actor.command_slice is None else list(actor.command_slice),
     "notice": NOTICE,
   }
 

@@ -45,6 +45,11 @@ class TrainConfig:
   ``prior`` (that MLP fills the locomotion prior's command slots and the frozen
   prior drives the joints: ``focusnav.learning.prior_head_ppo``). A resumed run
   keeps its checkpoint's head."""
+  steer: bool = True
+  """With ``--head prior``: the learned command is added to a proportional steering
+  law's (towards the goal of c_t; ``prior_head_ppo.steering_command``), so PPO
+  starts from a robot that walks to its goal in a straight line (beyond the
+  paper). A resumed run keeps its checkpoint's choice."""
   init_std: float | None = None
   """Initial policy noise; default the head's (mlp: the agent config's 1.0 on the
   joint targets; prior: 0.5 on the pre-bound command slots)."""
@@ -100,10 +105,12 @@ def agent_dict(cfg: TrainConfig) -> dict:
   return agent
 
 
-def _with_prior_head(agent: dict, env, init_std: float | None) -> dict:
-  """``agent`` with a ``PriorHeadActor`` over the env's actor observation."""
+def _with_prior_head(agent: dict, env, init_std: float | None, steer: bool) -> dict:
+  """``agent`` with a ``PriorHeadActor`` over the env's actor observation (its
+  learned command added to the steering law's with ``steer``)."""
   from focusnav.learning.prior_head_ppo import (
     INIT_STD,
+    command_slice_of,
     prior_head_agent,
     proprio_slices_of,
   )
@@ -115,6 +122,7 @@ def _with_prior_head(agent: dict, env, init_std: float | None) -> dict:
     prior_action_scale(env.unwrapped),
     proprio_slices_of(env, group),
     init_std=init_std if init_std is not None else INIT_STD,
+    command_slice=command_slice_of(env, group) if steer else None,
   )
 
 
@@ -150,6 +158,8 @@ def run_train(task: str, cfg: TrainConfig) -> Path:
         "without the flag or start a new run"
       )
     cfg.head = saved_head
+    if saved_head == "prior":
+      cfg.steer = data["infos"][HEAD_INFO].get("command_slice") is not None
     history = actor_history_of(data)
     if history and not observation_history(cfg.env, "actor"):
       # The actor's input as it was trained (the runner's load refuses another).
@@ -176,7 +186,7 @@ def run_train(task: str, cfg: TrainConfig) -> Path:
     if cfg.kickstart is not None:
       write_yaml(cfg.kick, log_dir / "params" / "kickstart.yaml")
     if cfg.head == "prior":
-      agent = _with_prior_head(agent, env, cfg.init_std)
+      agent = _with_prior_head(agent, env, cfg.init_std, cfg.steer)
       print("[focusnav] the actor's action head is the locomotion prior (frozen)")
     runner = runner_class(task)(env, agent, str(log_dir), device)
     if cfg.kickstart is not None:
