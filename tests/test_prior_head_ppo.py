@@ -248,6 +248,7 @@ def test_train_with_the_prior_head_saves_resumes_and_evaluates(tmp_path):
       assert actions.shape == (2, 29) and torch.isfinite(actions).all()
       obs, *_ = env.step(actions)
     actor = policy._policy
+    assert actor.command_slice == tuple(head["command_slice"]) == (96, 4)  # --steer
     assert bool(actor.clock[:, :2].abs().sum() > 0)
     policy.reset(torch.tensor([True, False]))
     assert torch.equal(actor.clock[0], torch.zeros(3))

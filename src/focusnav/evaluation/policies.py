@@ -202,7 +202,11 @@ class OraclePolicy:
     if self.head is not None:
       h = self.head
       agent = prior_head_agent(
-        agent, h["action_scale"], h["proprio_slices"], h["prior"]
+        agent,
+        h["action_scale"],
+        h["proprio_slices"],
+        h["prior"],
+        command_slice=h.get("command_slice"),
       )
     runner = OracleRunner(env, agent, None, self.device)
     runner.load(self.path, map_location=self.device)
