@@ -103,7 +103,7 @@ def test_the_mean_command_starts_near_zero_and_the_prior_stands():
   """z_0's mean is near zero (the command layer's last weights at 0.1 x, zero bias):
   with the mean command the prior's phase rule holds the feet, so the clock says
   standing; the roll-out draws commands around it, the noise's innovation at
-  0.5 x sqrt(1 - rho^2) (a stationary std of 0.5), rho = exp(-0.02 / 0.5)."""
+  INIT_STD x sqrt(1 - rho^2) (a stationary std of INIT_STD), rho = exp(-0.02 / 0.5)."""
   torch.manual_seed(0)
   alg = _algorithm(walk=False)
   actor = alg.actor

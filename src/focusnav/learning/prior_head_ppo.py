@@ -19,8 +19,8 @@ step's noise n_{t-1}, the draw is Gaussian, N(m_t + rho n_{t-1}, sigma): PPO's
 policy per step, with n_{t-1} part of what it conditions on. PPO then starts from a
 robot that walks and steers and learns where to go. The MLP's last layer starts at 0.1 x
 its initialisation with a zero bias, so z_0's mean is near zero: the mean policy
-first stands, and the noise (a stationary std of 0.5 at the start, ``INIT_STD``)
-walks it around.
+first follows the steering law (or stands without it), and the noise (a stationary
+std of 0.25 at the start, ``INIT_STD``) walks it around.
 
 The draw z_t, the noise before it and the prior's gait clock are the state PPO
 must see again at its update. They live in the algorithm (``PriorClockPPO``) and
@@ -62,9 +62,10 @@ with each transition: PPO's update scores it."""
 
 ACTOR_CLASS = "focusnav.learning.prior_head_ppo:PriorHeadActor"
 ALGORITHM_CLASS = "focusnav.learning.prior_head_ppo:PriorClockPPO"
-INIT_STD = 0.5
+INIT_STD = 0.25
 """Initial stationary noise of a prior-head actor's pre-bound command z_t (u =
-tanh(z) on the prior's +-1 ranges: one sigma is +-0.46 m/s or rad/s)."""
+tanh(z) on the prior's +-1 ranges: one sigma is about +-0.25 m/s or rad/s around
+the steering law's command; 0.5 drowned the law's arrivals, docs/kickstart.md)."""
 NOISE_TIME = 0.5
 """[s] Correlation time tau of the command noise: rho = exp(-dt / tau) per step."""
 POLICY_DT = 0.02

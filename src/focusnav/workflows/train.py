@@ -52,7 +52,7 @@ class TrainConfig:
   paper). A resumed run keeps its checkpoint's choice."""
   init_std: float | None = None
   """Initial policy noise; default the head's (mlp: the agent config's 1.0 on the
-  joint targets; prior: 0.5 on the pre-bound command slots)."""
+  joint targets; prior: 0.25 on the pre-bound command slots, stationary)."""
 
 
 HEADS = ("mlp", "prior")
