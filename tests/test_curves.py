@@ -89,6 +89,43 @@ def test_a_kickstarted_run_draws_its_schedule_and_rewards(tmp_path, monkeypatch)
   assert list(weight) == pytest.approx([0.0, 0.0, 0.0, 0.4, 0.2, 0.0], abs=1e-6)
 
 
+def test_an_oracle_run_draws_success_traverse_and_the_bias(tmp_path, monkeypatch):
+  """A plain PPO oracle run that logs the goal metrics: ORACLE_PANELS, the ones
+  logged (no terrain level here), the bias scale's values as logged."""
+  from torch.utils.tensorboard import SummaryWriter
+
+  from focusnav.evaluation import curves
+
+  writer = SummaryWriter(str(tmp_path / "run"))
+  for it in range(5):
+    writer.add_scalar("Train/mean_reward", float(it), it)
+    writer.add_scalar("Metrics/goal/success", 0.1 * it, it)
+    writer.add_scalar("Metrics/goal/traverse_rate", 0.2 * it, it)
+    writer.add_scalar("Curriculum/velocity_bias/scale", 1.0 - 0.25 * it, it)
+    for term in ("task", "stall"):
+      writer.add_scalar(f"Episode_Reward/{term}", float(it), it)
+    writer.add_scalar("Episode_Termination/no_moving", 0.5, it)
+  writer.close()
+  import matplotlib.pyplot as plt
+
+  lines = []
+  real_subplots = plt.subplots
+
+  def subplots(n, m, **kw):
+    fig, axes = real_subplots(n, m, **kw)
+    lines.append(axes)
+    return fig, axes
+
+  monkeypatch.setattr(plt, "subplots", subplots)
+  png = curves.plot_curves(tmp_path / "run", tmp_path / "o.png")
+  assert png.stat().st_size > 5_000
+  (axes,) = lines
+  titles = [ax.get_title() for ax in axes]
+  assert titles == [t for t, _, _ in curves.ORACLE_PANELS if "terrain" not in t]
+  bias = axes[titles.index("exploration bias scale")].get_lines()[0].get_ydata()
+  assert list(bias) == pytest.approx([1.0, 0.75, 0.5, 0.25, 0.0])
+
+
 def test_a_resumed_run_replaces_the_steps_it_redid(tmp_path):
   import time
 

@@ -35,6 +35,17 @@ KICKSTART_PANELS = (
 )
 """Panels of a kickstarted oracle run: (title, tags or a tag prefix ending in '/',
 log axis)."""
+ORACLE_PANELS = (
+  ("reward terms (per episode)", ("Episode_Reward/",), False),
+  ("mean episode reward", ("Train/mean_reward",), False),
+  ("success (episodes ended on the step)", ("Metrics/goal/success",), False),
+  ("traverse rate", ("Metrics/goal/traverse_rate",), False),
+  ("terrain level (curriculum)", ("Curriculum/terrain_levels/mean_level",), False),
+  ("exploration bias scale", ("Curriculum/velocity_bias/scale",), False),
+  ("terminations (share of ended episodes)", ("Episode_Termination/",), False),
+)
+"""Panels of a plain PPO oracle run that logs the goal metrics (the GuideOracle's
+tasks do): what it is paid, whether it arrives, how far it gets."""
 
 
 def _event_files(run_dir: str | Path) -> list[Path]:
@@ -108,10 +119,15 @@ def _save(fig, path: str | Path, title: str) -> Path:
 
 
 def plot_kickstart_curves(
-  run_dir: str | Path, path: str | Path, title: str = "", tags: list[str] | None = None
+  run_dir: str | Path,
+  path: str | Path,
+  title: str = "",
+  tags: list[str] | None = None,
+  panel_spec: tuple = KICKSTART_PANELS,
 ) -> Path:
-  """``KICKSTART_PANELS`` of a ``focusnav train --kickstart`` run; returns the PNG.
-  ``tags``: the run's scalar tags when the caller has read them already."""
+  """``panel_spec`` (default ``KICKSTART_PANELS``, of a ``focusnav train
+  --kickstart`` run) of a run; returns the PNG. ``tags``: the run's scalar tags
+  when the caller has read them already."""
   import matplotlib
 
   matplotlib.use("Agg")
@@ -119,7 +135,7 @@ def plot_kickstart_curves(
 
   tags = scalar_tags(run_dir) if tags is None else tags
   panels = []
-  for label, wanted, log in KICKSTART_PANELS:
+  for label, wanted, log in panel_spec:
     chosen = [
       t
       for t in tags
@@ -147,11 +163,14 @@ def plot_kickstart_curves(
 
 def plot_curves(run_dir: str | Path, path: str | Path, title: str = "") -> Path:
   """One panel per ``CURVES`` tag against the iteration, or per eq. 15 term
-  (``DISTILL_CURVES``) for a distillation run, or ``KICKSTART_PANELS`` for a
-  kickstarted oracle; returns the PNG path."""
+  (``DISTILL_CURVES``) for a distillation run, ``KICKSTART_PANELS`` for a
+  kickstarted oracle, ``ORACLE_PANELS`` for another oracle run that logs the goal
+  metrics; returns the PNG path."""
   tags = scalar_tags(run_dir)
   if "Loss/kickstart_weight" in tags:
     return plot_kickstart_curves(run_dir, path, title, tags)
+  if "Metrics/goal/success" in tags and "Loss/behavior" not in tags:
+    return plot_kickstart_curves(run_dir, path, title, tags, ORACLE_PANELS)
   import matplotlib
 
   matplotlib.use("Agg")
