@@ -42,7 +42,7 @@ ORACLE_PANELS = (
   ("traverse rate", ("Metrics/goal/traverse_rate",), False),
   ("terrain level (curriculum)", ("Curriculum/terrain_levels/mean_level",), False),
   ("exploration bias scale", ("Curriculum/velocity_bias/scale",), False),
-  ("terminations (share of ended episodes)", ("Episode_Termination/",), False),
+  ("terminations (mjlab's Episode_Termination)", ("Episode_Termination/",), False),
 )
 """Panels of a plain PPO oracle run that logs the goal metrics (the GuideOracle's
 tasks do): what it is paid, whether it arrives, how far it gets."""
