@@ -290,6 +290,10 @@ def test_bad_policy_specs_and_files_are_clear_errors(tmp_path):
     parse_policies(("walk=loco:2,0,0",))
   assert load_policy("loco:0.5,0,0").command == (0.5, 0.0, 0.0)
   assert load_policy("pilot").world == "oracle"
+  # pilot:fan is the planner without its space-time layer.
+  assert parse_policies(("fan=pilot:fan",))[0].paths == ["pilot:fan"]
+  assert load_policy("pilot").cfg.spacetime is not None
+  assert load_policy("pilot:fan").cfg.spacetime is None
   junk = tmp_path / "junk.pt"
   torch.save({"weights": 1}, junk)
   with pytest.raises(CheckpointMismatchError, match="neither"):

@@ -51,6 +51,7 @@ def _one(cfg: PilotBenchConfig, n: int) -> dict:
 
   import focusnav.tasks  # noqa: F401
   from focusnav.locomotion.env_pilot import PilotPolicy
+  from focusnav.locomotion.pilot import PilotCfg
 
   env_cfg = load_env_cfg(cfg.task, play=True)
   env_cfg.scene.num_envs = n
@@ -80,6 +81,10 @@ def _one(cfg: PilotBenchConfig, n: int) -> dict:
       bare.append(_timed(env_only, cfg.steps))
       full.append(_timed(piloted, cfg.steps))
     plan = _timed(pilot.plan, cfg.steps)
+    # The same planner without its space-time layer, on the same state.
+    fan = PilotPolicy(PilotCfg(spacetime=None))
+    fan.bind(env)
+    plan_fan = _timed(fan.plan, cfg.steps)
     d = pilot.driver
     cmd = torch.zeros(n, 3)
     prior = _timed(lambda: d.actions(cmd), cfg.steps)
@@ -91,6 +96,8 @@ def _one(cfg: PilotBenchConfig, n: int) -> dict:
       "pilot_share_of_env_step": statistics.median(shares),
       "pilot_share_per_window": shares,
       "planner_ms": round(1e3 * plan, 2),
+      "planner_fan_only_ms": round(1e3 * plan_fan, 2),
+      "spacetime_share_of_planner": round((plan - plan_fan) / plan, 3),
       "prior_ms": round(1e3 * prior, 2),
     }
   finally:

@@ -315,11 +315,14 @@ PILOT = "pilot"
 """The privileged pilot (``focusnav.locomotion``): a local planner driving the
 pretrained locomotion prior; ``loco:VX,VY,WZ`` drives the prior with a constant
 command."""
+PILOT_FAN = "pilot:fan"
+"""The pilot without its space-time layer: the command fan alone scores the moving
+obstacles (the planner before 2026-12-24, for comparison)."""
 
 
 def is_builtin(spec: str) -> bool:
   """Whether a ``--policy`` path names a built-in policy rather than a file."""
-  return spec == PILOT or spec.startswith(("loco:", "scripted:"))
+  return spec in (PILOT, PILOT_FAN) or spec.startswith(("loco:", "scripted:"))
 
 
 def load_policy(spec: str, device: str = "cpu") -> EvalPolicy:
@@ -331,10 +334,11 @@ def load_policy(spec: str, device: str = "cpu") -> EvalPolicy:
     CheckpointMismatchError: A file that is none of these.
     ValueError: An unknown scripted policy.
   """
-  if spec == PILOT:
+  if spec in (PILOT, PILOT_FAN):
     from focusnav.locomotion.env_pilot import PilotPolicy
+    from focusnav.locomotion.pilot import PilotCfg
 
-    return PilotPolicy()
+    return PilotPolicy(PilotCfg(spacetime=None) if spec == PILOT_FAN else None)
   if spec.startswith("loco:"):
     from focusnav.locomotion.env_pilot import LocoCommandPolicy
 

@@ -236,9 +236,12 @@ class PilotPolicy:
     ).expand(base.num_envs, len(self.obstacles))
     self.candidates = candidate_commands(self.cfg, dev)
     self.prev = torch.zeros(base.num_envs, 3, device=dev)
-    steps = int(
-      round(max(self.cfg.horizon, self.cfg.obstacle_horizon) / self.cfg.rollout_dt)
-    )
+    self.memory: dict[str, torch.Tensor] = {}
+    """The space-time layer's last choice (``plan_command``'s ``memory``)."""
+    longest = max(self.cfg.horizon, self.cfg.obstacle_horizon)
+    if self.cfg.spacetime is not None:
+      longest = max(longest, self.cfg.spacetime.horizon)
+    steps = int(round(longest / self.cfg.rollout_dt))
     self.times = (
       torch.arange(1, steps + 1, device=dev, dtype=torch.float32) * self.cfg.rollout_dt
     )
@@ -305,6 +308,7 @@ class PilotPolicy:
       self.base.step_dt,
       self.candidates,
       self._blocked,
+      self.memory,
     )
     self.prev = cmd
     self.last_command = cmd
@@ -323,6 +327,9 @@ class PilotPolicy:
       self.driver.reset(dones)
       done = dones.bool().to(self.prev.device)
       self.prev = torch.where(done[:, None], torch.zeros_like(self.prev), self.prev)
+      if "offset" in self.memory:
+        off = self.memory["offset"]
+        self.memory["offset"] = torch.where(done, torch.zeros_like(off), off)
       self._dirty |= done.to(self._dirty.device)  # new goals, new fields
 
   __call__ = act

@@ -24,6 +24,10 @@ the moving obstacles:
   costs more;
 - smoothness: a small cost on the change from the last command.
 
+Where moving obstacles stand in the path's way, a space-time layer
+(``focusnav.locomotion.spacetime``) first picks where along which side path to be
+when; the fan then tracks that reference instead of scoring the obstacles itself.
+
 Commands that turn hard at speed are refused (the prior topples), and forward speed
 is capped: low while the path is behind (it turns on a tight arc, walking slowly),
 ``approach_speed`` near
@@ -38,8 +42,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from dataclasses import field as dc_field
 
 import torch
+
+from focusnav.locomotion.spacetime import SpaceTimeCfg, plan_reference
 
 
 @dataclass
@@ -112,6 +119,23 @@ class PilotCfg:
   """Stand (zero command) within this distance of the goal [m]."""
   lookahead: float = 0.6
   """Distance down the field at which the path's heading is read [m]."""
+  spacetime: SpaceTimeCfg | None = dc_field(default_factory=SpaceTimeCfg)
+  """Where along the path to be when, against the moving obstacles
+  (``focusnav.locomotion.spacetime``); None: the fan alone scores them."""
+  track_weight: float = 3.0
+  """Cost per metre of mean distance between a fan roll-out and the space-time
+  reference, where the reference plans round an obstacle."""
+  ref_heading_min: float = 0.3
+  """The fan faces the reference's point at ``horizon`` when that point is farther
+  than this [m] (else, waiting, it faces along the path)."""
+
+  def __post_init__(self) -> None:
+    st = self.spacetime
+    if st is not None and abs(st.dt - self.rollout_dt) > 1e-9:
+      raise ValueError(
+        f"spacetime.dt ({st.dt}) must equal rollout_dt ({self.rollout_dt}): both "
+        "read the obstacles' tracks at the same times"
+      )
 
 
 def candidate_commands(cfg: PilotCfg, device=None) -> torch.Tensor:
@@ -258,6 +282,7 @@ def plan_command(
   control_dt: float,
   candidates: torch.Tensor | None = None,
   blocked: torch.Tensor | None = None,
+  memory: dict | None = None,
 ) -> torch.Tensor:
   """The pilot's command for every env.
 
@@ -277,6 +302,8 @@ def plan_command(
     control_dt: The policy period [s] (for the rate limits).
     candidates: [K, 3] the fan (``candidate_commands``), to reuse across calls.
     blocked: [B, M, M] where never to step (default: where ``field`` is inf).
+    memory: The space-time layer's choice of the last step, kept by the caller
+      across steps (``offset`` [B]); updated in place. None: no memory.
 
   Returns:
     [B, 3] (v_x, v_y, w_z), inside [-1, 1] each.
@@ -291,11 +318,53 @@ def plan_command(
   to_goal = (goal_rel - pos_rel).norm(dim=-1)
   remaining = torch.where(torch.isfinite(remaining), remaining, to_goal)
 
+  if blocked is None:
+    blocked = ~torch.isfinite(field)
+  # Leaving a blocked cell one stands in (pushed there) is allowed: only entering
+  # new blocked ground is refused.
+  here_blocked = blocked_lookup(blocked, pos_rel[:, None], tile_half, cell)[:, 0]
+  heading = path_heading(field, pos_rel, goal_rel, tile_half, cell, cfg.lookahead)
+
+  # Where the path itself is not clear of the moving obstacles, the space-time layer
+  # picks where along which side path to be when; the fan then tracks that reference
+  # and faces along it, instead of scoring the obstacles itself (it keeps its check
+  # of early contacts).
+  planned = torch.zeros(b, dtype=torch.bool, device=dev)
+  ref = None
+  if obstacles.shape[1] > 0 and cfg.spacetime is not None:
+    st = plan_reference(
+      cfg.spacetime,
+      lambda p: field_lookup(field, p, tile_half, cell),
+      lambda p: blocked_lookup(blocked, p, tile_half, cell),
+      pos_rel,
+      yaw,
+      goal_rel,
+      prev_cmd[:, 0] * cfg.tracking[0],
+      obstacles,
+      obstacle_radius,
+      here_blocked,
+      None if memory is None else memory.get("offset"),
+    )
+    if memory is not None:
+      memory["offset"] = st["offset"]
+      memory["wait"] = st["wait"]
+    planned = ~st["nominal_clear"] & torch.isfinite(st["cost"])
+    if memory is not None:
+      memory["planned"] = planned
+    ref = st["reference"][:, None, :steps]  # [B, 1, T, 2]
+    # Face the reference's point a horizon ahead when it moves (not while it waits).
+    ahead = st["reference"][:, steps - 1] - pos_rel
+    moves = ahead.norm(dim=-1) > cfg.ref_heading_min
+    ref_heading = torch.atan2(ahead[:, 1], ahead[:, 0])
+    # While the path is behind, turn towards the path itself (a side path's heading
+    # flips as the choice does).
+    aligned = wrap(heading - yaw).abs() < cfg.turn_in_place
+    heading = torch.where(planned & moves & aligned, ref_heading, heading)
+
   # Top speed from the budget; forward speed capped while the path is behind.
   top = (cfg.budget_margin * remaining / time_left.clamp(min=0.5)).clamp(
     cfg.min_speed, cfg.max_speed
   )
-  heading = path_heading(field, pos_rel, goal_rel, tile_half, cell, cfg.lookahead)
   err = wrap(heading - yaw)
   turning = err.abs() > cfg.turn_in_place
   cap = torch.where(turning, top.clamp(max=cfg.turn_speed), top)  # [B]
@@ -317,13 +386,12 @@ def plan_command(
   value = torch.where(near < cfg.arrive_radius, torch.zeros_like(value), value)
   t = torch.arange(1, steps + 1, device=dev, dtype=value.dtype) * cfg.rollout_dt
   cost = (value + cfg.time_weight * t).min(dim=-1).values
-  if blocked is None:
-    blocked = ~torch.isfinite(field)
   bad = blocked_lookup(blocked, traj, tile_half, cell).any(dim=-1)
-  # Leaving a blocked cell one stands in (pushed there) is allowed: only entering
-  # new blocked ground is refused.
-  here_blocked = blocked_lookup(blocked, pos_rel[:, None], tile_half, cell)[:, 0]
   bad = bad & ~here_blocked[:, None]
+  if ref is not None:
+    n_ref = ref.shape[2]
+    gap_ref = (traj[:, :, :n_ref] - ref).norm(dim=-1).mean(dim=-1)  # [B, K]
+    cost = torch.where(planned[:, None], cfg.track_weight * gap_ref, cost)
 
   if obstacles.shape[1] > 0:
     n_obs = min(long_steps, obstacles.shape[2])
@@ -331,7 +399,8 @@ def plan_command(
     gap = gap - obstacle_radius[:, None, :, None] - cfg.robot_radius  # [B, K, O, T]
     intrude = (cfg.obstacle_margin - gap).clamp(min=0.0)
     decay = torch.linspace(1.0, 0.2, n_obs, device=dev)  # the far future may change
-    cost = cost + cfg.obstacle_weight * (intrude.square() * decay).sum(dim=(-1, -2))
+    margin_cost = cfg.obstacle_weight * (intrude.square() * decay).sum(dim=(-1, -2))
+    cost = cost + torch.where(planned[:, None], 0.0, margin_cost)
     t_obs = torch.arange(1, n_obs + 1, device=dev, dtype=value.dtype) * cfg.rollout_dt
     soon = t_obs <= cfg.contact_horizon + 1e-6
     contact = (gap[..., soon] < 0).any(dim=-1).any(dim=-1)

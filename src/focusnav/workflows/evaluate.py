@@ -31,7 +31,8 @@ class EvaluateConfig:
   policy: tuple[str, ...] = ()
   """``METHOD=PATH[,PATH...]``, one or more: several paths are the method's training
   seeds. PATH is an oracle or student checkpoint, an ``.onnx`` student, ``pilot``
-  (the privileged pilot on the locomotion prior), ``loco:VX,VY,WZ`` (the prior with
+  (the privileged pilot on the locomotion prior; ``pilot:fan`` without its space-time
+  layer), ``loco:VX,VY,WZ`` (the prior with
   a constant command) or ``scripted:stand|teleport|fall@N``."""
   scenarios: tuple[str, ...] = TABLE1_SCENARIOS
   """Scenario names (``focusnav view-scenario`` lists them); the six Fig. 11 scenes
@@ -441,6 +442,6 @@ def _is_pilot_row(result: dict, method: str) -> bool:
   """Whether ``method`` of an evaluation ran the built-in pilot."""
   for spec in result.get("config", {}).get("policy", []):
     name, _, paths = str(spec).partition("=")
-    if name == method and paths == "pilot":
+    if name == method and paths in ("pilot", "pilot:fan"):
       return True
   return False
