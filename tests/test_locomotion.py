@@ -228,8 +228,11 @@ def test_the_planner_walks_at_the_goal_stands_at_it_and_turns_to_one_behind():
   assert behind.abs().max() <= 1.0
 
 
-def test_the_planner_lets_a_crossing_obstacle_pass():
-  cfg = PilotCfg()
+@pytest.mark.parametrize("spacetime", [False, True])
+def test_the_planner_lets_a_crossing_obstacle_pass(spacetime):
+  from focusnav.locomotion.pilot import unicycle_rollout
+
+  cfg = PilotCfg() if spacetime else PilotCfg(spacetime=None)
   field, half = _open_field((3.0, 0.0))
   t = torch.arange(1, 9) * cfg.rollout_dt
   # A person crossing 1 m ahead, right to left at 1 m/s, now 0.6 m to the right.
@@ -244,7 +247,16 @@ def test_the_planner_lets_a_crossing_obstacle_pass():
     0.1, torch.zeros(1, 0, 8, 2), torch.zeros(1, 0), torch.tensor([6.0]),
     torch.tensor([[0.6, 0.0, 0.0]]), 0.02,
   )  # fmt: skip
-  assert cmd[0, 0] < free[0, 0]  # it slows (or turns away) for the person
+  if not spacetime:
+    assert cmd[0, 0] < free[0, 0]  # the fan slows (or turns away) for the person
+  # Held, the command keeps the robot clear of the person (the space-time layer may
+  # pass behind it at speed instead of slowing).
+  track = torch.tensor(cfg.tracking)
+  path = unicycle_rollout(
+    torch.zeros(1, 2), torch.zeros(1), (cmd * track)[:, None], 0.2, 8
+  )
+  gap = (path[0, 0] - person).norm(dim=-1) - 0.25 - cfg.robot_radius
+  assert gap.min() > 0.0
 
 
 # --- in the simulator ---------------------------------------------------------------

@@ -45,6 +45,8 @@ verbs:
   pretrain [--dataset DIR]      train the student's perception (L_t + L_p) on a dataset
   evaluate-perception --checkpoint PATH
                                 held-out traversability and waypoint metrics (+ Fig. 6)
+  label-agreement [--scenario S] [--supersample 1 3]
+                                share of obstacle points in cells labelled free
   compare-perception --runs DIR ... [--heldout NAME ...] [--out DIR]
                                 pretraining runs side by side: table, curves, data size
   evaluate --policy METHOD=PATH[,PATH] [--scenarios ...] [--episodes N] [--seeds S ...]
@@ -419,6 +421,23 @@ def reward_audit_main(argv: list[str]) -> None:
   print(f"[focusnav] wrote {cfg.out}: audit.json, audit.md")
 
 
+def label_agreement_main(argv: list[str]) -> None:
+  from focusnav.workflows.label_agreement import (
+    LabelAgreementConfig,
+    agreement_table,
+    label_agreement,
+  )
+
+  cfg = _parse(LabelAgreementConfig, argv, "label-agreement")
+  try:
+    report = label_agreement(cfg)
+  except ValueError as exc:
+    _fail(str(exc), code=1)
+  print(agreement_table(report))
+  if cfg.json:
+    print(f"[focusnav] wrote {cfg.json}")
+
+
 def imitation_main(argv: list[str]) -> None:
   from focusnav.io import CheckpointMismatchError
   from focusnav.workflows.imitation import ImitationConfig, run_imitation
@@ -506,6 +525,7 @@ VERBS = {
   "pretrain": pretrain_main,
   "evaluate-perception": evaluate_perception_main,
   "compare-perception": compare_perception_main,
+  "label-agreement": label_agreement_main,
   "evaluate": evaluate_main,
   "analyze": analyze_main,
   "pipeline": pipeline_main,

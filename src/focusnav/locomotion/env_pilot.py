@@ -221,6 +221,8 @@ class PilotPolicy:
     self.prior_name = prior
     self.driver: PriorDriver | None = None
     self.last_command: torch.Tensor | None = None
+    self.memory: dict[str, torch.Tensor] = {}
+    """The space-time layer's last choice (``plan_command``'s ``memory``)."""
 
   def bind(self, env) -> None:
     from focusnav.tasks.nav.env_cfgs import GOAL
@@ -236,8 +238,7 @@ class PilotPolicy:
     ).expand(base.num_envs, len(self.obstacles))
     self.candidates = candidate_commands(self.cfg, dev)
     self.prev = torch.zeros(base.num_envs, 3, device=dev)
-    self.memory: dict[str, torch.Tensor] = {}
-    """The space-time layer's last choice (``plan_command``'s ``memory``)."""
+    self.memory = {}
     longest = max(self.cfg.horizon, self.cfg.obstacle_horizon)
     if self.cfg.spacetime is not None:
       longest = max(longest, self.cfg.spacetime.horizon)

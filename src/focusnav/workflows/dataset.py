@@ -63,6 +63,10 @@ class DatasetConfig:
   """``kinematic`` (random placements) or ``pilot`` (frames along pilot roll-outs)."""
   frame_every: int = 5
   """``pilot``: record every this many control steps (5: 0.1 s, one LiDAR frame)."""
+  label_supersample: int = 1
+  """The labels' rule (``student_env_cfg``'s ``label_supersample``): a cell is
+  non-traversable when any of k x k points spread over it lands on an obstacle (1:
+  its centre; ``focusnav label-agreement`` measures both)."""
 
   def frames(self, split: str) -> int:
     return {
@@ -89,6 +93,8 @@ class DatasetConfig:
     }
     if self.driver != "kinematic":  # kinematic datasets keep their older identity
       identity.update(driver=self.driver, frame_every=self.frame_every)
+    if self.label_supersample != 1:  # centre-rule datasets keep theirs too
+      identity.update(label_supersample=self.label_supersample)
     return plain_data(identity)
 
 
@@ -103,8 +109,14 @@ def _student_env(cfg: DatasetConfig, split: str, device: str):
   import focusnav.tasks  # noqa: F401  (the physics backend switch)
   from focusnav.tasks.nav.env_cfgs import scenario_env_cfg
 
+  if cfg.label_supersample < 1:
+    raise ValueError(f"--label-supersample must be >= 1, got {cfg.label_supersample}")
   env_cfg = scenario_env_cfg(
-    cfg.scenario, num_envs=cfg.num_envs, num_rows=cfg.num_rows, student=True
+    cfg.scenario,
+    num_envs=cfg.num_envs,
+    num_rows=cfg.num_rows,
+    student=True,
+    label_supersample=cfg.label_supersample,
   )
   env_cfg.scene.terrain.terrain_generator.seed = cfg.terrain_seed(split)
   env_cfg.sim.backend = choose_backend(cfg.backend, device)

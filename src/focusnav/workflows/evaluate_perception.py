@@ -18,6 +18,11 @@ class EvaluatePerceptionConfig:
 
   checkpoint: str = ""
   """A ``focusnav pretrain`` checkpoint."""
+  model: str = "checkpoint"
+  """``checkpoint`` (the learned decoder) or ``geometric``: the rule of
+  ``focusnav.perception.geometric`` (height above a local ground, vertical extent per
+  cell), its thresholds tuned on ``--dataset``'s ``val`` split and scored on its
+  ``--split`` (a floor for the learned decoders)."""
   scenarios: tuple[str, ...] = ("unstructured-dynamic",)
   seed: int = 1
   """Evaluation seed: its test-split terrain and placements."""
@@ -63,6 +68,10 @@ def evaluate_perception(cfg: EvaluatePerceptionConfig) -> dict:
   from focusnav.workflows.common import default_device
   from focusnav.workflows.dataset import DatasetConfig, make_dataset
 
+  if cfg.model == "geometric":
+    return _evaluate_geometric(cfg)
+  if cfg.model != "checkpoint":
+    raise ValueError(f"--model is checkpoint or geometric, got {cfg.model!r}")
   if not cfg.checkpoint:
     raise ValueError("--checkpoint is required")
   device = cfg.device or default_device()
@@ -162,6 +171,48 @@ def _evaluate_split(cfg, model, sources: str, report: dict, device: str) -> dict
     if cfg.json
     else Path(cfg.checkpoint).parent / (f"perception_eval_{cfg.split}.json")
   )
+  write_json(report, path)
+  report["json"] = str(path)
+  return report
+
+
+def _evaluate_geometric(cfg: EvaluatePerceptionConfig) -> dict:
+  """``--model geometric``: tune the rule on ``--dataset``'s val split, score it on
+  ``--split``."""
+  from dataclasses import asdict
+
+  from focusnav.grid import BevGridCfg
+  from focusnav.io import write_json
+  from focusnav.perception.dataset import load_split, read_manifest
+  from focusnav.perception.geometric import score_geometric, tune_geometric
+
+  if not cfg.dataset:
+    raise ValueError("--model geometric needs --dataset (its val split tunes the rule)")
+  if cfg.split == "val":
+    raise ValueError("--model geometric is tuned on the val split: score another")
+  manifest = read_manifest(cfg.dataset)
+  grid = BevGridCfg(**manifest["grid"])
+  sources = cfg.sources or "both"
+  device = cfg.device or "cpu"
+
+  def batches(split, limit=None):
+    frames = load_split(cfg.dataset, split, limit)
+    return [_prepared(b, sources, device) for b in frames.batches(cfg.batch_size)]
+
+  rule, val_iou = tune_geometric(batches("val"), grid)
+  metrics = score_geometric(batches(cfg.split, cfg.max_frames), grid, rule)
+  metrics["terrain_seed"] = manifest["splits"][cfg.split]["terrain_seed"]
+  name = manifest["config"].get("scenario", "dataset")
+  report = {
+    "model": "geometric",
+    "rule": asdict(rule),
+    "val_observed_iou": val_iou,
+    "sources": sources,
+    "dataset": str(cfg.dataset),
+    "split": cfg.split,
+    "scenarios": {name: metrics},
+  }
+  path = Path(cfg.json) if cfg.json else Path(cfg.dataset) / "geometric_eval.json"
   write_json(report, path)
   report["json"] = str(path)
   return report

@@ -350,16 +350,23 @@ def sync_crowd(cfg: NavEnvCfg) -> None:
 
 
 def scenario_env_cfg(
-  name: str, num_envs: int = 1, num_rows: int = 5, student: bool = False
+  name: str,
+  num_envs: int = 1,
+  num_rows: int = 5,
+  student: bool = False,
+  label_supersample: int = 1,
 ) -> NavEnvCfg:
   """Evaluation config of scenario ``name`` (``focusnav.terrains.presets.SCENARIOS``):
   its world, its moving obstacles, the -Play settings; ``student`` adds the student's
-  sensors and labels."""
+  sensors and labels (``label_supersample``: ``student_env_cfg``'s)."""
   if name not in SCENARIOS:
     raise ValueError(f"unknown scenario {name!r}; valid: {', '.join(SCENARIOS)}")
   sc = SCENARIOS[name]
+  kw = {"label_supersample": label_supersample} if student else {}
   make = student_env_cfg if student else oracle_env_cfg
-  cfg = make("flat", num_obstacles=sc.moving_obstacles, play=True, num_rows=num_rows)
+  cfg = make(
+    "flat", num_obstacles=sc.moving_obstacles, play=True, num_rows=num_rows, **kw
+  )
   cfg.scene.terrain.terrain_generator = scenario_terrain_cfg(name, num_rows)
   cfg.scene.terrain.max_init_terrain_level = num_rows - 1
   cfg.scene.num_envs = num_envs
