@@ -3,6 +3,27 @@
 import pytest
 
 
+def _plotted_axes(monkeypatch, run, out):
+  """``plot_curves(run, out)``'s one figure's axes (a real PNG is written, > 5 kB)."""
+  import matplotlib.pyplot as plt
+
+  from focusnav.evaluation import curves
+
+  figures = []
+  real_subplots = plt.subplots
+
+  def subplots(n, m, **kw):
+    fig, axes = real_subplots(n, m, **kw)
+    figures.append(axes)
+    return fig, axes
+
+  monkeypatch.setattr(plt, "subplots", subplots)
+  png = curves.plot_curves(run, out)
+  assert png.stat().st_size > 5_000
+  (axes,) = figures
+  return axes
+
+
 def test_curves_read_what_was_logged_and_draw(tmp_path):
   from torch.utils.tensorboard import SummaryWriter
 
@@ -67,20 +88,7 @@ def test_a_kickstarted_run_draws_its_schedule_and_rewards(tmp_path, monkeypatch)
     writer.add_scalar("Train/mean_episode_length", 10.0 * it, it)
     writer.add_scalar("Metrics/goal/success", 0.1 * it, it)
   writer.close()
-  import matplotlib.pyplot as plt
-
-  lines = []
-  real_subplots = plt.subplots
-
-  def subplots(n, m, **kw):
-    fig, axes = real_subplots(n, m, **kw)
-    lines.append(axes)
-    return fig, axes
-
-  monkeypatch.setattr(plt, "subplots", subplots)
-  png = curves.plot_curves(tmp_path / "run", tmp_path / "k.png")
-  assert png.stat().st_size > 5_000
-  (axes,) = lines
+  axes = _plotted_axes(monkeypatch, tmp_path / "run", tmp_path / "k.png")
   titles = [ax.get_title() for ax in axes]
   # No terrain level was logged: five panels, the reward terms one line each.
   assert titles == [t for t, _, _ in curves.KICKSTART_PANELS if "terrain" not in t]
@@ -106,20 +114,7 @@ def test_an_oracle_run_draws_success_traverse_and_the_bias(tmp_path, monkeypatch
       writer.add_scalar(f"Episode_Reward/{term}", float(it), it)
     writer.add_scalar("Episode_Termination/no_moving", 0.5, it)
   writer.close()
-  import matplotlib.pyplot as plt
-
-  lines = []
-  real_subplots = plt.subplots
-
-  def subplots(n, m, **kw):
-    fig, axes = real_subplots(n, m, **kw)
-    lines.append(axes)
-    return fig, axes
-
-  monkeypatch.setattr(plt, "subplots", subplots)
-  png = curves.plot_curves(tmp_path / "run", tmp_path / "o.png")
-  assert png.stat().st_size > 5_000
-  (axes,) = lines
+  axes = _plotted_axes(monkeypatch, tmp_path / "run", tmp_path / "o.png")
   titles = [ax.get_title() for ax in axes]
   assert titles == [t for t, _, _ in curves.ORACLE_PANELS if "terrain" not in t]
   bias = axes[titles.index("exploration bias scale")].get_lines()[0].get_ydata()

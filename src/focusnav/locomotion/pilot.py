@@ -345,12 +345,9 @@ def plan_command(
       here_blocked,
       None if memory is None else memory.get("offset"),
     )
-    if memory is not None:
-      memory["offset"] = st["offset"]
-      memory["wait"] = st["wait"]
     planned = ~st["nominal_clear"] & torch.isfinite(st["cost"])
     if memory is not None:
-      memory["planned"] = planned
+      memory.update(offset=st["offset"], wait=st["wait"], planned=planned)
     ref = st["reference"][:, None, :steps]  # [B, 1, T, 2]
     # Face the reference's point a horizon ahead when it moves (not while it waits).
     ahead = st["reference"][:, steps - 1] - pos_rel

@@ -60,7 +60,13 @@ def geometric_blocked(
   cloud: torch.Tensor, grid: BevGridCfg, cfg: GeometricFloorCfg
 ) -> torch.Tensor:
   """[B, H, W] bool: the rule's non-traversable cells (module docstring)."""
-  low, high, count = column_stats(cloud, grid)
+  return blocked_from_stats(*column_stats(cloud, grid), cfg)
+
+
+def blocked_from_stats(
+  low: torch.Tensor, high: torch.Tensor, count: torch.Tensor, cfg: GeometricFloorCfg
+) -> torch.Tensor:
+  """``geometric_blocked`` from ``column_stats``' (lowest z, highest z, count)."""
   k = 2 * cfg.ground_radius + 1
   finite_low = torch.where(torch.isfinite(low), low, torch.full_like(low, 1e6))
   ground = -F.max_pool2d(
@@ -77,12 +83,19 @@ def score_geometric(batches, grid: BevGridCfg, cfg: GeometricFloorCfg) -> dict:
   ``traversability``), as ``focusnav.perception.pretrain.evaluate`` reports a
   model's: ``blocked_scores`` over all cells, observed cells (a point in the column)
   and unobserved ones."""
-  preds, trues, seen = [], [], []
-  for b in batches:
-    preds.append(geometric_blocked(b["cloud"], grid, cfg))
-    trues.append(b["traversability"] < 0.5)
-    seen.append(column_stats(b["cloud"], grid)[2] > 0)
-  p, t, observed = torch.cat(preds), torch.cat(trues), torch.cat(seen)
+  return _scores(_stats(batches, grid), cfg)
+
+
+def _stats(batches, grid: BevGridCfg) -> list[tuple]:
+  """Per batch: ``column_stats`` of its cloud and its true non-traversable cells."""
+  return [(column_stats(b["cloud"], grid), b["traversability"] < 0.5) for b in batches]
+
+
+def _scores(stats: list[tuple], cfg: GeometricFloorCfg) -> dict:
+  preds = [blocked_from_stats(*columns, cfg) for columns, _ in stats]
+  p = torch.cat(preds)
+  t = torch.cat([true for _, true in stats])
+  observed = torch.cat([columns[2] > 0 for columns, _ in stats])
   return {
     "frames": len(p),
     "traversability_all": blocked_scores(p, t),
@@ -99,13 +112,15 @@ def tune_geometric(
   radii=(2, 3, 5),
 ) -> tuple[GeometricFloorCfg, float]:
   """The thresholds with the best IoU over observed cells on ``batches`` (frame
-  batches with ``cloud`` and ``traversability``: a validation split), and that IoU."""
+  batches with ``cloud`` and ``traversability``: a validation split), and that IoU.
+  The columns' statistics do not depend on the thresholds: computed once."""
+  stats = _stats(batches, grid)
   best, best_iou = GeometricFloorCfg(), -1.0
   for r in radii:
     for hgt in heights:
       for ext in extents:
         cfg = GeometricFloorCfg(height=hgt, extent=ext, ground_radius=r)
-        score = score_geometric(batches, grid, cfg)["traversability_observed"]["iou"]
+        score = _scores(stats, cfg)["traversability_observed"]["iou"]
         if score > best_iou:
           best, best_iou = cfg, score
   return best, best_iou

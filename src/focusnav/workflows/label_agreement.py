@@ -114,31 +114,22 @@ def _point_kinds(env, points_w, valid, static, tolerance: float):
     )
     take(sdf, KINDS.index("static_box"))
   goal = env.command_manager.get_term(GOAL)
+  eye = torch.eye(3, device=points_w.device)[None]
   for name in goal.cfg.obstacle_names:
     o = env.scene[name]
-    size = o.cfg.size
-    if o.cfg.shape == "cylinder":
-      half = torch.tensor([size[1]], device=points_w.device)
-      c = o.pos_w.clone()
-      c[:, 2] += size[1]
-      sdf = torch.stack(
-        [
-          cylinder_sdf(
-            points_w[e], c[e : e + 1], torch.tensor([size[0]], device=c.device), half
-          )[:, 0]
-          for e in range(b)
-        ]
-      )
-      take(sdf, KINDS.index("moving_cylinder"))
-    else:
-      h = torch.tensor([size], device=points_w.device, dtype=torch.float32)
-      c = o.pos_w.clone()
-      c[:, 2] += size[2]
-      eye = torch.eye(3, device=c.device)[None]
-      sdf = torch.stack(
-        [box_sdf(points_w[e], c[e : e + 1], eye, h)[:, 0] for e in range(b)]
-      )
-      take(sdf, KINDS.index("moving_box"))
+    cylinder = o.cfg.shape == "cylinder"
+    size = torch.tensor(o.cfg.size, device=points_w.device, dtype=torch.float32)
+    centre = o.pos_w.clone()  # its bottom centre; the last size is the half height
+    centre[:, 2] += size[-1]
+    sdf = torch.stack(
+      [
+        cylinder_sdf(points_w[e], centre[e : e + 1], size[:1], size[1:])[:, 0]
+        if cylinder
+        else box_sdf(points_w[e], centre[e : e + 1], eye, size[None])[:, 0]
+        for e in range(b)
+      ]
+    )
+    take(sdf, KINDS.index("moving_cylinder" if cylinder else "moving_box"))
   return torch.where(valid, kind, torch.full_like(kind, -1))
 
 
@@ -155,6 +146,7 @@ def label_agreement(cfg: LabelAgreementConfig, progress=print) -> dict:
   from focusnav.perception.agreement import KINDS, agreement_counts, merge_counts
   from focusnav.perception.capture import PlacementCfg, capture
   from focusnav.tasks.nav.env_cfgs import scenario_env_cfg
+  from focusnav.tasks.nav.mdp.observations import base_yaw
   from focusnav.workflows.common import choose_backend, default_device
 
   if not cfg.supersample or any(k < 1 for k in cfg.supersample):
@@ -196,11 +188,7 @@ def label_agreement(cfg: LabelAgreementConfig, progress=print) -> dict:
         frames = capture(env, PlacementCfg(), gen)
         pts, valid, _ = unpack_cloud(frames["cloud"])
         pose = frames["pose"]
-        q = pose[:, 3:7]
-        yaw = torch.atan2(
-          2 * (q[:, 0] * q[:, 3] + q[:, 1] * q[:, 2]),
-          1 - 2 * (q[:, 2] ** 2 + q[:, 3] ** 2),
-        )
+        yaw = base_yaw(pose[:, 3:7])
         c, s = yaw.cos()[:, None], yaw.sin()[:, None]
         world = torch.stack(
           [
