@@ -181,21 +181,21 @@ def field_lookup(
   pts = xy_rel.reshape(b, -1, 2)
   u = (pts + tile_half) / cell - 0.5  # continuous cell index of the centres
   i0 = u.floor()
-  f = u - i0
+  f = u - i0  # [B, P, 2]
   i0 = i0.long()
-  rows = torch.arange(b, device=field.device)[:, None]
-  out = torch.zeros(pts.shape[:2], device=field.device, dtype=field.dtype)
-  weight = torch.zeros_like(out)
   inside = ((u >= -0.5) & (u <= m - 0.5)).all(dim=-1)
-  for di in (0, 1):
-    for dj in (0, 1):
-      ii = (i0[..., 0] + di).clamp(0, m - 1)
-      jj = (i0[..., 1] + dj).clamp(0, m - 1)
-      w = (f[..., 0] if di else 1 - f[..., 0]) * (f[..., 1] if dj else 1 - f[..., 1])
-      v = field[rows, ii, jj]
-      ok = torch.isfinite(v)
-      out = out + torch.where(ok, v * w, torch.zeros_like(v))
-      weight = weight + torch.where(ok, w, torch.zeros_like(w))
+  # The four corners at once [B, P, 4]: (0, 0), (0, 1), (1, 0), (1, 1).
+  di = torch.tensor([0, 0, 1, 1], device=field.device)
+  dj = torch.tensor([0, 1, 0, 1], device=field.device)
+  ii = (i0[..., :1] + di).clamp(0, m - 1)
+  jj = (i0[..., 1:] + dj).clamp(0, m - 1)
+  fi, fj = f[..., :1], f[..., 1:]
+  w = torch.where(di.bool(), fi, 1 - fi) * torch.where(dj.bool(), fj, 1 - fj)
+  v = field.reshape(b, m * m).gather(1, (ii * m + jj).reshape(b, -1)).view_as(w)
+  ok = torch.isfinite(v)
+  w = w * ok
+  out = (torch.where(ok, v, 0.0) * w).sum(dim=-1)
+  weight = w.sum(dim=-1)
   value = out / weight.clamp(min=1e-9)
   value = torch.where((weight > 1e-6) & inside, value, torch.full_like(value, math.inf))
   return value.reshape(*shape)

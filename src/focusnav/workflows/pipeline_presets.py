@@ -151,7 +151,7 @@ PRESETS: dict[str, PipelinePreset] = {
     dataset_envs=0,
     pretrain_steps=0,
     distill_envs=16,
-    distill_iterations=300,
+    distill_iterations=50,
     scenarios=TABLE1_SCENARIOS,
     episodes=30,
     eval_envs=15,
@@ -169,29 +169,31 @@ PRESETS: dict[str, PipelinePreset] = {
     distill_task_terrain=True,
     distill_replay=128,
     distill_learning_rate=3e-4,
+    distill_lambda_cmd=10.0,
+    head="prior",
     reference="paper",
     publish="results/students_cpu",
     publish_evaluation="results/table1_cpu",
     fig11_episodes=30,
     fig11_seeds=1,
-    gait_iterations=400,
+    gait_iterations=120,
     gait_envs=32,
     gait=GaitCfg(
       beta_start=1.0,
-      beta_decay=0.99,
+      beta_decay=0.97,
       learning_rate=1e-3,
-      epochs=16,
-      replay_rollouts=128,
+      epochs=8,
+      replay_rollouts=64,
       rollouts_per_batch=4,
+      lambda_cmd=1.0,
     ),
     expected_hours=(
-      "per training seed a gait warm start of about 20 min (2.7-3.8 s an "
-      "iteration), then about 35 min per student (300 iterations of 6.2-7.4 s), on "
-      "one of 2 CPU cores (two runs with --seeds use both): 12 students, then the "
-      "evaluation of 13 policies x 360 episodes (4-8 s a student episode, about 2 s "
-      "a pilot's, beside another run), then Fig. 11's six scenes for the pilot and "
-      "each method's best seed (5 x 180 episodes). It spans sessions; each rerun "
-      "continues where the last stopped"
+      "protocol v2, the prior head: per training seed a gait warm start of about "
+      "10 min (120 iterations of about 5 s), then a few minutes per student (50 "
+      "iterations), on 2 CPU cores: 12 students, then the evaluation of 13 policies x "
+      "360 episodes (2-8 s a student episode), then Fig. 11's six scenes for the "
+      "pilot and each method's best seed (5 x 180 episodes). It spans sessions; each "
+      "rerun continues where the last stopped"
     ),
   ),
   "paper": PipelinePreset(
