@@ -319,3 +319,39 @@ def test_evaluate_perception_on_held_out_frames_from_walking(dataset, tmp_path):
   )
   assert own["split"] == "train" and own["scenarios"]["flat-dynamic"]["frames"] == 3
   assert (run / "perception_eval_train.json").is_file()
+
+
+def test_pilot_frames_are_recorded_at_the_phase_asked_and_a_bad_phase_is_refused(
+  monkeypatch, tmp_path
+):
+  """Steps k = phase, phase + every, ...: a scripted env counts its steps and the
+  frames carry that count; an env that ends on a step is left out of it."""
+  import focusnav.perception.capture as capture
+  from focusnav.workflows import dataset
+
+  class Env:
+    num_envs = 2
+    k = 0
+
+    def step(self, actions):
+      self.k += 1
+      done = torch.tensor([False, self.k == 7])
+      return None, None, done, torch.zeros(2, dtype=torch.bool), {}
+
+  class Pilot:
+    def act(self, obs):
+      return None
+
+    def reset(self, done):
+      pass
+
+  env = Env()
+  monkeypatch.setattr(
+    capture, "read_frames", lambda e: {"step": torch.full((2,), e.k)}
+  )
+  parts = dataset._pilot_frames(env, Pilot(), 6, 5, lambda n: None, phase=2)
+  assert [p["step"].tolist() for p in parts] == [[2, 2], [7], [12, 12], [17, 17]]
+  parts = dataset._pilot_frames(Env(), Pilot(), 4, 5, lambda n: None)
+  assert [p["step"].tolist() for p in parts] == [[5, 5], [10, 10]]
+  with pytest.raises(ValueError, match="frame-phase must be in"):
+    _make(tmp_path / "x", driver="pilot", frame_phase=5)

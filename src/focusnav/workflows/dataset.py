@@ -63,6 +63,14 @@ class DatasetConfig:
   """``kinematic`` (random placements) or ``pilot`` (frames along pilot roll-outs)."""
   frame_every: int = 5
   """``pilot``: record every this many control steps (5: 0.1 s, one LiDAR frame)."""
+  frame_phase: int = 0
+  """``pilot``: record at the control steps k (1 after a shard's reset) with
+  k mod ``frame_every`` equal to this. The reset casts every sensor, then the LiDAR
+  (10 Hz at 50 Hz control) casts at k = 4, 9, 14, ... and the camera (30 Hz) at
+  k = 1, 3, 4, 6, 8, 9, ...; so with ``frame_every`` 5 the recorded LiDAR frame is
+  (phase + 1) mod 5 control steps old (0.02 s each): 0.02 s at phase 0, 0 at 4,
+  0.08 s at 3 (the camera's 0 or 0.02 s). Other phases give the ages a policy sees
+  between frames (``focusnav.sensors.student_sensors``)."""
   label_supersample: int = 1
   """The labels' rule (``student_env_cfg``'s ``label_supersample``): a cell is
   non-traversable when any of k x k points spread over it lands on an obstacle (1:
@@ -95,6 +103,8 @@ class DatasetConfig:
       identity.update(driver=self.driver, frame_every=self.frame_every)
     if self.label_supersample != 1:  # centre-rule datasets keep theirs too
       identity.update(label_supersample=self.label_supersample)
+    if self.frame_phase:
+      identity.update(frame_phase=self.frame_phase)
     return plain_data(identity)
 
 
@@ -125,8 +135,9 @@ def _student_env(cfg: DatasetConfig, split: str, device: str):
   return ManagerBasedRlEnv(env_cfg, device=device)
 
 
-def _pilot_frames(env, pilot, count: int, every: int, bar_update):
-  """``count`` frames recorded along pilot roll-outs (module docstring)."""
+def _pilot_frames(env, pilot, count: int, every: int, bar_update, phase: int = 0):
+  """``count`` frames recorded along pilot roll-outs (module docstring), at the
+  control steps k = phase, phase + every, ... (k >= 1)."""
   import torch
 
   from focusnav.perception.capture import read_frames
@@ -138,7 +149,7 @@ def _pilot_frames(env, pilot, count: int, every: int, bar_update):
     done = (terminated | truncated).bool()
     pilot.reset(done)
     steps += 1
-    if steps % every or bool(done.all()):
+    if (steps - phase) % every or bool(done.all()):
       continue
     frames = read_frames(env)
     keep = (~done).nonzero().squeeze(-1)
@@ -178,6 +189,11 @@ def make_dataset(cfg: DatasetConfig) -> Path:
     raise ValueError(f"unknown driver {cfg.driver!r}; valid: kinematic, pilot")
   if cfg.frame_every <= 0:
     raise ValueError("frame_every must be positive")
+  if not 0 <= cfg.frame_phase < cfg.frame_every:
+    raise ValueError(
+      f"--frame-phase must be in [0, --frame-every), got {cfg.frame_phase} with "
+      f"--frame-every {cfg.frame_every}"
+    )
   root = Path(cfg.out)
   manifest = read_manifest(root) if (root / "manifest.json").exists() else None
   if manifest is not None and manifest["config"] != cfg.identity():
@@ -236,7 +252,9 @@ def make_dataset(cfg: DatasetConfig) -> Path:
               bar.update_to(done + made)
 
             pilot.reset(torch.ones(env.num_envs, dtype=torch.bool, device=env.device))
-            frame_parts = _pilot_frames(env, pilot, count, cfg.frame_every, update)
+            frame_parts = _pilot_frames(
+              env, pilot, count, cfg.frame_every, update, cfg.frame_phase
+            )
             parts = [pack_frames(f) for f in frame_parts]
             if "layout" not in manifest:
               manifest["layout"] = _layout(env, frame_parts[0])
