@@ -346,9 +346,7 @@ def test_pilot_frames_are_recorded_at_the_phase_asked_and_a_bad_phase_is_refused
       pass
 
   env = Env()
-  monkeypatch.setattr(
-    capture, "read_frames", lambda e: {"step": torch.full((2,), e.k)}
-  )
+  monkeypatch.setattr(capture, "read_frames", lambda e: {"step": torch.full((2,), e.k)})
   parts = dataset._pilot_frames(env, Pilot(), 6, 5, lambda n: None, phase=2)
   assert [p["step"].tolist() for p in parts] == [[2, 2], [7], [12, 12], [17, 17]]
   parts = dataset._pilot_frames(Env(), Pilot(), 4, 5, lambda n: None)

@@ -47,6 +47,9 @@ verbs:
                                 held-out traversability and waypoint metrics (+ Fig. 6)
   label-agreement [--scenario S] [--supersample 1 3]
                                 share of obstacle points in cells labelled free
+  feasibility [--scenario S] [--seeds 0 1 2] [--records episodes.jsonl]
+                                which episodes a disc robot at the prior's top speed
+                                can finish in time without touching a moving obstacle
   compare-perception --runs DIR ... [--heldout NAME ...] [--out DIR]
                                 pretraining runs side by side: table, curves, data size
   evaluate --policy METHOD=PATH[,PATH] [--scenarios ...] [--episodes N] [--seeds S ...]
@@ -438,6 +441,22 @@ def label_agreement_main(argv: list[str]) -> None:
     print(f"[focusnav] wrote {cfg.json}")
 
 
+def feasibility_main(argv: list[str]) -> None:
+  from focusnav.workflows.feasibility import (
+    FeasibilityConfig,
+    format_summary,
+    run_feasibility,
+  )
+
+  cfg = _parse(FeasibilityConfig, argv, "feasibility")
+  try:
+    summary = run_feasibility(cfg)
+  except (FileNotFoundError, ValueError) as exc:
+    _fail(str(exc), code=1)
+  print(format_summary(summary))
+  print(f"[focusnav] wrote {cfg.out}: episodes.jsonl, summary.json")
+
+
 def imitation_main(argv: list[str]) -> None:
   from focusnav.io import CheckpointMismatchError
   from focusnav.workflows.imitation import ImitationConfig, run_imitation
@@ -526,6 +545,7 @@ VERBS = {
   "evaluate-perception": evaluate_perception_main,
   "compare-perception": compare_perception_main,
   "label-agreement": label_agreement_main,
+  "feasibility": feasibility_main,
   "evaluate": evaluate_main,
   "analyze": analyze_main,
   "pipeline": pipeline_main,
