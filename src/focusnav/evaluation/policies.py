@@ -318,11 +318,15 @@ command."""
 PILOT_FAN = "pilot:fan"
 """The pilot without its space-time layer: the command fan alone scores the moving
 obstacles (the planner before 2026-12-24, for comparison)."""
+PILOT_SEARCH = "pilot:search"
+"""The pilot whose fan tracks the space-time search's plan (``PilotCfg.search``)
+where the path is not clear of the moving obstacles."""
+PILOTS = (PILOT, PILOT_FAN, PILOT_SEARCH)
 
 
 def is_builtin(spec: str) -> bool:
   """Whether a ``--policy`` path names a built-in policy rather than a file."""
-  return spec in (PILOT, PILOT_FAN) or spec.startswith(("loco:", "scripted:"))
+  return spec in PILOTS or spec.startswith(("loco:", "scripted:"))
 
 
 def load_policy(spec: str, device: str = "cpu") -> EvalPolicy:
@@ -334,11 +338,14 @@ def load_policy(spec: str, device: str = "cpu") -> EvalPolicy:
     CheckpointMismatchError: A file that is none of these.
     ValueError: An unknown scripted policy.
   """
-  if spec in (PILOT, PILOT_FAN):
+  if spec in PILOTS:
     from focusnav.locomotion.env_pilot import PilotPolicy
     from focusnav.locomotion.pilot import PilotCfg
+    from focusnav.locomotion.search import SearchCfg
 
-    return PilotPolicy(PilotCfg(spacetime=None) if spec == PILOT_FAN else None)
+    if spec == PILOT_FAN:
+      return PilotPolicy(PilotCfg(spacetime=None))
+    return PilotPolicy(PilotCfg(search=SearchCfg()) if spec == PILOT_SEARCH else None)
   if spec.startswith("loco:"):
     from focusnav.locomotion.env_pilot import LocoCommandPolicy
 

@@ -253,6 +253,10 @@ class PilotPolicy:
     """[B, M, M] the planning field (``planning_field``)."""
     self._blocked: torch.Tensor | None = None
     """[B, M, M] the goal command's blocked cells (never entered)."""
+    self._plan: torch.Tensor | None = None
+    """[B, K + 1, 2] the space-time search's plan (``cfg.search``), tile frame."""
+    self._plan_age = torch.full((n,), math.inf, device=dev)
+    """[B] seconds since each env's plan was made (inf: none)."""
 
   def obstacle_tracks(self) -> torch.Tensor:
     """[B, O, T, 2] the moving obstacles' centres at the roll-out times, relative to
@@ -286,6 +290,45 @@ class PilotPolicy:
     self._blocked[ids] = ~torch.isfinite(field)
     self._dirty[ids] = False
 
+  def _search_reference(self, pos: torch.Tensor) -> torch.Tensor:
+    """[B, T, 2] the search's plan at the roll-out times, tile frame; plans again
+    for the envs whose plan is old, strayed from or missing (``SearchCfg``)."""
+    from focusnav.locomotion.search import reference_at, search, step_dt, swept_cells
+
+    sc, g = self.cfg.search, self.goal
+    cell, half = g.cfg.metric_cell, g.cfg.tile_half
+    dt = step_dt(sc, cell)
+    k = int(math.ceil(sc.horizon / dt))
+    if self._plan is not None:
+      here = reference_at(self._plan, dt, self._plan_age, self.times[:1] * 0)[:, 0]
+      strayed = (here - pos).norm(dim=-1) > sc.replan_gap
+    else:
+      strayed = torch.ones_like(self._dirty)
+    due = (self._plan_age >= sc.replan_every - 1e-6) | strayed
+    ids = due.nonzero().squeeze(-1)
+    if ids.numel():
+      u = torch.arange(sc.substeps + 1, device=pos.device) / sc.substeps
+      t = ((torch.arange(k, device=pos.device)[:, None] + u) * dt).reshape(-1)
+      centres = []
+      for o in self.obstacles:
+        xy = o.xy_at_phase(o.phase_after(t))[ids]  # [I, K U, 2]
+        parked = (o.ground_z[ids] < PARKED_BELOW)[:, None, None]
+        xy = torch.where(
+          parked, torch.full_like(xy, 1e3), xy - g.tile_center_w[ids, None]
+        )
+        centres.append(xy.reshape(len(ids), k, sc.substeps + 1, 2))
+      centres = torch.stack(centres, dim=1)  # [I, O, K, U, 2]
+      m = self._field.shape[-1]
+      swept = swept_cells(sc, centres, self.radius[ids], m, cell, half, dt)
+      goal = g.goal_w[ids, :2] - g.tile_center_w[ids]
+      out = search(sc, ~self._blocked[ids], self._field[ids], cell, half, pos[ids],
+                   goal, self.cfg.arrive_radius, k, swept)  # fmt: skip
+      if self._plan is None:
+        self._plan = torch.zeros(self.base.num_envs, k + 1, 2, device=pos.device)
+      self._plan[ids] = out["path"]
+      self._plan_age[ids] = 0.0
+    return reference_at(self._plan, dt, self._plan_age, self.times)
+
   def plan(self) -> torch.Tensor:
     """[B, 3] this step's command."""
     g = self.goal
@@ -294,9 +337,14 @@ class PilotPolicy:
     if bool(self._dirty.any()):
       self._rebuild(self._dirty.nonzero().squeeze(-1))
     field = self._field
+    pos = data.root_link_pos_w[:, :2] - centre
+    reference = None
+    if self.cfg.search is not None and self.obstacles:
+      reference = self._search_reference(pos)
+      self._plan_age += self.base.step_dt
     cmd = plan_command(
       self.cfg,
-      data.root_link_pos_w[:, :2] - centre,
+      pos,
       yaw_of(data.root_link_quat_w),
       g.goal_w[:, :2] - centre,
       field,
@@ -310,6 +358,8 @@ class PilotPolicy:
       self.candidates,
       self._blocked,
       self.memory,
+      reference,
+      None if reference is None else torch.ones_like(self._dirty),
     )
     self.prev = cmd
     self.last_command = cmd
@@ -332,5 +382,8 @@ class PilotPolicy:
         off = self.memory["offset"]
         self.memory["offset"] = torch.where(done, torch.zeros_like(off), off)
       self._dirty |= done.to(self._dirty.device)  # new goals, new fields
+      age = getattr(self, "_plan_age", None)
+      if age is not None:
+        age[done.to(age.device)] = math.inf  # plan again
 
   __call__ = act

@@ -46,6 +46,7 @@ from dataclasses import field as dc_field
 
 import torch
 
+from focusnav.locomotion.search import SearchCfg
 from focusnav.locomotion.spacetime import SpaceTimeCfg, plan_reference
 
 
@@ -122,9 +123,16 @@ class PilotCfg:
   spacetime: SpaceTimeCfg | None = dc_field(default_factory=SpaceTimeCfg)
   """Where along the path to be when, against the moving obstacles
   (``focusnav.locomotion.spacetime``); None: the fan alone scores them."""
+  search: SearchCfg | None = None
+  """The space-time search (``focusnav.locomotion.search``): the earliest way to
+  the goal among the moving obstacles, whose plan the fan tracks where the path is
+  not clear (``--policy pilot:search``); None: the space-time layer's reference."""
   track_weight: float = 3.0
   """Cost per metre of mean distance between a fan roll-out and the space-time
   reference, where the reference plans round an obstacle."""
+  planned_margin_weight: float = 0.0
+  """Share of the fan's own obstacle margin cost kept where it tracks a reference
+  (0: dropped, the reference has planned round the obstacles)."""
   ref_heading_min: float = 0.3
   """The fan faces the reference's point at ``horizon`` when that point is farther
   than this [m] (else, waiting, it faces along the path)."""
@@ -283,6 +291,8 @@ def plan_command(
   candidates: torch.Tensor | None = None,
   blocked: torch.Tensor | None = None,
   memory: dict | None = None,
+  reference: torch.Tensor | None = None,
+  use_reference: torch.Tensor | None = None,
 ) -> torch.Tensor:
   """The pilot's command for every env.
 
@@ -304,6 +314,10 @@ def plan_command(
     blocked: [B, M, M] where never to step (default: where ``field`` is inf).
     memory: The space-time layer's choice of the last step, kept by the caller
       across steps (``offset`` [B]); updated in place. None: no memory.
+    reference: [B, T, 2] positions to be at, at ``rollout_dt``, 2 ``rollout_dt``,
+      ... (tile frame [m]; T at least ``horizon / rollout_dt`` and the space-time
+      layer's steps): the space-time search's plan. Tracked where ``use_reference``
+      [B] and the path is not clear of the moving obstacles; elsewhere as without.
 
   Returns:
     [B, 3] (v_x, v_y, w_z), inside [-1, 1] each.
@@ -331,6 +345,8 @@ def plan_command(
   # of early contacts).
   planned = torch.zeros(b, dtype=torch.bool, device=dev)
   ref = None
+  path_ref = None  # [B, >= steps, 2] the reference to follow where planned
+  nominal_clear = torch.zeros(b, dtype=torch.bool, device=dev)
   if obstacles.shape[1] > 0 and cfg.spacetime is not None:
     st = plan_reference(
       cfg.spacetime,
@@ -346,11 +362,24 @@ def plan_command(
       None if memory is None else memory.get("offset"),
     )
     planned = ~st["nominal_clear"] & torch.isfinite(st["cost"])
+    nominal_clear = st["nominal_clear"]
     if memory is not None:
       memory.update(offset=st["offset"], wait=st["wait"], planned=planned)
-    ref = st["reference"][:, None, :steps]  # [B, 1, T, 2]
+    path_ref = st["reference"]
+  if reference is not None and obstacles.shape[1] > 0:
+    # The space-time search's plan (``focusnav.locomotion.search``) replaces the
+    # layer's where there is one and something is in the way.
+    use = use_reference & ~nominal_clear
+    path_ref = (
+      reference
+      if path_ref is None
+      else torch.where(use[:, None, None], reference[:, : path_ref.shape[1]], path_ref)
+    )
+    planned = use | (planned & ~use_reference)
+  if path_ref is not None:
+    ref = path_ref[:, None, :steps]  # [B, 1, T, 2]
     # Face the reference's point a horizon ahead when it moves (not while it waits).
-    ahead = st["reference"][:, steps - 1] - pos_rel
+    ahead = path_ref[:, steps - 1] - pos_rel
     moves = ahead.norm(dim=-1) > cfg.ref_heading_min
     ref_heading = torch.atan2(ahead[:, 1], ahead[:, 0])
     # While the path is behind, turn towards the path itself (a side path's heading
@@ -397,7 +426,9 @@ def plan_command(
     intrude = (cfg.obstacle_margin - gap).clamp(min=0.0)
     decay = torch.linspace(1.0, 0.2, n_obs, device=dev)  # the far future may change
     margin_cost = cfg.obstacle_weight * (intrude.square() * decay).sum(dim=(-1, -2))
-    cost = cost + torch.where(planned[:, None], 0.0, margin_cost)
+    cost = cost + torch.where(
+      planned[:, None], cfg.planned_margin_weight * margin_cost, margin_cost
+    )
     t_obs = torch.arange(1, n_obs + 1, device=dev, dtype=value.dtype) * cfg.rollout_dt
     soon = t_obs <= cfg.contact_horizon + 1e-6
     contact = (gap[..., soon] < 0).any(dim=-1).any(dim=-1)

@@ -440,8 +440,10 @@ PILOT_ROW_NOTE = (
 
 def _is_pilot_row(result: dict, method: str) -> bool:
   """Whether ``method`` of an evaluation ran the built-in pilot."""
+  from focusnav.evaluation.policies import PILOTS
+
   for spec in result.get("config", {}).get("policy", []):
     name, _, paths = str(spec).partition("=")
-    if name == method and paths in ("pilot", "pilot:fan"):
+    if name == method and paths in PILOTS:
       return True
   return False

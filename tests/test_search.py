@@ -1,0 +1,97 @@
+"""The pilot's space-time search against hand geometry (pure torch)."""
+
+import math
+
+import pytest
+import torch
+
+from focusnav.locomotion.search import (
+  SearchCfg,
+  disk_offsets,
+  reference_at,
+  search,
+  step_dt,
+  swept_cells,
+)
+
+M, CELL, HALF = 100, 0.1, 5.0
+
+
+def _world(b=1, goal=(2.0, 0.0), blocked=None):
+  c = (torch.arange(M) + 0.5) * CELL - HALF
+  gx, gy = torch.meshgrid(c, c, indexing="ij")
+  free = torch.ones(b, M, M, dtype=torch.bool)
+  if blocked is not None:
+    free &= ~blocked(gx, gy)
+  field = ((gx - goal[0]) ** 2 + (gy - goal[1]) ** 2).sqrt()[None].repeat(b, 1, 1)
+  field = torch.where(free, field, torch.full_like(field, math.inf))
+  return free, field, gx, gy
+
+
+def _times(cfg):
+  dt = step_dt(cfg, CELL)
+  k = int(math.ceil(cfg.horizon / dt))
+  u = torch.arange(cfg.substeps + 1) / cfg.substeps
+  return dt, k, (torch.arange(k)[:, None] + u) * dt  # [K, U]
+
+
+def test_the_steps_reach_and_the_reference_is_interpolated_in_time():
+  offs = disk_offsets(2)
+  assert len(offs) == 21 and (offs.float().norm(dim=-1) <= 2.5).all()
+  path = torch.tensor([[[0.0, 0.0], [1.0, 0.0], [1.0, 2.0]]])
+  ref = reference_at(path, 0.5, torch.tensor([0.25]), torch.tensor([0.0, 0.5, 5.0]))
+  assert torch.allclose(ref[0], torch.tensor([[0.5, 0.0], [1.0, 1.0], [1.0, 2.0]]))
+
+
+def test_open_field_goes_straight_at_the_planned_speed():
+  cfg = SearchCfg(speed=0.5)
+  free, field, _, _ = _world()
+  dt, k, _ = _times(cfg)
+  none = torch.zeros(k, 1, M, M, dtype=torch.bool)
+  out = search(cfg, free, field, CELL, HALF, torch.tensor([[-2.0, 0.0]]),
+               torch.tensor([[2.0, 0.0]]), 0.3, k, none)  # fmt: skip
+  assert int(out["arrival"][0]) * dt == pytest.approx(3.7 / 0.5, abs=dt)
+  p = out["path"][0]
+  assert torch.allclose(p[0], torch.tensor([-2.0, 0.0]))
+  assert p[:, 1].abs().max() <= 0.1  # on the line
+  assert (p[1:, 0] - p[:-1, 0] >= -1e-6).all()  # never back
+  assert (p[1:] - p[:-1]).norm(dim=-1).max() <= 2.5 * CELL + 0.06
+
+
+def test_a_wall_with_a_gap_is_passed_through_the_gap():
+  cfg = SearchCfg(speed=0.5, horizon=16.0)
+  free, field, gx, gy = _world(
+    blocked=lambda x, y: (x.abs() < 0.3) & ~((y > 1.0) & (y < 1.6))
+  )
+  dt, k, _ = _times(cfg)
+  none = torch.zeros(k, 1, M, M, dtype=torch.bool)
+  out = search(cfg, free, field, CELL, HALF, torch.tensor([[-2.0, 0.0]]),
+               torch.tensor([[2.0, 0.0]]), 0.3, k, none)  # fmt: skip
+  bent = 2 * math.hypot(2.0, 1.0) - 0.3
+  assert int(out["arrival"][0]) * dt == pytest.approx(bent / 0.5, rel=0.12)
+  p = out["path"][0]
+  crossing = p[(p[:, 0].abs() < 0.3)]
+  assert len(crossing) and ((crossing[:, 1] > 0.95) & (crossing[:, 1] < 1.65)).all()
+
+
+def test_a_crossing_obstacle_is_never_touched_and_costs_time():
+  """Env 0: nothing moves; env 1: a person crossing the line at x = 0 along +y at
+  1 m/s, there when the free run would be. The plan keeps robot_radius + its radius
+  from the person at every plan step."""
+  cfg = SearchCfg(speed=0.5, horizon=12.0)
+  free, field, _, _ = _world(b=2)
+  dt, k, t = _times(cfg)
+  t_c = 3.7 / 0.5 / 2  # the free run is at x = 0 then
+  person = torch.stack([torch.zeros_like(t), -t_c + t], dim=-1)  # [K, U, 2]
+  centres = torch.stack([torch.full_like(person, 1e3), person])[:, None]
+  radius = torch.tensor([[0.25], [0.25]])
+  swept = swept_cells(cfg, centres, radius, M, CELL, HALF)
+  out = search(cfg, free, field, CELL, HALF, torch.tensor([[-2.0, 0.0]] * 2),
+               torch.tensor([[2.0, 0.0]] * 2), 0.3, k, swept)  # fmt: skip
+  a = out["arrival"]
+  assert int(a[0]) <= k and int(a[1]) <= k and int(a[1]) > int(a[0])
+  p = out["path"][1]
+  at = person[:, 0]  # the person at each plan step's start
+  gap = (p[1 : k + 1] - at).norm(dim=-1) - 0.25 - cfg.robot_radius
+  assert gap.min() > 0.0
+  assert bool(out["found"].all())
