@@ -7,12 +7,12 @@ import torch
 
 from focusnav.locomotion.search import (
   SearchCfg,
-  disk_offsets,
   reference_at,
   search,
   step_dt,
   swept_cells,
 )
+from focusnav.planning.feasibility import disk_offsets
 
 M, CELL, HALF = 100, 0.1, 5.0
 

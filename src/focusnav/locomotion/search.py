@@ -28,6 +28,8 @@ from dataclasses import dataclass
 import torch
 import torch.nn.functional as F
 
+from focusnav.planning.feasibility import disk_offsets
+
 
 @dataclass
 class SearchCfg:
@@ -66,13 +68,6 @@ class SearchCfg:
 def step_dt(cfg: SearchCfg, cell: float) -> float:
   """Seconds per plan step [s]."""
   return cfg.reach_cells * cell / cfg.speed
-
-
-def disk_offsets(radius: int) -> torch.Tensor:
-  """[D, 2] integer cell offsets within ``radius`` + 1/2 cells (the step's reach)."""
-  r = torch.arange(-radius, radius + 1)
-  o = torch.stack(torch.meshgrid(r, r, indexing="ij"), dim=-1).reshape(-1, 2)
-  return o[(o.float() ** 2).sum(-1) <= (radius + 0.5) ** 2]
 
 
 def radius_at(cfg: SearchCfg, t: torch.Tensor) -> torch.Tensor:

@@ -26,6 +26,8 @@ from dataclasses import dataclass
 import torch
 import torch.nn.functional as F
 
+from focusnav.obstacles.trajectories import triangle_wave
+
 
 @dataclass
 class FeasibilityCfg:
@@ -68,12 +70,6 @@ class Track:
   polygon once sorted by angle; a point at the centre is ignored)."""
 
 
-def triangle_wave(s: torch.Tensor) -> torch.Tensor:
-  """0 -> 1 over s in [0, 1], 1 -> 0 over [1, 2], periodic."""
-  s = torch.remainder(s, 2.0)
-  return torch.where(s <= 1.0, s, 2.0 - s)
-
-
 def track_centres(track: Track, t: torch.Tensor) -> torch.Tensor:
   """[N, 2] the obstacle's centre at times ``t`` [N] [s]."""
   a = torch.tensor(track.start, dtype=torch.float32)
@@ -108,10 +104,20 @@ def polygon_distance(points: torch.Tensor, polygon: torch.Tensor) -> torch.Tenso
   return torch.where(inside, torch.zeros_like(edge), edge)
 
 
+def disk_offsets(radius: int) -> torch.Tensor:
+  """[D, 2] integer cell offsets within ``radius`` + 1/2 cells: one step's reach
+  (here and in the pilot's search, ``focusnav.locomotion.search``)."""
+  r = torch.arange(-radius, radius + 1)
+  o = torch.stack(torch.meshgrid(r, r, indexing="ij"), dim=-1).reshape(-1, 2)
+  return o[(o.float() ** 2).sum(-1) <= (radius + 0.5) ** 2]
+
+
 def disk_kernel(radius: int) -> torch.Tensor:
-  """[2r + 1, 2r + 1] ones on the cells within ``radius`` + 1/2 cells of the centre."""
-  r = torch.arange(-radius, radius + 1, dtype=torch.float32)
-  return ((r[:, None] ** 2 + r[None, :] ** 2) <= (radius + 0.5) ** 2).float()
+  """[2r + 1, 2r + 1] ones on the cells of ``disk_offsets``."""
+  k = torch.zeros(2 * radius + 1, 2 * radius + 1)
+  o = disk_offsets(radius)
+  k[o[:, 0] + radius, o[:, 1] + radius] = 1.0
+  return k
 
 
 def dilate(mask: torch.Tensor, kernel: torch.Tensor) -> torch.Tensor:
