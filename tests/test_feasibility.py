@@ -1,5 +1,6 @@
 """The earliest contact-free arrival of a disc robot against hand geometry."""
 
+import json
 import math
 
 import pytest
@@ -150,3 +151,28 @@ def test_the_summary_counts_scripted_outcomes_against_the_bounds():
   outcomes[("p_0", 0, 0)]["t_max_s"] = 5.0
   with pytest.raises(ValueError, match="budgets differ"):
     summarise(rows, ["v0.5"], outcomes)
+
+
+def test_records_are_read_and_bad_ones_refused_before_any_export(tmp_path):
+  from focusnav.workflows.feasibility import (
+    FeasibilityConfig,
+    read_outcomes,
+    run_feasibility,
+  )
+
+  rec = {"scenario": "flat-dynamic", "method": "pilot", "checkpoint": 0, "seed": 0,
+         "episode": 4, "t_max_s": 8.0, "success": 1.0}  # fmt: skip
+  good = tmp_path / "a.jsonl"
+  good.write_text(json.dumps(rec) + "\n" + json.dumps({**rec, "scenario": "x"}) + "\n")
+  assert list(read_outcomes(good, "flat-dynamic")) == [("pilot_0", 0, 4)]
+  bad = tmp_path / "b.jsonl"
+  bad.write_text("{not json\n")
+  with pytest.raises(ValueError, match="b.jsonl:1: not JSON"):
+    read_outcomes(bad, "flat-dynamic")
+  with pytest.raises(FileNotFoundError, match="no file"):
+    read_outcomes(tmp_path / "none.jsonl", "flat-dynamic")
+  out = str(tmp_path / "out")
+  with pytest.raises(ValueError, match="repeats the policies"):
+    run_feasibility(FeasibilityConfig(records=(str(good), str(good)), out=out))
+  with pytest.raises(ValueError, match="unknown scenario"):
+    run_feasibility(FeasibilityConfig(scenario="moon", out=out))

@@ -47,7 +47,7 @@ verbs:
                                 held-out traversability and waypoint metrics (+ Fig. 6)
   label-agreement [--scenario S] [--supersample 1 3]
                                 share of obstacle points in cells labelled free
-  feasibility [--scenario S] [--seeds 0 1 2] [--records episodes.jsonl]
+  feasibility [--scenario S] [--seeds 0 1 2] [--records EPISODES.jsonl ...]
                                 which episodes a disc robot at the prior's top speed
                                 can finish in time without touching a moving obstacle
   compare-perception --runs DIR ... [--heldout NAME ...] [--out DIR]

@@ -36,8 +36,9 @@ class FeasibilityConfig:
   """Top speeds of the disc robot [m/s] (the prior walks at up to 0.71)."""
   radii: tuple[float, ...] = (0.2, 0.3)
   """Its radii against the moving obstacles [m]."""
-  records: str | None = None
-  """An evaluation's ``episodes.jsonl``: its policies' outcomes beside the bound."""
+  records: tuple[str, ...] = ()
+  """Evaluations' ``episodes.jsonl``: their policies' outcomes beside the bound
+  (method names must differ between files)."""
   out: str = "runs/feasibility"
   """Scene folders (``scene_s<seed>/``), ``episodes.jsonl`` and ``summary.json``."""
 
@@ -197,7 +198,13 @@ def run_feasibility(cfg: FeasibilityConfig) -> dict:
     raise ValueError("--episodes must be positive and --seeds not empty")
   if not cfg.speeds or not cfg.radii:
     raise ValueError("--speeds and --radii need a value each at least")
-  outcomes = read_outcomes(cfg.records, cfg.scenario) if cfg.records else {}
+  outcomes = {}
+  for path in cfg.records:
+    more = read_outcomes(path, cfg.scenario)
+    both = {m for m, _, _ in more} & {m for m, _, _ in outcomes}
+    if both:
+      raise ValueError(f"--records: {path} repeats the policies {sorted(both)}")
+    outcomes.update(more)
   out = Path(cfg.out)
   out.mkdir(parents=True, exist_ok=True)
   rows = []
