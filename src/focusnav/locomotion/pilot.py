@@ -192,18 +192,26 @@ def field_lookup(
   f = u - i0  # [B, P, 2]
   i0 = i0.long()
   inside = ((u >= -0.5) & (u <= m - 0.5)).all(dim=-1)
-  # The four corners at once [B, P, 4]: (0, 0), (0, 1), (1, 0), (1, 1).
-  di = torch.tensor([0, 0, 1, 1], device=field.device)
-  dj = torch.tensor([0, 1, 0, 1], device=field.device)
-  ii = (i0[..., :1] + di).clamp(0, m - 1)
-  jj = (i0[..., 1:] + dj).clamp(0, m - 1)
-  fi, fj = f[..., :1], f[..., 1:]
-  w = torch.where(di.bool(), fi, 1 - fi) * torch.where(dj.bool(), fj, 1 - fj)
-  v = field.reshape(b, m * m).gather(1, (ii * m + jj).reshape(b, -1)).view_as(w)
-  ok = torch.isfinite(v)
-  w = w * ok
-  out = (torch.where(ok, v, 0.0) * w).sum(dim=-1)
-  weight = w.sum(dim=-1)
+  # Each corner by one gather on the flattened field (faster than indexing by
+  # rows and columns, and than gathering the four at once for large batches).
+  flat = field.reshape(b, m * m)
+  fx, fy = f[..., 0], f[..., 1]
+  ix0, ix1 = i0[..., 0].clamp(0, m - 1), (i0[..., 0] + 1).clamp(0, m - 1)
+  iy0, iy1 = i0[..., 1].clamp(0, m - 1), (i0[..., 1] + 1).clamp(0, m - 1)
+  out = torch.zeros_like(fx)
+  weight = torch.zeros_like(fx)
+  corners = (
+    (ix0, iy0, (1 - fx) * (1 - fy)),
+    (ix0, iy1, (1 - fx) * fy),
+    (ix1, iy0, fx * (1 - fy)),
+    (ix1, iy1, fx * fy),
+  )
+  for ix, iy, w in corners:
+    v = flat.gather(1, ix * m + iy)
+    ok = torch.isfinite(v)
+    w = w * ok
+    out = out + torch.where(ok, v, 0.0) * w
+    weight = weight + w
   value = out / weight.clamp(min=1e-9)
   value = torch.where((weight > 1e-6) & inside, value, torch.full_like(value, math.inf))
   return value.reshape(*shape)
