@@ -95,3 +95,31 @@ def test_a_crossing_obstacle_is_never_touched_and_costs_time():
   gap = (p[1 : k + 1] - at).norm(dim=-1) - 0.25 - cfg.robot_radius
   assert gap.min() > 0.0
   assert bool(out["found"].all())
+
+
+def test_the_fan_follows_the_searchs_plan_round_a_person_in_the_way():
+  """A person stands 1 m ahead on the line to the goal (the path is not clear): with
+  a plan that goes round it on the left, the command goes left; without one, the
+  layer plans as before."""
+  from focusnav.locomotion.pilot import PilotCfg, plan_command
+  from focusnav.planning.geodesic import geodesic_distance
+
+  cfg = PilotCfg()
+  goal = torch.tensor([[3.0, 0.0]])
+  cell = torch.tensor([[int((3.0 + HALF) / CELL), int(HALF / CELL)]])
+  field = geodesic_distance(torch.zeros(1, M, M, dtype=torch.bool), cell, CELL)
+  t = torch.arange(1, 21) * cfg.rollout_dt
+  person = torch.tensor([1.0, 0.0]).expand(20, 2)[None, None]
+  plan = torch.stack([0.5 * t, (0.6 * t).clamp(max=0.8)], dim=-1)[None]  # left
+  args = (cfg, torch.zeros(1, 2), torch.zeros(1), goal, field, HALF, CELL, person,
+          torch.tensor([[0.25]]), torch.tensor([8.0]), torch.tensor([[0.3, 0.0, 0.0]]),
+          0.02)  # fmt: skip
+  yes = torch.tensor([True])
+  left = plan_command(*args, reference=plan, use_reference=yes)
+  right = plan_command(
+    *args, reference=plan * torch.tensor([1.0, -1.0]), use_reference=yes
+  )
+  # One step of the rate-limited command: it turns or steps towards the plan's side.
+  assert left[0, 2] > 0 > right[0, 2] or left[0, 1] > 0 > right[0, 1]
+  off = plan_command(*args, reference=plan, use_reference=torch.tensor([False]))
+  assert torch.allclose(off, plan_command(*args))

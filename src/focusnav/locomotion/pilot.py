@@ -377,6 +377,8 @@ def plan_command(
   if reference is not None and obstacles.shape[1] > 0:
     # The space-time search's plan (``focusnav.locomotion.search``) replaces the
     # layer's where there is one and something is in the way.
+    if use_reference is None:
+      use_reference = torch.ones(b, dtype=torch.bool, device=dev)
     use = use_reference & ~nominal_clear
     path_ref = (
       reference
