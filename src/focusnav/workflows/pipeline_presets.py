@@ -188,10 +188,11 @@ PRESETS: dict[str, PipelinePreset] = {
       lambda_cmd=1.0,
     ),
     expected_hours=(
-      "protocol v2, the prior head: per training seed a gait warm start of about "
-      "10 min (120 iterations of about 5 s), then a few minutes per student (50 "
-      "iterations), on 2 CPU cores: 12 students, then the evaluation of 13 policies x "
-      "360 episodes (2-8 s a student episode), then Fig. 11's six scenes for the "
+      "protocol v2, the prior head: per training seed a gait warm start of 8-9 min "
+      "(120 iterations of about 4 s, two --seeds runs side by side), then about 11 "
+      "min per student (50 iterations of about 13 s, three runs on 2 CPU cores): 12 "
+      "students, then the evaluation of 13 policies x 360 episodes (4-14 s a "
+      "student episode beside other runs, hours), then Fig. 11's six scenes for the "
       "pilot and each method's best seed (5 x 180 episodes). It spans sessions; each "
       "rerun continues where the last stopped"
     ),
