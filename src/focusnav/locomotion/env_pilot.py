@@ -258,17 +258,18 @@ class PilotPolicy:
     self._plan_age = torch.full((n,), math.inf, device=dev)
     """[B] seconds since each env's plan was made (inf: none)."""
 
-  def obstacle_tracks(self) -> torch.Tensor:
-    """[B, O, T, 2] the moving obstacles' centres at the roll-out times, relative to
-    each env's tile centre (exact: their segments, speeds and phases); parked ones
-    far away."""
+  def obstacle_tracks(self, times: torch.Tensor | None = None) -> torch.Tensor:
+    """[B, O, T, 2] the moving obstacles' centres ``times`` [T] seconds from now
+    (default: the roll-out times), relative to each env's tile centre (exact: their
+    segments, speeds and phases); parked ones far away."""
     centre = self.goal.tile_center_w
-    b, t = self.base.num_envs, len(self.times)
+    times = self.times if times is None else times
+    b, t = self.base.num_envs, len(times)
     if not self.obstacles:
       return torch.zeros(b, 0, t, 2, device=self.base.device)
     out = []
     for o in self.obstacles:
-      xy = o.xy_at_phase(o.phase_after(self.times))  # [B, T, 2]
+      xy = o.xy_at_phase(o.phase_after(times))  # [B, T, 2]
       parked = (o.ground_z < PARKED_BELOW)[:, None, None]
       xy = torch.where(parked, torch.full_like(xy, 1e3), xy - centre[:, None])
       out.append(xy)
@@ -300,7 +301,8 @@ class PilotPolicy:
     dt = step_dt(sc, cell)
     k = int(math.ceil(sc.horizon / dt))
     if self._plan is not None:
-      here = reference_at(self._plan, dt, self._plan_age, self.times[:1] * 0)[:, 0]
+      now = torch.zeros(1, device=pos.device)
+      here = reference_at(self._plan, dt, self._plan_age, now)[:, 0]
       strayed = (here - pos).norm(dim=-1) > sc.replan_gap
     else:
       strayed = torch.ones_like(self._dirty)
@@ -309,15 +311,8 @@ class PilotPolicy:
     if ids.numel():
       u = torch.arange(sc.substeps + 1, device=pos.device) / sc.substeps
       t = ((torch.arange(k, device=pos.device)[:, None] + u) * dt).reshape(-1)
-      centres = []
-      for o in self.obstacles:
-        xy = o.xy_at_phase(o.phase_after(t))[ids]  # [I, K U, 2]
-        parked = (o.ground_z[ids] < PARKED_BELOW)[:, None, None]
-        xy = torch.where(
-          parked, torch.full_like(xy, 1e3), xy - g.tile_center_w[ids, None]
-        )
-        centres.append(xy.reshape(len(ids), k, sc.substeps + 1, 2))
-      centres = torch.stack(centres, dim=1)  # [I, O, K, U, 2]
+      centres = self.obstacle_tracks(t)[ids]  # [I, O, K U, 2]
+      centres = centres.reshape(*centres.shape[:2], k, sc.substeps + 1, 2)
       m = self._field.shape[-1]
       swept = swept_cells(sc, centres, self.radius[ids], m, cell, half, dt)
       goal = g.goal_w[ids, :2] - g.tile_center_w[ids]

@@ -26,9 +26,8 @@ import math
 from dataclasses import dataclass
 
 import torch
-import torch.nn.functional as F
 
-from focusnav.planning.feasibility import disk_offsets
+from focusnav.planning.feasibility import dilate, disk_kernel, disk_offsets
 
 
 @dataclass
@@ -153,16 +152,12 @@ def search(
   reach = torch.zeros(b, m, m, dtype=torch.bool, device=dev)
   reach[rows, i0[:, 0], i0[:, 1]] = True
   offs = disk_offsets(cfg.reach_cells).to(dev)
-  kernel = torch.zeros(2 * cfg.reach_cells + 1, 2 * cfg.reach_cells + 1, device=dev)
-  kernel[offs[:, 0] + cfg.reach_cells, offs[:, 1] + cfg.reach_cells] = 1.0
+  kernel = disk_kernel(cfg.reach_cells)
   sets = [reach]
   arrival = torch.full((b,), steps + 1, dtype=torch.long, device=dev)
   arrival[(reach & at_goal).flatten(1).any(-1)] = 0
   for k in range(steps):
-    grown = F.conv2d(
-      reach[:, None].float(), kernel[None, None], padding=cfg.reach_cells
-    )
-    nxt = (grown[:, 0] > 0.5) & free & ~swept[k]
+    nxt = dilate(reach, kernel) & free & ~swept[k]
     # An env with nowhere to go keeps its last set (the plan stands where it is).
     empty = ~nxt.flatten(1).any(-1)
     nxt = torch.where(empty[:, None, None], reach, nxt)

@@ -121,10 +121,12 @@ def disk_kernel(radius: int) -> torch.Tensor:
 
 
 def dilate(mask: torch.Tensor, kernel: torch.Tensor) -> torch.Tensor:
-  """[H, W] bool: the cells a kernel [k, k] placed on a True cell of ``mask`` covers."""
+  """[..., H, W] bool: the cells a kernel [k, k] placed on a True cell of ``mask``
+  covers (each [H, W] of a batch on its own)."""
   k = kernel.shape[0]
-  out = F.conv2d(mask[None, None].float(), kernel[None, None], padding=k // 2)
-  return out[0, 0] > 0.5
+  x = mask.float().reshape(-1, 1, *mask.shape[-2:])
+  out = F.conv2d(x, kernel.to(x.device)[None, None], padding=k // 2)
+  return out.reshape(mask.shape) > 0.5
 
 
 def earliest_arrival(

@@ -105,21 +105,10 @@ def bounds_of(problem: dict, speeds, radii) -> dict:
 
 def _scene(cfg: FeasibilityConfig, seed: int) -> Path:
   """The seed's scene folder, exported unless one of the same request is there."""
-  from focusnav.workflows.sim2sim import export_scene
+  from focusnav.workflows.sim2sim import ensure_scene
 
-  scene = Path(cfg.out) / f"scene_s{seed}"
-  gd = None if cfg.goal_distance is None else [float(v) for v in cfg.goal_distance]
-  key = {"scenario": cfg.scenario, "seed": seed, "episodes": cfg.episodes,
-         "num_rows": cfg.num_rows, "goal_distance": gd}  # fmt: skip
-  key_file = scene / "request.json"
-  if not key_file.is_file() or json.loads(key_file.read_text()) != key:
-    print(
-      f"[feasibility] exporting {cfg.episodes} episodes of {cfg.scenario} seed {seed}"
-    )
-    export_scene(cfg.scenario, scene, cfg.episodes, seed, cfg.num_rows,
-                 cfg.goal_distance)  # fmt: skip
-    key_file.write_text(json.dumps(key))
-  return scene
+  return ensure_scene(Path(cfg.out) / f"scene_s{seed}", cfg.scenario, cfg.episodes,
+                      seed, cfg.num_rows, cfg.goal_distance, "feasibility")  # fmt: skip
 
 
 def read_outcomes(path: str | Path, scenario: str) -> dict:
@@ -166,17 +155,15 @@ def summarise(rows: list[dict], keys: list[str], outcomes: dict) -> dict:
       "episodes": len(got),
       "success": sum(o["success"] for _, o in got) / len(got),
     }
+    timeouts = [r for r, o in got if not o["success"] and not o.get("failed", 0.0)]
     for k in keys:
       ok = [(r, o) for r, o in got if r[k] <= r["t_max"]]
-      timeouts = [
-        (r, o) for r, o in got if not o["success"] and not o.get("failed", 0.0)
-      ]
       per[k] = {
         "success_where_feasible": (
           sum(o["success"] for _, o in ok) / len(ok) if ok else None
         ),
         "time_outs": len(timeouts),
-        "time_outs_feasible": sum(r[k] <= r["t_max"] for r, _ in timeouts),
+        "time_outs_feasible": sum(r[k] <= r["t_max"] for r in timeouts),
       }
     summary["policies"][m] = per
   return summary

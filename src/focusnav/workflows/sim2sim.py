@@ -73,15 +73,39 @@ class Sim2SimConfig:
   past its limits shows the clip's effect too. False: no clip."""
 
 
-def _scene_key(cfg: Sim2SimConfig) -> dict:
-  gd = None if cfg.goal_distance is None else [float(v) for v in cfg.goal_distance]
-  return {
-    "scenario": cfg.scenario,
-    "seed": cfg.seed,
-    "episodes": cfg.episodes,
-    "num_rows": cfg.num_rows,
-    "goal_distance": gd,
-  }
+def scene_request(
+  scenario: str,
+  episodes: int,
+  seed: int,
+  num_rows: int,
+  goal_distance: tuple[float, float] | None,
+) -> dict:
+  """What a scene folder was exported for (its ``request.json``; sim2sim's summary)."""
+  gd = None if goal_distance is None else [float(v) for v in goal_distance]
+  return {"scenario": scenario, "seed": seed, "episodes": episodes,
+          "num_rows": num_rows, "goal_distance": gd}  # fmt: skip
+
+
+def ensure_scene(
+  scene: str | Path,
+  scenario: str,
+  episodes: int,
+  seed: int = 0,
+  num_rows: int = 5,
+  goal_distance: tuple[float, float] | None = None,
+  tag: str = "sim2sim",
+) -> Path:
+  """The scene folder ``scene``, exported (``export_scene``) unless it holds one of
+  the same request (scenario, seed, episodes, rows, goal distance: its
+  ``request.json``)."""
+  scene = Path(scene)
+  key = scene_request(scenario, episodes, seed, num_rows, goal_distance)
+  key_file = scene / "request.json"
+  if not key_file.is_file() or json.loads(key_file.read_text()) != key:
+    print(f"[{tag}] exporting {episodes} episodes of {scenario} to {scene}")
+    export_scene(scenario, scene, episodes, seed, num_rows, goal_distance)
+    key_file.write_text(json.dumps(key))
+  return scene
 
 
 def export_scene(
@@ -285,15 +309,11 @@ def run_sim2sim(cfg: Sim2SimConfig) -> dict:
   out = Path(cfg.out)
   out.mkdir(parents=True, exist_ok=True)
   scene = Path(cfg.scene) if cfg.scene else out / SCENE_DIR
-  key = _scene_key(cfg)
-  key_file = scene / "request.json"
-  if cfg.scene is None and (
-    not key_file.is_file() or json.loads(key_file.read_text()) != key
-  ):
-    print(f"[sim2sim] exporting {cfg.episodes} episodes of {cfg.scenario} to {scene}")
-    export_scene(cfg.scenario, scene, cfg.episodes, cfg.seed, cfg.num_rows,
+  key = scene_request(cfg.scenario, cfg.episodes, cfg.seed, cfg.num_rows,
+                      cfg.goal_distance)  # fmt: skip
+  if cfg.scene is None:
+    ensure_scene(scene, cfg.scenario, cfg.episodes, cfg.seed, cfg.num_rows,
                  cfg.goal_distance)  # fmt: skip
-    key_file.write_text(json.dumps(key))
   if cfg.export_only:
     return {"scene": str(scene)}
   model, info, fields = load_scene(scene)
@@ -412,4 +432,4 @@ def format_summary(summary: dict) -> str:
   return "\n".join(lines)
 
 
-__all__ = ["Sim2SimConfig", "export_scene", "run_sim2sim"]
+__all__ = ["Sim2SimConfig", "ensure_scene", "export_scene", "run_sim2sim"]
