@@ -454,6 +454,7 @@ def test_distill_from_the_pilot_and_resume_its_schedule(tmp_path):
     )
   )
   assert 0.0 < imit["students"][student] < float("inf")
+  assert imit["commands"] == {} and imit["driver"] == "teacher"  # an MLP head
   per = imit["per_joint"][student]
   assert len(per) == 29 and "left_knee_joint" in per
 

@@ -158,6 +158,26 @@ def test_gru_gradient_spans_steps_and_stops_at_a_done():
   assert bool((g0[1:] > 0).all())  # the envs that went on keep their history
 
 
+def test_command_imitation_by_hand():
+  """Two steps: v_x copied at half its swing plus 0.1 (error 0.4 and 0.6 -> RMS
+  sqrt(0.26), correlation 1), v_y constant in the teacher (no correlation), w_z
+  reversed (correlation -1, error 1 and 1)."""
+  from focusnav.learning.distillation import command_imitation
+
+  teacher = torch.tensor([[1.0, 0.0, 0.5], [-1.0, 0.0, -0.5]])
+  student = torch.tensor([[0.6, 0.2, -0.5], [-0.4, 0.0, 0.5]])
+  got = command_imitation(student, teacher)
+  # per step: 0.16 + 0.04 + 1 = 1.2 and 0.36 + 0 + 1 = 1.36: mean 1.28
+  assert got["l_cmd"] == pytest.approx(1.28)
+  assert got["v_x"]["rms_error"] == pytest.approx(0.26**0.5)
+  assert got["v_x"]["correlation"] == pytest.approx(1.0)
+  assert got["v_x"]["student_mean"] == pytest.approx(0.1)
+  assert got["v_x"]["teacher_mean"] == pytest.approx(0.0)
+  assert got["v_y"]["correlation"] is None
+  assert got["w_z"]["correlation"] == pytest.approx(-1.0)
+  assert got["w_z"]["rms_error"] == pytest.approx(1.0)
+
+
 def test_relative_imitation_error_by_hand():
   teacher = torch.tensor([[1.0, 0.0], [-1.0, 0.0]])
   assert relative_imitation_error(teacher, teacher) == 0.0

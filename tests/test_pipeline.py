@@ -166,7 +166,8 @@ def test_the_students_cpu_preset_learns_from_the_pilot_and_the_committed_percept
     3,
   )
   assert p.episodes >= 30 and p.reference == "paper"
-  assert p.gait_iterations > 0
+  # The prior head with the steering law, no gait warm start (docs/results.md).
+  assert (p.head, p.steer, p.gait_iterations) == ("prior", True, 0)
   seen = {}
 
   def gait(p, out, cfg, b, d, k):
@@ -197,19 +198,19 @@ def test_the_students_cpu_preset_learns_from_the_pilot_and_the_committed_percept
     preset="students-cpu", out=str(tmp_path), methods=("gallant", "pgca"), device="cpu"
   )
   run_pipeline(cfg)
-  # one gait warm start per training seed, shared by that seed's methods
+  # no gait warm start: each seed's methods start from the steering law
   assert calls == [
     *(
       name
       for k in range(3)
-      for name in (f"gait_seed{k}", f"distill_gallant_seed{k}", f"distill_pgca_seed{k}")
+      for name in (f"distill_gallant_seed{k}", f"distill_pgca_seed{k}")
     ),
     "evaluate",
     "fig11",  # then Fig. 11's scenes for each method's best seed
   ]
   assert seen["fig11"] == (seen["policies"], None)
-  assert seen[("gallant", 2)] == ("pilot", p.init, "gait2.pt")
-  assert seen[("pgca", 2)] == ("pilot", p.init, "gait2.pt")
+  assert seen[("gallant", 2)] == ("pilot", p.init, None)
+  assert seen[("pgca", 2)] == ("pilot", p.init, None)
   # The published copies are evaluated (their paths outlive the run folder).
   assert seen["policies"] == {
     "pilot": ["pilot"],
@@ -306,6 +307,7 @@ def test_a_distill_stage_passes_the_presets_schedule(tmp_path, monkeypatch):
   (d,) = seen
   assert (d.teacher, d.method, d.seed) == ("pilot", "pgca", 2)
   assert (d.iterations, d.init_gait) == (p.distill_iterations, "g.pt")
+  assert (d.head, d.steer) == ("prior", True)
   assert (d.beta_start, d.beta_decay) == (p.beta_start, p.beta_decay)
   assert (d.replay_rollouts, d.learning_rate, d.num_learning_epochs) == (
     p.distill_replay,
@@ -331,7 +333,10 @@ def test_a_gait_stage_passes_the_presets_schedule(tmp_path, monkeypatch):
 
   seen = []
   monkeypatch.setattr(gait, "run_gait", lambda cfg: seen.append(cfg) or "g.pt")
-  p = pipeline.PRESETS["students-cpu"]
+  # students-cpu without its steering law, with the gait warm start it had before
+  p = dataclasses.replace(
+    pipeline.PRESETS["students-cpu"], gait_iterations=120, steer=False
+  )
   cfg = PipelineConfig(preset="students-cpu", out=str(tmp_path), seed=3, device="cpu")
   result = pipeline._gait(p, tmp_path, cfg, "mujoco-c", "cpu", 1)
   (g,) = seen
@@ -343,6 +348,7 @@ def test_a_gait_stage_passes_the_presets_schedule(tmp_path, monkeypatch):
   )
   assert p.gait.seed == 0  # the preset's own config is not changed
   assert g.out == str(tmp_path / "gait" / "seed1")
+  assert (g.head, g.steer) == ("prior", False)
   assert g.env.scene.num_envs == p.gait_envs
   assert g.env.scene.terrain.terrain_generator.num_rows == 10
 

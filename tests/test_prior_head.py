@@ -340,7 +340,7 @@ def test_focusnav_gait_with_the_prior_head_runs_and_keeps_its_head(tmp_path):
   from focusnav.workflows.common import student_task_cfg
   from focusnav.workflows.gait import GaitConfig, load_gait, run_gait
 
-  def config(head):
+  def config(head, steer=False):
     g = GaitCfg(
       iterations=1, num_steps_per_env=4, epochs=1, replay_rollouts=2,
       rollouts_per_batch=1, lambda_cmd=1.0,
@@ -350,6 +350,7 @@ def test_focusnav_gait_with_the_prior_head_runs_and_keeps_its_head(tmp_path):
       out=str(tmp_path / "gait"),
       gait=g,
       head=head,
+      steer=steer,
       save_interval=1,
       device="cpu",
     )
@@ -362,3 +363,76 @@ def test_focusnav_gait_with_the_prior_head_runs_and_keeps_its_head(tmp_path):
   assert record["command_loss"] > 0.0
   with pytest.raises(ValueError, match="head"):
     run_gait(config("mlp"))
+  with pytest.raises(ValueError, match="--steer"):
+    run_gait(config("prior", steer=True))
+  # A student started from this gait keeps it: steer is read from the gait.
+  from focusnav.workflows.distill import steer_of
+
+  assert steer_of(None, None, str(last)) is False
+  with pytest.raises(ValueError, match="steer=False"):
+    steer_of(True, None, str(last))
+  # ``focusnav imitation`` scores a prior-head student's latent command against the
+  # pilot's, here on the student's own states (--driver student).
+  from focusnav.workflows.imitation import ImitationConfig, run_imitation
+
+  mcfg = StudentModelCfg(
+    method="gallant",
+    head="prior",
+    action_scale=tuple(data["model_cfg"]["action_scale"]),
+  )
+  student = str(tmp_path / "student.pt")
+  save_student(StudentPolicy(mcfg), student)
+  imit = run_imitation(
+    ImitationConfig(
+      teacher="pilot", students=(student,), num_envs=1, steps=3, num_rows=1,
+      driver="student",
+    )
+  )  # fmt: skip
+  got = imit["commands"][student]
+  assert imit["driver"] == "student" and 0.0 < got["l_cmd"] < 12.0  # |u - c*| <= 2
+  assert set(got) == {"l_cmd", "v_x", "v_y", "w_z"}
+
+
+def test_a_steering_head_starts_as_the_steering_law_on_c_t():
+  """steer: with the command layer at zero, u_t is the steering law's command on the
+  c_t of x (by hand: goal 2 m ahead and 0.5 rad left: v_x = 0.6 cos 0.5, w_z = 0.5;
+  goal behind: v_x = 0, w_z at its 0.8 bound; goal within 0.3 m: stand); the layer's
+  output is added before the bound."""
+  from focusnav.models.prior_head import steering_command
+
+  cfg = _cfg(steer=True)
+  torch.manual_seed(0)
+  head = action_policy(cfg)
+  assert head.steer and head.command_start == cfg.d_model + PROPRIO_DIM
+  with torch.no_grad():
+    head.command.weight.zero_()
+  x = _x(cfg, 3, torch.Generator().manual_seed(4))
+  c = torch.tensor([[2.0, 0.5, 0.5, 5.0], [-2.0, 0.1, 3.0, 5.0], [0.1, 0.1, 1.0, 5.0]])
+  x[:, -4:] = c
+  h = torch.randn(3, head.gru_hidden)
+  want = torch.tensor(
+    [[0.6 * math.cos(0.5), 0.0, 0.5], [0.0, 0.0, 0.8], [0.0, 0.0, 0.0]]
+  )
+  with torch.no_grad():
+    torch.testing.assert_close(head.latent_command(h, x), want, atol=1e-6, rtol=0)
+    torch.testing.assert_close(steering_command(c), want, atol=1e-6, rtol=0)
+    head.command.bias.copy_(torch.tensor([0.3, 0.0, 0.0]))
+    u = head.latent_command(h, x)
+  # atanh(0.6 cos 0.5) + 0.3 through tanh
+  assert float(u[0, 0]) == pytest.approx(
+    math.tanh(math.atanh(0.6 * math.cos(0.5)) + 0.3)
+  )
+  with pytest.raises(ValueError, match="needs the input x"):
+    head.latent_command(h)
+  with pytest.raises(ValueError, match="steer needs the prior head"):
+    StudentModelCfg(steer=True)
+
+
+def test_a_steering_students_export_holds_the_steering_law(tmp_path):
+  """The steering law is part of the exported graph: onnxruntime equals torch."""
+  from focusnav.deploy.onnx_export import check_onnx, export_onnx
+
+  torch.manual_seed(0)
+  student = StudentPolicy(_cfg(method="gallant", steer=True)).eval()
+  path = export_onnx(student, tmp_path / "s.onnx", num_points=256)
+  assert check_onnx(student, path, num_points=256) < 1e-4

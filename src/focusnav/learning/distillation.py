@@ -768,3 +768,27 @@ def relative_imitation_error(student: torch.Tensor, teacher: torch.Tensor) -> fl
   a_s = student.reshape(-1, student.shape[-1])
   spread = (a_t - a_t.mean(0)).square().sum(-1).mean()
   return float((a_s - a_t).square().sum(-1).mean() / spread.clamp(min=1e-12))
+
+
+COMMAND_AXES = ("v_x", "v_y", "w_z")
+"""The axes of a velocity command (m/s, m/s, rad/s)."""
+
+
+def command_imitation(student: torch.Tensor, teacher: torch.Tensor) -> dict:
+  """How a prior head's latent commands u [..., 3] follow the pilot's issued ones
+  c* [..., 3] over steps and envs: ``l_cmd`` = E||u - c*||^2 (L_cmd's value), and
+  per axis (``COMMAND_AXES``) the means of u and c*, the RMS error and the Pearson
+  correlation (None where either is constant)."""
+  u = student.reshape(-1, 3).double()
+  c = teacher.reshape(-1, 3).double()
+  out: dict = {"l_cmd": float((u - c).square().sum(-1).mean())}
+  for i, name in enumerate(COMMAND_AXES):
+    du, dc = u[:, i] - u[:, i].mean(), c[:, i] - c[:, i].mean()
+    den = float(du.square().sum().sqrt() * dc.square().sum().sqrt())
+    out[name] = {
+      "student_mean": float(u[:, i].mean()),
+      "teacher_mean": float(c[:, i].mean()),
+      "rms_error": float((u[:, i] - c[:, i]).square().mean().sqrt()),
+      "correlation": float((du * dc).sum()) / den if den > 1e-12 else None,
+    }
+  return out

@@ -42,12 +42,17 @@ from rsl_rl.algorithms import PPO
 from rsl_rl.models import CNNModel
 from tensordict import TensorDict
 
-from focusnav.models.prior_head import (
+from focusnav.models.prior_head import (  # noqa: F401  (the steering law's home)
   CLOCK_DIM,
   COMMAND_RANGE,
   PROPRIO_LAYOUT,
+  STEER_GAIN,
+  STEER_MAX_TURN,
+  STEER_SPEED,
   bounded_command,
   drive_prior,
+  steering_command,
+  unbound_command,
 )
 
 CLOCK_KEY = "prior_clock"
@@ -76,45 +81,6 @@ def noise_rho(tau: float, dt: float = POLICY_DT) -> float:
   """rho = exp(-dt / tau): the share of the noise a step keeps (0 for tau <= 0:
   white noise)."""
   return math.exp(-dt / tau) if tau > 0 else 0.0
-
-
-STEER_SPEED = 0.6
-"""[m/s] The steering law's walking speed (inside the prior's range and the
-protocol's 0.4-0.6 m/s budget speeds)."""
-STEER_GAIN = 1.0
-"""[1/s] The steering law's yaw rate per radian of heading error."""
-STEER_MAX_TURN = 0.8
-"""[rad/s] The steering law's largest yaw rate."""
-
-
-def steering_command(
-  command: torch.Tensor, success_radius: float = 0.3
-) -> torch.Tensor:
-  """A proportional steering law from c_t: the base command [B, 3] the actor's
-  learned command is added to (beyond the paper).
-
-      w_z = clip(STEER_GAIN e_yaw, +-STEER_MAX_TURN)
-      v_x = STEER_SPEED max(cos e_yaw, 0) min(|p_xy| / 0.5 m, 1)
-      v_y = 0;  all zero within ``success_radius`` of the goal
-
-  Args:
-    command: [B, 4] c_t = (p_x, p_y, e_yaw, t_remaining), yaw frame (m, rad, s).
-  """
-  dist = command[:, :2].norm(dim=-1)
-  e_yaw = command[:, 2]
-  w = (STEER_GAIN * e_yaw).clamp(-STEER_MAX_TURN, STEER_MAX_TURN)
-  v = STEER_SPEED * e_yaw.cos().clamp(min=0.0) * (dist / 0.5).clamp(max=1.0)
-  out = torch.stack([v, torch.zeros_like(v), w], dim=-1)
-  return torch.where((dist < success_radius)[:, None], torch.zeros_like(out), out)
-
-
-def unbound_command(
-  u: torch.Tensor, lo: torch.Tensor, hi: torch.Tensor
-) -> torch.Tensor:
-  """The inverse of ``bounded_command``: z with bound(z) = u, u clipped to 95 % of
-  [lo, hi]'s half width around its middle first (a finite z)."""
-  unit = 2.0 * (u - lo) / (hi - lo) - 1.0
-  return torch.atanh(unit.clamp(-0.95, 0.95))
 
 
 class PriorHeadActor(CNNModel):

@@ -73,6 +73,11 @@ class StudentModelCfg:
   ``focusnav.models.prior_head``). Checkpoints made before the option are ``mlp``."""
   prior: Literal["fastsac", "ppo"] = "fastsac"
   """Which locomotion prior the ``prior`` head starts from."""
+  steer: bool = False
+  """A ``prior`` head adds a proportional steering law's command on c_t to its latent
+  command before the bound (beyond the paper: ``focusnav.models.prior_head``), so
+  the student starts by walking straight to its goal and learns the correction.
+  Checkpoints made before the option have none."""
   action_scale: tuple[float, ...] | None = None
   """[num_actions] the env's joint-position action scale (target = default pose +
   scale x action): the ``prior`` head maps the prior's joint targets into the env's
@@ -99,6 +104,8 @@ class StudentModelCfg:
       raise ValueError(f"unknown head {self.head!r}; use 'mlp' or 'prior'")
     if self.prior not in ("fastsac", "ppo"):
       raise ValueError(f"unknown prior {self.prior!r}; use 'fastsac' or 'ppo'")
+    if self.steer and self.head != "prior":
+      raise ValueError("steer needs the prior head (head='prior')")
     if self.method not in METHODS:
       raise ValueError(f"unknown method {self.method!r}; use one of {METHODS}")
     if self.d_model % self.num_heads:

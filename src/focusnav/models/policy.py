@@ -189,7 +189,9 @@ def action_policy(cfg: StudentModelCfg) -> GruPolicy | PriorHeadPolicy:
       f"student has {cfg.proprio_dim} and {cfg.num_actions}"
     )
   network = PriorNetwork.from_onnx(locate_prior(cfg.prior), cfg.prior)
-  return PriorHeadPolicy(width, cfg.gru_hidden, cfg.d_model, cfg.action_scale, network)
+  return PriorHeadPolicy(
+    width, cfg.gru_hidden, cfg.d_model, cfg.action_scale, network, steer=cfg.steer
+  )
 
 
 class StudentPolicy(nn.Module):

@@ -5,7 +5,8 @@ prior's network how.
 the rollout ``state``, ``reset``) over the same input x = [m_h, S_p, c_t]:
 
     h_t   = GRU(x_t, h_{t-1})
-    u_t   = lo + (hi - lo) (tanh(W h_t + b) + 1) / 2         latent command (v_x, v_y, w_z)
+    u_t   = lo + (hi - lo) (tanh(W h_t + b [+ z_steer(c_t)]) + 1) / 2
+                                                             latent command (v_x, v_y, w_z)
     clock = the prior's phase rule on u_t (``advance_phase``: a 1 s gait period, the
             feet held at pi while |u_t| < 0.01)
     o_t   = the prior's 100-float observation from S_p's own terms (previous action,
@@ -17,6 +18,13 @@ action scale (mjlab's joint-position action: target = default pose + s x a; the
 prior's target is default pose + 0.25 x output, so the two default poses must be
 the same: ``focusnav.locomotion.env_pilot.prior_action_scale`` checks it). The head
 reads nothing but x.
+
+With ``steer`` (beyond the paper), z_steer = atanh of ``steering_command``(c_t), a
+proportional steering law towards the goal of c_t, is added before the bound: W
+starts at 0.1 x its initialisation and b at zero, so the head first walks the
+steering law's straight line, and the GRU learns the correction (where the map says
+the way is not straight, where to slow down). The same law starts the oracle's
+prior-head actor (``focusnav.learning.prior_head_ppo``).
 
 The recurrent state is [h_t, phase - (0, pi), standing] ([B, gru_hidden + 3]), so
 that zeros, which every caller resets a finished env's state to, are the prior's
@@ -77,6 +85,8 @@ class PriorHeadPolicy(nn.Module):
     network: The prior's network (``PriorNetwork``; its weights are the prior's
       when it comes from ``load_prior_network``).
     command_range: [lo, hi] per command axis.
+    steer: Add the steering law's command on c_t (the 4 entries after S_p) before
+      the bound (module docstring).
   """
 
   def __init__(
@@ -87,6 +97,7 @@ class PriorHeadPolicy(nn.Module):
     action_scale: Sequence[float],
     network: PriorNetwork,
     command_range: Sequence[tuple[float, float]] = COMMAND_RANGE,
+    steer: bool = False,
   ) -> None:
     super().__init__()
     if len(action_scale) != ACT_DIM:
@@ -98,6 +109,13 @@ class PriorHeadPolicy(nn.Module):
       raise ValueError(
         f"an input of {input_dim} has no S_p of {PROPRIO_DIM} after {proprio_start}"
       )
+    self.command_start = proprio_start + PROPRIO_DIM
+    """Where c_t = (p_x, p_y, e_yaw, t_remaining) starts in x (after S_p)."""
+    if steer and self.command_start + 4 > input_dim:
+      raise ValueError(
+        f"the steering law reads c_t [4] after S_p; an input of {input_dim} has none"
+      )
+    self.steer = steer
     self.cell = nn.GRUCell(input_dim, hidden)
     self.command = nn.Linear(hidden, 3)
     """h_t -> the latent command before its bound."""
@@ -120,9 +138,18 @@ class PriorHeadPolicy(nn.Module):
     self.last_command: torch.Tensor | None = None
     """[B, 3] u_t of the last ``forward`` (with its gradient: L_cmd reads it)."""
 
-  def latent_command(self, h: torch.Tensor) -> torch.Tensor:
-    """u_t [B, 3] from the GRU output h [B, H], inside the prior's command ranges."""
-    return bounded_command(self.command(h), self.command_lo, self.command_hi)
+  def latent_command(
+    self, h: torch.Tensor, x: torch.Tensor | None = None
+  ) -> torch.Tensor:
+    """u_t [B, 3] from the GRU output h [B, H] (and, with ``steer``, the steering
+    law on the c_t of x [B, I]), inside the prior's command ranges."""
+    pre = self.command(h)
+    if self.steer:
+      if x is None:
+        raise ValueError("a steering head's latent command needs the input x (c_t)")
+      c = x[:, self.command_start : self.command_start + 4]
+      pre = pre + unbound_command(steering_command(c), self.command_lo, self.command_hi)
+    return bounded_command(pre, self.command_lo, self.command_hi)
 
   def split_proprio(self, x: torch.Tensor) -> dict[str, torch.Tensor]:
     """S_p's terms (``PROPRIO_LAYOUT``) out of x [B, I]."""
@@ -148,7 +175,7 @@ class PriorHeadPolicy(nn.Module):
       hidden = x.new_zeros(x.shape[0], self.hidden_size)
     h = self.cell(x, hidden[:, : self.gru_hidden])
     clock = hidden[:, self.gru_hidden :].detach()
-    u = self.latent_command(h) if command is None else command
+    u = self.latent_command(h, x) if command is None else command
     self.last_command = u
     actions, clock = drive_prior(
       self.prior, self.action_scale, self.split_proprio(x), u, clock
@@ -165,6 +192,46 @@ def bounded_command(
 ) -> torch.Tensor:
   """u = lo + (hi - lo) (tanh(pre) + 1) / 2: a command [B, 3] inside [lo, hi]."""
   return lo + (hi - lo) * (torch.tanh(pre) + 1.0) * 0.5
+
+
+STEER_SPEED = 0.6
+"""[m/s] The steering law's walking speed (inside the prior's range and the
+protocol's 0.4-0.6 m/s budget speeds)."""
+STEER_GAIN = 1.0
+"""[1/s] The steering law's yaw rate per radian of heading error."""
+STEER_MAX_TURN = 0.8
+"""[rad/s] The steering law's largest yaw rate."""
+
+
+def steering_command(
+  command: torch.Tensor, success_radius: float = 0.3
+) -> torch.Tensor:
+  """A proportional steering law from c_t: the base command [B, 3] the actor's
+  learned command is added to (beyond the paper).
+
+      w_z = clip(STEER_GAIN e_yaw, +-STEER_MAX_TURN)
+      v_x = STEER_SPEED max(cos e_yaw, 0) min(|p_xy| / 0.5 m, 1)
+      v_y = 0;  all zero within ``success_radius`` of the goal
+
+  Args:
+    command: [B, 4] c_t = (p_x, p_y, e_yaw, t_remaining), yaw frame (m, rad, s).
+  """
+  dist = command[:, :2].norm(dim=-1)
+  e_yaw = command[:, 2]
+  w = (STEER_GAIN * e_yaw).clamp(-STEER_MAX_TURN, STEER_MAX_TURN)
+  v = STEER_SPEED * e_yaw.cos().clamp(min=0.0) * (dist / 0.5).clamp(max=1.0)
+  out = torch.stack([v, torch.zeros_like(v), w], dim=-1)
+  return torch.where((dist < success_radius)[:, None], torch.zeros_like(out), out)
+
+
+def unbound_command(
+  u: torch.Tensor, lo: torch.Tensor, hi: torch.Tensor
+) -> torch.Tensor:
+  """The inverse of ``bounded_command``: z with bound(z) = u, u clipped to 95 % of
+  [lo, hi]'s half width around its middle first (a finite z)."""
+  unit = (2.0 * (u - lo) / (hi - lo) - 1.0).clamp(-0.95, 0.95)
+  # atanh, written out: the ONNX exporter has no aten::atanh
+  return 0.5 * torch.log((1.0 + unit) / (1.0 - unit))
 
 
 def drive_prior(

@@ -34,6 +34,10 @@ class DistillConfig:
   prior: str | None = None
   """The locomotion prior of a ``prior`` head (fastsac or ppo; None: as ``head``,
   else fastsac)."""
+  steer: bool | None = None
+  """A ``prior`` head adds the steering law's command on c_t to its latent command
+  (``StudentModelCfg.steer``; beyond the paper). None: as the run it continues or
+  the gait it starts from, else off."""
   head_lr: float = 0.0
   """Learning rate of a prior head's network; 0 holds it fixed (the gait stays the
   prior's; only the GRU, its latent command and the perception learn)."""
@@ -111,6 +115,9 @@ def run_distill(task: str, cfg: DistillConfig) -> Path:
     raise ValueError(f"--head-lr must be >= 0, got {cfg.head_lr}")
   device = cfg.device or default_device()
   head, prior = head_of(cfg.head, cfg.prior, cfg.resume, cfg.init_gait)
+  steer = steer_of(cfg.steer, cfg.resume, cfg.init_gait)
+  if steer and head != "prior":
+    raise ValueError("--steer needs a prior head (--head prior)")
   if cfg.lambda_cmd > 0.0 and head != "prior":
     raise ValueError("--lambda-cmd needs a prior head (--head prior)")
   overrides = {
@@ -118,6 +125,7 @@ def run_distill(task: str, cfg: DistillConfig) -> Path:
     "traversability_skip": traversability_skip_of(cfg.resume, cfg.init),
     "head": head,
     "prior": prior,
+    "steer": steer,
   }
   agent = student_distillation_cfg(
     cfg.method,
@@ -272,6 +280,28 @@ def head_of(
       )
     return have
   return head or "mlp", prior or "fastsac"
+
+
+def steer_of(steer: bool | None, resume: str | None, init_gait: str | None) -> bool:
+  """Whether the student's prior head steers (``DistillConfig.steer``): the asked
+  setting, checked against that of the run it continues or the gait it starts
+  from, which fills it in when not asked.
+
+  Raises:
+    ValueError: An asked setting that is not the checkpoint's.
+  """
+  from focusnav.io import read_checkpoint_file
+
+  source = resume or init_gait
+  if not source:
+    return bool(steer)
+  have = bool((read_checkpoint_file(source).get("model_cfg") or {}).get("steer", False))
+  if steer is not None and steer != have:
+    raise ValueError(
+      f"{source} was trained with steer={have}, not {steer}: a student keeps the "
+      "head it started with"
+    )
+  return have
 
 
 def traversability_skip_of(resume: str | None, init: str | None) -> bool:

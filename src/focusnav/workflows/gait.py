@@ -41,6 +41,10 @@ class GaitConfig:
   it fixed). A student started from this gait takes the same ``--head``."""
   prior: str = "fastsac"
   """The locomotion prior a ``prior`` head starts from (fastsac or ppo)."""
+  steer: bool = False
+  """A ``prior`` head adds the steering law's command on c_t to its latent command
+  (``StudentModelCfg.steer``; beyond the paper). A student started from this gait
+  keeps it."""
   save_interval: int = 25
   smoke: bool = False
   """2 iterations of 8 steps, 2 gradient steps each (checks the run, learns nothing)."""
@@ -125,6 +129,11 @@ def run_gait(cfg: GaitConfig) -> Path:
         f"{found[-1]} has a {have[0]!r} head ({have[1]}), not {cfg.head!r}: use the "
         "same --head and --prior or another --out"
       )
+    if bool(saved_cfg.get("steer", False)) != cfg.steer:
+      raise ValueError(
+        f"{found[-1]} was trained with steer={saved_cfg.get('steer', False)}, not "
+        f"{cfg.steer}: use the same --steer or another --out"
+      )
     if start.get("num_envs") != num_envs:
       raise ValueError(
         f"{found[-1]} was written with {start.get('num_envs')} envs, not "
@@ -139,7 +148,9 @@ def run_gait(cfg: GaitConfig) -> Path:
       from focusnav.locomotion.env_pilot import prior_action_scale
 
       scale = prior_action_scale(env.unwrapped, cfg.prior)
-    model_cfg = StudentModelCfg(head=cfg.head, prior=cfg.prior, action_scale=scale)
+    model_cfg = StudentModelCfg(
+      head=cfg.head, prior=cfg.prior, action_scale=scale, steer=cfg.steer
+    )
     policy = gait_policy(model_cfg)
     learner = GaitLearner(policy, g, num_envs)
     if start is not None:
@@ -158,6 +169,7 @@ def run_gait(cfg: GaitConfig) -> Path:
       "num_envs": num_envs,
       "head": cfg.head,
       "prior": cfg.prior,
+      "steer": cfg.steer,
     },
     out / "params.json",
   )

@@ -10,6 +10,14 @@ trajectory and zeroed on done. The score is
 
 (``focusnav.learning.distillation.relative_imitation_error``): 0 is a perfect copy,
 1.0 is as good as always predicting the teacher's mean action.
+
+With the pilot as teacher, a student with a prior head is also scored on its latent
+command against the pilot's issued one (``commands``: L_cmd, and per axis the means,
+RMS error and correlation; ``focusnav.learning.distillation.command_imitation``).
+``--driver student`` lets the one student drive instead, the teacher scoring the
+states it visits (DAgger's view: the error the student meets on its own states,
+where a teacher-driven roll-out shows only what it does on the teacher's); and
+``--scenario`` takes an evaluation scenario's world instead of the student task.
 """
 
 from __future__ import annotations
@@ -37,6 +45,12 @@ class ImitationConfig:
   backend: str | None = None
   """Physics backend; default mujoco-c on a CPU, warp on a GPU."""
   device: str | None = None
+  driver: str = "teacher"
+  """Who drives the roll-out: ``teacher`` (every student scored on the same
+  states) or ``student`` (the one student given; the teacher scores its states)."""
+  scenario: str | None = None
+  """An evaluation scenario (``focusnav view-scenario`` lists them) instead of the
+  student task's world."""
   json: str | None = None
   """Write the result to this file."""
 
@@ -55,6 +69,7 @@ def run_imitation(cfg: ImitationConfig) -> dict:
   from focusnav.evaluation.policies import StudentTorchPolicy
   from focusnav.io import write_json
   from focusnav.learning.distillation import (
+    command_imitation,
     per_joint_imitation_error,
     relative_imitation_error,
   )
@@ -65,13 +80,25 @@ def run_imitation(cfg: ImitationConfig) -> dict:
 
   if not cfg.teacher or not cfg.students:
     raise ValueError("--teacher and at least one of --students are required")
+  if cfg.driver not in ("teacher", "student"):
+    raise ValueError(f"--driver {cfg.driver!r}: use teacher or student")
+  if cfg.driver == "student" and len(cfg.students) != 1:
+    raise ValueError("--driver student needs exactly one of --students")
   pilot = cfg.teacher == PILOT_TEACHER
   for path in (*(() if pilot else (cfg.teacher,)), *cfg.students):
     if not Path(path).is_file():
       raise FileNotFoundError(f"checkpoint not found: {path}")
   device = cfg.device or default_device()
   backend = choose_backend(cfg.backend, device)
-  env_cfg = student_task_cfg(cfg.num_envs, backend, cfg.num_rows)
+  if cfg.scenario is None:
+    env_cfg = student_task_cfg(cfg.num_envs, backend, cfg.num_rows)
+  else:
+    from focusnav.tasks.nav.env_cfgs import scenario_env_cfg
+
+    env_cfg = scenario_env_cfg(
+      cfg.scenario, num_envs=cfg.num_envs, num_rows=cfg.num_rows, student=True
+    )
+    env_cfg.sim.backend = backend
   if not pilot:  # the teacher group as the oracle's actor was trained to read it
     from focusnav.learning.checkpoint import actor_history_of
     from focusnav.tasks.nav.env_cfgs import with_observation_history
@@ -93,6 +120,8 @@ def run_imitation(cfg: ImitationConfig) -> dict:
     for s in students.values():
       s.bind(env)
     taught, acted = [], {p: [] for p in students}
+    steered = {p: h for p, s in students.items() if (h := _prior_head(s)) is not None}
+    issued, latent = [], {p: [] for p in (steered if pilot else ())}
     with torch.inference_mode():
       obs, _ = env.reset()
       with CountBar(cfg.steps, "steps") as bar:
@@ -101,9 +130,14 @@ def run_imitation(cfg: ImitationConfig) -> dict:
           taught.append(a_t.clone())
           for p, s in students.items():
             acted[p].append(s.act(obs).clone())
+          if latent:
+            issued.append(teacher.last_command.clone())
+            for p in latent:
+              latent[p].append(steered[p].last_command.clone())
+          a_run = a_t if cfg.driver == "teacher" else acted[cfg.students[0]][-1]
           if pilot:
-            teacher.executed(a_t)
-          obs, _, dones, _ = env.step(a_t)
+            teacher.executed(a_run)
+          obs, _, dones, _ = env.step(a_run)
           if pilot:
             teacher.reset(dones)
           for s in students.values():
@@ -129,6 +163,12 @@ def run_imitation(cfg: ImitationConfig) -> dict:
       )
       for p, a in acted.items()
     },
+    "commands": {
+      p: command_imitation(torch.stack(u), torch.stack(issued))
+      for p, u in latent.items()
+    },
+    "driver": cfg.driver,
+    "scenario": cfg.scenario,
     "steps": cfg.steps,
     "num_envs": cfg.num_envs,
     "seed": cfg.seed,
@@ -136,3 +176,11 @@ def run_imitation(cfg: ImitationConfig) -> dict:
   if cfg.json:
     write_json(result, Path(cfg.json))
   return result
+
+
+def _prior_head(policy):
+  """The ``PriorHeadPolicy`` of a torch student (None for another head)."""
+  from focusnav.models.prior_head import PriorHeadPolicy
+
+  head = getattr(getattr(policy, "policy", None), "policy", None)
+  return head if isinstance(head, PriorHeadPolicy) else None

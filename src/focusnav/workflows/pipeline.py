@@ -237,6 +237,7 @@ def _distill(
     init=init,
     init_gait=init_gait,
     head=cfg.head or p.head,
+    steer=p.steer if (cfg.head or p.head) == "prior" else None,
     head_lr=cfg.head_lr,
     lambda_cmd=p.distill_lambda_cmd if (cfg.head or p.head) == "prior" else 0.0,
     iterations=target - it,
@@ -280,6 +281,7 @@ def _gait(p: PipelinePreset, out: Path, cfg: PipelineConfig, backend, device, k:
       out=str(out / "gait" / f"seed{k}"),
       gait=gait,
       head=cfg.head or p.head,
+      steer=p.steer and (cfg.head or p.head) == "prior",
       smoke=p.smoke,
       device=device,
     )

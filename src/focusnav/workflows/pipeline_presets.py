@@ -86,6 +86,9 @@ class PipelinePreset:
   """The students' action head (``distill --head``; the gait warm start takes the
   same): ``mlp`` learned from scratch or ``prior``, the locomotion prior driven by a
   latent command."""
+  steer: bool = False
+  """A ``prior`` head adds the steering law's command on c_t to the students' latent
+  command (``distill --steer``, ``gait --steer``; beyond the paper)."""
   gait: GaitCfg = field(default_factory=GaitCfg)
   """The gait warm start's schedule (its ``iterations`` and ``seed`` are set by the
   stage)."""
@@ -151,7 +154,7 @@ PRESETS: dict[str, PipelinePreset] = {
     dataset_envs=0,
     pretrain_steps=0,
     distill_envs=16,
-    distill_iterations=50,
+    distill_iterations=100,
     scenarios=TABLE1_SCENARIOS,
     episodes=30,
     eval_envs=15,
@@ -171,28 +174,17 @@ PRESETS: dict[str, PipelinePreset] = {
     distill_learning_rate=3e-4,
     distill_lambda_cmd=10.0,
     head="prior",
+    steer=True,
     reference="paper",
     publish="results/students_cpu",
     publish_evaluation="results/table1_cpu",
     fig11_episodes=30,
     fig11_seeds=1,
-    gait_iterations=120,
-    gait_envs=32,
-    gait=GaitCfg(
-      beta_start=1.0,
-      beta_decay=0.97,
-      learning_rate=1e-3,
-      epochs=8,
-      replay_rollouts=64,
-      rollouts_per_batch=4,
-      lambda_cmd=1.0,
-    ),
     expected_hours=(
-      "protocol v2, the prior head: per training seed a gait warm start of 8-9 min "
-      "(120 iterations of about 4 s, two --seeds runs side by side), then about 11 "
-      "min per student (50 iterations of about 13 s, three runs on 2 CPU cores): 12 "
-      "students, then the evaluation of 13 policies x 360 episodes (4-14 s a "
-      "student episode beside other runs, hours), then Fig. 11's six scenes for the "
+      "protocol v2, the prior head with the steering law, no gait warm start: about "
+      "13 min per student (100 iterations of about 7.5 s, two --seeds runs side by "
+      "side on 2 CPU cores): 12 students, then the evaluation of 13 policies x 360 "
+      "episodes (2-5 s a student episode, hours), then Fig. 11's six scenes for the "
       "pilot and each method's best seed (5 x 180 episodes). It spans sessions; each "
       "rerun continues where the last stopped"
     ),
