@@ -105,13 +105,17 @@ def test_the_students_cpu_preset_publishes_to_its_committed_folder(
     publish_only=True,
     device="cpu",
   )
-  _touch(tmp_path / "out" / "gait" / "seed0" / "gait_3.pt")
+  # no gait warm start in this preset: its stages are the students'
+  _touch(
+    tmp_path / "out" / "distill" / "focusnav" / "seed0" / "exp" / "t" / "model_3.pt"
+  )
   pub = tmp_path / "pub"
   monkeypatch.setitem(
     pipeline.PRESETS, "students-cpu", dataclasses.replace(p, publish=str(pub))
   )
   pipeline.run_pipeline(cfg)
-  assert (pub / "gait" / "seed0" / "gait_3.pt").is_file()
+  assert (pub / "focusnav" / "seed0" / "model_3.pt").is_file()
+  assert not (pub / "gait").exists()
 
 
 def test_an_evaluation_is_published_and_restored_by_its_record_count(tmp_path):
