@@ -366,11 +366,11 @@ def test_focusnav_gait_with_the_prior_head_runs_and_keeps_its_head(tmp_path):
   with pytest.raises(ValueError, match="--steer"):
     run_gait(config("prior", steer=True))
   # A student started from this gait keeps it: steer is read from the gait.
-  from focusnav.workflows.distill import steer_of
+  from focusnav.workflows.distill import head_of
 
-  assert steer_of(None, None, str(last)) is False
+  assert head_of(None, None, None, None, str(last)) == ("prior", "fastsac", False)
   with pytest.raises(ValueError, match="steer=False"):
-    steer_of(True, None, str(last))
+    head_of(None, None, True, None, str(last))
   # ``focusnav imitation`` scores a prior-head student's latent command against the
   # pilot's, here on the student's own states (--driver student).
   from focusnav.workflows.imitation import ImitationConfig, run_imitation

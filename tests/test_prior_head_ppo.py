@@ -264,7 +264,7 @@ def test_the_steering_law_by_hand():
   """Goal 2 m ahead: v_x 0.6, no turn. Goal 1 m to the left (e_yaw pi/2): turn at
   the 0.8 rad/s cap, no forward speed (cos 0). Goal 0.4 m ahead at 30 degrees:
   v_x = 0.6 cos(30 deg) x 0.4 / 0.5, w_z = pi / 6. Within 0.3 m: all zero."""
-  from focusnav.learning.prior_head_ppo import steering_command
+  from focusnav.models.prior_head import steering_command
 
   e = math.pi / 6
   c = torch.tensor(
@@ -289,7 +289,7 @@ def test_the_steering_law_by_hand():
 def test_with_the_steering_law_the_mean_command_is_the_laws():
   """The actor's learned command starts near zero, so with the steering law its
   mean command is the law's (up to the bound's 95 % clip)."""
-  from focusnav.learning.prior_head_ppo import steering_command
+  from focusnav.models.prior_head import steering_command
 
   torch.manual_seed(0)
   agent = _agent()

@@ -42,13 +42,10 @@ from rsl_rl.algorithms import PPO
 from rsl_rl.models import CNNModel
 from tensordict import TensorDict
 
-from focusnav.models.prior_head import (  # noqa: F401  (the steering law's home)
+from focusnav.models.prior_head import (
   CLOCK_DIM,
   COMMAND_RANGE,
   PROPRIO_LAYOUT,
-  STEER_GAIN,
-  STEER_MAX_TURN,
-  STEER_SPEED,
   bounded_command,
   drive_prior,
   steering_command,

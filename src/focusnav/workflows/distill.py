@@ -114,8 +114,9 @@ def run_distill(task: str, cfg: DistillConfig) -> Path:
   if cfg.head_lr < 0.0:
     raise ValueError(f"--head-lr must be >= 0, got {cfg.head_lr}")
   device = cfg.device or default_device()
-  head, prior = head_of(cfg.head, cfg.prior, cfg.resume, cfg.init_gait)
-  steer = steer_of(cfg.steer, cfg.resume, cfg.init_gait)
+  head, prior, steer = head_of(
+    cfg.head, cfg.prior, cfg.steer, cfg.resume, cfg.init_gait
+  )
   if steer and head != "prior":
     raise ValueError("--steer needs a prior head (--head prior)")
   if cfg.lambda_cmd > 0.0 and head != "prior":
@@ -256,52 +257,41 @@ def run_distill(task: str, cfg: DistillConfig) -> Path:
 
 
 def head_of(
-  head: str | None, prior: str | None, resume: str | None, init_gait: str | None
-) -> tuple[str, str]:
-  """(head, prior) of the student (``DistillConfig.head``): the asked ones, checked
-  against those of the run it continues or the gait it starts from, which fill in
-  what was not asked.
+  head: str | None,
+  prior: str | None,
+  steer: bool | None,
+  resume: str | None,
+  init_gait: str | None,
+) -> tuple[str, str, bool]:
+  """(head, prior, steer) of the student (``DistillConfig.head``, ``.prior``,
+  ``.steer``): the asked ones, checked against those of the run it continues or
+  the gait it starts from (one read of its model config), which fill in what was
+  not asked.
 
   Raises:
-    ValueError: An asked head or prior that is not the checkpoint's.
-  """
-  from focusnav.io import read_checkpoint_file
-
-  source = resume or init_gait
-  if source:
-    saved = read_checkpoint_file(source).get("model_cfg") or {}
-    have = (saved.get("head", "mlp"), saved.get("prior", "fastsac"))
-    if (head or have[0]) != have[0] or (
-      have[0] == "prior" and (prior or have[1]) != have[1]
-    ):
-      raise ValueError(
-        f"{source} has a {have[0]!r} head ({have[1]}), not {head!r} ({prior}): "
-        "a student keeps the head it started with"
-      )
-    return have
-  return head or "mlp", prior or "fastsac"
-
-
-def steer_of(steer: bool | None, resume: str | None, init_gait: str | None) -> bool:
-  """Whether the student's prior head steers (``DistillConfig.steer``): the asked
-  setting, checked against that of the run it continues or the gait it starts
-  from, which fills it in when not asked.
-
-  Raises:
-    ValueError: An asked setting that is not the checkpoint's.
+    ValueError: An asked head, prior or steering that is not the checkpoint's.
   """
   from focusnav.io import read_checkpoint_file
 
   source = resume or init_gait
   if not source:
-    return bool(steer)
-  have = bool((read_checkpoint_file(source).get("model_cfg") or {}).get("steer", False))
-  if steer is not None and steer != have:
+    return head or "mlp", prior or "fastsac", bool(steer)
+  saved = read_checkpoint_file(source).get("model_cfg") or {}
+  have = (saved.get("head", "mlp"), saved.get("prior", "fastsac"))
+  if (head or have[0]) != have[0] or (
+    have[0] == "prior" and (prior or have[1]) != have[1]
+  ):
     raise ValueError(
-      f"{source} was trained with steer={have}, not {steer}: a student keeps the "
+      f"{source} has a {have[0]!r} head ({have[1]}), not {head!r} ({prior}): "
+      "a student keeps the head it started with"
+    )
+  steers = bool(saved.get("steer", False))
+  if steer is not None and steer != steers:
+    raise ValueError(
+      f"{source} was trained with steer={steers}, not {steer}: a student keeps the "
       "head it started with"
     )
-  return have
+  return (*have, steers)
 
 
 def traversability_skip_of(resume: str | None, init: str | None) -> bool:

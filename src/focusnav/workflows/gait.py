@@ -122,17 +122,17 @@ def run_gait(cfg: GaitConfig) -> Path:
   start = read_checkpoint_file(found[-1]) if found else None
   if start is not None:
     saved_cfg = start.get("model_cfg") or {}
-    have = (saved_cfg.get("head", "mlp"), saved_cfg.get("prior", "fastsac"))
-    want = (cfg.head, cfg.prior if cfg.head == "prior" else have[1])
+    have = (
+      saved_cfg.get("head", "mlp"),
+      saved_cfg.get("prior", "fastsac"),
+      bool(saved_cfg.get("steer", False)),
+    )
+    want = (cfg.head, cfg.prior if cfg.head == "prior" else have[1], cfg.steer)
     if have != want:
       raise ValueError(
-        f"{found[-1]} has a {have[0]!r} head ({have[1]}), not {cfg.head!r}: use the "
-        "same --head and --prior or another --out"
-      )
-    if bool(saved_cfg.get("steer", False)) != cfg.steer:
-      raise ValueError(
-        f"{found[-1]} was trained with steer={saved_cfg.get('steer', False)}, not "
-        f"{cfg.steer}: use the same --steer or another --out"
+        f"{found[-1]} has a {have[0]!r} head ({have[1]}, steer={have[2]}), not "
+        f"{cfg.head!r} (steer={cfg.steer}): use the same --head, --prior and "
+        "--steer or another --out"
       )
     if start.get("num_envs") != num_envs:
       raise ValueError(

@@ -47,8 +47,8 @@ class TrainConfig:
   keeps its checkpoint's head."""
   steer: bool = True
   """With ``--head prior``: the learned command is added to a proportional steering
-  law's (towards the goal of c_t; ``prior_head_ppo.steering_command``), so PPO
-  starts from a robot that walks to its goal in a straight line (beyond the
+  law's (towards the goal of c_t; ``focusnav.models.prior_head.steering_command``),
+  so PPO starts from a robot that walks to its goal in a straight line (beyond the
   paper). A resumed run keeps its checkpoint's choice."""
   init_std: float | None = None
   """Initial policy noise; default the head's (mlp: the agent config's 1.0 on the
