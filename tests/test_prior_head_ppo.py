@@ -7,6 +7,7 @@ from types import SimpleNamespace
 
 import pytest
 import torch
+import yaml
 from tensordict import TensorDict
 
 from focusnav.learning.prior_head_ppo import (
@@ -194,6 +195,7 @@ def test_train_with_the_prior_head_saves_resumes_and_evaluates(tmp_path):
   from focusnav.models.prior_head import NOTICE
   from focusnav.tasks.nav import ORACLE_FLAT
   from focusnav.workflows.common import build_env
+  from focusnav.workflows.play import _policy_for
   from focusnav.workflows.train import TrainConfig, run_train
 
   def small(log_root):
@@ -209,7 +211,14 @@ def test_train_with_the_prior_head_saves_resumes_and_evaluates(tmp_path):
 
   cfg = small(tmp_path / "a")
   cfg.head = "prior"
-  first = checkpoints_in(run_train(ORACLE_FLAT, cfg))[-1]
+  run = run_train(ORACLE_FLAT, cfg)
+  first = checkpoints_in(run)[-1]
+  saved_env = yaml.safe_load((run / "params" / "env.yaml").read_text())
+  noise = {
+    k: t["noise"] for k, t in saved_env["observations"]["actor"]["terms"].items()
+  }
+  assert noise["base_ang_vel"] is None and noise["projected_gravity"] is None
+  assert (noise["joint_pos"]["n_max"], noise["joint_vel"]["n_max"]) == (0.01, 0.1)
   data = torch.load(first, weights_only=False)
   head = data["infos"][HEAD_INFO]
   assert head["head"] == "prior" and head["notice"] == NOTICE
@@ -252,6 +261,9 @@ def test_train_with_the_prior_head_saves_resumes_and_evaluates(tmp_path):
     assert bool(actor.clock[:, :2].abs().sum() > 0)
     policy.reset(torch.tensor([True, False]))
     assert torch.equal(actor.clock[0], torch.zeros(3))
+    # `focusnav play` builds the same actor from the checkpoint.
+    played = _policy_for(str(second), ORACLE_FLAT, env, load_rl_cfg(ORACLE_FLAT), "cpu")
+    assert played(obs).shape == (2, 29)
   finally:
     env.close()
   from focusnav.learning.prior_head_ppo import refuse_prior_head
@@ -303,3 +315,33 @@ def test_with_the_steering_law_the_mean_command_is_the_laws():
   torch.testing.assert_close(
     alg.actor.last_command, steering_command(obs["actor"][:, 96:]), atol=0.02, rtol=0
   )
+
+
+def test_prior_noise_is_holosomas_on_the_actor_only():
+  """``with_prior_noise``: the actor's terms the prior reads carry holosoma's noise
+  (none on the IMU, 0.01 rad and 0.1 rad/s on the joints), the critic keeps
+  mjlab's, the input config is not changed, and a group the env lacks is refused."""
+  from mjlab.tasks.registry import load_env_cfg
+
+  from focusnav.tasks.nav import ORACLE_FLAT
+  from focusnav.tasks.nav.env_cfgs import with_prior_noise
+
+  cfg = load_env_cfg(ORACLE_FLAT)
+  out = with_prior_noise(cfg, "actor")
+  actor = out.observations["actor"].terms
+  assert (
+    actor["base_ang_vel"].noise is None and actor["projected_gravity"].noise is None
+  )
+  assert (actor["joint_pos"].noise.n_min, actor["joint_pos"].noise.n_max) == (
+    -0.01,
+    0.01,
+  )
+  assert (actor["joint_vel"].noise.n_min, actor["joint_vel"].noise.n_max) == (-0.1, 0.1)
+  assert out.observations["actor"].enable_corruption
+  for c in (cfg, out):  # mjlab's G1 noise kept where the prior's is not asked for
+    assert c.observations["critic"].terms["joint_vel"].noise == (
+      cfg.observations["critic"].terms["joint_vel"].noise
+    )
+  assert cfg.observations["actor"].terms["joint_vel"].noise.n_max == 1.5
+  with pytest.raises(ValueError, match="not in the env"):
+    with_prior_noise(cfg, "student")

@@ -59,6 +59,18 @@ OBS_TERMS = (
 OBS_SCALES = {"base_ang_vel": 0.25, "dof_vel": 0.05}
 """Scales of the terms; the others are 1."""
 
+TRAINING_NOISE = {
+  "base_ang_vel": 0.0,
+  "projected_gravity": 0.0,
+  "dof_pos": 0.01,
+  "dof_vel": 0.1,
+}
+"""Half-width of the uniform noise holosoma's G1 29-DoF locomotion observation preset
+adds to each proprioceptive term, before the term's scale, in the term's own units
+(rad/s, unit vector, rad, rad/s): what the prior learned to walk on. mjlab's G1
+velocity task adds 0.2, 0.05, 0.01 and 1.5; under its 1.5 rad/s on the joint
+velocities the prior falls or stalls (docs/kickstart.md)."""
+
 DEFAULT_POSE = (
   *(-0.312, 0.0, 0.0, 0.669, -0.363, 0.0),  # left leg
   *(-0.312, 0.0, 0.0, 0.669, -0.363, 0.0),  # right leg

@@ -194,20 +194,11 @@ class OraclePolicy:
   def bind(self, env) -> None:
     from dataclasses import asdict
 
-    from focusnav.learning.prior_head_ppo import prior_head_agent
+    from focusnav.learning.prior_head_ppo import agent_as_saved
     from focusnav.learning.runner import OracleRunner
     from focusnav.tasks.nav.rl_cfg import oracle_ppo_runner_cfg
 
-    agent = asdict(oracle_ppo_runner_cfg())
-    if self.head is not None:
-      h = self.head
-      agent = prior_head_agent(
-        agent,
-        h["action_scale"],
-        h["proprio_slices"],
-        h["prior"],
-        command_slice=h.get("command_slice"),
-      )
+    agent = agent_as_saved(asdict(oracle_ppo_runner_cfg()), self.head)
     runner = OracleRunner(env, agent, None, self.device)
     runner.load(self.path, map_location=self.device)
     self._policy = runner.get_inference_policy(self.device)

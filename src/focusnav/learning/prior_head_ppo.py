@@ -359,6 +359,21 @@ def prior_head_agent(
   return agent
 
 
+def agent_as_saved(agent: dict, head: dict | None) -> dict:
+  """The runner config ``agent`` (a plain dict) that rebuilds the actor a checkpoint
+  holds: unchanged for an mlp actor (``head`` None), else with the prior head of its
+  ``HEAD_INFO`` ``head`` (``saved_head``)."""
+  if head is None:
+    return agent
+  return prior_head_agent(
+    agent,
+    head["action_scale"],
+    head["proprio_slices"],
+    head["prior"],
+    command_slice=head.get("command_slice"),
+  )
+
+
 def head_info(actor) -> dict | None:
   """``HEAD_INFO`` of a prior-head actor (None for any other actor)."""
   from focusnav.models.prior_head import NOTICE

@@ -12,7 +12,7 @@ from focusnav.evaluation.rollout import Track, rollout, summarize
 from focusnav.io import write_json
 from focusnav.progress import CountBar
 from focusnav.tasks.nav.env_cfgs import GOAL, NavEnvCfg
-from focusnav.workflows.common import build_env, build_runner, default_device
+from focusnav.workflows.common import build_env, default_device, runner_class
 
 
 @dataclass
@@ -85,7 +85,13 @@ def _policy_for(spec: str, task: str, env, agent_cfg, device: str):
 
     data = read_checkpoint_file(spec)
     if isinstance(data, dict) and "actor_state_dict" in data:
-      runner = build_runner(task, env, agent_cfg, None, device)
+      from dataclasses import asdict
+
+      from focusnav.learning.prior_head_ppo import agent_as_saved, saved_head
+
+      # A prior-head oracle (--head prior) rebuilds its actor from the checkpoint.
+      agent = agent_as_saved(asdict(agent_cfg), saved_head(data))
+      runner = runner_class(task)(env, agent, None, device)
       runner.load(spec, map_location=device)
       return runner.get_inference_policy(device)
   from focusnav.evaluation.policies import load_policy

@@ -165,6 +165,12 @@ def run_train(task: str, cfg: TrainConfig) -> Path:
       # The actor's input as it was trained (the runner's load refuses another).
       cfg.env = with_observation_history(cfg.env, "actor", history)
       print(f"[focusnav] the actor's observation history from {cfg.resume}: {history}")
+  if cfg.head == "prior":
+    from focusnav.tasks.nav.env_cfgs import with_prior_noise
+
+    # The frozen prior walks on the observation noise it was trained with.
+    cfg.env = with_prior_noise(cfg.env, "actor")
+    print("[focusnav] the prior's inputs carry holosoma's observation noise")
   device = cfg.device or default_device()
   rank = int(os.environ.get("RANK", "0"))
   cfg.agent.seed += rank  # torchrun: each process samples different episodes

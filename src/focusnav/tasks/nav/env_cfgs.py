@@ -627,6 +627,46 @@ def with_observation_history(
   return out
 
 
+PRIOR_NOISE_TERMS = {
+  "base_ang_vel": "base_ang_vel",
+  "projected_gravity": "projected_gravity",
+  "dof_pos": "joint_pos",
+  "dof_vel": "joint_vel",
+}
+"""The prior's proprioceptive terms (``prior_contract.TRAINING_NOISE``) -> the
+env's observation terms that carry them."""
+
+
+def with_prior_noise(cfg: NavEnvCfg, group: str = "actor") -> NavEnvCfg:
+  """A copy of ``cfg`` whose ``group`` adds to the terms the locomotion prior reads
+  the noise holosoma trained it with (``prior_contract.TRAINING_NOISE``: uniform,
+  none on the IMU terms) instead of mjlab's G1 noise: for an actor whose action
+  head is the frozen prior (``focusnav train --head prior``). The group's other
+  terms and ``enable_corruption`` are kept.
+
+  Raises:
+    ValueError: ``group`` is not in ``cfg`` or lacks one of the terms.
+  """
+  from mjlab.utils.noise import UniformNoiseCfg
+
+  from focusnav.prior_contract import TRAINING_NOISE
+
+  if group not in cfg.observations:
+    raise ValueError(
+      f"observation group {group!r} not in the env ({sorted(cfg.observations)})"
+    )
+  out = copy.deepcopy(cfg)
+  terms = out.observations[group].terms
+  for prior_name, name in PRIOR_NOISE_TERMS.items():
+    if terms.get(name) is None:
+      raise ValueError(f"observation group {group!r} has no term {name!r}")
+    n = TRAINING_NOISE[prior_name]
+    noise = UniformNoiseCfg(n_min=-n, n_max=n) if n > 0 else None
+    # A copy of the term: mjlab's G1 actor and critic share term objects.
+    terms[name] = dataclasses.replace(terms[name], noise=noise)
+  return out
+
+
 def observation_history(cfg: NavEnvCfg, group: str) -> dict[str, int]:
   """``{term: frames}`` of the terms of ``group`` that ``cfg`` gives a history (a
   group-level ``history_length`` for all its terms, else each term's own), as mjlab's
