@@ -345,3 +345,26 @@ def test_prior_noise_is_holosomas_on_the_actor_only():
   assert cfg.observations["actor"].terms["joint_vel"].noise.n_max == 1.5
   with pytest.raises(ValueError, match="not in the env"):
     with_prior_noise(cfg, "student")
+
+
+def test_a_students_prior_noise_is_on_its_student_group(tmp_path):
+  """``distill --prior-noise``: the student task's ``student`` group takes the
+  prior's noise (the teacher's keeps mjlab's); an mlp head refuses the flag before
+  any world is built."""
+  from mjlab.tasks.registry import load_env_cfg
+
+  from focusnav.tasks.nav import STUDENT_ROUGH
+  from focusnav.tasks.nav.env_cfgs import with_prior_noise
+  from focusnav.workflows.distill import DistillConfig, run_distill
+
+  cfg = load_env_cfg(STUDENT_ROUGH)
+  out = with_prior_noise(cfg, "student").observations
+  assert out["student"].terms["joint_vel"].noise.n_max == 0.1
+  assert out["student"].terms["base_ang_vel"].noise is None
+  assert out["teacher"].terms["joint_vel"].noise.n_max == 1.5
+  bad = DistillConfig(
+    env=cfg, teacher="pilot", head="mlp", prior_noise=True, log_root=str(tmp_path)
+  )
+  with pytest.raises(ValueError, match="--prior-noise needs a prior head"):
+    run_distill(STUDENT_ROUGH, bad)
+  assert not any(tmp_path.iterdir())

@@ -38,6 +38,11 @@ class DistillConfig:
   """A ``prior`` head adds the steering law's command on c_t to its latent command
   (``StudentModelCfg.steer``; beyond the paper). None: as the run it continues or
   the gait it starts from, else off."""
+  prior_noise: bool = False
+  """A ``prior`` head's S_p carries the observation noise holosoma trained the
+  prior with (``with_prior_noise``: none on the IMU terms, 0.1 rad/s on the joint
+  velocities) instead of mjlab's G1 noise (1.5 rad/s), in the training roll-outs;
+  evaluation adds none either way."""
   head_lr: float = 0.0
   """Learning rate of a prior head's network; 0 holds it fixed (the gait stays the
   prior's; only the GRU, its latent command and the perception learn)."""
@@ -170,6 +175,12 @@ def run_distill(task: str, cfg: DistillConfig) -> Path:
   env_cfg = distillation_env_cfg(
     cfg.env, pilot, learns_waypoints, traversability_labels=not cfg.freeze_perception
   )
+  if cfg.prior_noise:
+    if head != "prior":
+      raise ValueError("--prior-noise needs a prior head (--head prior)")
+    from focusnav.tasks.nav.env_cfgs import with_prior_noise
+
+    env_cfg = with_prior_noise(env_cfg, "student")
   if not pilot and cfg.teacher and not cfg.resume:
     from focusnav.learning.prior_head_ppo import refuse_prior_head
 
