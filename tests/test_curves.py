@@ -113,10 +113,13 @@ def test_an_oracle_run_draws_success_traverse_and_the_bias(tmp_path, monkeypatch
     for term in ("task", "stall"):
       writer.add_scalar(f"Episode_Reward/{term}", float(it), it)
     writer.add_scalar("Episode_Termination/no_moving", 0.5, it)
+    writer.add_scalar("Policy/mean_std", 0.07 + 0.01 * it, it)
   writer.close()
   axes = _plotted_axes(monkeypatch, tmp_path / "run", tmp_path / "o.png")
   titles = [ax.get_title() for ax in axes]
   assert titles == [t for t, _, _ in curves.ORACLE_PANELS if "terrain" not in t]
+  std = axes[titles.index("action noise std (PPO's Gaussian)")].get_lines()[0]
+  assert list(std.get_ydata()) == pytest.approx([0.07, 0.08, 0.09, 0.10, 0.11])
   bias = axes[titles.index("exploration bias scale")].get_lines()[0].get_ydata()
   assert list(bias) == pytest.approx([1.0, 0.75, 0.5, 0.25, 0.0])
 

@@ -42,6 +42,7 @@ ORACLE_PANELS = (
   ("traverse rate", ("Metrics/goal/traverse_rate",), False),
   ("terrain level (curriculum)", ("Curriculum/terrain_levels/mean_level",), False),
   ("exploration bias scale", ("Curriculum/velocity_bias/scale",), False),
+  ("action noise std (PPO's Gaussian)", ("Policy/mean_std",), False),
   ("terminations (mjlab's Episode_Termination)", ("Episode_Termination/",), False),
 )
 """Panels of a plain PPO oracle run that logs the goal metrics (the GuideOracle's
