@@ -203,20 +203,37 @@ def test_pretrain_writes_a_checkpoint_and_resumes(dataset, tmp_path):
   )  # fmt: skip
   assert run_pretrain(recipe)["step"] == 2
   saved = read_checkpoint_file(tmp_path / "focal" / "checkpoint.pt")["config"]
-  # A decoder with the full-resolution skip: a student started from it (--init) or
-  # continuing a run of it (--resume) gets the same decoder.
-  from focusnav.workflows.distill import traversability_skip_of
+  # A wider perception with the full-resolution skip: a student started from it
+  # (--init) or continuing a run of it (--resume) gets the same widths and decoder.
+  from dataclasses import replace
+
+  from focusnav.models.policy import StudentPolicy
+  from focusnav.perception.pretrain import load_perception, load_pretrained
+  from focusnav.workflows.distill import perception_form_of
 
   skip = PretrainConfig(
     dataset=str(dataset), out=str(tmp_path / "skip"), steps=1, batch_size=2,
-    eval_every=1, traversability_skip=True,
+    eval_every=1, traversability_skip=True, vfe_channels=12, bev_channels=48,
   )  # fmt: skip
   assert run_pretrain(skip)["step"] == 1
   skip_ckpt = str(tmp_path / "skip" / "checkpoint.pt")
-  assert traversability_skip_of(None, skip_ckpt) is True
-  assert traversability_skip_of(None, str(tmp_path / "run" / "checkpoint.pt")) is False
-  assert traversability_skip_of(skip_ckpt, None) is True  # it keeps its model_cfg
-  assert traversability_skip_of(None, None) is False
+  wide = {
+    "vfe_channels": 12, "conv3d_channels": 16, "bev_channels": 48,
+    "traversability_skip": True,
+  }  # fmt: skip
+  assert perception_form_of(None, skip_ckpt) == wide
+  narrow = perception_form_of(None, str(tmp_path / "run" / "checkpoint.pt"))
+  assert narrow["traversability_skip"] is False and narrow["bev_channels"] == 32
+  assert perception_form_of(skip_ckpt, None) == wide  # it keeps its model_cfg
+  assert perception_form_of(None, None) == {}
+  fitted = load_pretrained(skip_ckpt)[0].cfg  # the dataset's grid and S_p, wide
+  state = read_checkpoint_file(skip_ckpt)["perception"]
+  assert load_perception(StudentPolicy(fitted), state)  # the widths fit
+  with pytest.raises(ValueError, match="shape"):  # a default-width student does not
+    load_perception(StudentPolicy(replace(fitted, bev_channels=32)), state)
+  skip.steps, skip.resume, skip.bev_channels = 2, True, 32
+  with pytest.raises(ValueError, match="bev_channels"):
+    run_pretrain(skip)
   assert saved["loss"] == "focal" and saved["augment_yaw_deg"] == 15.0
   assert saved["lr_schedule"] == "cosine"
   with pytest.raises(ValueError, match="unknown lr schedule"):

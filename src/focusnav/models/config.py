@@ -146,3 +146,14 @@ class StudentModelCfg:
 
 def num_parameters(module) -> int:
   return sum(math.prod(p.shape) for p in module.parameters())
+
+
+PERCEPTION_FORM = (
+  "vfe_channels",
+  "conv3d_channels",
+  "bev_channels",
+  "traversability_skip",
+)
+"""``StudentModelCfg`` fields that shape the pretrained perception's parameters: a
+student initialised from a ``focusnav pretrain`` run (``--init``) or continuing a
+distillation (``--resume``) takes that run's."""

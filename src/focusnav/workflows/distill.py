@@ -128,7 +128,7 @@ def run_distill(task: str, cfg: DistillConfig) -> Path:
     raise ValueError("--lambda-cmd needs a prior head (--head prior)")
   overrides = {
     "grid": cfg.env.grid,
-    "traversability_skip": traversability_skip_of(cfg.resume, cfg.init),
+    **perception_form_of(cfg.resume, cfg.init),
     "head": head,
     "prior": prior,
     "steer": steer,
@@ -305,17 +305,22 @@ def head_of(
   return (*have, steers)
 
 
-def traversability_skip_of(resume: str | None, init: str | None) -> bool:
-  """The form of the student's traversability decoder (``StudentModelCfg.
-  traversability_skip``): that of the distillation run it continues, else of the
-  pretrained perception it starts from, else the default (no skip)."""
+def perception_form_of(resume: str | None, init: str | None) -> dict:
+  """The form of the student's perception (``PERCEPTION_FORM``: its channels and
+  whether the traversability decoder has the skip), as ``StudentModelCfg``
+  overrides: that of the distillation run it continues, else of the pretrained
+  perception it starts from, else none (the defaults). A checkpoint older than a
+  field leaves it at its default."""
+  from focusnav.models.config import PERCEPTION_FORM
+
   if resume:
     from focusnav.io import read_checkpoint_file
 
     saved = read_checkpoint_file(resume).get("model_cfg") or {}
-    return bool(saved.get("traversability_skip", False))
+    return {k: saved[k] for k in PERCEPTION_FORM if k in saved}
   if init:
     from focusnav.perception.pretrain import load_pretrained
 
-    return bool(load_pretrained(init)[0].cfg.traversability_skip)
-  return False
+    model_cfg = load_pretrained(init)[0].cfg
+    return {k: getattr(model_cfg, k) for k in PERCEPTION_FORM}
+  return {}

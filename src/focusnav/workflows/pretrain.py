@@ -52,6 +52,13 @@ class PretrainConfig:
   """The traversability decoder also reads full-resolution voxel features
   (``StudentModelCfg.traversability_skip``); a student initialised from this run
   gets the same decoder."""
+  vfe_channels: int = 8
+  """Channels of the voxel feature encoding (``StudentModelCfg.vfe_channels``)."""
+  conv3d_channels: int = 16
+  """Channels after the stride-2 3D convolution (``StudentModelCfg.conv3d_channels``)."""
+  bev_channels: int = 32
+  """C of F_bev (``StudentModelCfg.bev_channels``). A student initialised from this
+  run (``distill --init``) takes its three widths."""
   eval_every: int = 250
   """Steps between validations and checkpoints."""
   seed: int = 0
@@ -92,7 +99,12 @@ def run_pretrain(cfg: PretrainConfig) -> dict:
   train = load_split(cfg.dataset, "train", cfg.train_frames)
   val = load_split(cfg.dataset, "val")
   model_cfg = model_cfg_for(
-    manifest, cfg.method, traversability_skip=cfg.traversability_skip
+    manifest,
+    cfg.method,
+    traversability_skip=cfg.traversability_skip,
+    vfe_channels=cfg.vfe_channels,
+    conv3d_channels=cfg.conv3d_channels,
+    bev_channels=cfg.bev_channels,
   )
   torch.manual_seed(cfg.seed)
   model = StudentPolicy(model_cfg).to(device)
@@ -109,7 +121,15 @@ def run_pretrain(cfg: PretrainConfig) -> dict:
     if ckpt.get("config", {}).get("method") != cfg.method:
       raise ValueError(f"{ckpt_path} is a {ckpt.get('config', {}).get('method')} run")
     saved, defaults = ckpt.get("config", {}), PretrainConfig()
-    for key in ("sources", "train_frames", "loss", "traversability_skip"):
+    for key in (
+      "sources",
+      "train_frames",
+      "loss",
+      "traversability_skip",
+      "vfe_channels",
+      "conv3d_channels",
+      "bev_channels",
+    ):
       was = saved.get(key, getattr(defaults, key))  # older runs: the default
       if was != getattr(cfg, key):
         raise ValueError(
