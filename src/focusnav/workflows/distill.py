@@ -126,6 +126,8 @@ def run_distill(task: str, cfg: DistillConfig) -> Path:
     raise ValueError("--steer needs a prior head (--head prior)")
   if cfg.lambda_cmd > 0.0 and head != "prior":
     raise ValueError("--lambda-cmd needs a prior head (--head prior)")
+  if cfg.prior_noise and head != "prior":
+    raise ValueError("--prior-noise needs a prior head (--head prior)")
   overrides = {
     "grid": cfg.env.grid,
     **perception_form_of(cfg.resume, cfg.init),
@@ -176,8 +178,6 @@ def run_distill(task: str, cfg: DistillConfig) -> Path:
     cfg.env, pilot, learns_waypoints, traversability_labels=not cfg.freeze_perception
   )
   if cfg.prior_noise:
-    if head != "prior":
-      raise ValueError("--prior-noise needs a prior head (--head prior)")
     from focusnav.tasks.nav.env_cfgs import with_prior_noise
 
     env_cfg = with_prior_noise(env_cfg, "student")

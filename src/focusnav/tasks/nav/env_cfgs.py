@@ -590,6 +590,15 @@ def student_evaluation_env_cfg(cfg: NavEnvCfg) -> NavEnvCfg:
   return distillation_env_cfg(cfg, pilot_teacher=True, waypoint_labels=False)
 
 
+def _require_group(cfg: NavEnvCfg, group: str) -> None:
+  """Raise ``ValueError`` naming the env's groups if ``cfg`` has no observation
+  group ``group``."""
+  if group not in cfg.observations:
+    raise ValueError(
+      f"observation group {group!r} not in the env ({sorted(cfg.observations)})"
+    )
+
+
 def with_observation_history(
   cfg: NavEnvCfg, group: str, history: dict[str, int]
 ) -> NavEnvCfg:
@@ -603,10 +612,7 @@ def with_observation_history(
   """
   if not history:
     return cfg
-  if group not in cfg.observations:
-    raise ValueError(
-      f"observation group {group!r} not in the env ({sorted(cfg.observations)})"
-    )
+  _require_group(cfg, group)
   out = copy.deepcopy(cfg)
   terms = out.observations[group].terms
   unknown = sorted(set(history) - set(terms))
@@ -651,10 +657,7 @@ def with_prior_noise(cfg: NavEnvCfg, group: str = "actor") -> NavEnvCfg:
 
   from focusnav.prior_contract import TRAINING_NOISE
 
-  if group not in cfg.observations:
-    raise ValueError(
-      f"observation group {group!r} not in the env ({sorted(cfg.observations)})"
-    )
+  _require_group(cfg, group)
   out = copy.deepcopy(cfg)
   terms = out.observations[group].terms
   for prior_name, name in PRIOR_NOISE_TERMS.items():
