@@ -179,6 +179,50 @@ def test_a_kickstarted_prior_head_run_and_a_bad_head_are_refused():
     agent_dict(cfg)
 
 
+def test_the_command_noise_is_held_at_its_bound():
+  """``max_std`` clamps the Gaussian's std (the noise's innovation) at max_std x
+  sqrt(1 - rho^2): a std parameter grown past it (as the entropy bonus grew it)
+  draws at the bound, one inside it draws as it is; train's default bound is the
+  initial std, 0 lifts it, a bound below the start or a bound without the prior
+  head is refused."""
+  from mjlab.tasks.registry import load_env_cfg, load_rl_cfg
+
+  from focusnav.learning.prior_head_ppo import noise_rho
+  from focusnav.tasks.nav import ORACLE_FLAT
+  from focusnav.workflows.train import TrainConfig, agent_dict, prior_noise_bound
+
+  innovation = math.sqrt(1.0 - noise_rho(NOISE_TIME) ** 2)
+  agent = _agent()
+  agent = prior_head_agent(agent, [0.5] * 29, _slices(), max_std=0.3)
+  assert agent["actor"]["distribution_cfg"]["std_range"][1] == pytest.approx(
+    0.3 * innovation
+  )
+  env = SimpleNamespace(num_envs=B, num_actions=29)
+  alg = PriorClockPPO.construct_algorithm(_obs(), env, agent, "cpu")
+  distribution = alg.actor.distribution
+  for param, expected in ((1.0, 0.3 * innovation), (0.01, 0.01)):
+    with torch.no_grad():
+      distribution.std_param.fill_(param)
+    alg.act(_obs(1))
+    assert torch.allclose(
+      alg.actor.output_std, torch.full((3,), expected), atol=1e-7
+    )
+  with pytest.raises(ValueError, match="below the initial std"):
+    prior_head_agent(_agent(), [0.5] * 29, _slices(), init_std=0.25, max_std=0.2)
+
+  assert prior_noise_bound(None, None) == INIT_STD
+  assert prior_noise_bound(0.4, None) == 0.4
+  assert prior_noise_bound(None, 0.5) == 0.5
+  assert prior_noise_bound(None, 0.0) is None
+  for bad, match in ((0.1, "below the initial std"), (-1.0, ">= 0")):
+    with pytest.raises(ValueError, match=match):
+      prior_noise_bound(None, bad)
+  cfg = TrainConfig(env=load_env_cfg(ORACLE_FLAT), agent=load_rl_cfg(ORACLE_FLAT))
+  cfg.max_std = 0.5
+  with pytest.raises(ValueError, match="use --head prior"):
+    agent_dict(cfg)
+
+
 @pytest.mark.slow
 def test_train_with_the_prior_head_saves_resumes_and_evaluates(tmp_path):
   """Two smoke iterations with ``--head prior``; the checkpoint names the head (with

@@ -53,6 +53,11 @@ class TrainConfig:
   init_std: float | None = None
   """Initial policy noise; default the head's (mlp: the agent config's 1.0 on the
   joint targets; prior: 0.25 on the pre-bound command slots, stationary)."""
+  max_std: float | None = None
+  """With ``--head prior``: the bound on the command noise's stationary std (PPO may
+  shrink the noise, not grow it past this); default the initial std. 0 lifts the
+  bound. Not saved in the checkpoint: a resume takes this run's value, and a
+  checkpoint whose noise grew past it continues at the bound."""
 
 
 HEADS = ("mlp", "prior")
@@ -91,6 +96,10 @@ def agent_dict(cfg: TrainConfig) -> dict:
     if cfg.init_std <= 0:
       raise ValueError(f"--init-std must be > 0, got {cfg.init_std}")
     agent["actor"]["distribution_cfg"]["init_std"] = cfg.init_std
+  if cfg.head == "prior":
+    prior_noise_bound(cfg.init_std, cfg.max_std)  # refuses a bad bound early
+  elif cfg.max_std is not None:
+    raise ValueError("--max-std bounds a prior head's command noise; use --head prior")
   if cfg.kickstart is None:
     return agent
   if cfg.kickstart not in KICKSTART_TEACHERS:
@@ -105,9 +114,29 @@ def agent_dict(cfg: TrainConfig) -> dict:
   return agent
 
 
-def _with_prior_head(agent: dict, env, init_std: float | None, steer: bool) -> dict:
+def prior_noise_bound(init_std: float | None, max_std: float | None) -> float | None:
+  """The stationary std bound of a prior-head actor: ``max_std``, or the initial
+  std when None, or no bound for 0 (``TrainConfig.max_std``)."""
+  from focusnav.learning.prior_head_ppo import INIT_STD
+
+  start = init_std if init_std is not None else INIT_STD
+  if max_std is None:
+    return start
+  if max_std < 0:
+    raise ValueError(f"--max-std must be >= 0 (0: no bound), got {max_std}")
+  if max_std == 0:
+    return None
+  if max_std < start:
+    raise ValueError(f"--max-std {max_std} is below the initial std {start}")
+  return max_std
+
+
+def _with_prior_head(
+  agent: dict, env, init_std: float | None, steer: bool, max_std: float | None
+) -> dict:
   """``agent`` with a ``PriorHeadActor`` over the env's actor observation (its
-  learned command added to the steering law's with ``steer``)."""
+  learned command added to the steering law's with ``steer``, its noise bounded by
+  ``prior_noise_bound``)."""
   from focusnav.learning.prior_head_ppo import (
     INIT_STD,
     command_slice_of,
@@ -123,6 +152,7 @@ def _with_prior_head(agent: dict, env, init_std: float | None, steer: bool) -> d
     proprio_slices_of(env, group),
     init_std=init_std if init_std is not None else INIT_STD,
     command_slice=command_slice_of(env, group) if steer else None,
+    max_std=prior_noise_bound(init_std, max_std),
   )
 
 
@@ -192,8 +222,12 @@ def run_train(task: str, cfg: TrainConfig) -> Path:
     if cfg.kickstart is not None:
       write_yaml(cfg.kick, log_dir / "params" / "kickstart.yaml")
     if cfg.head == "prior":
-      agent = _with_prior_head(agent, env, cfg.init_std, cfg.steer)
-      print("[focusnav] the actor's action head is the locomotion prior (frozen)")
+      agent = _with_prior_head(agent, env, cfg.init_std, cfg.steer, cfg.max_std)
+      bound = prior_noise_bound(cfg.init_std, cfg.max_std)
+      print(
+        "[focusnav] the actor's action head is the locomotion prior (frozen); its "
+        + ("command noise is unbounded" if bound is None else f"noise std <= {bound:g}")
+      )
     runner = runner_class(task)(env, agent, str(log_dir), device)
     if cfg.kickstart is not None:
       from focusnav.locomotion.teacher import PilotTeacher
