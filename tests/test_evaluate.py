@@ -628,6 +628,38 @@ def test_outcomes_by_hand():
   assert o["time_out_turning"] == pytest.approx(100 * 2 / 20)
   assert o["time_out_waiting"] == pytest.approx(100 * 7 / 20)
   assert o["time_out_stalled"] == pytest.approx(100 * 2 / 20)
+  assert o["by_terrain"] is None  # the records do not name their ground
+  # Per sub-terrain: a success and a fall on stairs, two time-outs on rough ground.
+  for r, kind in zip(rows, ("stairs", "stairs", "rough", "rough"), strict=True):
+    r["terrain"] = kind
+  o = outcomes(rows)
+  assert o["by_terrain"] == {
+    "rough": {"episodes": 2, "success": 0.0, "fall": 0.0, "time_out": 100.0},
+    "stairs": {"episodes": 2, "success": 50.0, "fall": 50.0, "time_out": 0.0},
+  }
+  from focusnav.evaluation.report import terrain_outcomes_html
+
+  page = terrain_outcomes_html({"pilot": {"unstructured-static": {"outcomes": o}}})
+  assert page.count("<tr>") == 3 and "<td>stairs</td><td>2</td><td>50.0</td>" in page
+  assert outcomes([{**r, "terrain": "rough"} for r in rows])["by_terrain"] is None
+
+
+def test_records_written_before_the_terrain_was_named_get_it_from_their_tile():
+  """``with_terrain`` names an unstructured record's ground from its scenario's
+  layout, keeps a named one, and leaves a world of one kind alone."""
+  from focusnav.terrains.layout import tile_names
+  from focusnav.terrains.presets import scenario_terrain_cfg
+  from focusnav.workflows.evaluate import EvaluateConfig, with_terrain
+
+  names = tile_names(scenario_terrain_cfg("unstructured-static"))
+  records = [
+    {"scenario": "unstructured-static", "tile": [3, 2]},
+    {"scenario": "unstructured-static", "tile": [0, 0], "terrain": "as recorded"},
+    {"scenario": "crowd", "tile": [1, 0]},
+  ]
+  got = with_terrain(records, EvaluateConfig(policy=("pilot=pilot",)))
+  assert got[0]["terrain"] == names[3][2] and "terrain" not in records[0]
+  assert got[1]["terrain"] == "as recorded" and "terrain" not in got[2]
 
 
 def test_fig11_draws_a_bar_group_per_scene(tmp_path):
@@ -665,6 +697,13 @@ def test_recorded_episodes_hold_every_step_of_the_counted_episodes(env2, tmp_pat
   ]
   r = load_rollout(tmp_path / "fall_0_flat-static_s0_e0002.npz")
   assert r["episode"] == 2 and r["metrics"]["failed"] == 1.0
+  # Each record names its tile's ground (the flat world mixes open ground and forest).
+  from focusnav.terrains.layout import tile_names
+
+  names = tile_names(env2.unwrapped.cfg.scene.terrain.terrain_generator)
+  for rec_ in records.values():
+    row, col = rec_["tile"]
+    assert rec_["terrain"] == names[row][col] in ("flat", "forest")
   assert list(r["t"]) == [0, 1, 2, 3, 4, 5]  # six actions, the sixth step ends it
   np.testing.assert_allclose(r["robot_xyz"][0, :2], records[2]["start_xy"], atol=1e-4)
   np.testing.assert_allclose(r["goal_xy"], records[2]["goal_xy"])

@@ -254,3 +254,50 @@ def test_upstream_mesh_bounds_leave_out_part_of_the_bowl_ramps():
   this fails upstream has fixed it and ``focusnav.sim.bvh`` can go."""
   got, ref = _warp_and_mj_ray_heights(True, fix=False)
   assert int((np.abs(got - ref) > 1e-3).sum()) > 100
+
+
+def _geom_kinds_per_tile(cfg) -> dict[tuple[int, int], set[str]]:
+  """The geom types of the generated terrain body on each tile (row, col)."""
+  spec = mujoco.MjSpec()
+  TerrainGenerator(cfg, device="cpu").compile(spec)
+  size, rows, cols = cfg.size[0], cfg.num_rows, cfg.num_cols
+  out: dict[tuple[int, int], set[str]] = {}
+  for geom in spec.worldbody.find_child("terrain").geoms:
+    r = int(np.floor((geom.pos[0] + rows * size / 2) / size))
+    c = int(np.floor((geom.pos[1] + cols * size / 2) / size))
+    if 0 <= r < rows and 0 <= c < cols:  # the border's geoms lie outside
+      out.setdefault((r, c), set()).add(str(geom.type).rsplit(".", 1)[-1])
+  return out
+
+
+def test_the_tile_layout_names_each_tiles_sub_terrain():
+  """A curriculum grid: one column per sub-terrain, difficulty rising with the row
+  (the known answer). A random grid, as the evaluation worlds are: every tile named
+  rough ground holds a heightfield, every slope a mesh and nothing else does, with
+  the same layout on every generation of the same seed."""
+  from focusnav.terrains.layout import tile_layout, tile_names
+  from focusnav.terrains.presets import scenario_terrain_cfg
+
+  cfg = nav_terrain_cfg("unstructured", num_rows=3, curriculum=True, seed=0)
+  layout = tile_layout(cfg)
+  names = list(cfg.sub_terrains)
+  lo, hi = cfg.difficulty_range
+  for r, row in enumerate(layout):
+    assert [t.sub_terrain for t in row] == names
+    assert all(t.difficulty == pytest.approx(lo + (hi - lo) * r / 2) for t in row)
+
+  cfg = scenario_terrain_cfg("unstructured-static")
+  names = tile_names(cfg)
+  assert names == tile_names(scenario_terrain_cfg("unstructured-static"))
+  assert len({n for row in names for n in row}) >= 5  # a mixed world
+  geoms = _geom_kinds_per_tile(cfg)
+  for (r, c), kinds in geoms.items():
+    name = names[r][c]
+    assert ("mjGEOM_HFIELD" in kinds) == (name in ("rough", "forest_rough")), (r, c)
+    assert ("mjGEOM_MESH" in kinds) == name.startswith("slope"), (r, c)
+  assert len(geoms) == cfg.num_rows * cfg.num_cols
+
+  assert tile_names(scenario_terrain_cfg("crowd")) is None  # a world of one kind
+  cfg.seed = None
+  with pytest.raises(ValueError, match="without a seed"):
+    tile_names(cfg)

@@ -26,6 +26,24 @@ def num_tiles(env) -> int:
   return 1 if origins is None else int(origins.shape[0] * origins.shape[1])
 
 
+def tile_names_of(base) -> list[list[str]] | None:
+  """[rows][cols] the sub-terrain of each tile of the env's world (None for a world
+  of one kind, or without a generator: ``focusnav.terrains.layout.tile_names``),
+  found once per env."""
+  cached = base.__dict__.get("_focusnav_tile_names", False)
+  if cached is not False:
+    return cached
+  from focusnav.terrains.layout import tile_names
+
+  terrain = base.cfg.scene.terrain
+  gen = getattr(terrain, "terrain_generator", None)
+  names = None
+  if terrain.terrain_type == "generator" and gen is not None and gen.seed is not None:
+    names = tile_names(gen)
+  base.__dict__["_focusnav_tile_names"] = names
+  return names
+
+
 def _place_on_tile(base, env_id: int, tile: int) -> tuple[int, int]:
   """Move env ``env_id``'s origin to flat tile index ``tile``; returns (row, col)."""
   terrain = base.scene.terrain
@@ -51,6 +69,7 @@ class _SeededResets:
     self.running: list[dict | None] = [None] * base.num_envs
     """Per env: the episode it runs (index, seed, tile) or None for a spare."""
     self._orig = base._reset_idx
+    self.tile_names = tile_names_of(base)
     cuda = torch.device(base.device).type == "cuda"
     self._devices = [torch.device(base.device)] if cuda else []
 
@@ -78,6 +97,11 @@ class _SeededResets:
           "env": e,
           "episode_seed": seed,
           "tile": [row, col],
+          **(
+            {"terrain": self.tile_names[row][col]}
+            if self.tile_names is not None
+            else {}
+          ),
           "start_xy": [round(v, 4) for v in self.term.start_w[e, :2].tolist()],
           "goal_xy": [round(v, 4) for v in self.term.goal_w[e, :2].tolist()],
         }
@@ -104,7 +128,8 @@ def run_episodes(
   Args:
     on_episode: Called with each counted episode's record as it finishes: the goal
       command's episode metrics plus ``episode``, ``env``, ``episode_seed``, ``tile``,
-      ``start_xy`` and ``goal_xy`` (world frame [m]).
+      ``start_xy`` and ``goal_xy`` (world frame [m]); ``terrain``, the tile's
+      sub-terrain, in a world of several (``tile_names_of``).
     progress: Called with the number of counted episodes finished so far.
     on_step: Called after every env step with (env, policy, dones).
     recorder: A ``focusnav.evaluation.recorder.RolloutRecorder``: given the state and

@@ -128,7 +128,35 @@ def outcomes_html(summary: dict) -> str:
         f"<td>{fmt(o['required_speed'], 2)}</td>"
         f"<td>{fmt(o.get('walk_speed'), 2)}</td><td>{e.get('episodes', '-')}</td></tr>"
       )
-  return '<table id="outcomes">' + "".join(rows) + "</table>"
+  table = '<table id="outcomes">' + "".join(rows) + "</table>"
+  return table + terrain_outcomes_html(summary)
+
+
+def terrain_outcomes_html(summary: dict) -> str:
+  """The successes, falls and time-outs per sub-terrain (``table.by_terrain``) of
+  each scenario whose world mixes several; empty where none does."""
+  rows = [
+    "<tr><th>Method</th><th>Scenario</th><th>sub-terrain</th><th>episodes</th>"
+    "<th>success (%)</th><th>falls (%)</th><th>time-outs (%)</th></tr>"
+  ]
+  for method in row_order(summary):
+    if method.endswith(PAPER_SUFFIX):
+      continue
+    for sc, e in summary[method].items():
+      kinds = (e.get("outcomes") or {}).get("by_terrain") or {}
+      for kind, o in kinds.items():
+        rows.append(
+          f'<tr><td class="method">{html.escape(METHOD_NAMES.get(method, method))}'
+          f"</td><td>{html.escape(sc)}</td><td>{html.escape(kind)}</td>"
+          f"<td>{o['episodes']}</td><td>{o['success']:.1f}</td>"
+          f"<td>{o['fall']:.1f}</td><td>{o['time_out']:.1f}</td></tr>"
+        )
+  if len(rows) == 1:
+    return ""
+  return (
+    "<h3>Outcomes by sub-terrain</h3>"
+    '<table id="outcomes-by-terrain">' + "".join(rows) + "</table>"
+  )
 
 
 def write_report(

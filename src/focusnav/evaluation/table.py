@@ -178,7 +178,8 @@ def outcomes(rows: list[dict]) -> dict[str, float | None]:
   diagnostics (``GoalCommand``'s ``MOTION_KEYS``): ``walk_speed`` the mean distance
   walked over duration [m/s], and ``time_out_turning`` / ``_waiting`` /
   ``_stalled`` the share of the time-outs' time spent turning in place, waiting by
-  a moving obstacle and standing otherwise [%] (None without them)."""
+  a moving obstacle and standing otherwise [%] (None without them); ``by_terrain``
+  the same three shares per sub-terrain (``by_terrain``)."""
   n = max(len(rows), 1)
   success = [r for r in rows if r["success"] >= 0.5]
   fall = [r for r in rows if r["success"] < 0.5 and r.get("failed", 0.0) >= 0.5]
@@ -205,7 +206,30 @@ def outcomes(rows: list[dict]) -> dict[str, float | None]:
       else None
     ),
     **{f"time_out_{k}": _time_share(time_out, f"{k}_s") for k in MOTION_SHARES},
+    "by_terrain": by_terrain(rows),
   }
+
+
+def by_terrain(rows: list[dict]) -> dict[str, dict[str, float]] | None:
+  """Per sub-terrain of the episodes' tiles (the records' ``terrain``): ``episodes``
+  and the shares in % of ``success``, ``fall`` and ``time_out``; None unless the
+  records name at least two sub-terrains."""
+  kinds = sorted({r["terrain"] for r in rows if "terrain" in r})
+  if len(kinds) < 2:
+    return None
+  out = {}
+  for kind in kinds:
+    group = [r for r in rows if r.get("terrain") == kind]
+    n = len(group)
+    success = sum(r["success"] >= 0.5 for r in group)
+    fall = sum(r["success"] < 0.5 and r.get("failed", 0.0) >= 0.5 for r in group)
+    out[kind] = {
+      "episodes": n,
+      "success": 100.0 * success / n,
+      "fall": 100.0 * fall / n,
+      "time_out": 100.0 * (n - success - fall) / n,
+    }
+  return out
 
 
 MOTION_SHARES = ("turning", "waiting", "stalled")

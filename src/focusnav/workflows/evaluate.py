@@ -170,6 +170,28 @@ def scenario_cfg(
   return with_observation_history(env_cfg, "actor", actor_history or {})
 
 
+def with_terrain(records: list[dict], cfg: EvaluateConfig) -> list[dict]:
+  """``records``, each naming its tile's sub-terrain (``terrain``): records written
+  before the harness named it get it from their scenario's world, laid out again
+  from its config (``focusnav.terrains.layout``); the file is left as it is."""
+  from focusnav.terrains.layout import tile_names
+
+  layouts: dict[str, list[list[str]] | None] = {}
+  out = []
+  for r in records:
+    if "terrain" not in r and "tile" in r:
+      sc = r["scenario"]
+      if sc not in layouts:
+        gen = scenario_cfg(cfg, sc, False, "mujoco-c").scene.terrain.terrain_generator
+        layouts[sc] = tile_names(gen) if gen is not None else None
+      names = layouts[sc]
+      if names is not None:
+        row, col = r["tile"]
+        r = {**r, "terrain": names[row][col]}
+    out.append(r)
+  return out
+
+
 def env_kind(policy) -> tuple[str, tuple[tuple[str, int], ...]]:
   """The env a policy runs in: its world and the actor's observation history
   (``OraclePolicy.actor_history``; none for the other policies), sortable."""
@@ -346,7 +368,7 @@ def run_evaluate(cfg: EvaluateConfig, write_figures: bool = True) -> dict:
     and r["seed"] in cfg.seeds
     and (r["method"], r["checkpoint"]) in policies
   ]
-  summary = summarize(records)
+  summary = summarize(with_terrain(records, cfg))
   result = {
     "protocol": _identity(cfg)["protocol"],
     "summary": summary,
