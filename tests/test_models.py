@@ -532,3 +532,40 @@ def test_a_graph_of_another_kind_is_refused():
     PriorNetwork.from_onnx(locate_prior("fastsac"), "ppo")
   with pytest.raises(ValueError, match="unknown prior kind"):
     PriorNetwork("sac")
+
+
+def test_bench_policy_times_every_variant_at_a_pretrained_perceptions_form(tmp_path):
+  """``focusnav bench policy --init CKPT``: the variants take the checkpoint's
+  widths (more parameters than the default form), Gallant at the default form is
+  timed beside them, and the ratios are those of the timed values."""
+  import json
+
+  from focusnav.bench.policy import PolicyBenchConfig, bench_policy, perception_form
+  from focusnav.models import StudentModelCfg, StudentPolicy
+  from focusnav.models.config import num_parameters
+  from focusnav.models.checkpoint import save_student
+
+  torch.manual_seed(0)
+  model = StudentPolicy(StudentModelCfg(method="gallant", vfe_channels=16)).eval()
+  ckpt = tmp_path / "wide.pt"  # as `focusnav pretrain` writes one
+  save_student(model, ckpt, perception={}, config={})
+  assert perception_form(str(ckpt))["vfe_channels"] == 16
+  assert perception_form(None) == {}
+  out = tmp_path / "policy.json"
+  result = bench_policy(
+    PolicyBenchConfig(
+      num_points=256, repeats=2, batch=4, methods=("focusnav",),
+      init=str(ckpt), json=str(out),
+    ),
+    progress=lambda _: None,
+  )
+  default = num_parameters(StudentPolicy(StudentModelCfg(method="focusnav")))
+  assert result["focusnav"]["params"] > default
+  assert result["gallant_default"]["params"] == num_parameters(
+    StudentPolicy(StudentModelCfg(method="gallant"))
+  )
+  assert result["perception_form"]["vfe_channels"] == 16
+  assert result["focusnav_over_default_gallant_onnx"] == pytest.approx(
+    result["focusnav"]["onnx_ms"] / result["gallant_default"]["onnx_ms"], abs=1e-3
+  )
+  assert json.loads(out.read_text())["focusnav"] == result["focusnav"]

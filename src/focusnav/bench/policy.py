@@ -26,6 +26,10 @@ class PolicyBenchConfig:
   batch: int = 4096
   """Batch of the throughput measurement."""
   methods: tuple[str, ...] = ("focusnav", "wgsca_only", "pgca", "gallant")
+  init: str | None = None
+  """A ``focusnav pretrain`` checkpoint: every variant takes its perception's form
+  (channels, skip: ``PERCEPTION_FORM``), as a student started from it does; Gallant
+  at the default form is timed too, as the baseline the budget names."""
   json: str | None = None
   """Write the result to this file."""
 
@@ -34,7 +38,20 @@ def _median_ms(fn, repeats: int) -> float:
   return 1e3 * median_seconds(fn, repeats, warmup=max(5, repeats // 10))
 
 
-def _bench_one(method: str, cfg: PolicyBenchConfig, tmp: Path) -> dict:
+def perception_form(init: str | None) -> dict:
+  """``StudentModelCfg`` overrides of the perception ``init`` holds (none for None)."""
+  if init is None:
+    return {}
+  from focusnav.models.config import PERCEPTION_FORM
+  from focusnav.perception.pretrain import load_pretrained
+
+  model_cfg = load_pretrained(init)[0].cfg
+  return {k: getattr(model_cfg, k) for k in PERCEPTION_FORM}
+
+
+def _bench_one(
+  method: str, cfg: PolicyBenchConfig, tmp: Path, form: dict | None = None
+) -> dict:
   import onnxruntime as ort
   import torch
 
@@ -43,7 +60,7 @@ def _bench_one(method: str, cfg: PolicyBenchConfig, tmp: Path) -> dict:
   from focusnav.models.config import num_parameters
 
   torch.manual_seed(0)
-  policy = StudentPolicy(StudentModelCfg(method=method)).eval()
+  policy = StudentPolicy(StudentModelCfg(method=method, **(form or {}))).eval()
   step = InferenceStep(policy)
   args = example_inputs(policy, 1, cfg.num_points)
 
@@ -55,7 +72,7 @@ def _bench_one(method: str, cfg: PolicyBenchConfig, tmp: Path) -> dict:
   finally:
     torch.set_num_threads(threads)
 
-  path = export_onnx(policy, tmp / f"{method}.onnx", cfg.num_points)
+  path = export_onnx(policy, tmp / f"{method}_{len(form or {})}.onnx", cfg.num_points)
   options = ort.SessionOptions()
   options.intra_op_num_threads = 1
   options.inter_op_num_threads = 1
@@ -78,19 +95,29 @@ def _bench_one(method: str, cfg: PolicyBenchConfig, tmp: Path) -> dict:
 
 
 def bench_policy(cfg: PolicyBenchConfig, progress=print) -> dict:
-  """``{method: {params, torch_ms, onnx_ms, batch4096_samples_per_s}}`` plus context."""
+  """``{method: {params, torch_ms, onnx_ms, batch4096_samples_per_s}}`` plus context
+  (with ``init``: ``gallant_default`` and FocusNav's ratio to it)."""
   import onnxruntime
   import torch
 
+  form = perception_form(cfg.init)
   result: dict = {}
   with tempfile.TemporaryDirectory() as tmp:
     for method in cfg.methods:
       progress(f"[bench policy] {method} ...")
-      result[method] = _bench_one(method, cfg, Path(tmp))
+      result[method] = _bench_one(method, cfg, Path(tmp), form)
+    if form and "focusnav" in result:
+      progress("[bench policy] gallant at the default perception ...")
+      result["gallant_default"] = _bench_one("gallant", cfg, Path(tmp))
   if "focusnav" in result and "gallant" in result:
     result["focusnav_over_gallant_onnx"] = round(
       result["focusnav"]["onnx_ms"] / result["gallant"]["onnx_ms"], 3
     )
+  if "gallant_default" in result:
+    result["focusnav_over_default_gallant_onnx"] = round(
+      result["focusnav"]["onnx_ms"] / result["gallant_default"]["onnx_ms"], 3
+    )
+  result["perception_form"] = form or "default"
   result["num_points"] = cfg.num_points
   result["torch"] = torch.__version__
   result["onnxruntime"] = onnxruntime.__version__
