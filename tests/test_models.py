@@ -542,8 +542,8 @@ def test_bench_policy_times_every_variant_at_a_pretrained_perceptions_form(tmp_p
 
   from focusnav.bench.policy import PolicyBenchConfig, bench_policy, perception_form
   from focusnav.models import StudentModelCfg, StudentPolicy
-  from focusnav.models.config import num_parameters
   from focusnav.models.checkpoint import save_student
+  from focusnav.models.config import num_parameters
 
   torch.manual_seed(0)
   model = StudentPolicy(StudentModelCfg(method="gallant", vfe_channels=16)).eval()
@@ -554,8 +554,12 @@ def test_bench_policy_times_every_variant_at_a_pretrained_perceptions_form(tmp_p
   out = tmp_path / "policy.json"
   result = bench_policy(
     PolicyBenchConfig(
-      num_points=256, repeats=2, batch=4, methods=("focusnav",),
-      init=str(ckpt), json=str(out),
+      num_points=256,
+      repeats=2,
+      batch=4,
+      methods=("focusnav",),
+      init=str(ckpt),
+      json=str(out),
     ),
     progress=lambda _: None,
   )

@@ -204,9 +204,7 @@ def test_the_command_noise_is_held_at_its_bound():
     with torch.no_grad():
       distribution.std_param.fill_(param)
     alg.act(_obs(1))
-    assert torch.allclose(
-      alg.actor.output_std, torch.full((3,), expected), atol=1e-7
-    )
+    assert torch.allclose(alg.actor.output_std, torch.full((3,), expected), atol=1e-7)
   with pytest.raises(ValueError, match="below the initial std"):
     prior_head_agent(_agent(), [0.5] * 29, _slices(), init_std=0.25, max_std=0.2)
 

@@ -68,12 +68,6 @@ INIT_STD = 0.25
 """Initial stationary noise of a prior-head actor's pre-bound command z_t (u =
 tanh(z) on the prior's +-1 ranges: one sigma is about +-0.25 m/s or rad/s around
 the steering law's command; 0.5 drowned the law's arrivals, docs/kickstart.md)."""
-MAX_STD_NOTE = (
-  "in the second CPU oracle run (entropy_coef 0.01) the stationary std grew from "
-  "0.25 to 0.79 in 240 updates and training success fell after update 150 "
-  "(docs/kickstart.md)"
-)
-"""Why ``focusnav train --head prior`` bounds the command noise by default."""
 NOISE_TIME = 0.5
 """[s] Correlation time tau of the command noise: rho = exp(-dt / tau) per step."""
 POLICY_DT = 0.02
@@ -343,7 +337,8 @@ def prior_head_agent(
 
   ``max_std`` bounds that stationary std (rsl_rl's ``std_range`` clamps the
   Gaussian's, the innovation, at ``max_std x sqrt(1 - rho^2)``); None leaves it
-  unbounded. Under PPO's entropy bonus the noise otherwise grows: ``MAX_STD_NOTE``."""
+  unbounded. Under PPO's entropy bonus the noise otherwise grows (in the second
+  CPU oracle run, from 0.25 to 0.79 in 240 updates: docs/kickstart.md)."""
   import copy
 
   agent = copy.deepcopy(agent)
@@ -364,9 +359,7 @@ def prior_head_agent(
   distribution["init_std"] = float(init_std) * innovation
   if max_std is not None:
     if max_std < init_std:
-      raise ValueError(
-        f"the noise bound {max_std} is below the initial std {init_std}"
-      )
+      raise ValueError(f"the noise bound {max_std} is below the initial std {init_std}")
     distribution["std_range"] = [1e-6, float(max_std) * innovation]
   actor["distribution_cfg"] = distribution
   for key in ("rnn_type", "rnn_hidden_dim", "rnn_num_layers"):
