@@ -223,6 +223,52 @@ def test_the_students_cpu_preset_learns_from_the_pilot_and_the_committed_percept
     run_pipeline(dataclasses.replace(cfg, out=str(tmp_path / "b"), init="missing.pt"))
 
 
+def test_a_run_with_another_perception_leaves_the_published_students_alone(
+  fake_stages, tmp_path, monkeypatch
+):
+  """``--init`` away from the preset's: the published students (trained from the
+  preset's perception) are not restored into the run nor overwritten by it, its own
+  students are trained and evaluated from the run folder, and ``--publish-only`` is
+  refused."""
+  pub = _published_to(monkeypatch, tmp_path / "pub")
+  p = pipeline.PRESETS["students-cpu"]
+  campaign = pub / "gallant" / "seed0" / "model_299.pt"
+  campaign.parent.mkdir(parents=True)
+  campaign.write_bytes(b"the campaign's student")
+  trained, seen = [], {}
+
+  def distill(p, out, cfg, method, teacher, init, b, d, k=0, init_gait=None):
+    trained.append((method, k, init))
+
+  def evaluate(p, out, cfg, policies, b, d):
+    seen["policies"] = policies
+    return {"folder": "E", "report": "E/report.html"}
+
+  monkeypatch.setattr(pipeline, "_distill", _writing(distill))
+  monkeypatch.setattr(pipeline, "_evaluate", evaluate)
+  wide = tmp_path / "wide.pt"
+  wide.write_bytes(b"another perception")
+  cfg = PipelineConfig(
+    preset="students-cpu",
+    out=str(tmp_path / "run"),
+    methods=("gallant",),
+    device="cpu",
+    init=str(wide),
+    seeds=(0,),
+    eval_scenarios=("flat-static",),
+  )
+  assert pipeline.recipe_changes(cfg, p) == [f"--init {wide}"]
+  assert pipeline.recipe_changes(dataclasses.replace(cfg, init=p.init), p) == []
+  run_pipeline(cfg)
+  assert trained == [("gallant", 0, str(wide))]
+  assert campaign.read_bytes() == b"the campaign's student"
+  run = tmp_path / "run" / "distill" / "gallant" / "seed0" / "run" / "t" / "model_299.pt"
+  assert seen["policies"]["gallant"] == [str(run)]
+  assert not (tmp_path / "run" / "distill" / "gallant" / "seed0" / "published").exists()
+  with pytest.raises(ValueError, match="not the preset's to publish"):
+    run_pipeline(dataclasses.replace(cfg, publish_only=True))
+
+
 def _published_to(monkeypatch, folder):
   """The students-cpu preset publishing to ``folder`` (not the repository's)."""
   monkeypatch.setitem(

@@ -77,6 +77,25 @@ class PipelineConfig:
   the run of all seeds then adds only what is missing."""
 
 
+def recipe_changes(cfg: PipelineConfig, p) -> list[str]:
+  """The flags of ``cfg`` that make its students differ from those preset ``p``
+  publishes (``--init``, ``--head``, ``--head-lr``, ``--kickstart``, ``--teacher-head``
+  away from the preset's): such a run's checkpoints and records are not the
+  preset's, so it must neither restore the published ones nor overwrite them."""
+  out = []
+  if cfg.init is not None and cfg.init != p.init:
+    out.append(f"--init {cfg.init}")
+  if cfg.head is not None and cfg.head != p.head:
+    out.append(f"--head {cfg.head}")
+  if cfg.teacher_head is not None and cfg.teacher_head != p.teacher_head:
+    out.append(f"--teacher-head {cfg.teacher_head}")
+  if cfg.head_lr != 0.0:
+    out.append(f"--head-lr {cfg.head_lr:g}")
+  if cfg.kickstart is not None:
+    out.append(f"--kickstart {cfg.kickstart}")
+  return out
+
+
 def _load_state(out: Path, cfg: PipelineConfig) -> dict:
   path = out / STATE
   if path.is_file():
@@ -470,7 +489,18 @@ def run_pipeline(cfg: PipelineConfig) -> dict:
       "repository's root (it is committed under results/) or pass --init"
     )
   folders = []
-  if p.publish:
+  changed = recipe_changes(cfg, p)
+  if p.publish and changed:
+    if cfg.publish_only:
+      raise ValueError(
+        f"this run changes preset {cfg.preset}'s students ({', '.join(changed)}): "
+        f"its checkpoints are not the preset's to publish in {p.publish}"
+      )
+    print(
+      f"[pipeline] {', '.join(changed)} change the preset's students: this run "
+      f"neither restores from nor publishes to {p.publish}"
+    )
+  if p.publish and not changed:
     from focusnav.workflows import publish
 
     folders = publish.stage_folders(
