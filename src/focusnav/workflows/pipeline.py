@@ -497,8 +497,8 @@ def run_pipeline(cfg: PipelineConfig) -> dict:
         f"its checkpoints are not the preset's to publish in {p.publish}"
       )
     print(
-      f"[pipeline] {', '.join(changed)} change the preset's students: this run "
-      f"neither restores from nor publishes to {p.publish}"
+      f"[pipeline] this run changes the preset's students ({', '.join(changed)}): "
+      f"it neither restores from nor publishes to {p.publish}"
     )
   if p.publish and not changed:
     from focusnav.workflows import publish
