@@ -267,6 +267,9 @@ def test_train_with_the_prior_head_saves_resumes_and_evaluates(tmp_path):
   assert any(k.startswith("prior.") for k in data["actor_state_dict"])
   state = data["infos"][CURRICULUM_STATE]["velocity_bias"]
   assert set(state) == {"mean_task", "episodes", "progress"}
+  from focusnav.learning.runner import TERRAIN_STATE
+
+  assert data["infos"][TERRAIN_STATE]["levels"].shape == (2,)  # each env's row
   state.update(progress=100.0, mean_task=7.0, episodes=40)  # a run well into the decay
   atomic_torch_save(data, first)
 
@@ -410,3 +413,50 @@ def test_a_students_prior_noise_is_on_its_student_group(tmp_path):
   with pytest.raises(ValueError, match="--prior-noise needs a prior head"):
     run_distill(STUDENT_ROUGH, bad)
   assert not any(tmp_path.iterdir())
+
+
+def test_a_resume_puts_every_env_back_on_its_terrain_level():
+  """``restore_terrain_state``: the saved rows and columns (clamped to the grid),
+  the origins of those tiles, one reset with the curriculum held (it would score
+  the distance from a tile never walked on); with more envs than were saved, each
+  takes a saved env's state."""
+  from focusnav.learning.runner import restore_terrain_state, terrain_state
+
+  origins = torch.arange(3 * 2 * 3, dtype=torch.float32).reshape(3, 2, 3)
+  calls = []
+
+  class Curriculum:
+    def compute(self, env_ids=None):
+      calls.append("curriculum")
+
+  def make(n):
+    terrain = SimpleNamespace(
+      terrain_origins=origins,
+      terrain_levels=torch.zeros(n, dtype=torch.long),
+      terrain_types=torch.zeros(n, dtype=torch.long),
+      env_origins=torch.zeros(n, 3),
+    )
+    base = SimpleNamespace(scene=SimpleNamespace(terrain=terrain))
+    base.curriculum_manager = Curriculum()
+
+    def reset():
+      base.curriculum_manager.compute()
+      calls.append("reset")
+
+    base.reset = reset
+    return SimpleNamespace(unwrapped=base), terrain
+
+  saved = {"levels": torch.tensor([2, 1, 5]), "types": torch.tensor([1, 0, 1])}
+  env, terrain = make(3)
+  restore_terrain_state(env, saved)
+  assert terrain.terrain_levels.tolist() == [2, 1, 2]  # row 5 clamped to the last
+  assert torch.equal(terrain.env_origins, origins[[2, 1, 2], [1, 0, 1]])
+  assert calls == ["reset"]  # the curriculum did not run in that reset
+  env.unwrapped.curriculum_manager.compute()
+  assert calls == ["reset", "curriculum"]  # and runs again afterwards
+  assert torch.equal(terrain_state(env)["levels"], terrain.terrain_levels)
+
+  env, terrain = make(8)
+  restore_terrain_state(env, saved, generator=torch.Generator().manual_seed(0))
+  pairs = set(zip(terrain.terrain_levels.tolist(), terrain.terrain_types.tolist()))
+  assert pairs <= {(2, 1), (1, 0)}

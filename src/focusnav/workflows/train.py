@@ -234,6 +234,7 @@ def run_train(task: str, cfg: TrainConfig) -> Path:
 
       runner.alg.use_teacher(PilotTeacher(env))
     if cfg.resume:
+      runner.resume_terrain = True  # continue at the envs' curriculum levels
       runner.load(cfg.resume)
       print(
         f"[focusnav] resumed from {cfg.resume} at iteration "
