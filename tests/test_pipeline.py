@@ -262,7 +262,9 @@ def test_a_run_with_another_perception_leaves_the_published_students_alone(
   run_pipeline(cfg)
   assert trained == [("gallant", 0, str(wide))]
   assert campaign.read_bytes() == b"the campaign's student"
-  run = tmp_path / "run" / "distill" / "gallant" / "seed0" / "run" / "t" / "model_299.pt"
+  run = (
+    tmp_path / "run" / "distill" / "gallant" / "seed0" / "run" / "t" / "model_299.pt"
+  )
   assert seen["policies"]["gallant"] == [str(run)]
   assert not (tmp_path / "run" / "distill" / "gallant" / "seed0" / "published").exists()
   with pytest.raises(ValueError, match="not the preset's to publish"):

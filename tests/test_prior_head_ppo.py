@@ -458,5 +458,7 @@ def test_a_resume_puts_every_env_back_on_its_terrain_level():
 
   env, terrain = make(8)
   restore_terrain_state(env, saved, generator=torch.Generator().manual_seed(0))
-  pairs = set(zip(terrain.terrain_levels.tolist(), terrain.terrain_types.tolist()))
+  pairs = set(
+    zip(terrain.terrain_levels.tolist(), terrain.terrain_types.tolist(), strict=True)
+  )
   assert pairs <= {(2, 1), (1, 0)}
