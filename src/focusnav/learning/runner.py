@@ -89,8 +89,7 @@ def curriculum_terms(env) -> dict:
 class OracleRunner(MjlabOnPolicyRunner):
   """mjlab's runner whose checkpoints are written atomically, record the actor's
   observation history, the curricula's state and the envs' terrain levels, and
-  that refuses a checkpoint that
-  does not fit the task, naming the tensor."""
+  that refuses a checkpoint that does not fit the task, naming the tensor."""
 
   resume_terrain: bool = False
   """Whether ``load`` puts the envs back on the terrain levels the checkpoint holds
