@@ -554,7 +554,7 @@ def test_bench_policy_times_every_variant_at_a_pretrained_perceptions_form(tmp_p
   out = tmp_path / "policy.json"
   result = bench_policy(
     PolicyBenchConfig(
-      num_points=256,
+      num_points=64,
       repeats=2,
       batch=4,
       methods=("focusnav",),

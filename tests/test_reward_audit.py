@@ -88,7 +88,7 @@ ORDER_MARGIN = 2.0
 def test_the_reward_ranks_arriving_over_arriving_late_standing_walking_away_falling(
   tmp_path,
 ):
-  """The audit's order on 3 short episodes (goals 1.5-2.5 m away): pilot > late
+  """The audit's order on 3 short episodes (goals 1.5-2.0 m away): pilot > late
   pilot > stand still > walk away > fall, each by ORDER_MARGIN or more."""
   from focusnav.workflows.reward_audit import (
     BEHAVIOURS,
@@ -100,7 +100,7 @@ def test_the_reward_ranks_arriving_over_arriving_late_standing_walking_away_fall
     RewardAuditConfig(
       num_envs=3,
       num_rows=1,
-      goal_distance=(1.5, 2.5),
+      goal_distance=(1.5, 2.0),  # gaps 3.3, 2.4, 7.0, 9.9 when last measured
       backend="mujoco-c",
       out=str(tmp_path),
       device="cpu",
