@@ -540,7 +540,7 @@ def test_bench_policy_times_every_variant_at_a_pretrained_perceptions_form(tmp_p
   timed beside them, and the ratios are those of the timed values."""
   import json
 
-  from focusnav.bench.policy import PolicyBenchConfig, bench_policy, perception_form
+  from focusnav.bench.policy import PolicyBenchConfig, bench_policy
   from focusnav.models import StudentModelCfg, StudentPolicy
   from focusnav.models.checkpoint import save_student
   from focusnav.models.config import num_parameters
@@ -549,8 +549,12 @@ def test_bench_policy_times_every_variant_at_a_pretrained_perceptions_form(tmp_p
   model = StudentPolicy(StudentModelCfg(method="gallant", vfe_channels=16)).eval()
   ckpt = tmp_path / "wide.pt"  # as `focusnav pretrain` writes one
   save_student(model, ckpt, perception={}, config={})
-  assert perception_form(str(ckpt))["vfe_channels"] == 16
-  assert perception_form(None) == {}
+  from focusnav.perception.pretrain import pretrained_form
+  from focusnav.workflows.distill import perception_form_of
+
+  assert pretrained_form(str(ckpt))["vfe_channels"] == 16
+  assert perception_form_of(None, str(ckpt)) == pretrained_form(str(ckpt))
+  assert perception_form_of(None, None) == {}
   out = tmp_path / "policy.json"
   result = bench_policy(
     PolicyBenchConfig(

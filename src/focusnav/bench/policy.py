@@ -38,17 +38,6 @@ def _median_ms(fn, repeats: int) -> float:
   return 1e3 * median_seconds(fn, repeats, warmup=max(5, repeats // 10))
 
 
-def perception_form(init: str | None) -> dict:
-  """``StudentModelCfg`` overrides of the perception ``init`` holds (none for None)."""
-  if init is None:
-    return {}
-  from focusnav.models.config import PERCEPTION_FORM
-  from focusnav.perception.pretrain import load_pretrained
-
-  model_cfg = load_pretrained(init)[0].cfg
-  return {k: getattr(model_cfg, k) for k in PERCEPTION_FORM}
-
-
 def _bench_one(
   method: str, cfg: PolicyBenchConfig, tmp: Path, form: dict | None = None
 ) -> dict:
@@ -72,7 +61,8 @@ def _bench_one(
   finally:
     torch.set_num_threads(threads)
 
-  path = export_onnx(policy, tmp / f"{method}_{len(form or {})}.onnx", cfg.num_points)
+  name = f"{method}_at_form" if form else method
+  path = export_onnx(policy, tmp / f"{name}.onnx", cfg.num_points)
   options = ort.SessionOptions()
   options.intra_op_num_threads = 1
   options.inter_op_num_threads = 1
@@ -100,7 +90,9 @@ def bench_policy(cfg: PolicyBenchConfig, progress=print) -> dict:
   import onnxruntime
   import torch
 
-  form = perception_form(cfg.init)
+  from focusnav.perception.pretrain import pretrained_form
+
+  form = pretrained_form(cfg.init) if cfg.init else {}
   result: dict = {}
   with tempfile.TemporaryDirectory() as tmp:
     for method in cfg.methods:

@@ -181,9 +181,7 @@ def outcomes(rows: list[dict]) -> dict[str, float | None]:
   a moving obstacle and standing otherwise [%] (None without them); ``by_terrain``
   the same three shares per sub-terrain (``by_terrain``)."""
   n = max(len(rows), 1)
-  success = [r for r in rows if r["success"] >= 0.5]
-  fall = [r for r in rows if r["success"] < 0.5 and r.get("failed", 0.0) >= 0.5]
-  time_out = [r for r in rows if r["success"] < 0.5 and r.get("failed", 0.0) < 0.5]
+  success, fall, time_out = _ends(rows)
   moved = [r for r in rows if "path_m" in r and "duration_s" in r]
   speeds = [
     r["geodesic0_m"] / max(r["t_max_s"], 1e-9)
@@ -220,16 +218,23 @@ def by_terrain(rows: list[dict]) -> dict[str, dict[str, float]] | None:
   out = {}
   for kind in kinds:
     group = [r for r in rows if r.get("terrain") == kind]
-    n = len(group)
-    success = sum(r["success"] >= 0.5 for r in group)
-    fall = sum(r["success"] < 0.5 and r.get("failed", 0.0) >= 0.5 for r in group)
+    success, fall, time_out = _ends(group)
     out[kind] = {
-      "episodes": n,
-      "success": 100.0 * success / n,
-      "fall": 100.0 * fall / n,
-      "time_out": 100.0 * (n - success - fall) / n,
+      "episodes": len(group),
+      "success": 100.0 * len(success) / len(group),
+      "fall": 100.0 * len(fall) / len(group),
+      "time_out": 100.0 * len(time_out) / len(group),
     }
   return out
+
+
+def _ends(rows: list[dict]) -> tuple[list[dict], list[dict], list[dict]]:
+  """``rows`` split by how each episode ended: successes, failures (a fall, an
+  illegal contact, the simulator) and time-outs (neither)."""
+  success = [r for r in rows if r["success"] >= 0.5]
+  fall = [r for r in rows if r["success"] < 0.5 and r.get("failed", 0.0) >= 0.5]
+  time_out = [r for r in rows if r["success"] < 0.5 and r.get("failed", 0.0) < 0.5]
+  return success, fall, time_out
 
 
 MOTION_SHARES = ("turning", "waiting", "stalled")

@@ -321,6 +321,12 @@ to build its actor again (``head``, ``prior``, ``action_scale``, ``proprio_slice
 and holosoma's notice."""
 
 
+def check_noise_bound(init_std: float, max_std: float) -> None:
+  """Refuse a bound on the stationary std below the std the noise starts at."""
+  if max_std < init_std:
+    raise ValueError(f"the noise bound {max_std} is below the initial std {init_std}")
+
+
 def prior_head_agent(
   agent: dict,
   action_scale: Sequence[float],
@@ -358,8 +364,7 @@ def prior_head_agent(
   innovation = math.sqrt(1.0 - noise_rho(noise_time) ** 2)
   distribution["init_std"] = float(init_std) * innovation
   if max_std is not None:
-    if max_std < init_std:
-      raise ValueError(f"the noise bound {max_std} is below the initial std {init_std}")
+    check_noise_bound(init_std, max_std)
     distribution["std_range"] = [1e-6, float(max_std) * innovation]
   actor["distribution_cfg"] = distribution
   for key in ("rnn_type", "rnn_hidden_dim", "rnn_num_layers"):

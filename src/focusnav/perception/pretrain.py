@@ -253,6 +253,15 @@ def model_cfg_for(manifest: dict, method: str, **overrides) -> StudentModelCfg:
   )
 
 
+def pretrained_form(path: str | Path) -> dict:
+  """``StudentModelCfg`` overrides (``PERCEPTION_FORM``: the channels and the
+  decoder's skip) of the perception a ``focusnav pretrain`` checkpoint holds."""
+  from focusnav.models.config import PERCEPTION_FORM
+
+  model_cfg = load_pretrained(path)[0].cfg
+  return {k: getattr(model_cfg, k) for k in PERCEPTION_FORM}
+
+
 def load_pretrained(path: str | Path, device: str = "cpu"):
   """(StudentPolicy with the checkpoint's weights, its pretrain config dict)."""
   from focusnav.io import CheckpointMismatchError, read_checkpoint_file

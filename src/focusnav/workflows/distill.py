@@ -319,8 +319,7 @@ def perception_form_of(resume: str | None, init: str | None) -> dict:
     saved = read_checkpoint_file(resume).get("model_cfg") or {}
     return {k: saved[k] for k in PERCEPTION_FORM if k in saved}
   if init:
-    from focusnav.perception.pretrain import load_pretrained
+    from focusnav.perception.pretrain import pretrained_form
 
-    model_cfg = load_pretrained(init)[0].cfg
-    return {k: getattr(model_cfg, k) for k in PERCEPTION_FORM}
+    return pretrained_form(init)
   return {}

@@ -117,7 +117,7 @@ def agent_dict(cfg: TrainConfig) -> dict:
 def prior_noise_bound(init_std: float | None, max_std: float | None) -> float | None:
   """The stationary std bound of a prior-head actor: ``max_std``, or the initial
   std when None, or no bound for 0 (``TrainConfig.max_std``)."""
-  from focusnav.learning.prior_head_ppo import INIT_STD
+  from focusnav.learning.prior_head_ppo import INIT_STD, check_noise_bound
 
   start = init_std if init_std is not None else INIT_STD
   if max_std is None:
@@ -126,8 +126,7 @@ def prior_noise_bound(init_std: float | None, max_std: float | None) -> float | 
     raise ValueError(f"--max-std must be >= 0 (0: no bound), got {max_std}")
   if max_std == 0:
     return None
-  if max_std < start:
-    raise ValueError(f"--max-std {max_std} is below the initial std {start}")
+  check_noise_bound(start, max_std)
   return max_std
 
 
