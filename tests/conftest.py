@@ -122,7 +122,11 @@ def known_scene_cfg(
 def known_env():
   from mjlab.envs import ManagerBasedRlEnv
 
-  env = ManagerBasedRlEnv(known_scene_cfg(), device="cpu")
+  import focusnav.tasks  # noqa: F401  (the physics backend switch)
+
+  cfg = known_scene_cfg()
+  cfg.sim.backend = "mujoco-c"  # the same MuJoCo physics, 5-8x faster on a CPU
+  env = ManagerBasedRlEnv(cfg, device="cpu")
   env.reset()
   yield env
   env.close()
