@@ -48,19 +48,20 @@ bench: $(STAMP)
 	$(BIN)/focusnav bench sim2sim --json runs/bench/sim2sim.json
 	$(BIN)/focusnav bench pilot --json runs/bench/pilot.json
 
-# The CPU preset of perception pretraining (docs/perception.md): about 45 min of frames
-# along pilot roll-outs, then for each source setting 5,000 steps of the walking-frame
-# recipe (about 11-14 min each on 2 idle cores; the fused run with the skip decoder),
-# and the held-out evaluation on walking and on kinematic frames.
+# The CPU preset of perception pretraining (docs/perception.md): about 40 min of frames
+# along pilot roll-outs (3 x 3 labels, the default), then for each source setting
+# 5,000 steps of the walking-frame recipe at the wide widths with the skip decoder
+# (about 35-60 min each on 2 cores), and the held-out evaluation on walking and on
+# kinematic frames.
 PRETRAIN_STEPS ?= 5000
-PRETRAIN_RECIPE = --steps $(PRETRAIN_STEPS) --eval-every 1000 --seed 0 --lr-schedule cosine --loss bce --augment-yaw-deg 30 --jitter-m 0.01 --train-frames 49152
+PRETRAIN_RECIPE = --steps $(PRETRAIN_STEPS) --eval-every 1000 --seed 0 --lr-schedule cosine --loss bce --augment-yaw-deg 30 --jitter-m 0.01 --train-frames 49152 --traversability-skip True --vfe-channels 16 --conv3d-channels 32
 pretrain-cpu: $(STAMP)
-	$(BIN)/focusnav dataset --driver pilot --frame-every 5 --out runs/dataset_pilot --train-frames 49152 --val-frames 1024 --test-frames 1024 --num-envs 16 --shard-frames 1024 --seed 0
-	for run in both_skip lidar depth; do \
-	  case $$run in both_skip) extra="--sources both --drop-source 0.1 --traversability-skip True";; *) extra="--sources $$run";; esac; \
-	  $(BIN)/focusnav pretrain --dataset runs/dataset_pilot --out results/pretrain/walk/$$run $(PRETRAIN_RECIPE) $$extra && \
+	$(BIN)/focusnav dataset --driver pilot --frame-every 5 --out runs/dataset_walk --train-frames 49152 --val-frames 1024 --test-frames 1024 --num-envs 16 --shard-frames 1024 --seed 0
+	for run in both lidar depth; do \
+	  case $$run in both) extra="--sources both --drop-source 0.1";; *) extra="--sources $$run";; esac; \
+	  $(BIN)/focusnav pretrain --dataset runs/dataset_walk --out results/pretrain/walk48k/$$run $(PRETRAIN_RECIPE) $$extra && \
 	  for drv in pilot kinematic; do \
-	    $(BIN)/focusnav evaluate-perception --checkpoint results/pretrain/walk/$$run/checkpoint.pt --scenarios unstructured-dynamic flat-dynamic --samples 512 --seed 1 --driver $$drv --frames-dir runs/heldout_walk --json results/pretrain/walk/$$run/heldout_$$drv.json --figures results/pretrain/walk/$$run/fig6_$$drv || exit 1; \
+	    $(BIN)/focusnav evaluate-perception --checkpoint results/pretrain/walk48k/$$run/checkpoint.pt --scenarios unstructured-dynamic flat-dynamic --samples 512 --seed 1 --driver $$drv --frames-dir runs/heldout_walk --json results/pretrain/walk48k/$$run/heldout_$$drv.json --figures results/pretrain/walk48k/$$run/fig6_$$drv || exit 1; \
 	  done || exit 1; \
 	done
 

@@ -149,7 +149,14 @@ def test_geometric_floor_blocks_what_rises_above_the_local_ground():
 
 
 def test_a_dataset_of_supersampled_labels_has_its_own_identity():
+  """The default labels are 3 x 3 (and say so); a cell-centre dataset keeps the
+  identity it was recorded with, so its folders still resume."""
+  from focusnav.tasks.nav.env_cfgs import LABEL_SUPERSAMPLE, student_env_cfg
   from focusnav.workflows.dataset import DatasetConfig
 
-  assert "label_supersample" not in DatasetConfig().identity()
-  assert DatasetConfig(label_supersample=3).identity()["label_supersample"] == 3
+  assert LABEL_SUPERSAMPLE == 3
+  assert DatasetConfig().identity()["label_supersample"] == 3
+  assert "label_supersample" not in DatasetConfig(label_supersample=1).identity()
+  terms = student_env_cfg("flat").observations["ground_truth"].terms
+  for name in ("traversability", "waypoints"):  # one rule for I_t and q_k
+    assert terms[name].params["supersample"] == 3

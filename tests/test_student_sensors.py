@@ -338,10 +338,16 @@ def test_student_task_observation_groups(monkeypatch):
   assert obs["maps"].shape == (2, 2, *cfg.grid.map_shape)
   gt = obs["ground_truth"]
   assert gt["traversability"].shape == (2, *cfg.grid.map_shape)
-  torch.testing.assert_close(gt["traversability"], obs["maps"][:, 1])
+  # I_t (3 x 3 per cell) blocks every cell the oracle's centre rule blocks (the
+  # lattice holds the centre), and a few more: the obstacles' edges.
+  centre = obs["maps"][:, 1]
+  assert ((gt["traversability"] == 0) | (centre == 1)).all()
+  more = (gt["traversability"] != centre).float().mean()
+  assert 0.0 < float(more) < 0.05
   assert gt["stability"].shape == (2, 1) and (gt["stability"] <= 1).all()
   assert torch.isfinite(rew).all()
-  # The teacher's maps and the ground-truth I_t share one computation per state.
+  # One computation per state for each rule: the teacher's centre maps, and the
+  # 3 x 3 lattice that I_t and q_k share.
   calls = []
   surface = privileged_maps._surface_from_cache
   monkeypatch.setattr(
@@ -350,9 +356,9 @@ def test_student_task_observation_groups(monkeypatch):
     lambda self, *a: calls.append(1) or surface(self, *a),
   )
   env.step(zero_action(env))
-  assert calls == [1]
+  assert calls == [1, 1]
   env.observation_manager.compute()
-  assert calls == [1]  # same state: nothing recomputed
+  assert calls == [1, 1]  # same state: nothing recomputed
   env.close()
 
 

@@ -33,6 +33,7 @@ from focusnav.perception.dataset import (
   write_manifest,
   write_shard,
 )
+from focusnav.tasks.nav.env_cfgs import LABEL_SUPERSAMPLE
 from focusnav.workflows.common import choose_backend, default_device
 
 
@@ -71,10 +72,11 @@ class DatasetConfig:
   (phase + 1) mod 5 control steps old (0.02 s each): 0.02 s at phase 0, 0 at 4,
   0.08 s at 3 (the camera's 0 or 0.02 s). Other phases give the ages a policy sees
   between frames (``focusnav.sensors.student_sensors``)."""
-  label_supersample: int = 1
+  label_supersample: int = LABEL_SUPERSAMPLE
   """The labels' rule (``student_env_cfg``'s ``label_supersample``): a cell is
   non-traversable when any of k x k points spread over it lands on an obstacle (1:
-  its centre; ``focusnav label-agreement`` measures both)."""
+  its centre, the rule of the datasets recorded before 2026-12-24; ``focusnav
+  label-agreement`` measures both)."""
 
   def frames(self, split: str) -> int:
     return {

@@ -52,6 +52,11 @@ GOAL = "goal"
 MAP_SENSOR = "map_rays"
 OBSTACLE_CONTACT = "obstacle_contact"
 ILLEGAL_CONTACT = "illegal_contact"
+LABEL_SUPERSAMPLE = 3
+"""The student's labels I_t and q_k: a cell is blocked when any of a k x k lattice
+of points inside it lands on an obstacle. 3 since the labels were measured against
+the points (docs/perception.md); 1 is the cell-centre rule of the oracle's maps and
+of the older datasets and checkpoints."""
 
 
 @dataclass(kw_only=True)
@@ -354,7 +359,7 @@ def scenario_env_cfg(
   num_envs: int = 1,
   num_rows: int = 5,
   student: bool = False,
-  label_supersample: int = 1,
+  label_supersample: int = LABEL_SUPERSAMPLE,
 ) -> NavEnvCfg:
   """Evaluation config of scenario ``name`` (``focusnav.terrains.presets.SCENARIOS``):
   its world, its moving obstacles, the -Play settings; ``student`` adds the student's
@@ -400,7 +405,7 @@ def student_env_cfg(
   num_waypoints: int = 5,
   waypoint_clearance: float = 0.25,
   crowd: bool = False,
-  label_supersample: int = 1,
+  label_supersample: int = LABEL_SUPERSAMPLE,
 ) -> NavEnvCfg:
   """The oracle's world and rewards seen through the student's sensors (paper §IV-A),
   without the ``no_moving`` termination.
