@@ -122,9 +122,7 @@ def known_scene_cfg(
 def known_env():
   from mjlab.envs import ManagerBasedRlEnv
 
-  import focusnav.tasks  # noqa: F401  (the physics backend switch)
-
-  cfg = known_scene_cfg()
+  cfg = known_scene_cfg()  # focusnav.tasks, imported above, switches the backend
   cfg.sim.backend = "mujoco-c"  # the same MuJoCo physics, 5-8x faster on a CPU
   env = ManagerBasedRlEnv(cfg, device="cpu")
   env.reset()
