@@ -48,10 +48,10 @@ bench: $(STAMP)
 	$(BIN)/focusnav bench sim2sim --json runs/bench/sim2sim.json
 	$(BIN)/focusnav bench pilot --json runs/bench/pilot.json
 
-# The CPU preset of perception pretraining (docs/perception.md): about 40 min of frames
+# The CPU preset of perception pretraining (docs/perception.md): about 50 min of frames
 # along pilot roll-outs (3 x 3 labels, the default), then for each source setting
 # 5,000 steps of the walking-frame recipe at the wide widths with the skip decoder
-# (about 35-60 min each on 2 cores), and the held-out evaluation on walking and on
+# (about 35-75 min each on 2 cores), and the held-out evaluation on walking and on
 # kinematic frames.
 PRETRAIN_STEPS ?= 5000
 PRETRAIN_RECIPE = --steps $(PRETRAIN_STEPS) --eval-every 1000 --seed 0 --lr-schedule cosine --loss bce --augment-yaw-deg 30 --jitter-m 0.01 --train-frames 49152 --traversability-skip True --vfe-channels 16 --conv3d-channels 32
