@@ -12,6 +12,7 @@ import torch
 from focusnav.locomotion import prior as prior_mod
 from focusnav.locomotion.pilot import (
   PilotCfg,
+  dock_command,
   field_lookup,
   plan_command,
   unicycle_rollout,
@@ -219,13 +220,65 @@ def test_the_planner_walks_at_the_goal_stands_at_it_and_turns_to_one_behind():
     prev_cmd=ahead, **kw,
   )  # fmt: skip
   assert at.abs().sum() == 0
-  # Goal behind: turn (in place), never faster than the prior's range.
+  # Goal behind: turn (walking back towards it), never faster than the prior's range.
   behind = plan_command(
     pos_rel=torch.zeros(1, 2), yaw=torch.tensor([math.pi]), goal_rel=goal,
     prev_cmd=torch.zeros(1, 3), **kw,
   )  # fmt: skip
   assert behind[0, 0] <= 0.15 + 1e-6 and behind[0, 2].abs() > 0.0
   assert behind.abs().max() <= 1.0
+
+
+def test_the_docking_walk_by_hand():
+  cfg = PilotCfg()  # dock_speed 0.55, tracking (0.7, 0.5, .), backward 0.8
+  at = torch.zeros(3, 2)
+  goals = torch.tensor([[0.0, -0.5], [-1.0, 0.0], [1.0, 1.0]])
+  cmd, vel = dock_command(cfg, at, torch.zeros(3), goals)
+  # To the right: 0.55 / 0.5 = 1.1 lateral, scaled to 0.5 (the robot: 0.25 m/s);
+  # turning right at the cap of 0.8 rad/s.
+  assert cmd[0].tolist() == pytest.approx([0.0, -0.5, -0.8], abs=1e-6)
+  assert vel[0].tolist() == pytest.approx([0.0, -0.25], abs=1e-6)
+  # Behind: backward at 0.55 / 0.8; the goal's bearing is pi (wrapped to -pi).
+  assert cmd[1].tolist() == pytest.approx([-0.6875, 0.0, -0.8], abs=1e-6)
+  assert vel[1].tolist() == pytest.approx([-0.55, 0.0], abs=1e-6)
+  # Ahead and left: (0.5556, 0.7778) scaled by 0.5 / 0.7778 to keep the direction;
+  # the bearing pi/4 is under the cap 1 - 0.5 x 0.357 and 0.8.
+  s = 0.5 / (0.55 * math.sqrt(0.5) / 0.5)
+  assert cmd[2].tolist() == pytest.approx(
+    [0.55 * math.sqrt(0.5) / 0.7 * s, 0.5, math.pi / 4], abs=1e-5
+  )
+  assert vel[2].tolist() == pytest.approx([0.55 * s * math.sqrt(0.5)] * 2, abs=1e-6)
+
+
+def test_the_planner_docks_sideways_and_walks_back_while_it_turns():
+  cfg = PilotCfg()
+  kw = dict(
+    cfg=cfg, tile_half=5.0, cell=0.1, obstacles=torch.zeros(1, 0, 8, 2),
+    obstacle_radius=torch.zeros(1, 0), time_left=torch.tensor([9.0]), control_dt=0.02,
+  )  # fmt: skip
+
+  def settle(goal_xy, obstacles=None, radius=None):
+    field, _ = _open_field(goal_xy)
+    args = dict(kw)
+    if obstacles is not None:
+      args.update(obstacles=obstacles, obstacle_radius=radius)
+    prev = torch.zeros(1, 3)
+    for _ in range(60):  # 1.2 s: past the rate limits
+      prev = plan_command(
+        pos_rel=torch.zeros(1, 2), yaw=torch.zeros(1),
+        goal_rel=torch.tensor([goal_xy]), field=field, prev_cmd=prev, **args,
+      )  # fmt: skip
+    return prev[0]
+
+  # 0.5 m to the right: side-step (the fan's side steps stop at 0.25).
+  assert settle((0.0, -0.5)).tolist() == pytest.approx([0.0, -0.5, -0.8], abs=1e-4)
+  # 2.3 m behind: back towards it while turning at the full rate.
+  back = settle((-2.3, 0.0))
+  assert back[0] < -0.25 and back[2].abs() == pytest.approx(1.0)
+  # A person standing in the docking walk's way: the fan, not the side step.
+  person = torch.tensor([[0.0, -0.9]]).expand(1, 8, 2)[None]  # [1, 1, 8, 2]
+  near = settle((0.0, -0.5), person, torch.tensor([[0.25]]))
+  assert near[1] > -0.3
 
 
 @pytest.mark.parametrize("spacetime", [False, True])
@@ -353,6 +406,8 @@ def test_student_states_reset_with_dones_on_another_device():
 PILOT_SCENES = {
   # A goal behind the robot.
   "behind": dict(goal=(-2.5, 0.0), obstacle=None, t_max=None),
+  # A goal 0.7 m to its right: docked sideways, within v2's budget.
+  "beside": dict(goal=(0.0, -0.7), obstacle=None, t_max=None),
   # A person crossing 1.5 m ahead, right to left at 0.8 m/s, reaching the robot's
   # line when the robot would.
   "crossing": dict(goal=(3.0, 0.5), obstacle=((1.5, -2.5), (1.5, 3.5), 0.8, 0.22),
@@ -428,10 +483,20 @@ def pilot_scenes():
 def test_the_pilot_turns_while_it_walks_to_a_goal_behind(pilot_scenes):
   ep, cmd = pilot_scenes["behind"]
   assert ep["success"] == 1.0 and ep["collisions"] == 0.0
-  # Within v2's budget (2.5 m / v + pi s + 1 s), and it walked while turning.
+  # Within v2's budget (2.5 m / v + pi s + 1 s), and it walked while turning:
+  # backward towards the goal while it is behind, forward once it is ahead.
   assert ep["duration_s"] <= ep["t_max_s"]
   turning = cmd[:, 2].abs() > 0.5
-  assert bool((cmd[turning, 0] > 0.2).any())
+  assert bool((cmd[turning, 0] < -0.2).any())
+
+
+@pytest.mark.slow
+def test_the_pilot_docks_sideways_onto_a_goal_beside_it(pilot_scenes):
+  ep, cmd = pilot_scenes["beside"]
+  assert ep["success"] == 1.0 and ep["collisions"] == 0.0
+  assert ep["duration_s"] <= ep["t_max_s"]
+  # Sideways beyond the fan's side steps (0.25), to the right.
+  assert float(cmd[:, 1].min()) < -0.3
 
 
 @pytest.mark.slow

@@ -136,6 +136,26 @@ class PilotCfg:
   ref_heading_min: float = 0.3
   """The fan faces the reference's point at ``horizon`` when that point is farther
   than this [m] (else, waiting, it faces along the path)."""
+  dock_radius: float = 1.0
+  """Within this distance of the goal the pilot walks straight at it, forward,
+  backward and sideways at once (``dock_command``), where that walk is clear; 0:
+  the fan to the end [m]."""
+  dock_speed: float = 0.55
+  """The speed the docking walk aims for (what the robot does) [m/s]."""
+  dock_lateral: float = 0.5
+  """Largest lateral command of the docking walk (the prior walks 0.24 m/s at 0.5)."""
+  dock_yaw: float = 0.8
+  """Largest yaw rate of the docking walk, which turns towards the goal [rad/s]."""
+  backward_tracking: float = 0.8
+  """How much of a backward command the prior achieves (measured: 0.75 at -0.3,
+  0.82 at -0.5 m/s)."""
+  turn_walk_speed: float = 0.25
+  """While the path is more than ``turn_in_place`` off the heading, the robot walks
+  towards it at this speed (backward and sideways, ``holonomic_command``) as it
+  turns at the full rate, where that walk is clear; 0: the fan's slow arc [m/s]."""
+  dock_clearance: float = 0.15
+  """The docking walk is refused where it comes within this of a moving obstacle's
+  contact over ``horizon`` [m]."""
 
   def __post_init__(self) -> None:
     st = self.spacetime
@@ -281,6 +301,90 @@ def path_heading(
 def wrap(a: torch.Tensor) -> torch.Tensor:
   """Angle to [-pi, pi)."""
   return torch.remainder(a + math.pi, 2 * math.pi) - math.pi
+
+
+def holonomic_command(
+  cfg: PilotCfg,
+  yaw: torch.Tensor,
+  direction: torch.Tensor,
+  speed: float,
+  turn: torch.Tensor,
+  max_yaw: float,
+) -> tuple[torch.Tensor, torch.Tensor]:
+  """A walk along ``direction`` [B, 2] (world frame, unit) at ``speed`` [m/s]
+  (what the robot does) whatever the heading, turning by ``turn`` [B] [rad] on the
+  way: forward, backward and sideways at once.
+
+  The prior walks every direction at its own ratio of the command (``tracking``,
+  ``backward_tracking``), so the command along the direction in the yaw frame is
+  divided by those ratios, then scaled down as a whole (the direction kept) to the
+  forward range and ``dock_lateral``. The yaw rate is ``turn`` per second, at most
+  ``max_yaw`` and the turn-speed coupling's limit.
+
+  Returns:
+    ``cmd`` [B, 3] (v_x, v_y, w_z) and ``velocity`` [B, 2] the robot's modelled
+    velocity, world frame [m/s].
+  """
+  c, s = yaw.cos(), yaw.sin()
+  ux = c * direction[:, 0] + s * direction[:, 1]
+  uy = -s * direction[:, 0] + c * direction[:, 1]
+  fwd_ratio = torch.where(
+    ux >= 0,
+    torch.full_like(ux, cfg.tracking[0]),
+    torch.full_like(ux, cfg.backward_tracking),
+  )
+  cx = speed * ux / fwd_ratio
+  cy = speed * uy / cfg.tracking[1]
+  scale = torch.minimum(
+    cfg.max_speed / cx.abs().clamp(min=1e-9), cfg.dock_lateral / cy.abs().clamp(min=1e-9)
+  ).clamp(max=1.0)
+  cx, cy = cx * scale, cy * scale
+  limit = (1.0 - cfg.turn_speed_coupling * cx.clamp(min=0.0) / cfg.max_speed).clamp(
+    max=max_yaw
+  )
+  w = torch.maximum(torch.minimum(turn, limit), -limit)
+  velocity = direction * (speed * scale)[:, None]
+  return torch.stack([cx, cy, w], dim=-1), velocity
+
+
+def dock_command(
+  cfg: PilotCfg, pos_rel: torch.Tensor, yaw: torch.Tensor, goal_rel: torch.Tensor
+) -> tuple[torch.Tensor, torch.Tensor]:
+  """The docking walk (``holonomic_command``): straight at the goal at
+  ``dock_speed``, turning towards it at up to ``dock_yaw``. ``pos_rel``,
+  ``goal_rel`` [B, 2] tile frame [m]; ``yaw`` [B] world [rad]."""
+  d = goal_rel - pos_rel
+  direction = d / d.norm(dim=-1, keepdim=True).clamp(min=1e-6)
+  bearing = wrap(torch.atan2(d[:, 1], d[:, 0]) - yaw)
+  return holonomic_command(cfg, yaw, direction, cfg.dock_speed, bearing, cfg.dock_yaw)
+
+
+def clear_line(
+  cfg: PilotCfg,
+  pos_rel: torch.Tensor,
+  velocity: torch.Tensor,
+  t: torch.Tensor,
+  stop: torch.Tensor,
+  blocked: torch.Tensor,
+  here_blocked: torch.Tensor,
+  tile_half: float,
+  cell: float,
+  obstacles: torch.Tensor,
+  obstacle_radius: torch.Tensor,
+) -> torch.Tensor:
+  """[B] bool: a straight walk at ``velocity`` [B, 2] (world [m/s]) from ``pos_rel``
+  [B, 2], held after ``stop`` [B] seconds, enters no blocked cell (leaving one the
+  robot stands in is allowed) and keeps ``dock_clearance`` beyond contact with every
+  moving obstacle ([B, O, T, 2] at the times ``t`` [T] [s]) over those times."""
+  tt = t[None].clamp(max=stop[:, None])  # [B, T]
+  line = pos_rel[:, None] + velocity[:, None] * tt[..., None]  # [B, T, 2]
+  clear = ~(blocked_lookup(blocked, line, tile_half, cell).any(dim=-1) & ~here_blocked)
+  if obstacles.shape[1] > 0:
+    n = min(len(t), obstacles.shape[2])
+    gap = (line[:, None, :n] - obstacles[:, :, :n]).norm(dim=-1)
+    gap = gap - obstacle_radius[:, :, None] - cfg.robot_radius
+    clear &= (gap >= cfg.dock_clearance).all(dim=-1).all(dim=-1)
+  return clear
 
 
 def plan_command(
@@ -464,6 +568,27 @@ def plan_command(
   turn = torch.zeros_like(chosen)
   turn[:, 2] = err.clamp(-0.6, 0.6)
   chosen = torch.where(stuck[:, None], turn, chosen)
+  if cfg.turn_walk_speed > 0:
+    # Turning onto a path behind: walk towards it (backward, sideways) while
+    # turning, where that walk is clear, instead of turning on the spot.
+    path_dir = torch.stack([heading.cos(), heading.sin()], dim=-1)
+    walk, velocity = holonomic_command(
+      cfg, yaw, path_dir, cfg.turn_walk_speed, err.sign() * cfg.max_speed, 1.0
+    )
+    stop = torch.full_like(to_goal, math.inf)
+    ok = turning & clear_line(cfg, pos_rel, velocity, t, stop, blocked, here_blocked,
+                              tile_half, cell, obstacles, obstacle_radius)  # fmt: skip
+    chosen = torch.where((ok & ~stuck)[:, None], walk, chosen)
+  if cfg.dock_radius > 0:
+    # Near the goal: straight at it (any direction the prior walks), where that walk
+    # is clear of the static world and of the moving obstacles over the horizon.
+    dock, velocity = dock_command(cfg, pos_rel, yaw, goal_rel)
+    ok = (to_goal < cfg.dock_radius) & clear_line(
+      cfg, pos_rel, velocity, t, to_goal / velocity.norm(dim=-1).clamp(min=1e-6),
+      blocked, here_blocked,
+      tile_half, cell, obstacles, obstacle_radius,
+    )  # fmt: skip
+    chosen = torch.where(ok[:, None], dock, chosen)
   # Stand at the goal.
   chosen = torch.where(
     (to_goal < cfg.stop_radius)[:, None], torch.zeros_like(chosen), chosen
