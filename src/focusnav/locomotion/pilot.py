@@ -371,19 +371,23 @@ def clear_line(
   cell: float,
   obstacles: torch.Tensor,
   obstacle_radius: torch.Tensor,
+  clearance: float,
 ) -> torch.Tensor:
   """[B] bool: a straight walk at ``velocity`` [B, 2] (world [m/s]) from ``pos_rel``
   [B, 2], held after ``stop`` [B] seconds, enters no blocked cell (leaving one the
-  robot stands in is allowed) and keeps ``dock_clearance`` beyond contact with every
-  moving obstacle ([B, O, T, 2] at the times ``t`` [T] [s]) over those times."""
+  robot stands in is allowed) over the fan's ``horizon``, and keeps ``clearance``
+  [m] beyond contact with every moving obstacle ([B, O, T, 2] at the times ``t`` [T]
+  [s]) over all those times."""
   tt = t[None].clamp(max=stop[:, None])  # [B, T]
   line = pos_rel[:, None] + velocity[:, None] * tt[..., None]  # [B, T, 2]
-  clear = ~(blocked_lookup(blocked, line, tile_half, cell).any(dim=-1) & ~here_blocked)
+  within = t <= cfg.horizon + 1e-6  # the static world: over the fan's horizon
+  hit = blocked_lookup(blocked, line[:, within], tile_half, cell).any(dim=-1)
+  clear = ~(hit & ~here_blocked)
   if obstacles.shape[1] > 0:
     n = min(len(t), obstacles.shape[2])
     gap = (line[:, None, :n] - obstacles[:, :, :n]).norm(dim=-1)
     gap = gap - obstacle_radius[:, :, None] - cfg.robot_radius
-    clear &= (gap >= cfg.dock_clearance).all(dim=-1).all(dim=-1)
+    clear &= (gap >= clearance).all(dim=-1).all(dim=-1)
   return clear
 
 
@@ -575,9 +579,15 @@ def plan_command(
     walk, velocity = holonomic_command(
       cfg, yaw, path_dir, cfg.turn_walk_speed, err.sign() * cfg.max_speed, 1.0
     )
+    # Only where nothing moving is in the path's way (the space-time layer is not
+    # planning round it), and clear by the fan's margin over its obstacle horizon:
+    # backing into a crossing person's track knocks the robot over.
     stop = torch.full_like(to_goal, math.inf)
-    ok = turning & clear_line(cfg, pos_rel, velocity, t, stop, blocked, here_blocked,
-                              tile_half, cell, obstacles, obstacle_radius)  # fmt: skip
+    t_long = torch.arange(1, long_steps + 1, device=dev, dtype=t.dtype) * cfg.rollout_dt
+    ok = (turning & ~planned) & clear_line(
+      cfg, pos_rel, velocity, t_long, stop, blocked, here_blocked, tile_half, cell,
+      obstacles, obstacle_radius, cfg.obstacle_margin,
+    )  # fmt: skip
     chosen = torch.where((ok & ~stuck)[:, None], walk, chosen)
   if cfg.dock_radius > 0:
     # Near the goal: straight at it (any direction the prior walks), where that walk
@@ -585,8 +595,8 @@ def plan_command(
     dock, velocity = dock_command(cfg, pos_rel, yaw, goal_rel)
     ok = (to_goal < cfg.dock_radius) & clear_line(
       cfg, pos_rel, velocity, t, to_goal / velocity.norm(dim=-1).clamp(min=1e-6),
-      blocked, here_blocked,
-      tile_half, cell, obstacles, obstacle_radius,
+      blocked, here_blocked, tile_half, cell, obstacles, obstacle_radius,
+      cfg.dock_clearance,
     )  # fmt: skip
     chosen = torch.where(ok[:, None], dock, chosen)
   # Stand at the goal.
