@@ -28,6 +28,10 @@ Where moving obstacles stand in the path's way, a space-time layer
 (``focusnav.locomotion.spacetime``) first picks where along which side path to be
 when; the fan then tracks that reference instead of scoring the obstacles itself.
 
+Near the goal, and while it turns onto a path behind it, the pilot walks straight
+where it wants to go, backward and sideways as the prior can (``holonomic_command``),
+where that walk is clear of the static world and the moving obstacles.
+
 Commands that turn hard at speed are refused (the prior topples), and forward speed
 is capped: low while the path is behind (it turns on a tight arc, walking slowly),
 ``approach_speed`` near
@@ -142,8 +146,9 @@ class PilotCfg:
   the fan to the end [m]."""
   dock_speed: float = 0.55
   """The speed the docking walk aims for (what the robot does) [m/s]."""
-  dock_lateral: float = 0.5
-  """Largest lateral command of the docking walk (the prior walks 0.24 m/s at 0.5)."""
+  walk_lateral: float = 0.5
+  """Largest lateral command of the holonomic walks (docking, the walk back to a
+  path behind; the prior walks 0.24 m/s at 0.5)."""
   dock_yaw: float = 0.8
   """Largest yaw rate of the docking walk, which turns towards the goal [rad/s]."""
   backward_tracking: float = 0.8
@@ -318,7 +323,7 @@ def holonomic_command(
   The prior walks every direction at its own ratio of the command (``tracking``,
   ``backward_tracking``), so the command along the direction in the yaw frame is
   divided by those ratios, then scaled down as a whole (the direction kept) to the
-  forward range and ``dock_lateral``. The yaw rate is ``turn`` per second, at most
+  forward range and ``walk_lateral``. The yaw rate is ``turn`` per second, at most
   ``max_yaw`` and the turn-speed coupling's limit.
 
   Returns:
@@ -336,7 +341,7 @@ def holonomic_command(
   cx = speed * ux / fwd_ratio
   cy = speed * uy / cfg.tracking[1]
   scale = torch.minimum(
-    cfg.max_speed / cx.abs().clamp(min=1e-9), cfg.dock_lateral / cy.abs().clamp(min=1e-9)
+    cfg.max_speed / cx.abs().clamp(min=1e-9), cfg.walk_lateral / cy.abs().clamp(min=1e-9)
   ).clamp(max=1.0)
   cx, cy = cx * scale, cy * scale
   limit = (1.0 - cfg.turn_speed_coupling * cx.clamp(min=0.0) / cfg.max_speed).clamp(
@@ -577,7 +582,7 @@ def plan_command(
     # turning, where that walk is clear, instead of turning on the spot.
     path_dir = torch.stack([heading.cos(), heading.sin()], dim=-1)
     walk, velocity = holonomic_command(
-      cfg, yaw, path_dir, cfg.turn_walk_speed, err.sign() * cfg.max_speed, 1.0
+      cfg, yaw, path_dir, cfg.turn_walk_speed, err.sign(), 1.0  # the full rate
     )
     # Only where nothing moving is in the path's way (the space-time layer is not
     # planning round it), and clear by the fan's margin over its obstacle horizon:
