@@ -341,7 +341,8 @@ def holonomic_command(
   cx = speed * ux / fwd_ratio
   cy = speed * uy / cfg.tracking[1]
   scale = torch.minimum(
-    cfg.max_speed / cx.abs().clamp(min=1e-9), cfg.walk_lateral / cy.abs().clamp(min=1e-9)
+    cfg.max_speed / cx.abs().clamp(min=1e-9),
+    cfg.walk_lateral / cy.abs().clamp(min=1e-9),
   ).clamp(max=1.0)
   cx, cy = cx * scale, cy * scale
   limit = (1.0 - cfg.turn_speed_coupling * cx.clamp(min=0.0) / cfg.max_speed).clamp(
@@ -582,8 +583,8 @@ def plan_command(
     # turning, where that walk is clear, instead of turning on the spot.
     path_dir = torch.stack([heading.cos(), heading.sin()], dim=-1)
     walk, velocity = holonomic_command(
-      cfg, yaw, path_dir, cfg.turn_walk_speed, err.sign(), 1.0  # the full rate
-    )
+      cfg, yaw, path_dir, cfg.turn_walk_speed, err.sign(), max_yaw=1.0
+    )  # turning at the full rate
     # Only where nothing moving is in the path's way (the space-time layer is not
     # planning round it), and clear by the fan's margin over its obstacle horizon:
     # backing into a crossing person's track knocks the robot over.
