@@ -480,6 +480,7 @@ def pilot_scenes():
 
 
 @pytest.mark.slow
+@pytest.mark.xdist_group("pilot_scenes")  # one worker builds the scenes once
 def test_the_pilot_turns_while_it_walks_to_a_goal_behind(pilot_scenes):
   ep, cmd = pilot_scenes["behind"]
   assert ep["success"] == 1.0 and ep["collisions"] == 0.0
@@ -491,6 +492,7 @@ def test_the_pilot_turns_while_it_walks_to_a_goal_behind(pilot_scenes):
 
 
 @pytest.mark.slow
+@pytest.mark.xdist_group("pilot_scenes")  # one worker builds the scenes once
 def test_the_pilot_docks_sideways_onto_a_goal_beside_it(pilot_scenes):
   ep, cmd = pilot_scenes["beside"]
   assert ep["success"] == 1.0 and ep["collisions"] == 0.0
@@ -500,6 +502,7 @@ def test_the_pilot_docks_sideways_onto_a_goal_beside_it(pilot_scenes):
 
 
 @pytest.mark.slow
+@pytest.mark.xdist_group("pilot_scenes")  # one worker builds the scenes once
 def test_the_pilot_waits_for_a_crossing_obstacle_then_passes(pilot_scenes):
   ep, _ = pilot_scenes["crossing"]
   assert ep["success"] == 1.0 and ep["failed"] == 0.0
@@ -507,6 +510,7 @@ def test_the_pilot_waits_for_a_crossing_obstacle_then_passes(pilot_scenes):
 
 
 @pytest.mark.slow
+@pytest.mark.xdist_group("pilot_scenes")  # one worker builds the scenes once
 def test_the_pilot_side_steps_a_head_on_obstacle(pilot_scenes):
   ep, _ = pilot_scenes["head_on"]
   assert ep["success"] == 1.0 and ep["failed"] == 0.0
