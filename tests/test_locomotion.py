@@ -485,7 +485,7 @@ def test_the_pilot_turns_while_it_walks_to_a_goal_behind(pilot_scenes):
   ep, cmd = pilot_scenes["behind"]
   assert ep["success"] == 1.0 and ep["collisions"] == 0.0
   # Within v2's budget (2.5 m / v + pi s + 1 s), and it walked while turning:
-  # backward towards the goal while it is behind, forward once it is ahead.
+  # backward, towards the goal behind it.
   assert ep["duration_s"] <= ep["t_max_s"]
   turning = cmd[:, 2].abs() > 0.5
   assert bool((cmd[turning, 0] < -0.2).any())
