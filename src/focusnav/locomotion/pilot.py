@@ -51,7 +51,7 @@ from dataclasses import field as dc_field
 import torch
 
 from focusnav.locomotion.search import SearchCfg
-from focusnav.locomotion.spacetime import SpaceTimeCfg, plan_reference
+from focusnav.locomotion.spacetime import SpaceTimeCfg, contact_gap, plan_reference
 
 
 @dataclass
@@ -390,10 +390,8 @@ def clear_line(
   hit = blocked_lookup(blocked, line[:, within], tile_half, cell).any(dim=-1)
   clear = ~(hit & ~here_blocked)
   if obstacles.shape[1] > 0:
-    n = min(len(t), obstacles.shape[2])
-    gap = (line[:, None, :n] - obstacles[:, :, :n]).norm(dim=-1)
-    gap = gap - obstacle_radius[:, :, None] - cfg.robot_radius
-    clear &= (gap >= clearance).all(dim=-1).all(dim=-1)
+    gap = contact_gap(line[:, None], obstacles, obstacle_radius, cfg.robot_radius)
+    clear &= (gap >= clearance).flatten(1).all(dim=-1)
   return clear
 
 
@@ -544,9 +542,8 @@ def plan_command(
     cost = torch.where(planned[:, None], cfg.track_weight * gap_ref, cost)
 
   if obstacles.shape[1] > 0:
-    n_obs = min(long_steps, obstacles.shape[2])
-    gap = (long_traj[:, :, None, :n_obs] - obstacles[:, None, :, :n_obs]).norm(dim=-1)
-    gap = gap - obstacle_radius[:, None, :, None] - cfg.robot_radius  # [B, K, O, T]
+    gap = contact_gap(long_traj, obstacles, obstacle_radius, cfg.robot_radius)
+    n_obs = gap.shape[-1]  # [B, K, O, T]
     intrude = (cfg.obstacle_margin - gap).clamp(min=0.0)
     decay = torch.linspace(1.0, 0.2, n_obs, device=dev)  # the far future may change
     margin_cost = cfg.obstacle_weight * (intrude.square() * decay).sum(dim=(-1, -2))

@@ -199,6 +199,21 @@ def points_at(paths: torch.Tensor, s: torch.Tensor) -> torch.Tensor:
   return pts.reshape(b, p, k, t, 2)
 
 
+def contact_gap(
+  pts: torch.Tensor,
+  obstacles: torch.Tensor,
+  obstacle_radius: torch.Tensor,
+  robot_radius: float,
+) -> torch.Tensor:
+  """[B, C, O, n] the distance beyond contact [m] between point tracks ``pts``
+  [B, C, T, 2] and moving obstacles' centres ``obstacles`` [B, O, T', 2] of radii
+  [B, O], for a robot of ``robot_radius``, over the first n = min(T, T') steps
+  (below 0: in contact)."""
+  n = min(pts.shape[2], obstacles.shape[2])
+  gap = (pts[:, :, None, :n] - obstacles[:, None, :, :n]).norm(dim=-1)
+  return gap - obstacle_radius[:, None, :, None] - robot_radius
+
+
 def obstacle_cost(
   cfg: SpaceTimeCfg,
   pts: torch.Tensor,
@@ -210,14 +225,11 @@ def obstacle_cost(
   with radii [B, O]: an obstacle's first contact (gap below 0) at time t costs
   ``contact_weight`` x exp(-t / ``decay``), the clearance's intrusion costs
   ``margin_weight`` x its square x the same decay per step. Also returns [B, C] bool: some contact is predicted."""
-  t = pts.shape[2]
   if obstacles.shape[1] == 0:
     zero = torch.zeros(pts.shape[:2], device=pts.device, dtype=pts.dtype)
     return zero, zero.bool()
-  obs = obstacles[:, :, :t]
-  n = min(t, obs.shape[2])
-  gap = (pts[:, :, None, :n] - obs[:, None, :, :n]).norm(dim=-1)  # [B, C, O, n]
-  gap = gap - obstacle_radius[:, None, :, None] - cfg.robot_radius
+  gap = contact_gap(pts, obstacles, obstacle_radius, cfg.robot_radius)
+  n = gap.shape[-1]
   time = torch.arange(1, n + 1, device=pts.device, dtype=pts.dtype) * cfg.dt
   margin = cfg.margin + cfg.margin_growth * time
   intrude = (margin - gap).clamp(min=0.0)
