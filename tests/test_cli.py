@@ -443,6 +443,15 @@ def test_distill_from_the_pilot_and_resume_its_schedule(tmp_path):
   assert resumed["iter"] == 3 and resumed["teacher_kind"] == "pilot"
   assert resumed["dagger_beta"] == pytest.approx(last["dagger_beta"] * 0.5**2)
   assert resumed["dagger_beta"] == pytest.approx(0.5 * 0.5**4)
+  # Each checkpoint names the pilot it learned from; one of another pilot is not
+  # resumed (its teacher behaved otherwise).
+  from focusnav.locomotion.teacher import PILOT_VERSION
+
+  assert last["pilot_version"] == resumed["pilot_version"] == PILOT_VERSION
+  older = dict(resumed, pilot_version=PILOT_VERSION - 1)
+  atomic_torch_save(older, tmp_path / "older.pt")
+  with pytest.raises(ValueError, match="learned from pilot version"):
+    run_distill(STUDENT_ROUGH, cfg(resume=str(tmp_path / "older.pt")))
   # ``focusnav imitation --teacher pilot`` scores it on a roll-out the pilot drives,
   # per joint as well.
   from focusnav.workflows.imitation import ImitationConfig, run_imitation

@@ -941,3 +941,36 @@ def test_an_evaluation_folder_of_the_four_methods_reports_the_ordering(tmp_path)
   (tmp_path / "summary.json").write_text(json.dumps({"summary": summary, "config": {}}))
   write_outputs(tmp_path)
   assert not (tmp_path / "ordering.json").exists()
+
+
+def test_records_of_another_pilot_are_refused(tmp_path):
+  import torch
+
+  from focusnav.evaluation.policies import pilot_version
+  from focusnav.locomotion.teacher import PILOT_VERSION
+  from focusnav.workflows.evaluate import refuse_other_pilots
+
+  student = tmp_path / "student.pt"
+  torch.save({"teacher_kind": "pilot", "pilot_version": PILOT_VERSION}, student)
+  legacy = tmp_path / "legacy.pt"
+  torch.save({"teacher_kind": "pilot"}, legacy)
+  oracle_student = tmp_path / "oracle_student.pt"
+  torch.save({"teacher_kind": "oracle"}, oracle_student)
+  assert pilot_version("pilot") == pilot_version("pilot:search") == PILOT_VERSION
+  assert pilot_version(str(student)) == PILOT_VERSION
+  assert pilot_version(str(legacy)) == 1
+  assert pilot_version(str(oracle_student)) is None
+  assert pilot_version("scripted:stand") is None
+  assert pilot_version("loco:0.5,0,0") is None
+
+  paths = {("pilot", 0): "pilot", ("fn", 0): str(student), ("o", 0): "o.pt"}
+  versions = {("pilot", 0): PILOT_VERSION, ("fn", 0): PILOT_VERSION, ("o", 0): None}
+  now = {"method": "pilot", "checkpoint": 0, "pilot_version": PILOT_VERSION}
+  other = {"method": "o", "checkpoint": 0}  # an oracle's student: never checked
+  refuse_other_pilots([now, other], paths, versions, tmp_path / "episodes.jsonl")
+  old = {"method": "pilot", "checkpoint": 0}  # written before versions: pilot 1
+  with pytest.raises(ValueError, match="of pilot version 1; pilot is of pilot"):
+    refuse_other_pilots([now, old], paths, versions, tmp_path / "episodes.jsonl")
+  bumped = {"method": "fn", "checkpoint": 0, "pilot_version": PILOT_VERSION + 1}
+  with pytest.raises(ValueError, match="use another --out"):
+    refuse_other_pilots([bumped], paths, versions, tmp_path / "episodes.jsonl")

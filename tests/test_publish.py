@@ -137,3 +137,77 @@ def test_an_evaluation_is_published_and_restored_by_its_record_count(tmp_path):
   assert not restore_evaluation(fresh, pub)  # never replaces more records
   assert publish_evaluation(fresh, pub)
   assert (pub / "episodes.jsonl").read_text().count("\n") == 3
+
+
+def _student(path, it_text, version=None, teacher="pilot"):
+  """A minimal distillation checkpoint of a student of ``teacher`` (``version``:
+  the pilot version it recorded; None: written before versions were)."""
+  import torch
+
+  data = {"teacher_kind": teacher, "text": it_text}
+  if version is not None:
+    data["pilot_version"] = version
+  path.parent.mkdir(parents=True, exist_ok=True)
+  torch.save(data, path)
+  return path
+
+
+def test_students_of_another_pilot_are_neither_restored_nor_kept(tmp_path):
+  import torch
+
+  from focusnav.locomotion.teacher import PILOT_VERSION, pilot_version_of
+  from focusnav.workflows.publish import stale
+
+  assert PILOT_VERSION >= 2
+  out, pub = tmp_path / "out", tmp_path / "pub"
+  folders = stage_folders(out, pub, ("focusnav", "gallant"), 1, gait=False)
+  # focusnav's published student learned from pilot 1 (no key), gallant's from an
+  # oracle (never stale); both are ahead of the run folder's.
+  old = _student(pub / "focusnav" / "seed0" / "model_99.pt", "old")
+  oracle = _student(pub / "gallant" / "seed0" / "model_99.pt", "oracle", None, "oracle")
+  assert pilot_version_of(torch.load(old, weights_only=False)) == 1
+  assert stale(old) and not stale(oracle) and not stale(None)
+  restored = restore(folders)
+  assert [p.parent.parent.parent.name for p in restored] == ["gallant"]
+  assert newest_checkpoint(folders[0], "run") is None  # focusnav starts afresh
+  # This pilot's first checkpoint (9 < 99 iterations) replaces the stale one.
+  run = out / "distill" / "focusnav" / "exp" / "t"
+  _student(run / "model_9.pt", "new", PILOT_VERSION)
+  copied = publish(folders)
+  assert [p.name for p in copied] == ["model_9.pt"]
+  assert sorted(p.name for p in (pub / "focusnav" / "seed0").glob("*.pt")) == [
+    "model_9.pt"
+  ]
+  assert publish(folders) == []  # now a current one: the iteration rule again
+  # A run folder's own stale checkpoint is never published over anything.
+  _student(run / "model_199.pt", "older pilot, more iterations", PILOT_VERSION - 1)
+  assert publish(folders) == []
+
+
+def test_an_evaluation_of_another_pilot_is_replaced_not_restored(tmp_path):
+  from focusnav.locomotion.teacher import PILOT_VERSION
+  from focusnav.workflows.publish import (
+    publish_evaluation,
+    restore_evaluation,
+    stale_records,
+  )
+
+  run, pub = tmp_path / "run" / "evaluate", tmp_path / "pub"
+  # The published table: more records, of pilot 1 (no key), and Fig. 11 inside.
+  _touch(pub / "episodes.jsonl", '{"episode": 0}\n{"episode": 1}\n{"episode": 2}\n')
+  _touch(pub / "figures" / "old.png", "png")
+  _touch(pub / "fig11" / "episodes.jsonl", '{"episode": 0}\n')
+  assert stale_records(pub, PILOT_VERSION) and not stale_records(pub, None)
+  assert not restore_evaluation(run, pub, PILOT_VERSION)
+  assert restore_evaluation(run, pub, None)  # an oracle campaign: by count
+  import shutil
+
+  shutil.rmtree(run)
+  line = f'{{"episode": 0, "pilot_version": {PILOT_VERSION}}}\n'
+  _touch(run / "episodes.jsonl", line)
+  assert not stale_records(run, PILOT_VERSION)
+  assert publish_evaluation(run, pub, PILOT_VERSION)  # fewer records, but current
+  assert (pub / "episodes.jsonl").read_text() == line
+  assert not (pub / "figures").exists()  # the stale table's files are gone
+  assert (pub / "fig11" / "episodes.jsonl").is_file()  # its own stage's, kept
+  assert not publish_evaluation(run, pub, PILOT_VERSION)  # by count again

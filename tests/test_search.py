@@ -123,3 +123,30 @@ def test_the_fan_follows_the_searchs_plan_round_a_person_in_the_way():
   assert left[0, 2] > 0 > right[0, 2] or left[0, 1] > 0 > right[0, 1]
   off = plan_command(*args, reference=plan, use_reference=torch.tensor([False]))
   assert torch.allclose(off, plan_command(*args))
+
+
+def test_the_search_keeps_the_extra_clearance_but_near_the_robot_and_the_goal():
+  from focusnav.locomotion.search import free_cells
+
+  cfg = SearchCfg(extra_clearance=0.2, escape=0.3)
+  m, cell, half = 20, 0.1, 1.0  # cell (i, j) centred at (-0.95 + 0.1 i, ...)
+  blocked = torch.zeros(1, m, m, dtype=torch.bool)
+  blocked[0, 10, 10] = True  # a pillar cell at (0.05, 0.05)
+  far = torch.tensor([[-0.85, -0.85]])
+  free = free_cells(cfg, blocked, far, far, cell, half)[0]
+  # Unblocked cells within 2 cells (centre to centre) of the pillar are refused.
+  for (i, j), want in {
+    (10, 10): False,
+    (12, 10): False,
+    (11, 11): False,
+    (12, 11): True,  # sqrt(5) = 2.24 cells: outside the disc of 2
+    (13, 10): True,
+    (10, 7): True,
+  }.items():
+    assert bool(free[i, j]) == want, (i, j)
+  assert int((~free).sum()) == 13  # the disc of radius 2 cells: 13 cells
+  # Beside the robot (within 0.3 m), the margin cells may be used, the pillar not.
+  robot = torch.tensor([[0.05, 0.25]])  # cell (10, 12), two cells from the pillar
+  near = free_cells(cfg, blocked, robot, far, cell, half)[0]
+  assert near[10, 12] and near[11, 11] and not near[10, 10]
+  assert int((~near).sum()) < 13

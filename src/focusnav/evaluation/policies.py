@@ -320,6 +320,24 @@ def is_builtin(spec: str) -> bool:
   return spec in PILOTS or spec.startswith(("loco:", "scripted:"))
 
 
+def pilot_version(spec: str) -> int | None:
+  """Which pilot (``focusnav.locomotion.teacher.PILOT_VERSION``) a ``--policy`` path
+  is, or learned from: this pilot's version for the pilots, the recorded one for a
+  student checkpoint distilled from the pilot (1 before it was recorded); None for
+  the rest (oracles and their students, ``.onnx`` files, ``loco:`` and
+  ``scripted:``)."""
+  from focusnav.locomotion.teacher import PILOT_VERSION, pilot_version_of
+
+  if spec in PILOTS:
+    return PILOT_VERSION
+  path = Path(spec)
+  if is_builtin(spec) or path.suffix == ".onnx" or not path.is_file():
+    return None
+  from focusnav.io import read_checkpoint_file
+
+  return pilot_version_of(read_checkpoint_file(path))
+
+
 def load_policy(spec: str, device: str = "cpu") -> EvalPolicy:
   """The policy a ``--policy`` path names: ``scripted:NAME``, an ``.onnx`` file, a
   student checkpoint or an oracle checkpoint (told apart by their contents).

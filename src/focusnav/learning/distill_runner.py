@@ -55,6 +55,11 @@ class DistillRunner(MjlabOnPolicyRunner):
         model_cfg=cfg_to_dict(policy.cfg),
         model_state_dict=policy.state_dict(),
         teacher_kind=self.teacher_kind,
+        **(
+          {"pilot_version": int(self.alg.teacher.version)}
+          if hasattr(self.alg.teacher, "version")
+          else {}
+        ),
         **{TEACHER_HISTORY: actor_history_of_env(self.env, "teacher")},
       )
       if policy.cfg.head == "prior":

@@ -294,7 +294,13 @@ class PilotPolicy:
   def _search_reference(self, pos: torch.Tensor) -> torch.Tensor:
     """[B, T, 2] the search's plan at the roll-out times, tile frame; plans again
     for the envs whose plan is old, strayed from or missing (``SearchCfg``)."""
-    from focusnav.locomotion.search import reference_at, search, step_dt, swept_cells
+    from focusnav.locomotion.search import (
+      free_cells,
+      reference_at,
+      search,
+      step_dt,
+      swept_cells,
+    )
 
     sc, g = self.cfg.search, self.goal
     cell, half = g.cfg.metric_cell, g.cfg.tile_half
@@ -316,8 +322,9 @@ class PilotPolicy:
       m = self._field.shape[-1]
       swept = swept_cells(sc, centres, self.radius[ids], m, cell, half, dt)
       goal = g.goal_w[ids, :2] - g.tile_center_w[ids]
-      out = search(sc, ~self._blocked[ids], self._field[ids], cell, half, pos[ids],
-                   goal, self.cfg.arrive_radius, k, swept)  # fmt: skip
+      free = free_cells(sc, self._blocked[ids], pos[ids], goal, cell, half)
+      out = search(sc, free, self._field[ids], cell, half, pos[ids], goal,
+                   self.cfg.arrive_radius, k, swept)  # fmt: skip
       if self._plan is None:
         self._plan = torch.zeros(self.base.num_envs, k + 1, 2, device=pos.device)
       self._plan[ids] = out["path"]

@@ -56,6 +56,13 @@ class SearchCfg:
   reference or starts an episode)."""
   replan_gap: float = 0.3
   """Distance from the reference that triggers a new plan [m]."""
+  extra_clearance: float = 0.2
+  """The plan keeps this much farther from static obstacles than the blocked cells
+  do (the pilot's ``extra_clearance``: the prior's steps wander and its arms swing),
+  except within ``escape`` of the robot and of the goal (``free_cells``) [m]."""
+  escape: float = 0.5
+  """Within this of the robot (pushed close to a pillar) and of the goal (beside
+  one), the plan may use every unblocked cell [m]."""
 
   def __post_init__(self) -> None:
     if self.speed <= 0 or self.reach_cells < 1 or self.substeps < 1:
@@ -72,6 +79,31 @@ def step_dt(cfg: SearchCfg, cell: float) -> float:
 def radius_at(cfg: SearchCfg, t: torch.Tensor) -> torch.Tensor:
   """The robot's radius against obstacles ``t`` seconds into the plan [m]."""
   return (cfg.near_radius + cfg.radius_growth * t).clamp(max=cfg.robot_radius)
+
+
+def free_cells(
+  cfg: SearchCfg,
+  blocked: torch.Tensor,
+  start: torch.Tensor,
+  goal: torch.Tensor,
+  cell: float,
+  half: float,
+) -> torch.Tensor:
+  """[B, M, M] bool: the cells the search may enter: unblocked ones (``blocked``
+  [B, M, M], row = x, column = y) farther than ``extra_clearance`` from every blocked
+  one, and any unblocked one within ``escape`` of ``start`` or ``goal`` [B, 2]
+  (tile frame [m])."""
+  from focusnav.planning.waypoints import dilate as grow
+
+  m = blocked.shape[-1]
+  wide = ~grow(blocked, cfg.extra_clearance / cell)
+  c = (torch.arange(m, device=blocked.device, dtype=start.dtype) + 0.5) * cell - half
+  gx, gy = torch.meshgrid(c, c, indexing="ij")  # [M, M]
+  near = torch.zeros_like(blocked)
+  for p in (start, goal):
+    d2 = (gx - p[:, 0, None, None]) ** 2 + (gy - p[:, 1, None, None]) ** 2
+    near |= d2 <= cfg.escape**2
+  return ~blocked & (wide | near)
 
 
 def swept_cells(

@@ -19,6 +19,30 @@ from torch import nn
 PILOT_TEACHER = "pilot"
 """The ``--teacher`` value that selects the pilot."""
 
+PILOT_VERSION = 2
+"""The pilot's behaviour, recorded with every checkpoint that learned from it and
+every evaluation record of it (``pilot_version``), so that students of an older
+pilot are not taken for students of this one:
+
+1. the command fan with the space-time layer (checkpoints and records without the
+   key);
+2. walking every way: the docking walk onto the goal and the walk back to a path
+   behind while turning (``focusnav.locomotion.pilot``'s ``dock_command``,
+   ``holonomic_command``).
+
+Raise it with every change of what the pilot does."""
+
+
+def pilot_version_of(data) -> int | None:
+  """The pilot version a checkpoint's content ``data`` (a distillation or gait
+  checkpoint's dict) learned from, 1 where it predates the key; None where its
+  teacher is not the pilot (an oracle) or ``data`` is not a dict."""
+  if not isinstance(data, dict):
+    return None
+  if PILOT_TEACHER not in (data.get("teacher_kind"), data.get("teacher")):
+    return None
+  return int(data.get("pilot_version", 1))
+
 
 class PilotTeacher(nn.Module):
   """rsl_rl's model interface over the pilot (no parameters, nothing to train)."""
@@ -26,6 +50,8 @@ class PilotTeacher(nn.Module):
   is_recurrent = False
   kind = PILOT_TEACHER
   """What the distillation runner records as the run's teacher."""
+  version = PILOT_VERSION
+  """Which pilot (``PILOT_VERSION``), recorded with it."""
 
   def __init__(self, env) -> None:
     super().__init__()

@@ -164,6 +164,16 @@ def run_distill(task: str, cfg: DistillConfig) -> Path:
   pilot = cfg.teacher == PILOT_TEACHER or (
     bool(cfg.resume) and teacher_kind(cfg.resume) == PILOT_TEACHER
   )
+  if pilot and cfg.resume:
+    from focusnav.io import read_checkpoint_file
+    from focusnav.locomotion.teacher import PILOT_VERSION, pilot_version_of
+
+    held = pilot_version_of(read_checkpoint_file(Path(cfg.resume)))
+    if held is not None and held != PILOT_VERSION:
+      raise ValueError(
+        f"--resume {cfg.resume} learned from pilot version {held}, not this pilot's "
+        f"{PILOT_VERSION}: distil afresh (another --out)"
+      )
   if cfg.lambda_cmd > 0.0 and not pilot:
     raise ValueError("--lambda-cmd needs the pilot as teacher (its issued commands)")
   # Only what the step's readers need: the pilot reads no oracle group, and the

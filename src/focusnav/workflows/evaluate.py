@@ -136,6 +136,34 @@ def _check_identity(out: Path, cfg: EvaluateConfig) -> None:
   write_json({"identity": ident, "config": asdict(cfg)}, path)
 
 
+def refuse_other_pilots(
+  records: list[dict], paths: dict, versions: dict, where: Path
+) -> None:
+  """Records of another pilot, or of students of another pilot, are not this
+  policy's, even under the same name and path: refused.
+
+  Args:
+    records: The folder's episode records.
+    paths: ``(method, training seed) -> --policy path``.
+    versions: The same keys -> the pilot each path is or learned from (None: no
+      pilot; ``focusnav.evaluation.policies.pilot_version``).
+    where: The records' file (for the message).
+
+  Raises:
+    ValueError: A record of a policy in ``versions`` holds another pilot version
+      (version 1 where it holds none).
+  """
+  for r in records:
+    key = (r["method"], r["checkpoint"])
+    want = versions.get(key)
+    if want is not None and r.get("pilot_version", 1) != want:
+      raise ValueError(
+        f"{where} has episodes of {r['method']} (training seed {key[1]}) of pilot "
+        f"version {r.get('pilot_version', 1)}; {paths[key]} is of pilot version "
+        f"{want}; use another --out"
+      )
+
+
 def scenario_cfg(
   cfg: EvaluateConfig,
   scenario: str,
@@ -213,9 +241,11 @@ def evaluate_in_env(
   writer,
   bar=None,
   recorder=None,
+  pilot_version: int | None = None,
 ) -> int:
   """Run one (policy, scenario, seed) in an open env, appending each new record to
-  ``writer``; returns the records written."""
+  ``writer`` (with ``pilot_version``, the pilot the policy is or learned from, where
+  not None); returns the records written."""
   from focusnav.evaluation.episodes import EpisodePlan
   from focusnav.evaluation.harness import num_tiles, run_episodes
 
@@ -232,6 +262,7 @@ def evaluate_in_env(
     "checkpoint_path": checkpoint_path,
     "scenario": scenario,
     "seed": seed,
+    **({"pilot_version": pilot_version} if pilot_version is not None else {}),
   }
   start = bar.n if bar is not None else 0
 
@@ -291,6 +322,11 @@ def run_evaluate(cfg: EvaluateConfig, write_figures: bool = True) -> dict:
         f"{records_path} has episodes of {r['method']} (training seed {key[1]}) from "
         f"{r.get('checkpoint_path')}, not {paths[key]}; use another --out or method name"
       )
+
+  from focusnav.evaluation.policies import pilot_version
+
+  versions = {k: pilot_version(p) for k, p in paths.items()}
+  refuse_other_pilots(existing, paths, versions, records_path)
 
   # Load every policy first: a bad file fails before minutes of building worlds.
   policies = {
@@ -353,6 +389,7 @@ def run_evaluate(cfg: EvaluateConfig, write_figures: bool = True) -> dict:
               writer=writer,
               bar=bar,
               recorder=recorder,
+              pilot_version=versions[(method, i)],
             )
         finally:
           env.close()

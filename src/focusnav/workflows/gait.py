@@ -94,7 +94,12 @@ def run_gait(cfg: GaitConfig) -> Path:
 
   from focusnav.io import atomic_torch_save, read_checkpoint_file, write_json
   from focusnav.learning.gait import GaitLearner, gait_input, gait_policy
-  from focusnav.locomotion.teacher import PILOT_TEACHER, PilotTeacher
+  from focusnav.locomotion.teacher import (
+    PILOT_TEACHER,
+    PILOT_VERSION,
+    PilotTeacher,
+    pilot_version_of,
+  )
   from focusnav.models.checkpoint import cfg_to_dict
   from focusnav.models.config import StudentModelCfg
   from focusnav.models.prior_head import NOTICE
@@ -120,6 +125,11 @@ def run_gait(cfg: GaitConfig) -> Path:
   num_envs = cfg.env.scene.num_envs
   found = checkpoints(out)
   start = read_checkpoint_file(found[-1]) if found else None
+  if start is not None and pilot_version_of(start) != PILOT_VERSION:
+    raise ValueError(
+      f"{found[-1]} learned from pilot version {pilot_version_of(start)}, not this "
+      f"pilot's {PILOT_VERSION}: use another --out"
+    )
   if start is not None:
     saved_cfg = start.get("model_cfg") or {}
     have = (
@@ -180,6 +190,7 @@ def run_gait(cfg: GaitConfig) -> Path:
       {
         "kind": GAIT_KIND,
         "teacher": cfg.teacher,
+        "pilot_version": PILOT_VERSION,
         "num_envs": num_envs,
         "model_cfg": cfg_to_dict(model_cfg),
         "learner": learner.state_dict(),

@@ -24,6 +24,7 @@ from focusnav.workflows.pipeline_publish import (
   _evaluation_folders,
   _publish_evaluations,
   _published_policies,
+  campaign_pilot_version,
 )
 
 STATE = "pipeline.json"
@@ -519,7 +520,7 @@ def run_pipeline(cfg: PipelineConfig) -> dict:
       print(f"[pipeline] restored {path} from {p.publish}")
     if p.publish_evaluation:
       for run, published in _evaluation_folders(p, out):
-        if publish.restore_evaluation(run, published):
+        if publish.restore_evaluation(run, published, campaign_pilot_version(p)):
           print(f"[pipeline] restored the records of {run} from {published}")
   elif cfg.publish_only:
     raise ValueError(f"preset {cfg.preset} has no publish folder")

@@ -57,5 +57,13 @@ def _publish_evaluations(p: PipelinePreset, out: Path) -> list[Path]:
   return [
     published
     for run, published in _evaluation_folders(p, out)
-    if publish.publish_evaluation(run, published)
+    if publish.publish_evaluation(run, published, campaign_pilot_version(p))
   ]
+
+
+def campaign_pilot_version(p: PipelinePreset) -> int | None:
+  """The pilot version of a campaign whose teacher is the pilot (None: an
+  oracle's)."""
+  from focusnav.locomotion.teacher import PILOT_TEACHER, PILOT_VERSION
+
+  return PILOT_VERSION if p.teacher == PILOT_TEACHER else None

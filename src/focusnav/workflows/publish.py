@@ -6,7 +6,9 @@ gait and distillation stage is copied there (``publish``), with what shows its
 progress: a gait run's ``metrics.jsonl`` and ``curves.png``, a distillation run's
 ``params/`` and ``curves.png``. Only the newest checkpoint of a stage is kept there.
 Before a rerun, ``restore`` copies each published checkpoint that is newer than the
-run folder's back into it, where the stage resumes from it as from its own:
+run folder's back into it, where the stage resumes from it as from its own, unless it
+learned from another pilot (``stale``): a campaign of a newer pilot starts afresh and
+its checkpoints replace the stale ones as they come:
 
 - gait: ``<publish>/gait/seed<k>/gait_<it>.pt`` -> ``<out>/gait/seed<k>/``;
 - distillation: ``<publish>/<method>/seed<k>/model_<it>.pt`` ->
@@ -95,13 +97,30 @@ def _newer(a: Path | None, b: Path | None) -> bool:
   return a is not None and (b is None or _iteration(a) > _iteration(b))
 
 
+def stale(path: Path | None) -> bool:
+  """A checkpoint that learned from another pilot than this one
+  (``focusnav.locomotion.teacher.PILOT_VERSION``): not this campaign's, whatever
+  its iteration (a checkpoint of an oracle's student is never stale)."""
+  from focusnav.io import CheckpointMismatchError, read_checkpoint_file
+  from focusnav.locomotion.teacher import PILOT_VERSION, pilot_version_of
+
+  if path is None:
+    return False
+  try:
+    held = pilot_version_of(read_checkpoint_file(path))
+  except CheckpointMismatchError:  # unreadable: the stage's own check says so
+    return False
+  return held is not None and held != PILOT_VERSION
+
+
 def publish(folders: list[StageFolders]) -> list[Path]:
   """Copy each stage's newest checkpoint (and its progress files) to its published
   folder when it is newer than what is there; returns the checkpoints copied."""
   copied = []
   for f in folders:
     src = newest_checkpoint(f, "run")
-    if not _newer(src, newest_checkpoint(f, "published")):
+    there = newest_checkpoint(f, "published")
+    if src is None or stale(src) or not (_newer(src, there) or stale(there)):
       continue
     f.published.mkdir(parents=True, exist_ok=True)
     dst = f.published / src.name
@@ -143,6 +162,9 @@ def restore(folders: list[StageFolders]) -> list[Path]:
     src = newest_checkpoint(f, "published")
     if not _newer(src, newest_checkpoint(f, "run")):
       continue
+    if stale(src):
+      print(f"[publish] {src} learned from another pilot: not restored")
+      continue
     if f.kind == "gait":
       dst = f.run / src.name
       _copy(src, dst)
@@ -171,22 +193,49 @@ def _copy_tree(src: Path, dst: Path) -> None:
       _copy(path, dst / path.relative_to(src))
 
 
-def publish_evaluation(run: str | Path, published: str | Path) -> bool:
+def stale_records(folder: str | Path, pilot_version: int | None) -> bool:
+  """Whether an evaluation folder holds records of another pilot than
+  ``pilot_version`` (or of students of another pilot; records without the key are
+  of version 1); never for ``pilot_version`` None (an oracle's campaign)."""
+  from focusnav.evaluation.records import read_records
+  from focusnav.workflows.evaluate import RECORDS
+
+  path = Path(folder) / RECORDS
+  if pilot_version is None or not path.is_file():
+    return False
+  return any(r.get("pilot_version", 1) != pilot_version for r in read_records(path))
+
+
+def publish_evaluation(
+  run: str | Path, published: str | Path, pilot_version: int | None = None
+) -> bool:
   """Copy an evaluation folder (records, tables, figures, report, recorded
   roll-outs) to ``published`` when it holds more episode records than what is
-  there; returns whether it did."""
+  there, or when what is there is of another pilot (``stale_records``: cleared
+  first, but for the evaluation folders inside it); returns whether it did."""
   run, published = Path(run), Path(published)
-  if _records(run) <= _records(published):
+  if stale_records(published, pilot_version) and _records(run) > 0:
+    for child in published.iterdir():
+      if child.is_dir() and (child / "episodes.jsonl").is_file():
+        continue  # another stage's evaluation (Fig. 11's), published on its own
+      shutil.rmtree(child) if child.is_dir() else child.unlink()
+  elif _records(run) <= _records(published):
     return False
   _copy_tree(run, published)
   return True
 
 
-def restore_evaluation(run: str | Path, published: str | Path) -> bool:
+def restore_evaluation(
+  run: str | Path, published: str | Path, pilot_version: int | None = None
+) -> bool:
   """Copy a published evaluation back into the run folder when it holds more
-  episode records (the evaluation then runs only the missing episodes)."""
+  episode records (the evaluation then runs only the missing episodes), unless
+  they are of another pilot (``stale_records``)."""
   run, published = Path(run), Path(published)
   if _records(published) <= _records(run):
+    return False
+  if stale_records(published, pilot_version):
+    print(f"[publish] {published} holds records of another pilot: not restored")
     return False
   _copy_tree(published, run)
   return True
