@@ -24,8 +24,8 @@ PILOT_VERSION = 2
 every evaluation record of it (``pilot_version``), so that students of an older
 pilot are not taken for students of this one:
 
-1. the command fan with the space-time layer (checkpoints and records without the
-   key);
+1. the command fan (with its space-time layer from 2026-12-24 on): every
+   checkpoint and record without the key;
 2. walking every way: the docking walk onto the goal and the walk back to a path
    behind while turning (``focusnav.locomotion.pilot``'s ``dock_command``,
    ``holonomic_command``).
