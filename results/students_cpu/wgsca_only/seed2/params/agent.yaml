@@ -1,7 +1,7 @@
 seed: 2
 device: cpu
 num_steps_per_env: 24
-max_iterations: 49
+max_iterations: 100
 save_interval: 25
 experiment_name: focusnav_distill_wgsca_only
 run_name: ''

@@ -1471,7 +1471,7 @@ events:
     interval_range_s: null
     is_global_time: false
     min_step_count_between_reset: 0
-seed: 53
+seed: 2
 sim:
   nconmax: 80
   njmax: 1500
