@@ -948,7 +948,7 @@ def test_records_of_another_pilot_are_refused(tmp_path):
 
   from focusnav.evaluation.policies import pilot_version
   from focusnav.locomotion.teacher import PILOT_VERSION
-  from focusnav.workflows.evaluate import refuse_other_pilots
+  from focusnav.workflows.evaluate import refuse_other_policies
 
   student = tmp_path / "student.pt"
   torch.save({"teacher_kind": "pilot", "pilot_version": PILOT_VERSION}, student)
@@ -965,12 +965,15 @@ def test_records_of_another_pilot_are_refused(tmp_path):
 
   paths = {("pilot", 0): "pilot", ("fn", 0): str(student), ("o", 0): "o.pt"}
   versions = {("pilot", 0): PILOT_VERSION, ("fn", 0): PILOT_VERSION, ("o", 0): None}
-  now = {"method": "pilot", "checkpoint": 0, "pilot_version": PILOT_VERSION}
-  other = {"method": "o", "checkpoint": 0}  # an oracle's student: never checked
-  refuse_other_pilots([now, other], paths, versions, tmp_path / "episodes.jsonl")
-  old = {"method": "pilot", "checkpoint": 0}  # written before versions: pilot 1
+  now = {"method": "pilot", "checkpoint": 0, "checkpoint_path": "pilot"}
+  now["pilot_version"] = PILOT_VERSION
+  other = {"method": "o", "checkpoint": 0, "checkpoint_path": "o.pt"}  # an oracle's
+  # student: its version is never checked
+  refuse_other_policies([now, other], paths, versions, tmp_path / "episodes.jsonl")
+  old = {"method": "pilot", "checkpoint": 0, "checkpoint_path": "pilot"}  # pilot 1
   with pytest.raises(ValueError, match="of pilot version 1; pilot is of pilot"):
-    refuse_other_pilots([now, old], paths, versions, tmp_path / "episodes.jsonl")
-  bumped = {"method": "fn", "checkpoint": 0, "pilot_version": PILOT_VERSION + 1}
+    refuse_other_policies([now, old], paths, versions, tmp_path / "episodes.jsonl")
+  bumped = {"method": "fn", "checkpoint": 0, "checkpoint_path": str(student)}
+  bumped["pilot_version"] = PILOT_VERSION + 1
   with pytest.raises(ValueError, match="use another --out"):
-    refuse_other_pilots([bumped], paths, versions, tmp_path / "episodes.jsonl")
+    refuse_other_policies([bumped], paths, versions, tmp_path / "episodes.jsonl")

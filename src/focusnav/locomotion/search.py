@@ -97,13 +97,21 @@ def free_cells(
 
   m = blocked.shape[-1]
   wide = ~grow(blocked, cfg.extra_clearance / cell)
-  c = (torch.arange(m, device=blocked.device, dtype=start.dtype) + 0.5) * cell - half
-  gx, gy = torch.meshgrid(c, c, indexing="ij")  # [M, M]
-  near = torch.zeros_like(blocked)
-  for p in (start, goal):
-    d2 = (gx - p[:, 0, None, None]) ** 2 + (gy - p[:, 1, None, None]) ** 2
-    near |= d2 <= cfg.escape**2
+  near = disc_cells(m, cell, half, start, cfg.escape)
+  near |= disc_cells(m, cell, half, goal, cfg.escape)
   return ~blocked & (wide | near)
+
+
+def disc_cells(
+  m: int, cell: float, half: float, centre: torch.Tensor, radius: float
+) -> torch.Tensor:
+  """[B, M, M] bool: the cells of an M x M grid of ``cell`` centred on the origin
+  (row = x, column = y; half side ``half``) whose centres lie within ``radius`` of
+  ``centre`` [B, 2] [m]."""
+  c = (torch.arange(m, device=centre.device, dtype=centre.dtype) + 0.5) * cell - half
+  gx, gy = torch.meshgrid(c, c, indexing="ij")  # [M, M]
+  d2 = (gx - centre[:, 0, None, None]) ** 2 + (gy - centre[:, 1, None, None]) ** 2
+  return d2 <= radius**2
 
 
 def swept_cells(
@@ -175,11 +183,7 @@ def search(
   b, m, _ = free.shape
   dev = free.device
   rows = torch.arange(b, device=dev)
-  centres = (torch.arange(m, device=dev, dtype=torch.float32) + 0.5) * cell - half
-  gx, gy = torch.meshgrid(centres, centres, indexing="ij")
-  at_goal = (
-    (gx - goal[:, 0, None, None]) ** 2 + (gy - goal[:, 1, None, None]) ** 2
-  ) <= (arrive_radius**2)
+  at_goal = disc_cells(m, cell, half, goal, arrive_radius)
   i0 = ((start + half) / cell).floor().long().clamp(0, m - 1)
   reach = torch.zeros(b, m, m, dtype=torch.bool, device=dev)
   reach[rows, i0[:, 0], i0[:, 1]] = True

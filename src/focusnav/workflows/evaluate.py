@@ -136,11 +136,12 @@ def _check_identity(out: Path, cfg: EvaluateConfig) -> None:
   write_json({"identity": ident, "config": asdict(cfg)}, path)
 
 
-def refuse_other_pilots(
+def refuse_other_policies(
   records: list[dict], paths: dict, versions: dict, where: Path
 ) -> None:
-  """Records of another pilot, or of students of another pilot, are not this
-  policy's, even under the same name and path: refused.
+  """Records that are not this evaluation's policy's under its name are refused:
+  those of another path, and those of another pilot (or of students of another
+  pilot) even under the same name and path.
 
   Args:
     records: The folder's episode records.
@@ -150,11 +151,16 @@ def refuse_other_pilots(
     where: The records' file (for the message).
 
   Raises:
-    ValueError: A record of a policy in ``versions`` holds another pilot version
-      (version 1 where it holds none).
+    ValueError: A record of a policy in ``paths`` names another path, or holds
+      another pilot version than ``versions`` (version 1 where it holds none).
   """
   for r in records:
     key = (r["method"], r["checkpoint"])
+    if key in paths and r.get("checkpoint_path") != paths[key]:
+      raise ValueError(
+        f"{where} has episodes of {r['method']} (training seed {key[1]}) from "
+        f"{r.get('checkpoint_path')}, not {paths[key]}; use another --out or method name"
+      )
     want = versions.get(key)
     if want is not None and r.get("pilot_version", 1) != want:
       raise ValueError(
@@ -315,18 +321,10 @@ def run_evaluate(cfg: EvaluateConfig, write_figures: bool = True) -> dict:
     done.setdefault(key, set()).add(r["episode"])
 
   paths = {(s.method, i): p for s in specs for i, p in enumerate(s.paths)}
-  for r in existing:
-    key = (r["method"], r["checkpoint"])
-    if key in paths and r.get("checkpoint_path") != paths[key]:
-      raise ValueError(
-        f"{records_path} has episodes of {r['method']} (training seed {key[1]}) from "
-        f"{r.get('checkpoint_path')}, not {paths[key]}; use another --out or method name"
-      )
-
   from focusnav.evaluation.policies import pilot_version
 
   versions = {k: pilot_version(p) for k, p in paths.items()}
-  refuse_other_pilots(existing, paths, versions, records_path)
+  refuse_other_policies(existing, paths, versions, records_path)
 
   # Load every policy first: a bad file fails before minutes of building worlds.
   policies = {

@@ -125,10 +125,11 @@ def run_gait(cfg: GaitConfig) -> Path:
   num_envs = cfg.env.scene.num_envs
   found = checkpoints(out)
   start = read_checkpoint_file(found[-1]) if found else None
-  if start is not None and pilot_version_of(start) != PILOT_VERSION:
+  held = pilot_version_of(start) if start is not None else PILOT_VERSION
+  if held != PILOT_VERSION:
     raise ValueError(
-      f"{found[-1]} learned from pilot version {pilot_version_of(start)}, not this "
-      f"pilot's {PILOT_VERSION}: use another --out"
+      f"{found[-1]} learned from pilot version {held}, not this pilot's "
+      f"{PILOT_VERSION}: use another --out"
     )
   if start is not None:
     saved_cfg = start.get("model_cfg") or {}

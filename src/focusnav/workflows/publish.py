@@ -213,10 +213,12 @@ def publish_evaluation(
   roll-outs) to ``published`` when it holds more episode records than what is
   there, or when what is there is of another pilot (``stale_records``: cleared
   first, but for the evaluation folders inside it); returns whether it did."""
+  from focusnav.workflows.evaluate import RECORDS
+
   run, published = Path(run), Path(published)
   if stale_records(published, pilot_version) and _records(run) > 0:
     for child in published.iterdir():
-      if child.is_dir() and (child / "episodes.jsonl").is_file():
+      if child.is_dir() and (child / RECORDS).is_file():
         continue  # another stage's evaluation (Fig. 11's), published on its own
       shutil.rmtree(child) if child.is_dir() else child.unlink()
   elif _records(run) <= _records(published):
