@@ -178,6 +178,32 @@ def test_command_imitation_by_hand():
   assert got["w_z"]["rms_error"] == pytest.approx(1.0)
 
 
+def test_command_imitation_by_distance_by_hand():
+  """Four steps at 0.2, 0.7, 0.9 and 3 m from the goal: the 0.5-1 m band holds two
+  (share 0.5) with a student that stands while the teacher docks at 0.5 m/s
+  (l_cmd 0.25), the others one each; an empty band holds only its share."""
+  from focusnav.learning.distillation import command_imitation_by_distance
+
+  teacher = torch.tensor(
+    [[0.1, 0.0, 0.0], [0.5, 0.0, 0.0], [0.0, 0.5, 0.0], [0.6, 0.0, 0.2]]
+  )
+  student = torch.tensor(
+    [[0.1, 0.0, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0.6, 0.0, 0.0]]
+  )
+  distance = torch.tensor([0.2, 0.7, 0.9, 3.0])
+  got = command_imitation_by_distance(student, teacher, distance)
+  assert list(got) == ["0-0.5 m", "0.5-1 m", ">1 m"]
+  assert [got[b]["share"] for b in got] == [0.25, 0.5, 0.25]
+  assert got["0-0.5 m"]["l_cmd"] == pytest.approx(0.0)
+  assert got["0.5-1 m"]["l_cmd"] == pytest.approx(0.25)  # (0.25 + 0.25) / 2
+  assert got["0.5-1 m"]["v_x"]["teacher_mean"] == pytest.approx(0.25)
+  assert got[">1 m"]["l_cmd"] == pytest.approx(0.04)
+  empty = command_imitation_by_distance(student, teacher, distance, edges=(0.1,))
+  assert empty["0-0.1 m"] == {"share": 0.0}
+  with pytest.raises(ValueError, match="increasing"):
+    command_imitation_by_distance(student, teacher, distance, edges=(1.0, 0.5))
+
+
 def test_relative_imitation_error_by_hand():
   teacher = torch.tensor([[1.0, 0.0], [-1.0, 0.0]])
   assert relative_imitation_error(teacher, teacher) == 0.0

@@ -391,6 +391,10 @@ def test_focusnav_gait_with_the_prior_head_runs_and_keeps_its_head(tmp_path):
   got = imit["commands"][student]
   assert imit["driver"] == "student" and 0.0 < got["l_cmd"] < 12.0  # |u - c*| <= 2
   assert set(got) == {"l_cmd", "v_x", "v_y", "w_z"}
+  # ... and per band of the goal's distance: the bands' shares cover the 3 steps.
+  bands = imit["commands_by_goal_distance"][student]
+  assert list(bands) == ["0-0.5 m", "0.5-1 m", ">1 m"]
+  assert sum(b["share"] for b in bands.values()) == pytest.approx(1.0)
 
 
 def test_a_steering_head_starts_as_the_steering_law_on_c_t():

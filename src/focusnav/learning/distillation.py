@@ -792,3 +792,45 @@ def command_imitation(student: torch.Tensor, teacher: torch.Tensor) -> dict:
       "correlation": float((du * dc).sum()) / den if den > 1e-12 else None,
     }
   return out
+
+
+GOAL_DISTANCE_EDGES = (0.5, 1.0)
+"""[m] The bands of ``command_imitation_by_distance``: under 0.5 m (the last step
+before the 0.3 m success radius), 0.5-1 m (the pilot's docking walk) and beyond."""
+
+
+def command_imitation_by_distance(
+  student: torch.Tensor,
+  teacher: torch.Tensor,
+  distance: torch.Tensor,
+  edges: tuple[float, ...] = GOAL_DISTANCE_EDGES,
+) -> dict:
+  """``command_imitation`` per band of the robot's distance to its goal.
+
+  Args:
+    student, teacher: [..., 3] latent and issued commands (as ``command_imitation``).
+    distance: [...] the goal's distance at each of those steps [m].
+    edges: increasing band edges [m]; bands [0, e_0), [e_0, e_1), ..., [e_-1, inf).
+
+  Returns:
+    ``{band: {"share": share of the steps, **command_imitation}}`` with bands
+    named ``"0-0.5 m"``, ``"0.5-1 m"``, ``">1 m"``; a band without steps holds
+    only its share (0).
+  """
+  if list(edges) != sorted(edges) or any(e <= 0 for e in edges):
+    raise ValueError(f"edges must be positive and increasing, got {edges}")
+  u = student.reshape(-1, 3)
+  c = teacher.reshape(-1, 3)
+  d = distance.reshape(-1)
+  if d.numel() != u.shape[0]:
+    raise ValueError(f"{d.numel()} distances for {u.shape[0]} commands")
+  bounds = (0.0, *edges, float("inf"))
+  out: dict = {}
+  for lo, hi in zip(bounds[:-1], bounds[1:], strict=True):
+    name = f">{lo:g} m" if hi == float("inf") else f"{lo:g}-{hi:g} m"
+    mask = (d >= lo) & (d < hi)
+    share = float(mask.double().mean()) if d.numel() else 0.0
+    out[name] = {"share": share}
+    if bool(mask.any()):
+      out[name].update(command_imitation(u[mask], c[mask]))
+  return out

@@ -13,7 +13,9 @@ trajectory and zeroed on done. The score is
 
 With the pilot as teacher, a student with a prior head is also scored on its latent
 command against the pilot's issued one (``commands``: L_cmd, and per axis the means,
-RMS error and correlation; ``focusnav.learning.distillation.command_imitation``).
+RMS error and correlation; ``focusnav.learning.distillation.command_imitation``),
+and the same per band of the goal's distance (``commands_by_goal_distance``: where
+near the goal a student stops following the docking walk).
 ``--driver student`` lets the one student drive instead, the teacher scoring the
 states it visits (DAgger's view: the error the student meets on its own states,
 where a teacher-driven roll-out shows only what it does on the teacher's); and
@@ -70,12 +72,14 @@ def run_imitation(cfg: ImitationConfig) -> dict:
   from focusnav.io import write_json
   from focusnav.learning.distillation import (
     command_imitation,
+    command_imitation_by_distance,
     per_joint_imitation_error,
     relative_imitation_error,
   )
   from focusnav.locomotion.teacher import PILOT_TEACHER, PilotTeacher
   from focusnav.progress import CountBar
   from focusnav.tasks.nav import STUDENT_ROUGH
+  from focusnav.tasks.nav.env_cfgs import GOAL
   from focusnav.workflows.common import build_env, build_runner, student_task_cfg
 
   if not cfg.teacher or not cfg.students:
@@ -122,6 +126,7 @@ def run_imitation(cfg: ImitationConfig) -> dict:
     taught, acted = [], {p: [] for p in students}
     steered = {p: h for p, s in students.items() if (h := _prior_head(s)) is not None}
     issued, latent = [], {p: [] for p in (steered if pilot else ())}
+    goal_distance = []
     with torch.inference_mode():
       obs, _ = env.reset()
       with CountBar(cfg.steps, "steps") as bar:
@@ -132,6 +137,8 @@ def run_imitation(cfg: ImitationConfig) -> dict:
             acted[p].append(s.act(obs).clone())
           if latent:
             issued.append(teacher.last_command.clone())
+            goal = env.unwrapped.command_manager.get_command(GOAL)[:, :2]
+            goal_distance.append(goal.norm(dim=-1).clone())
             for p in latent:
               latent[p].append(steered[p].last_command.clone())
           a_run = a_t if cfg.driver == "teacher" else acted[cfg.students[0]][-1]
@@ -165,6 +172,12 @@ def run_imitation(cfg: ImitationConfig) -> dict:
     },
     "commands": {
       p: command_imitation(torch.stack(u), torch.stack(issued))
+      for p, u in latent.items()
+    },
+    "commands_by_goal_distance": {
+      p: command_imitation_by_distance(
+        torch.stack(u), torch.stack(issued), torch.stack(goal_distance)
+      )
       for p, u in latent.items()
     },
     "driver": cfg.driver,
