@@ -259,6 +259,9 @@ def test_a_run_with_another_perception_leaves_the_published_students_alone(
   )
   assert pipeline.recipe_changes(cfg, p) == [f"--init {wide}"]
   assert pipeline.recipe_changes(dataclasses.replace(cfg, init=p.init), p) == []
+  docking = dataclasses.replace(cfg, init=p.init, steer_dock=1.0)
+  assert pipeline.recipe_changes(docking, p) == ["--steer-dock 1"]
+  assert pipeline.recipe_changes(dataclasses.replace(docking, steer_dock=0.0), p) == []
   run_pipeline(cfg)
   assert trained == [("gallant", 0, str(wide))]
   assert campaign.read_bytes() == b"the campaign's student"

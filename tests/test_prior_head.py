@@ -440,3 +440,84 @@ def test_a_steering_students_export_holds_the_steering_law(tmp_path):
   student = StudentPolicy(_cfg(method="gallant", steer=True)).eval()
   path = export_onnx(student, tmp_path / "s.onnx", num_points=256)
   assert check_onnx(student, path, num_points=256) < 1e-4
+
+
+def test_the_docking_law_by_hand_and_as_the_pilots_docking_walk():
+  """docking_command on c_t's bearing e, by hand: ahead, 0.55 / 0.7 forward; left,
+  0.55 / 0.5 = 1.1 sideways scaled to 0.5, turning at the 0.8 bound; behind, 0.55 /
+  0.8 backward; 45 deg left, (0.556, 0.778) scaled by 0.5 / 0.778 to (0.357, 0.5),
+  turning pi / 4 (under its 1 - 0.5 x 0.357 limit). It is the pilot's dock_command on
+  random goals, and steering_command uses it within dock_radius only."""
+  from focusnav.locomotion.pilot import PilotCfg, dock_command
+  from focusnav.models.prior_head import docking_command, steering_command
+
+  e = torch.tensor([0.0, math.pi / 2, math.pi, math.pi / 4])
+  c = torch.stack([e.cos(), e.sin(), e, torch.full_like(e, 5.0)], dim=-1)
+  s = 0.5 / (0.55 * math.sqrt(0.5) / 0.5)
+  want = torch.tensor(
+    [
+      [0.55 / 0.7, 0.0, 0.0],
+      [0.0, 0.5, 0.8],
+      [-0.55 / 0.8, 0.0, 0.8],
+      [0.55 * math.sqrt(0.5) / 0.7 * s, 0.5, math.pi / 4],
+    ]
+  )
+  torch.testing.assert_close(docking_command(c), want, atol=1e-6, rtol=0)
+  # The pilot's docking walk on the same goals, from random poses.
+  gen = torch.Generator().manual_seed(0)
+  pos = torch.rand(64, 2, generator=gen) * 4 - 2
+  yaw = torch.rand(64, generator=gen) * 6.28 - 3.14
+  goal = pos + torch.rand(64, 2, generator=gen) * 1.6 - 0.8
+  pilot, _ = dock_command(PilotCfg(), pos, yaw, goal)
+  d = goal - pos
+  cs, sn = yaw.cos(), yaw.sin()
+  p_yaw = torch.stack([cs * d[:, 0] + sn * d[:, 1], -sn * d[:, 0] + cs * d[:, 1]], -1)
+  bearing = torch.atan2(p_yaw[:, 1], p_yaw[:, 0])
+  ct = torch.cat([p_yaw, bearing[:, None], torch.full_like(bearing, 5.0)[:, None]], -1)
+  torch.testing.assert_close(docking_command(ct), pilot, atol=1e-5, rtol=0)
+  # Within the radius the law docks, beyond it steers, within 0.3 m it stands.
+  far = torch.tensor([[2.0 * math.cos(1.2), 2.0 * math.sin(1.2), 1.2, 5.0]])
+  near = far * torch.tensor([0.4, 0.4, 1.0, 1.0])  # 0.8 m away, the same bearing
+  close = far * torch.tensor([0.1, 0.1, 1.0, 1.0])  # 0.2 m
+  for ct, want in (
+    (far, steering_command(far)),
+    (near, docking_command(near)),
+    (close, torch.zeros(1, 3)),
+  ):
+    got = steering_command(ct, dock_radius=1.0)
+    torch.testing.assert_close(got, want, atol=1e-6, rtol=0)
+  assert float(steering_command(near)[0, 1]) == 0.0  # the old law never side-steps
+
+
+def test_a_docking_head_starts_as_the_docking_law_and_keeps_its_radius(tmp_path):
+  """steer_dock: with the command layer at zero, u_t within the radius is the docking
+  law's command (inside the bound); the radius is in the model config, so a saved
+  student reloads with it; it needs steer; distill fills it in from the run it
+  continues and refuses another."""
+  from focusnav.models.prior_head import docking_command
+  from focusnav.workflows.distill import steer_dock_of
+
+  cfg = _cfg(steer=True, steer_dock=1.0)
+  torch.manual_seed(0)
+  head = action_policy(cfg)
+  assert head.steer_dock == 1.0
+  with torch.no_grad():
+    head.command.weight.zero_()
+  x = _x(cfg, 1, torch.Generator().manual_seed(4))
+  c = torch.tensor([[0.0, -0.7, -math.pi / 2, 5.0]])  # 0.7 m to the right
+  x[:, -4:] = c
+  with torch.no_grad():
+    u = head.latent_command(torch.randn(1, head.gru_hidden), x)
+  torch.testing.assert_close(u, docking_command(c), atol=1e-6, rtol=0)
+  assert float(u[0, 1]) == pytest.approx(-0.5)  # sideways, to the right
+  with pytest.raises(ValueError, match="needs steer"):
+    _cfg(steer_dock=1.0)
+  path = tmp_path / "student.pt"
+  save_student(StudentPolicy(cfg), str(path))
+  again = load_student(path)
+  assert again.cfg.steer_dock == 1.0 and again.policy.steer_dock == 1.0
+  assert steer_dock_of(None, str(path)) == 1.0
+  assert steer_dock_of(1.0, str(path)) == 1.0
+  with pytest.raises(ValueError, match="steer_dock=1"):
+    steer_dock_of(0.0, str(path))
+  assert steer_dock_of(None, None) == 0.0 and steer_dock_of(0.5, None) == 0.5

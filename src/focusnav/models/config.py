@@ -78,6 +78,11 @@ class StudentModelCfg:
   command before the bound (beyond the paper: ``focusnav.models.prior_head``), so
   the student starts by walking straight to its goal and learns the correction.
   Checkpoints made before the option have none."""
+  steer_dock: float = 0.0
+  """[m] Within this distance of the goal the steering law is the pilot's docking
+  walk (straight at the goal, sideways and backward as well:
+  ``focusnav.models.prior_head.docking_command``); 0: the proportional law to the
+  end. Needs ``steer``. Checkpoints made before the option have 0."""
   action_scale: tuple[float, ...] | None = None
   """[num_actions] the env's joint-position action scale (target = default pose +
   scale x action): the ``prior`` head maps the prior's joint targets into the env's
@@ -106,6 +111,8 @@ class StudentModelCfg:
       raise ValueError(f"unknown prior {self.prior!r}; use 'fastsac' or 'ppo'")
     if self.steer and self.head != "prior":
       raise ValueError("steer needs the prior head (head='prior')")
+    if self.steer_dock < 0.0 or (self.steer_dock > 0.0 and not self.steer):
+      raise ValueError(f"steer_dock {self.steer_dock} needs steer and must be >= 0")
     if self.method not in METHODS:
       raise ValueError(f"unknown method {self.method!r}; use one of {METHODS}")
     if self.d_model % self.num_heads:

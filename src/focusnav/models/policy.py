@@ -190,7 +190,13 @@ def action_policy(cfg: StudentModelCfg) -> GruPolicy | PriorHeadPolicy:
     )
   network = PriorNetwork.from_onnx(locate_prior(cfg.prior), cfg.prior)
   return PriorHeadPolicy(
-    width, cfg.gru_hidden, cfg.d_model, cfg.action_scale, network, steer=cfg.steer
+    width,
+    cfg.gru_hidden,
+    cfg.d_model,
+    cfg.action_scale,
+    network,
+    steer=cfg.steer,
+    steer_dock=cfg.steer_dock,
   )
 
 

@@ -87,6 +87,8 @@ class PriorHeadPolicy(nn.Module):
     command_range: [lo, hi] per command axis.
     steer: Add the steering law's command on c_t (the 4 entries after S_p) before
       the bound (module docstring).
+    steer_dock: The steering law's ``dock_radius`` [m] (0: the proportional law to
+      the goal).
   """
 
   def __init__(
@@ -98,6 +100,7 @@ class PriorHeadPolicy(nn.Module):
     network: PriorNetwork,
     command_range: Sequence[tuple[float, float]] = COMMAND_RANGE,
     steer: bool = False,
+    steer_dock: float = 0.0,
   ) -> None:
     super().__init__()
     if len(action_scale) != ACT_DIM:
@@ -115,7 +118,11 @@ class PriorHeadPolicy(nn.Module):
       raise ValueError(
         f"the steering law reads c_t [4] after S_p; an input of {input_dim} has none"
       )
+    if steer_dock < 0.0 or (steer_dock > 0.0 and not steer):
+      raise ValueError(f"steer_dock {steer_dock} needs steer and must be >= 0")
     self.steer = steer
+    self.steer_dock = steer_dock
+    """[m] The steering law docks within this distance of the goal (0: never)."""
     self.cell = nn.GRUCell(input_dim, hidden)
     self.command = nn.Linear(hidden, 3)
     """h_t -> the latent command before its bound."""
@@ -148,7 +155,8 @@ class PriorHeadPolicy(nn.Module):
       if x is None:
         raise ValueError("a steering head's latent command needs the input x (c_t)")
       c = x[:, self.command_start : self.command_start + 4]
-      pre = pre + unbound_command(steering_command(c), self.command_lo, self.command_hi)
+      base = steering_command(c, dock_radius=self.steer_dock)
+      pre = pre + unbound_command(base, self.command_lo, self.command_hi)
     return bounded_command(pre, self.command_lo, self.command_hi)
 
   def split_proprio(self, x: torch.Tensor) -> dict[str, torch.Tensor]:
@@ -203,8 +211,59 @@ STEER_MAX_TURN = 0.8
 """[rad/s] The steering law's largest yaw rate."""
 
 
+DOCK_SPEED = 0.55
+"""[m/s] The docking law's walking speed (what the robot does; the pilot's
+``PilotCfg.dock_speed``)."""
+DOCK_TRACKING = (0.7, 0.8, 0.5)
+"""How much of a forward, backward and lateral command the prior walks (the pilot's
+``PilotCfg.tracking`` and ``backward_tracking``): the docking law divides by them."""
+DOCK_MAX_FORWARD = 1.0
+"""[m/s] Largest |v_x| command of the docking law (the pilot's ``max_speed``)."""
+DOCK_MAX_LATERAL = 0.5
+"""[m/s] Largest |v_y| command of the docking law (the pilot's ``walk_lateral``)."""
+DOCK_MAX_TURN = 0.8
+"""[rad/s] Largest yaw rate of the docking law (the pilot's ``dock_yaw``)."""
+DOCK_TURN_COUPLING = 0.5
+"""|w_z| <= 1 - coupling x v_x / DOCK_MAX_FORWARD (the pilot's
+``turn_speed_coupling``)."""
+
+
+def docking_command(command: torch.Tensor) -> torch.Tensor:
+  """The pilot's docking walk from c_t (``focusnav.locomotion.pilot.dock_command``
+  on the goal's bearing): straight at the goal, forward, backward and sideways at
+  once, turning towards it. With e = e_yaw (the goal's bearing in the yaw frame):
+
+      c_x = DOCK_SPEED cos e / (0.7 if cos e >= 0 else 0.8),  c_y = DOCK_SPEED sin e / 0.5
+      (c_x, c_y) scaled down together to |c_x| <= 1, |c_y| <= 0.5
+      w_z = clip(e, +-min(DOCK_MAX_TURN, 1 - 0.5 max(c_x, 0)))
+
+  Args:
+    command: [B, 4] c_t = (p_x, p_y, e_yaw, t_remaining), yaw frame (m, rad, s).
+
+  Returns:
+    [B, 3] (v_x, v_y, w_z) commands.
+  """
+  e = command[:, 2]
+  ux, uy = e.cos(), e.sin()
+  fwd = torch.where(
+    ux >= 0, torch.full_like(ux, DOCK_TRACKING[0]), torch.full_like(ux, DOCK_TRACKING[1])
+  )
+  cx = DOCK_SPEED * ux / fwd
+  cy = DOCK_SPEED * uy / DOCK_TRACKING[2]
+  scale = torch.minimum(
+    DOCK_MAX_FORWARD / cx.abs().clamp(min=1e-9),
+    DOCK_MAX_LATERAL / cy.abs().clamp(min=1e-9),
+  ).clamp(max=1.0)
+  cx, cy = cx * scale, cy * scale
+  limit = (1.0 - DOCK_TURN_COUPLING * cx.clamp(min=0.0) / DOCK_MAX_FORWARD).clamp(
+    max=DOCK_MAX_TURN
+  )
+  w = torch.maximum(torch.minimum(e, limit), -limit)
+  return torch.stack([cx, cy, w], dim=-1)
+
+
 def steering_command(
-  command: torch.Tensor, success_radius: float = 0.3
+  command: torch.Tensor, success_radius: float = 0.3, dock_radius: float = 0.0
 ) -> torch.Tensor:
   """A proportional steering law from c_t: the base command [B, 3] the actor's
   learned command is added to (beyond the paper).
@@ -213,14 +272,22 @@ def steering_command(
       v_x = STEER_SPEED max(cos e_yaw, 0) min(|p_xy| / 0.5 m, 1)
       v_y = 0;  all zero within ``success_radius`` of the goal
 
+  Within ``dock_radius`` of the goal (0: nowhere) it is ``docking_command``
+  instead, the pilot's docking walk: a goal beside or behind the robot is walked to
+  sideways or backward, not circled.
+
   Args:
     command: [B, 4] c_t = (p_x, p_y, e_yaw, t_remaining), yaw frame (m, rad, s).
+    success_radius: Stand within this distance of the goal [m].
+    dock_radius: Dock within this distance of the goal [m].
   """
   dist = command[:, :2].norm(dim=-1)
   e_yaw = command[:, 2]
   w = (STEER_GAIN * e_yaw).clamp(-STEER_MAX_TURN, STEER_MAX_TURN)
   v = STEER_SPEED * e_yaw.cos().clamp(min=0.0) * (dist / 0.5).clamp(max=1.0)
   out = torch.stack([v, torch.zeros_like(v), w], dim=-1)
+  if dock_radius > 0.0:
+    out = torch.where((dist < dock_radius)[:, None], docking_command(command), out)
   return torch.where((dist < success_radius)[:, None], torch.zeros_like(out), out)
 
 

@@ -38,6 +38,10 @@ class DistillConfig:
   """A ``prior`` head adds the steering law's command on c_t to its latent command
   (``StudentModelCfg.steer``; beyond the paper). None: as the run it continues or
   the gait it starts from, else off."""
+  steer_dock: float | None = None
+  """[m] A steering head's law docks within this distance of the goal
+  (``StudentModelCfg.steer_dock``, the pilot's docking walk; beyond the paper).
+  None: as the run it continues or the gait it starts from, else 0 (never)."""
   prior_noise: bool = False
   """A ``prior`` head's S_p carries the observation noise holosoma trained the
   prior with (``with_prior_noise``: none on the IMU terms, 0.1 rad/s on the joint
@@ -124,6 +128,9 @@ def run_distill(task: str, cfg: DistillConfig) -> Path:
   )
   if steer and head != "prior":
     raise ValueError("--steer needs a prior head (--head prior)")
+  steer_dock = steer_dock_of(cfg.steer_dock, cfg.resume or cfg.init_gait)
+  if steer_dock < 0.0 or (steer_dock > 0.0 and not steer):
+    raise ValueError(f"--steer-dock {steer_dock:g} needs --steer and must be >= 0")
   if cfg.lambda_cmd > 0.0 and head != "prior":
     raise ValueError("--lambda-cmd needs a prior head (--head prior)")
   if cfg.prior_noise and head != "prior":
@@ -134,6 +141,7 @@ def run_distill(task: str, cfg: DistillConfig) -> Path:
     "head": head,
     "prior": prior,
     "steer": steer,
+    "steer_dock": steer_dock,
   }
   agent = student_distillation_cfg(
     cfg.method,
@@ -313,6 +321,28 @@ def head_of(
       "head it started with"
     )
   return (*have, steers)
+
+
+def steer_dock_of(asked: float | None, source: str | None) -> float:
+  """The steering law's docking radius (``DistillConfig.steer_dock``): the asked
+  one, checked against that of the run it continues or the gait it starts from
+  (``source``; 0 where it has none), which fills it in when not asked.
+
+  Raises:
+    ValueError: An asked radius that is not the checkpoint's.
+  """
+  if not source:
+    return float(asked or 0.0)
+  from focusnav.io import read_checkpoint_file
+
+  saved = read_checkpoint_file(source).get("model_cfg") or {}
+  held = float(saved.get("steer_dock", 0.0))
+  if asked is not None and abs(asked - held) > 1e-9:
+    raise ValueError(
+      f"{source} was trained with steer_dock={held:g}, not {asked:g}: a student "
+      "keeps the head it started with"
+    )
+  return held
 
 
 def perception_form_of(resume: str | None, init: str | None) -> dict:

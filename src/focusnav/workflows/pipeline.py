@@ -51,6 +51,9 @@ class PipelineConfig:
   head_lr: float = 0.0
   """Learning rate of a ``prior`` head's network in the gait and the distillation
   (0: held fixed)."""
+  steer_dock: float | None = None
+  """The steering law's docking radius [m] (``distill --steer-dock``), in place of
+  the preset's (``PipelinePreset.steer_dock``)."""
   seed: int = 0
   backend: str | None = None
   """Physics backend; default mujoco-c on a CPU, warp on a GPU."""
@@ -92,6 +95,8 @@ def recipe_changes(cfg: PipelineConfig, p) -> list[str]:
     out.append(f"--teacher-head {cfg.teacher_head}")
   if cfg.head_lr != 0.0:
     out.append(f"--head-lr {cfg.head_lr:g}")
+  if cfg.steer_dock is not None and cfg.steer_dock != p.steer_dock:
+    out.append(f"--steer-dock {cfg.steer_dock:g}")
   if cfg.kickstart is not None:
     out.append(f"--kickstart {cfg.kickstart}")
   return out
@@ -117,6 +122,12 @@ def _load_state(out: Path, cfg: PipelineConfig) -> dict:
       raise ValueError(
         f"{out} holds a pipeline with --init {held}, not {cfg.init}; use the same "
         "flag or another --out"
+      )
+    held = state.get("config", {}).get("steer_dock")
+    if held != cfg.steer_dock:
+      raise ValueError(
+        f"{out} holds a pipeline with --steer-dock {held}, not {cfg.steer_dock}; "
+        "use the same flag or another --out"
       )
     return state
   return {"preset": cfg.preset, "config": asdict(cfg), "stages": {}}
@@ -258,6 +269,11 @@ def _distill(
     init_gait=init_gait,
     head=cfg.head or p.head,
     steer=p.steer if (cfg.head or p.head) == "prior" else None,
+    steer_dock=(
+      (p.steer_dock if cfg.steer_dock is None else cfg.steer_dock)
+      if (cfg.head or p.head) == "prior"
+      else None
+    ),
     head_lr=cfg.head_lr,
     lambda_cmd=p.distill_lambda_cmd if (cfg.head or p.head) == "prior" else 0.0,
     iterations=target - it,

@@ -89,6 +89,8 @@ class PipelinePreset:
   steer: bool = False
   """A ``prior`` head adds the steering law's command on c_t to the students' latent
   command (``distill --steer``, ``gait --steer``; beyond the paper)."""
+  steer_dock: float = 0.0
+  """The steering law's docking radius [m] (``distill --steer-dock``; 0: none)."""
   gait: GaitCfg = field(default_factory=GaitCfg)
   """The gait warm start's schedule (its ``iterations`` and ``seed`` are set by the
   stage)."""
