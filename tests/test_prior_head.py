@@ -432,12 +432,14 @@ def test_a_steering_head_starts_as_the_steering_law_on_c_t():
     StudentModelCfg(steer=True)
 
 
-def test_a_steering_students_export_holds_the_steering_law(tmp_path):
-  """The steering law is part of the exported graph: onnxruntime equals torch."""
+@pytest.mark.parametrize("dock", [0.0, 1.0])
+def test_a_steering_students_export_holds_the_steering_law(tmp_path, dock):
+  """The steering law (with its docking walk, ``dock``) is part of the exported
+  graph: onnxruntime equals torch."""
   from focusnav.deploy.onnx_export import check_onnx, export_onnx
 
   torch.manual_seed(0)
-  student = StudentPolicy(_cfg(method="gallant", steer=True)).eval()
+  student = StudentPolicy(_cfg(method="gallant", steer=True, steer_dock=dock)).eval()
   path = export_onnx(student, tmp_path / "s.onnx", num_points=256)
   assert check_onnx(student, path, num_points=256) < 1e-4
 
