@@ -166,8 +166,9 @@ def test_the_students_cpu_preset_learns_from_the_pilot_and_the_committed_percept
     3,
   )
   assert p.episodes >= 30 and p.reference == "paper"
-  # The prior head with the steering law, no gait warm start (docs/results.md).
-  assert (p.head, p.steer, p.gait_iterations) == ("prior", True, 0)
+  # The prior head with the steering law docking within 1 m of the goal, no gait
+  # warm start (docs/results.md).
+  assert (p.head, p.steer, p.steer_dock, p.gait_iterations) == ("prior", True, 1.0, 0)
   seen = {}
 
   def gait(p, out, cfg, b, d, k):
@@ -259,9 +260,10 @@ def test_a_run_with_another_perception_leaves_the_published_students_alone(
   )
   assert pipeline.recipe_changes(cfg, p) == [f"--init {wide}"]
   assert pipeline.recipe_changes(dataclasses.replace(cfg, init=p.init), p) == []
-  docking = dataclasses.replace(cfg, init=p.init, steer_dock=1.0)
-  assert pipeline.recipe_changes(docking, p) == ["--steer-dock 1"]
-  assert pipeline.recipe_changes(dataclasses.replace(docking, steer_dock=0.0), p) == []
+  proportional = dataclasses.replace(cfg, init=p.init, steer_dock=0.0)
+  assert pipeline.recipe_changes(proportional, p) == ["--steer-dock 0"]
+  docking = dataclasses.replace(proportional, steer_dock=p.steer_dock)
+  assert pipeline.recipe_changes(docking, p) == []
   run_pipeline(cfg)
   assert trained == [("gallant", 0, str(wide))]
   assert campaign.read_bytes() == b"the campaign's student"

@@ -177,13 +177,15 @@ PRESETS: dict[str, PipelinePreset] = {
     distill_lambda_cmd=10.0,
     head="prior",
     steer=True,
+    steer_dock=1.0,
     reference="paper",
     publish="results/students_cpu",
     publish_evaluation="results/table1_cpu",
     fig11_episodes=30,
     fig11_seeds=1,
     expected_hours=(
-      "protocol v2, the prior head with the steering law, no gait warm start: about "
+      "protocol v2, the prior head with the steering law docking within 1 m of the "
+      "goal, no gait warm start: about "
       "13 min per student (100 iterations of about 7.5 s, two --seeds runs side by "
       "side on 2 CPU cores): 12 students, then the evaluation of 13 policies x 360 "
       "episodes (2-5 s a student episode, hours), then Fig. 11's six scenes for the "
