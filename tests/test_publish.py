@@ -211,3 +211,31 @@ def test_an_evaluation_of_another_pilot_is_replaced_not_restored(tmp_path):
   assert not (pub / "figures").exists()  # the stale table's files are gone
   assert (pub / "fig11" / "episodes.jsonl").is_file()  # its own stage's, kept
   assert not publish_evaluation(run, pub, PILOT_VERSION)  # by count again
+
+
+def test_students_of_another_recipe_are_neither_restored_nor_kept(tmp_path):
+  """A campaign whose recipe holds steer_dock 1.0: a published student of the
+  proportional law (steer_dock 0, or a checkpoint older than the field) is not
+  restored, and the run's first one of the recipe replaces it."""
+  import torch
+
+  from focusnav.locomotion.teacher import PILOT_VERSION
+  from focusnav.workflows.publish import stale
+
+  recipe = {"steer_dock": 1.0}
+  out, pub = tmp_path / "out", tmp_path / "pub"
+  folders = stage_folders(out, pub, ("focusnav", "pgca"), 1, gait=False, recipe=recipe)
+  assert folders[0].recipe == (("steer_dock", 1.0),)
+  old = _student(pub / "focusnav" / "seed0" / "model_99.pt", "old", PILOT_VERSION)
+  data = torch.load(old, weights_only=False)
+  torch.save({**data, "model_cfg": {"steer_dock": 0.0}}, old)
+  older = _student(pub / "pgca" / "seed0" / "model_99.pt", "no field", PILOT_VERSION)
+  assert stale(old, folders[0].recipe) and stale(older, folders[1].recipe)
+  assert not stale(old)  # no recipe asked: the pilot alone decides
+  assert restore(folders) == []
+  run = out / "distill" / "focusnav" / "exp" / "t"
+  new = _student(run / "model_9.pt", "new", PILOT_VERSION)
+  torch.save({**torch.load(new, weights_only=False), "model_cfg": recipe}, new)
+  assert not stale(new, folders[0].recipe)
+  assert [p.name for p in publish(folders)] == ["model_9.pt"]
+  assert publish(folders) == []

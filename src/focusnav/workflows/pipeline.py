@@ -521,7 +521,13 @@ def run_pipeline(cfg: PipelineConfig) -> dict:
     from focusnav.workflows import publish
 
     folders = publish.stage_folders(
-      out, p.publish, cfg.methods, p.training_seeds, p.gait_iterations > 0, seeds
+      out,
+      p.publish,
+      cfg.methods,
+      p.training_seeds,
+      p.gait_iterations > 0,
+      seeds,
+      recipe={"steer_dock": p.steer_dock},
     )
     if cfg.publish_only:
       copied = publish.publish(folders)

@@ -36,6 +36,10 @@ class StageFolders:
   run: Path
   """The stage's folder under the pipeline's ``--out``."""
   published: Path
+  recipe: tuple[tuple[str, object], ...] = ()
+  """(model-config field, the campaign's value) pairs a distillation checkpoint must
+  hold to be the campaign's (``stale``); a field it lacks has
+  ``StudentModelCfg``'s default."""
 
 
 def stage_folders(
@@ -45,9 +49,12 @@ def stage_folders(
   training_seeds: int,
   gait: bool,
   seeds: tuple[int, ...] | None = None,
+  recipe: dict | None = None,
 ) -> list[StageFolders]:
   """Every gait (when ``gait``) and distillation stage of a pipeline, in its order
-  (of the training seeds ``seeds`` only, when given)."""
+  (of the training seeds ``seeds`` only, when given); ``recipe``: the model-config
+  fields its students must hold (``StageFolders.recipe``)."""
+  held = tuple(sorted((recipe or {}).items()))
   out, publish = Path(out), Path(publish)
   folders = []
   for k in range(training_seeds) if seeds is None else seeds:
@@ -59,7 +66,7 @@ def stage_folders(
       run = out / "distill" / m
       if training_seeds > 1:
         run = run / f"seed{k}"
-      folders.append(StageFolders("distill", run, publish / m / f"seed{k}"))
+      folders.append(StageFolders("distill", run, publish / m / f"seed{k}", held))
   return folders
 
 
@@ -97,20 +104,29 @@ def _newer(a: Path | None, b: Path | None) -> bool:
   return a is not None and (b is None or _iteration(a) > _iteration(b))
 
 
-def stale(path: Path | None) -> bool:
+def stale(path: Path | None, recipe: tuple[tuple[str, object], ...] = ()) -> bool:
   """A checkpoint that learned from another pilot than this one
-  (``focusnav.locomotion.teacher.PILOT_VERSION``): not this campaign's, whatever
-  its iteration (a checkpoint of an oracle's student is never stale)."""
+  (``focusnav.locomotion.teacher.PILOT_VERSION``), or whose model config differs
+  from ``recipe`` (``StageFolders.recipe``): not this campaign's, whatever its
+  iteration (a checkpoint of an oracle's student is never stale by its pilot)."""
+  from dataclasses import fields
+
   from focusnav.io import CheckpointMismatchError, read_checkpoint_file
   from focusnav.locomotion.teacher import PILOT_VERSION, pilot_version_of
+  from focusnav.models.config import StudentModelCfg
 
   if path is None:
     return False
   try:
-    held = pilot_version_of(read_checkpoint_file(path))
+    data = read_checkpoint_file(path)
   except CheckpointMismatchError:  # unreadable: the stage's own check says so
     return False
-  return held is not None and held != PILOT_VERSION
+  held = pilot_version_of(data)
+  if held is not None and held != PILOT_VERSION:
+    return True
+  saved = data.get("model_cfg") or {} if isinstance(data, dict) else {}
+  defaults = {f.name: f.default for f in fields(StudentModelCfg)}
+  return any(saved.get(k, defaults.get(k)) != v for k, v in recipe)
 
 
 def publish(folders: list[StageFolders]) -> list[Path]:
@@ -120,7 +136,11 @@ def publish(folders: list[StageFolders]) -> list[Path]:
   for f in folders:
     src = newest_checkpoint(f, "run")
     there = newest_checkpoint(f, "published")
-    if src is None or stale(src) or not (_newer(src, there) or stale(there)):
+    if (
+      src is None
+      or stale(src, f.recipe)
+      or not (_newer(src, there) or stale(there, f.recipe))
+    ):
       continue
     f.published.mkdir(parents=True, exist_ok=True)
     dst = f.published / src.name
@@ -162,8 +182,8 @@ def restore(folders: list[StageFolders]) -> list[Path]:
     src = newest_checkpoint(f, "published")
     if not _newer(src, newest_checkpoint(f, "run")):
       continue
-    if stale(src):
-      print(f"[publish] {src} learned from another pilot: not restored")
+    if stale(src, f.recipe):
+      print(f"[publish] {src} learned from another pilot or recipe: not restored")
       continue
     if f.kind == "gait":
       dst = f.run / src.name
