@@ -371,6 +371,14 @@ def test_distill_from_a_smoke_teacher_exports_and_resumes(trained, tmp_path):
   records = [json.loads(x) for x in (tmp_path / "ev" / "episodes.jsonl").open()]
   assert sorted(r["method"] for r in records) == ["gallant", "oracle"]
   assert records[0]["start_xy"] == records[1]["start_xy"]
+  # Each record names the file it was made with (replaced files are told apart).
+  from focusnav.evaluation.policies import checkpoint_digest
+
+  by = {r["method"]: r["checkpoint_sha256"] for r in records}
+  assert by == {
+    "oracle": checkpoint_digest(str(teacher)),
+    "gallant": checkpoint_digest(str(ckpts[-1])),
+  }
   assert len(result["figures"]["tracks"]) == 2 and "fig6a" in result["figures"]
   # The recorded env's Î_t was decoded at every step (only the recorder reads it).
   from focusnav.evaluation.records import load_rollout

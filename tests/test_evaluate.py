@@ -977,3 +977,31 @@ def test_records_of_another_pilot_are_refused(tmp_path):
   bumped["pilot_version"] = PILOT_VERSION + 1
   with pytest.raises(ValueError, match="use another --out"):
     refuse_other_policies([bumped], paths, versions, tmp_path / "episodes.jsonl")
+
+
+def test_records_of_a_replaced_checkpoint_are_refused(tmp_path):
+  """Records carry the policy file's digest; those made by another file at the same
+  path are refused, those made before digests were recorded are not checked."""
+  import hashlib
+
+  from focusnav.evaluation.policies import checkpoint_digest
+  from focusnav.workflows.evaluate import refuse_other_policies
+
+  student = tmp_path / "model_99.pt"
+  student.write_bytes(b"the first student")
+  first = checkpoint_digest(str(student))
+  assert first == hashlib.sha256(b"the first student").hexdigest()[:16]
+  assert checkpoint_digest("pilot") is None and checkpoint_digest("scripted:stand") is None
+  assert checkpoint_digest(str(tmp_path / "none.pt")) is None
+  made = {"method": "fn", "checkpoint": 0, "checkpoint_path": str(student)}
+  made["checkpoint_sha256"] = first
+  legacy = {"method": "fn", "checkpoint": 0, "checkpoint_path": str(student)}
+  paths, versions = {("fn", 0): str(student)}, {("fn", 0): None}
+  where = tmp_path / "episodes.jsonl"
+  refuse_other_policies([made, legacy], paths, versions, where, {("fn", 0): first})
+  student.write_bytes(b"another student, the same path")
+  now = {("fn", 0): checkpoint_digest(str(student))}
+  assert now[("fn", 0)] != first
+  refuse_other_policies([legacy], paths, versions, where, now)
+  with pytest.raises(ValueError, match="checkpoint was replaced since"):
+    refuse_other_policies([made, legacy], paths, versions, where, now)

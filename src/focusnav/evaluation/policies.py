@@ -338,6 +338,23 @@ def pilot_version(spec: str) -> int | None:
   return pilot_version_of(read_checkpoint_file(path))
 
 
+def checkpoint_digest(spec: str) -> str | None:
+  """The first 16 hex digits of the SHA-256 of a ``--policy`` file (a checkpoint or
+  an ``.onnx``): what its evaluation records were made with, so that records of a
+  file since replaced at the same path are told apart. None for the pilots and the
+  built-in policies, and for a path that is not a file."""
+  import hashlib
+
+  path = Path(spec)
+  if spec in PILOTS or is_builtin(spec) or not path.is_file():
+    return None
+  digest = hashlib.sha256()
+  with open(path, "rb") as f:
+    for block in iter(lambda: f.read(1 << 20), b""):
+      digest.update(block)
+  return digest.hexdigest()[:16]
+
+
 def load_policy(spec: str, device: str = "cpu") -> EvalPolicy:
   """The policy a ``--policy`` path names: ``scripted:NAME``, an ``.onnx`` file, a
   student checkpoint or an oracle checkpoint (told apart by their contents).

@@ -137,7 +137,11 @@ def _check_identity(out: Path, cfg: EvaluateConfig) -> None:
 
 
 def refuse_other_policies(
-  records: list[dict], paths: dict, versions: dict, where: Path
+  records: list[dict],
+  paths: dict,
+  versions: dict,
+  where: Path,
+  digests: dict | None = None,
 ) -> None:
   """Records that are not this evaluation's policy's under its name are refused:
   those of another path, and those of another pilot (or of students of another
@@ -149,10 +153,14 @@ def refuse_other_policies(
     versions: The same keys -> the pilot each path is or learned from (None: no
       pilot; ``focusnav.evaluation.policies.pilot_version``).
     where: The records' file (for the message).
+    digests: The same keys -> the file's ``checkpoint_digest`` (None: not a file);
+      a record that holds another digest was made by another file at that path.
+      Records made before digests were recorded are not checked.
 
   Raises:
-    ValueError: A record of a policy in ``paths`` names another path, or holds
-      another pilot version than ``versions`` (version 1 where it holds none).
+    ValueError: A record of a policy in ``paths`` names another path, holds
+      another pilot version than ``versions`` (version 1 where it holds none), or
+      another file's digest.
   """
   for r in records:
     key = (r["method"], r["checkpoint"])
@@ -167,6 +175,14 @@ def refuse_other_policies(
         f"{where} has episodes of {r['method']} (training seed {key[1]}) of pilot "
         f"version {r.get('pilot_version', 1)}; {paths[key]} is of pilot version "
         f"{want}; use another --out"
+      )
+    held = r.get("checkpoint_sha256")
+    have = (digests or {}).get(key)
+    if held is not None and have is not None and held != have:
+      raise ValueError(
+        f"{where} has episodes of {r['method']} (training seed {key[1]}) made by "
+        f"another file at {paths[key]} (SHA-256 {held}..., now {have}...): the "
+        "checkpoint was replaced since; use another --out"
       )
 
 
@@ -248,10 +264,12 @@ def evaluate_in_env(
   bar=None,
   recorder=None,
   pilot_version: int | None = None,
+  checkpoint_digest: str | None = None,
 ) -> int:
   """Run one (policy, scenario, seed) in an open env, appending each new record to
-  ``writer`` (with ``pilot_version``, the pilot the policy is or learned from, where
-  not None); returns the records written."""
+  ``writer`` (with ``pilot_version``, the pilot the policy is or learned from, and
+  ``checkpoint_digest`` as ``checkpoint_sha256``, its file's, where not None);
+  returns the records written."""
   from focusnav.evaluation.episodes import EpisodePlan
   from focusnav.evaluation.harness import num_tiles, run_episodes
 
@@ -269,6 +287,9 @@ def evaluate_in_env(
     "scenario": scenario,
     "seed": seed,
     **({"pilot_version": pilot_version} if pilot_version is not None else {}),
+    **(
+      {"checkpoint_sha256": checkpoint_digest} if checkpoint_digest is not None else {}
+    ),
   }
   start = bar.n if bar is not None else 0
 
@@ -321,10 +342,11 @@ def run_evaluate(cfg: EvaluateConfig, write_figures: bool = True) -> dict:
     done.setdefault(key, set()).add(r["episode"])
 
   paths = {(s.method, i): p for s in specs for i, p in enumerate(s.paths)}
-  from focusnav.evaluation.policies import pilot_version
+  from focusnav.evaluation.policies import checkpoint_digest, pilot_version
 
   versions = {k: pilot_version(p) for k, p in paths.items()}
-  refuse_other_policies(existing, paths, versions, records_path)
+  digests = {k: checkpoint_digest(p) for k, p in paths.items()}
+  refuse_other_policies(existing, paths, versions, records_path, digests)
 
   # Load every policy first: a bad file fails before minutes of building worlds.
   policies = {
@@ -388,6 +410,7 @@ def run_evaluate(cfg: EvaluateConfig, write_figures: bool = True) -> dict:
               bar=bar,
               recorder=recorder,
               pilot_version=versions[(method, i)],
+              checkpoint_digest=digests[(method, i)],
             )
         finally:
           env.close()
