@@ -497,7 +497,7 @@ def test_a_docking_head_starts_as_the_docking_law_and_keeps_its_radius(tmp_path)
   student reloads with it; it needs steer; distill fills it in from the run it
   continues and refuses another."""
   from focusnav.models.prior_head import docking_command
-  from focusnav.workflows.distill import steer_dock_of
+  from focusnav.workflows.distill import head_of, saved_model_cfg, steer_dock_of
 
   cfg = _cfg(steer=True, steer_dock=1.0)
   torch.manual_seed(0)
@@ -523,3 +523,11 @@ def test_a_docking_head_starts_as_the_docking_law_and_keeps_its_radius(tmp_path)
   with pytest.raises(ValueError, match="steer_dock=1"):
     steer_dock_of(0.0, str(path))
   assert steer_dock_of(None, None) == 0.0 and steer_dock_of(0.5, None) == 0.5
+  # distill reads the model config once and hands it to both: the same answers
+  saved = saved_model_cfg(str(path))
+  assert steer_dock_of(None, str(path), saved=saved) == 1.0
+  assert head_of(None, None, None, str(path), None, saved=saved) == (
+    "prior",
+    "fastsac",
+    True,
+  )

@@ -3,6 +3,7 @@ and JSON results. Pure code (torch and the standard library only)."""
 
 from __future__ import annotations
 
+import hashlib
 import io
 import json
 import os
@@ -49,6 +50,15 @@ def atomic_torch_save(obj, path: str | os.PathLike) -> None:
   """``torch.save`` to a temporary file in the same folder, then rename over it."""
   with atomic_path(path) as tmp:
     torch.save(obj, tmp)
+
+
+def file_sha256(path: str | os.PathLike) -> str:
+  """The SHA-256 of a file's bytes, as 64 hex digits (read in 1 MiB blocks)."""
+  digest = hashlib.sha256()
+  with open(path, "rb") as f:
+    for block in iter(lambda: f.read(1 << 20), b""):
+      digest.update(block)
+  return digest.hexdigest()
 
 
 def write_json(data, path: str | os.PathLike) -> Path:

@@ -18,11 +18,12 @@ head (``focusnav.models.prior_head``) both build on it.
 
 from __future__ import annotations
 
-import hashlib
 from pathlib import Path
 
 import numpy as np
 import torch
+
+from focusnav.io import file_sha256
 
 DISTRIBUTION = "holosoma-inference"
 VERSION = "0.1.3"
@@ -121,7 +122,7 @@ def locate_prior(name: str = DEFAULT_PRIOR) -> Path:
 
 def check_sha256(path: str | Path, expected: str) -> None:
   """Refuse a file whose SHA-256 is not ``expected`` (``PriorFileError``)."""
-  digest = hashlib.sha256(Path(path).read_bytes()).hexdigest()
+  digest = file_sha256(path)
   if digest != expected:
     raise PriorFileError(
       f"{path} has SHA-256 {digest}, not the pinned {expected}: the file was "

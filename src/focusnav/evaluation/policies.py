@@ -15,7 +15,7 @@ from typing import Literal, Protocol
 import numpy as np
 import torch
 
-from focusnav.io import CheckpointMismatchError
+from focusnav.io import CheckpointMismatchError, file_sha256
 from focusnav.models.recurrent import zero_finished
 
 World = Literal["oracle", "student"]
@@ -343,16 +343,10 @@ def checkpoint_digest(spec: str) -> str | None:
   an ``.onnx``): what its evaluation records were made with, so that records of a
   file since replaced at the same path are told apart. None for the pilots and the
   built-in policies, and for a path that is not a file."""
-  import hashlib
-
   path = Path(spec)
   if spec in PILOTS or is_builtin(spec) or not path.is_file():
     return None
-  digest = hashlib.sha256()
-  with open(path, "rb") as f:
-    for block in iter(lambda: f.read(1 << 20), b""):
-      digest.update(block)
-  return digest.hexdigest()[:16]
+  return file_sha256(path)[:16]
 
 
 def load_policy(spec: str, device: str = "cpu") -> EvalPolicy:

@@ -123,12 +123,14 @@ def run_distill(task: str, cfg: DistillConfig) -> Path:
   if cfg.head_lr < 0.0:
     raise ValueError(f"--head-lr must be >= 0, got {cfg.head_lr}")
   device = cfg.device or default_device()
+  source = cfg.resume or cfg.init_gait
+  saved = saved_model_cfg(source) if source else None
   head, prior, steer = head_of(
-    cfg.head, cfg.prior, cfg.steer, cfg.resume, cfg.init_gait
+    cfg.head, cfg.prior, cfg.steer, cfg.resume, cfg.init_gait, saved=saved
   )
   if steer and head != "prior":
     raise ValueError("--steer needs a prior head (--head prior)")
-  steer_dock = steer_dock_of(cfg.steer_dock, cfg.resume or cfg.init_gait)
+  steer_dock = steer_dock_of(cfg.steer_dock, source, saved=saved)
   if steer_dock < 0.0 or (steer_dock > 0.0 and not steer):
     raise ValueError(f"--steer-dock {steer_dock:g} needs --steer and must be >= 0")
   if cfg.lambda_cmd > 0.0 and head != "prior":
@@ -285,27 +287,35 @@ def run_distill(task: str, cfg: DistillConfig) -> Path:
   return log_dir
 
 
+def saved_model_cfg(source: str) -> dict:
+  """The model config saved in the checkpoint at ``source`` ({} where it has none)."""
+  from focusnav.io import read_checkpoint_file
+
+  return read_checkpoint_file(source).get("model_cfg") or {}
+
+
 def head_of(
   head: str | None,
   prior: str | None,
   steer: bool | None,
   resume: str | None,
   init_gait: str | None,
+  saved: dict | None = None,
 ) -> tuple[str, str, bool]:
   """(head, prior, steer) of the student (``DistillConfig.head``, ``.prior``,
   ``.steer``): the asked ones, checked against those of the run it continues or
-  the gait it starts from (one read of its model config), which fill in what was
-  not asked.
+  the gait it starts from, which fill in what was not asked. ``saved`` is that
+  checkpoint's model config where the caller has read it already
+  (``saved_model_cfg``); else it is read here.
 
   Raises:
     ValueError: An asked head, prior or steering that is not the checkpoint's.
   """
-  from focusnav.io import read_checkpoint_file
-
   source = resume or init_gait
   if not source:
     return head or "mlp", prior or "fastsac", bool(steer)
-  saved = read_checkpoint_file(source).get("model_cfg") or {}
+  if saved is None:
+    saved = saved_model_cfg(source)
   have = (saved.get("head", "mlp"), saved.get("prior", "fastsac"))
   if (head or have[0]) != have[0] or (
     have[0] == "prior" and (prior or have[1]) != have[1]
@@ -323,19 +333,21 @@ def head_of(
   return (*have, steers)
 
 
-def steer_dock_of(asked: float | None, source: str | None) -> float:
+def steer_dock_of(
+  asked: float | None, source: str | None, saved: dict | None = None
+) -> float:
   """The steering law's docking radius (``DistillConfig.steer_dock``): the asked
   one, checked against that of the run it continues or the gait it starts from
-  (``source``; 0 where it has none), which fills it in when not asked.
+  (``source``; 0 where it has none), which fills it in when not asked. ``saved``
+  as in ``head_of``.
 
   Raises:
     ValueError: An asked radius that is not the checkpoint's.
   """
   if not source:
     return float(asked or 0.0)
-  from focusnav.io import read_checkpoint_file
-
-  saved = read_checkpoint_file(source).get("model_cfg") or {}
+  if saved is None:
+    saved = saved_model_cfg(source)
   held = float(saved.get("steer_dock", 0.0))
   if asked is not None and abs(asked - held) > 1e-9:
     raise ValueError(
