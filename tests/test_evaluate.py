@@ -991,7 +991,9 @@ def test_records_of_a_replaced_checkpoint_are_refused(tmp_path):
   student.write_bytes(b"the first student")
   first = checkpoint_digest(str(student))
   assert first == hashlib.sha256(b"the first student").hexdigest()[:16]
-  assert checkpoint_digest("pilot") is None and checkpoint_digest("scripted:stand") is None
+  assert (
+    checkpoint_digest("pilot") is None and checkpoint_digest("scripted:stand") is None
+  )
   assert checkpoint_digest(str(tmp_path / "none.pt")) is None
   made = {"method": "fn", "checkpoint": 0, "checkpoint_path": str(student)}
   made["checkpoint_sha256"] = first

@@ -246,7 +246,9 @@ def docking_command(command: torch.Tensor) -> torch.Tensor:
   e = command[:, 2]
   ux, uy = e.cos(), e.sin()
   fwd = torch.where(
-    ux >= 0, torch.full_like(ux, DOCK_TRACKING[0]), torch.full_like(ux, DOCK_TRACKING[1])
+    ux >= 0,
+    torch.full_like(ux, DOCK_TRACKING[0]),
+    torch.full_like(ux, DOCK_TRACKING[1]),
   )
   cx = DOCK_SPEED * ux / fwd
   cy = DOCK_SPEED * uy / DOCK_TRACKING[2]
