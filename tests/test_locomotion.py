@@ -14,6 +14,7 @@ from focusnav.locomotion.pilot import (
   PilotCfg,
   dock_command,
   field_lookup,
+  ground_grade,
   plan_command,
   unicycle_rollout,
 )
@@ -279,6 +280,63 @@ def test_the_planner_docks_sideways_and_walks_back_while_it_turns():
   person = torch.tensor([[0.0, -0.9]]).expand(1, 8, 2)[None]  # [1, 1, 8, 2]
   near = settle((0.0, -0.5), person, torch.tensor([[0.25]]))
   assert near[1] > -0.3
+
+
+def test_ground_grade_by_hand_and_the_uphill_cap():
+  """The steepest rise ahead along the heading, by hand: a plane z = 0.4 x
+  (22 degrees) read up, across and down; a climb that starts 0.75 m ahead, seen
+  from the flat; 0 where a height is missing. The slope under the robot. Beyond
+  ``uphill_grade`` the forward command is capped at ``uphill_speed``, and without
+  the option it is not."""
+  from focusnav.locomotion.pilot import ground_steepness
+
+  m, cell = 60, 0.1
+  half = m * cell / 2
+  c = (torch.arange(m) + 0.5) * cell - half
+  gx, _ = torch.meshgrid(c, c, indexing="ij")
+  height = (0.4 * gx)[None].repeat(3, 1, 1)
+  pos = torch.zeros(3, 2)
+  yaw = torch.tensor([0.0, math.pi / 2, math.pi])  # up, across, down the slope
+  g = ground_grade(height, pos, yaw, half, cell, 1.25, 0.5)
+  assert g.tolist() == pytest.approx([0.4, 0.0, 0.0], abs=1e-5)
+  steep = ground_steepness(height, pos, half, cell)
+  assert steep.tolist() == pytest.approx([0.4] * 3, abs=1e-5)
+  # Flat, then a 0.4 climb from x = 0.75 m: the stretch (0.75, 1.25] rises 0.2 m.
+  ramp = (0.4 * (gx - 0.75).clamp(min=0.0))[None]
+  z = ground_grade(ramp, pos[:1], yaw[:1], half, cell, 1.25, 0.5)
+  assert float(z[0]) == pytest.approx(0.4, abs=0.02)  # bilinear at the kink
+  near = ground_grade(ramp, pos[:1], yaw[:1], half, cell, 0.5, 0.5)
+  assert float(near[0]) == 0.0  # a look 0.5 m ahead does not see it yet
+  assert float(ground_steepness(ramp, pos[:1], half, cell)[0]) == 0.0
+  height[0, 33:, :] = math.nan  # no ground beyond x = 0.3 m
+  assert float(ground_grade(height, pos, yaw, half, cell, 1.25, 0.5)[0]) == 0.0
+
+  field, half = _open_field((3.0, 0.0))
+  kw = dict(
+    pos_rel=torch.zeros(1, 2), yaw=torch.zeros(1), goal_rel=torch.tensor([[3.0, 0.0]]),
+    field=field, tile_half=half, cell=0.1, obstacles=torch.zeros(1, 0, 8, 2),
+    obstacle_radius=torch.zeros(1, 0), time_left=torch.tensor([6.0]),
+    prev_cmd=torch.tensor([[0.9, 0.0, 0.0]]), control_dt=0.02,
+  )  # fmt: skip
+  steep, flat = torch.tensor([0.4]), torch.tensor([0.1])
+  capped = PilotCfg(uphill_speed=0.45)
+  # The rate limit brings 0.9 down by at most 0.02 a step: settle over 1 s.
+  for cfg, grade, want in ((capped, steep, 0.45), (capped, flat, 1.0),
+                           (PilotCfg(), steep, 1.0)):  # fmt: skip
+    prev = kw["prev_cmd"]
+    for _ in range(50):
+      prev = plan_command(cfg, **{**kw, "prev_cmd": prev}, grade=grade)
+    assert float(prev[0, 0]) == pytest.approx(want, abs=1e-5)
+  # On a slope the docking walk (0.5 m to the right: (0, -0.5, -0.8) on the flat)
+  # walks at most 0.45 along each axis and turns at most at slope_yaw.
+  field, _ = _open_field((0.0, -0.5))
+  prev = torch.zeros(1, 3)
+  side = {**kw, "goal_rel": torch.tensor([[0.0, -0.5]]), "field": field}
+  for _ in range(60):
+    prev = plan_command(capped, **{**side, "prev_cmd": prev}, steep=steep)
+  assert prev[0].tolist() == pytest.approx([0.0, -0.45, -0.4], abs=1e-4)
+  with pytest.raises(ValueError, match="uphill_speed"):
+    PilotCfg(uphill_speed=0.0)
 
 
 @pytest.mark.parametrize("spacetime", [False, True])

@@ -312,7 +312,10 @@ obstacles (the planner before 2026-12-24, for comparison)."""
 PILOT_SEARCH = "pilot:search"
 """The pilot whose fan tracks the space-time search's plan (``PilotCfg.search``)
 where the path is not clear of the moving obstacles."""
-PILOTS = (PILOT, PILOT_FAN, PILOT_SEARCH)
+PILOT_UPHILL = "pilot:uphill"
+"""The pilot with its forward speed capped at 0.45 where the ground ahead climbs
+(``PilotCfg.uphill_speed``): a candidate for the pilot's next version."""
+PILOTS = (PILOT, PILOT_FAN, PILOT_SEARCH, PILOT_UPHILL)
 
 
 def is_builtin(spec: str) -> bool:
@@ -365,6 +368,8 @@ def load_policy(spec: str, device: str = "cpu") -> EvalPolicy:
 
     if spec == PILOT_FAN:
       return PilotPolicy(PilotCfg(spacetime=None))
+    if spec == PILOT_UPHILL:
+      return PilotPolicy(PilotCfg(uphill_speed=0.45))
     return PilotPolicy(PilotCfg(search=SearchCfg()) if spec == PILOT_SEARCH else None)
   if spec.startswith("loco:"):
     from focusnav.locomotion.env_pilot import LocoCommandPolicy

@@ -23,6 +23,8 @@ import torch
 from focusnav.locomotion.pilot import (
   PilotCfg,
   candidate_commands,
+  ground_grade,
+  ground_steepness,
   plan_command,
   planning_field,
 )
@@ -253,6 +255,9 @@ class PilotPolicy:
     """[B, M, M] the planning field (``planning_field``)."""
     self._blocked: torch.Tensor | None = None
     """[B, M, M] the goal command's blocked cells (never entered)."""
+    self._height: torch.Tensor | None = None
+    """[B, M, M] the tile's ground height on the field's grid [m] (NaN: none),
+    where ``cfg.uphill_speed`` is set."""
     self._plan: torch.Tensor | None = None
     """[B, K + 1, 2] the space-time search's plan (``cfg.search``), tile frame."""
     self._plan_age = torch.full((n,), math.inf, device=dev)
@@ -289,6 +294,14 @@ class PilotPolicy:
       self._blocked = torch.ones_like(self._field, dtype=torch.bool)
     self._field[ids] = plan
     self._blocked[ids] = ~torch.isfinite(field)
+    if self.cfg.uphill_speed is not None:
+      # The tile's ground height on the field's grid (``ground_grade``).
+      offsets, _ = g._tile_cells()
+      xy = g.tile_center_w[ids][:, None, None, :] + offsets  # [K, M, M, 2] world
+      height = g._static_surface(xy)[0]
+      if self._height is None:
+        self._height = torch.full_like(self._field, math.nan)
+      self._height[ids] = height
     self._dirty[ids] = False
 
   def _search_reference(self, pos: torch.Tensor) -> torch.Tensor:
@@ -340,6 +353,14 @@ class PilotPolicy:
       self._rebuild(self._dirty.nonzero().squeeze(-1))
     field = self._field
     pos = data.root_link_pos_w[:, :2] - centre
+    yaw = yaw_of(data.root_link_quat_w)
+    grade = steep = None
+    if self._height is not None:
+      half, cell = g.cfg.tile_half, g.cfg.metric_cell
+      grade = ground_grade(
+        self._height, pos, yaw, half, cell, self.cfg.grade_reach, self.cfg.grade_window
+      )
+      steep = ground_steepness(self._height, pos, half, cell)
     reference = None
     if self.cfg.search is not None and self.obstacles:
       reference = self._search_reference(pos)
@@ -347,7 +368,7 @@ class PilotPolicy:
     cmd = plan_command(
       self.cfg,
       pos,
-      yaw_of(data.root_link_quat_w),
+      yaw,
       g.goal_w[:, :2] - centre,
       field,
       g.cfg.tile_half,
@@ -362,6 +383,8 @@ class PilotPolicy:
       self.memory,
       reference,
       None if reference is None else torch.ones_like(self._dirty),
+      grade,
+      steep,
     )
     self.prev = cmd
     self.last_command = cmd

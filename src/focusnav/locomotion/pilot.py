@@ -35,7 +35,7 @@ where that walk is clear of the static world and the moving obstacles.
 Commands that turn hard at speed are refused (the prior topples), and forward speed
 is capped: low while the path is behind (it turns on a tight arc, walking slowly),
 ``approach_speed`` near
-the goal, else the top speed (a time-budget rule clipped to [``min_speed``, 1], with
+the goal, ``uphill_speed`` where the ground ahead climbs (when set), else the top speed (a time-budget rule clipped to [``min_speed``, 1], with
 ``min_speed`` 1 by default: the prior walks slower than most budgets ask). The
 chosen command is then rate-limited (the prior is tracked better without jumps) and
 clipped to the prior's command range; inside ``stop_radius`` it stands (a zero
@@ -161,6 +161,22 @@ class PilotCfg:
   dock_clearance: float = 0.15
   """The docking walk is refused where it comes within this of a moving obstacle's
   contact over ``horizon`` [m]."""
+  uphill_speed: float | None = None
+  """Forward speed cap while the ground ahead rises steeper than ``uphill_grade``
+  (``ground_grade``) [m/s]; None: no cap (pilot version 2). The prior alone holds a
+  22-degree climb at a forward command of 0.45 and falls in half of them at 0.6."""
+  uphill_grade: float = 0.2
+  """Rise per metre of the ground ahead (``ground_grade``) beyond which
+  ``uphill_speed`` caps the forward speed (0.2: 11 degrees)."""
+  grade_reach: float = 1.25
+  """How far ahead of the robot, along its heading, the rise is read [m]: far
+  enough to slow down (from 1 to 0.45 at ``accel``) before the climb."""
+  grade_window: float = 0.5
+  """Length of each stretch whose rise is read [m] (``ground_grade``)."""
+  slope_yaw: float = 0.4
+  """On ground steeper than ``uphill_grade`` in any direction (where
+  ``uphill_speed`` is set), the holonomic walks (docking, the walk back) turn at
+  most this fast [rad/s] and walk at most ``uphill_speed`` along each axis."""
 
   def __post_init__(self) -> None:
     st = self.spacetime
@@ -168,6 +184,12 @@ class PilotCfg:
       raise ValueError(
         f"spacetime.dt ({st.dt}) must equal rollout_dt ({self.rollout_dt}): both "
         "read the obstacles' tracks at the same times"
+      )
+    if self.uphill_speed is not None and not 0.0 < self.uphill_speed <= 1.0:
+      raise ValueError(f"uphill_speed must be in (0, 1], got {self.uphill_speed}")
+    if not 0.0 < self.grade_window <= self.grade_reach:
+      raise ValueError(
+        f"grade_window must be in (0, grade_reach], got {self.grade_window}"
       )
 
 
@@ -278,6 +300,56 @@ def planning_field(
   blocked[rows, goal_cell[:, 0], goal_cell[:, 1]] = False
   wide = geodesic_distance(blocked, goal_cell, cell)
   return torch.where(torch.isfinite(wide), wide, field + MARGIN_PENALTY)
+
+
+def ground_grade(
+  height: torch.Tensor,
+  pos_rel: torch.Tensor,
+  direction: torch.Tensor,
+  tile_half: float,
+  cell: float,
+  reach: float,
+  window: float,
+) -> torch.Tensor:
+  """[B] the steepest rise per metre of the ground ahead of the robot: the largest
+  (h(p + s u) - h(p + (s - window) u)) / window over s = window, window + 0.25, ...,
+  ``reach`` (and ``reach``), u the unit vector of ``direction`` [B] (world frame
+  [rad]) and h the tile's ground height ``height`` [B, M, M] (row = x, column = y;
+  NaN where there is none) read bilinearly from ``pos_rel`` [B, 2] (tile frame [m]).
+  A stretch with a missing height counts 0; so does the robot's own (so the grade
+  is >= 0 only where some stretch climbs; -inf never comes out)."""
+  h = torch.where(torch.isnan(height), torch.full_like(height, math.inf), height)
+  n = int(math.floor((reach - window) / 0.25 + 1e-6))
+  ends = [window + 0.25 * i for i in range(n + 1)]
+  if ends[-1] < reach - 1e-6:
+    ends.append(reach)
+  s = torch.tensor([0.0] + ends, device=pos_rel.device, dtype=pos_rel.dtype)
+  starts = torch.tensor([e - window for e in ends], device=s.device, dtype=s.dtype)
+  u = torch.stack([direction.cos(), direction.sin()], dim=-1)  # [B, 2]
+  pts = pos_rel[:, None] + torch.cat([s, starts])[None, :, None] * u[:, None]
+  z = field_lookup(h, pts, tile_half, cell)  # [B, 2 S - 1]
+  k = len(s)
+  rise = (z[:, 1:k] - z[:, k:]) / window  # [B, S - 1]
+  rise = torch.where(torch.isfinite(rise), rise, torch.zeros_like(rise))
+  return rise.max(dim=-1).values.clamp(min=0.0)
+
+
+def ground_steepness(
+  height: torch.Tensor, pos_rel: torch.Tensor, tile_half: float, cell: float
+) -> torch.Tensor:
+  """[B] the slope of the ground under the robot, as rise per metre: the norm of
+  the central differences of ``height`` [B, M, M] (NaN: none) 0.25 m either side of
+  ``pos_rel`` [B, 2] along x and y; 0 where a height is missing."""
+  h = torch.where(torch.isnan(height), torch.full_like(height, math.inf), height)
+  d = torch.tensor(
+    [[0.25, 0.0], [-0.25, 0.0], [0.0, 0.25], [0.0, -0.25]],
+    device=pos_rel.device,
+    dtype=pos_rel.dtype,
+  )
+  z = field_lookup(h, pos_rel[:, None] + d, tile_half, cell)  # [B, 4]
+  grad = torch.stack([z[:, 0] - z[:, 1], z[:, 2] - z[:, 3]], dim=-1) / 0.5
+  out = grad.norm(dim=-1)
+  return torch.where(torch.isfinite(out), out, torch.zeros_like(out))
 
 
 def path_heading(
@@ -413,6 +485,8 @@ def plan_command(
   memory: dict | None = None,
   reference: torch.Tensor | None = None,
   use_reference: torch.Tensor | None = None,
+  grade: torch.Tensor | None = None,
+  steep: torch.Tensor | None = None,
 ) -> torch.Tensor:
   """The pilot's command for every env.
 
@@ -438,6 +512,10 @@ def plan_command(
       ... (tile frame [m]; T at least ``horizon / rollout_dt`` and the space-time
       layer's steps): the space-time search's plan. Tracked where ``use_reference``
       [B] and the path is not clear of the moving obstacles; elsewhere as without.
+    grade: [B] the rise per metre of the ground ahead (``ground_grade``): beyond
+      ``uphill_grade`` the forward speed is capped at ``uphill_speed`` (where set).
+    steep: [B] the slope under the robot (``ground_steepness``): beyond
+      ``uphill_grade`` the holonomic walks are slowed (``slope_yaw``).
 
   Returns:
     [B, 3] (v_x, v_y, w_z), inside [-1, 1] each.
@@ -520,6 +598,9 @@ def plan_command(
   cap = torch.where(
     to_goal < cfg.approach_radius, cap.clamp(max=cfg.approach_speed), cap
   )
+  if cfg.uphill_speed is not None and grade is not None:
+    # Climbing: slow, which the prior holds (it falls on steep climbs at speed).
+    cap = torch.where(grade > cfg.uphill_grade, cap.clamp(max=cfg.uphill_speed), cap)
 
   cmd = cand.unsqueeze(0).expand(b, k, 3)
   track = torch.tensor(cfg.tracking, device=dev, dtype=cmd.dtype)
@@ -575,6 +656,7 @@ def plan_command(
   turn = torch.zeros_like(chosen)
   turn[:, 2] = err.clamp(-0.6, 0.6)
   chosen = torch.where(stuck[:, None], turn, chosen)
+  holonomic = torch.zeros_like(stuck)  # [B] the step's command is a holonomic walk
   if cfg.turn_walk_speed > 0:
     # Turning onto a path behind: walk towards it (backward, sideways) while
     # turning, where that walk is clear, instead of turning on the spot.
@@ -592,6 +674,7 @@ def plan_command(
       obstacles, obstacle_radius, cfg.obstacle_margin,
     )  # fmt: skip
     chosen = torch.where((ok & ~stuck)[:, None], walk, chosen)
+    holonomic |= ok & ~stuck
   if cfg.dock_radius > 0:
     # Near the goal: straight at it (any direction the prior walks), where that walk
     # is clear of the static world and of the moving obstacles over the horizon.
@@ -602,6 +685,21 @@ def plan_command(
       cfg.dock_clearance,
     )  # fmt: skip
     chosen = torch.where(ok[:, None], dock, chosen)
+    holonomic |= ok
+  if cfg.uphill_speed is not None and steep is not None:
+    # On a slope the blind prior falls when it walks sideways while turning fast:
+    # the docking walk and the walk back slow to a walk it holds.
+    on_slope = (steep > cfg.uphill_grade) & holonomic
+    lin = chosen[:, :2].abs().max(dim=-1).values.clamp(min=1e-6)
+    scale = (cfg.uphill_speed / lin).clamp(max=1.0)
+    slow = torch.cat(
+      [
+        chosen[:, :2] * scale[:, None],
+        chosen[:, 2:].clamp(-cfg.slope_yaw, cfg.slope_yaw),
+      ],
+      dim=-1,
+    )
+    chosen = torch.where(on_slope[:, None], slow, chosen)
   # Stand at the goal.
   chosen = torch.where(
     (to_goal < cfg.stop_radius)[:, None], torch.zeros_like(chosen), chosen
