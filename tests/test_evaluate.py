@@ -294,6 +294,13 @@ def test_bad_policy_specs_and_files_are_clear_errors(tmp_path):
   assert parse_policies(("fan=pilot:fan",))[0].paths == ["pilot:fan"]
   assert load_policy("pilot").cfg.spacetime is not None
   assert load_policy("pilot:fan").cfg.spacetime is None
+  # Options combine; unknown or conflicting ones are named before any world.
+  both = load_policy("pilot:search+lag").cfg
+  assert both.search is not None and both.response_lag == (0.4, 0.1, 0.1)
+  assert both.uphill_speed is None and load_policy("pilot").cfg.response_lag is None
+  for bad in ("pilot:fly", "pilot:fan+search", "pilot:lag+lag", "pilot:"):
+    with pytest.raises(ValueError, match="pilot:OPT"):
+      parse_policies((f"p={bad}",))
   junk = tmp_path / "junk.pt"
   torch.save({"weights": 1}, junk)
   with pytest.raises(CheckpointMismatchError, match="neither"):

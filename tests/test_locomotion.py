@@ -180,6 +180,60 @@ def test_unicycle_rollout_by_hand():
   assert traj[0, 2, -1].tolist() == pytest.approx([x, y], abs=1e-6)
 
 
+def test_lagged_rollout_by_hand_and_its_limits():
+  """Without lag or rate limit it is the unicycle roll-out of ratio x command;
+  from standing, one forward step of a 0.4 s lag by hand; the rate limit ramps the
+  issued command; the measured velocity carries on; and the pilot without a
+  measured velocity plans as without the option."""
+  from focusnav.locomotion.pilot import lagged_rollout
+
+  pos, yaw = torch.zeros(1, 2), torch.tensor([0.3])
+  cmd = torch.tensor([[[1.0, 0.0, 0.0], [0.5, 0.25, 0.6], [0.0, 0.0, 1.0]]])
+  ratio = torch.tensor([0.7, 0.5, 0.95])
+  zero, fast = torch.zeros(3), torch.full((3,), 1e6)
+  a = lagged_rollout(pos, yaw, torch.zeros(1, 3), cmd, torch.zeros(1, 3), ratio,
+                     zero, fast, 0.2, 8)  # fmt: skip
+  b = unicycle_rollout(pos, yaw, cmd * ratio, 0.2, 8)
+  assert torch.allclose(a, b, atol=1e-6)
+  # From standing at (1, 0, 0): target 0.7, a = exp(-0.5); the first step's mean
+  # speed is 0.7 (1 - (0.4 / 0.2)(1 - a)), the second's from v_1 = 0.7 (1 - a).
+  lag = torch.tensor([0.4, 0.0, 0.0])
+  one = lagged_rollout(torch.zeros(1, 2), torch.zeros(1), torch.zeros(1, 3),
+                       cmd[:, :1], torch.zeros(1, 3), ratio, lag, fast, 0.2, 2)  # fmt: skip
+  e = math.exp(-0.5)
+  m1 = 0.7 * (1 - 2 * (1 - e))
+  v1 = 0.7 * (1 - e)
+  m2 = 0.7 + (v1 - 0.7) * 2 * (1 - e)
+  assert one[0, 0, :, 0].tolist() == pytest.approx([0.2 * m1, 0.2 * (m1 + m2)])
+  assert one[0, 0, :, 1].tolist() == pytest.approx([0.0, 0.0], abs=1e-7)
+  # The rate limit at 1 m/s^2 from 0.2: issued 0.4, 0.6 at 0.2 s, 0.4 s (no lag).
+  ramp = lagged_rollout(torch.zeros(1, 2), torch.zeros(1), torch.zeros(1, 3),
+                        cmd[:, :1], torch.tensor([[0.2, 0.0, 0.0]]), torch.ones(3),
+                        zero, torch.tensor([1.0, 1.0, 2.0]), 0.2, 2)  # fmt: skip
+  assert ramp[0, 0, :, 0].tolist() == pytest.approx([0.08, 0.2])
+  # Walking at 0.7 m/s, a zero command with a 0.4 s lag still goes 0.7 x 0.4
+  # (1 - exp(-T / 0.4)) forward.
+  coast = lagged_rollout(torch.zeros(1, 2), torch.zeros(1),
+                         torch.tensor([[0.7, 0.0, 0.0]]), torch.zeros(1, 1, 3),
+                         torch.zeros(1, 3), ratio, lag, fast, 0.2, 10)  # fmt: skip
+  assert float(coast[0, 0, -1, 0]) == pytest.approx(0.28 * (1 - math.exp(-5)))
+
+  field, half = _open_field((3.0, 0.0))
+  kw = dict(
+    pos_rel=torch.zeros(1, 2), yaw=torch.zeros(1), goal_rel=torch.tensor([[3.0, 0.0]]),
+    field=field, tile_half=half, cell=0.1, obstacles=torch.zeros(1, 0, 16, 2),
+    obstacle_radius=torch.zeros(1, 0), time_left=torch.tensor([8.0]),
+    prev_cmd=torch.zeros(1, 3), control_dt=0.02,
+  )  # fmt: skip
+  lagged = PilotCfg(response_lag=(0.4, 0.1, 0.1))
+  # Without a velocity (or without the option) the roll-outs are the unicycle's.
+  assert torch.equal(plan_command(lagged, **kw), plan_command(PilotCfg(), **kw))
+  walk = plan_command(lagged, **kw, velocity=torch.tensor([[0.7, 0.0, 0.0]]))
+  assert float(walk[0, 0]) == pytest.approx(0.02)  # forward, at the rate limit
+  with pytest.raises(ValueError, match="response_lag"):
+    PilotCfg(response_lag=(0.4, -0.1, 0.1))
+
+
 def test_field_lookup_is_bilinear_and_inf_where_blocked():
   field = torch.tensor([[[0.0, 1.0], [2.0, 3.0]]])  # 2 x 2 cells of 1 m, half 1 m
   pts = torch.tensor([[[-0.5, -0.5], [0.0, 0.0], [0.5, 0.0]]])

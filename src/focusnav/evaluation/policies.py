@@ -315,12 +315,74 @@ where the path is not clear of the moving obstacles."""
 PILOT_UPHILL = "pilot:uphill"
 """The pilot with its forward speed capped at 0.45 where the ground ahead climbs
 (``PilotCfg.uphill_speed``): a candidate for the pilot's next version."""
-PILOTS = (PILOT, PILOT_FAN, PILOT_SEARCH, PILOT_UPHILL)
+PILOT_LAG = "pilot:lag"
+"""The pilot whose fan rolls its commands out as the robot follows them: from its
+measured velocity, behind the rate limits, with the prior's lags
+(``PilotCfg.response_lag``): a candidate for the pilot's next version."""
+PILOTS = (PILOT, PILOT_FAN, PILOT_SEARCH, PILOT_UPHILL, PILOT_LAG)
+"""The named pilots; options combine with ``+`` (``pilot:search+lag``)."""
+
+PILOT_OPTIONS = ("fan", "search", "uphill", "lag")
+"""What may follow ``pilot:``, joined by ``+`` (``fan`` and ``search`` exclude each
+other: the fan alone has no plan to track)."""
+
+RESPONSE_LAG = (0.4, 0.1, 0.1)
+"""``pilot:lag``'s time constants [s] (v_x, v_y, w_z): the prior's 63 % rise times
+from standing (``focusnav bench pilot``), sideways and in yaw rounded up to a
+few control steps."""
+
+
+def pilot_options(spec: str) -> tuple[str, ...] | None:
+  """The options of a built-in pilot's ``--policy`` path (``()`` for ``pilot``),
+  None where the path names no pilot.
+
+  Raises:
+    ValueError: ``pilot:`` followed by unknown or conflicting options.
+  """
+  if spec == PILOT:
+    return ()
+  if not spec.startswith("pilot:"):
+    return None
+  opts = tuple(spec.split(":", 1)[1].split("+"))
+  bad = [o for o in opts if o not in PILOT_OPTIONS]
+  if bad or len(set(opts)) != len(opts) or {"fan", "search"} <= set(opts):
+    raise ValueError(
+      f"{spec!r}: expected pilot or pilot:OPT[+OPT...] with OPT among "
+      f"{', '.join(PILOT_OPTIONS)} (each once; fan and search exclude each other)"
+    )
+  return opts
+
+
+def is_pilot(spec: str) -> bool:
+  """Whether a ``--policy`` path names a built-in pilot (a malformed ``pilot:``
+  spec counts, so that loading it says what is wrong)."""
+  return spec == PILOT or spec.startswith("pilot:")
+
+
+def pilot_cfg(spec: str):
+  """The ``PilotCfg`` a built-in pilot's ``--policy`` path names
+  (``pilot_options``)."""
+  from focusnav.locomotion.pilot import PilotCfg
+  from focusnav.locomotion.search import SearchCfg
+
+  opts = pilot_options(spec)
+  if opts is None:
+    raise ValueError(f"{spec!r} names no pilot")
+  kw: dict = {}
+  if "fan" in opts:
+    kw["spacetime"] = None
+  if "search" in opts:
+    kw["search"] = SearchCfg()
+  if "uphill" in opts:
+    kw["uphill_speed"] = 0.45
+  if "lag" in opts:
+    kw["response_lag"] = RESPONSE_LAG
+  return PilotCfg(**kw)
 
 
 def is_builtin(spec: str) -> bool:
   """Whether a ``--policy`` path names a built-in policy rather than a file."""
-  return spec in PILOTS or spec.startswith(("loco:", "scripted:"))
+  return is_pilot(spec) or spec.startswith(("loco:", "scripted:"))
 
 
 def pilot_version(spec: str) -> int | None:
@@ -331,7 +393,7 @@ def pilot_version(spec: str) -> int | None:
   ``scripted:``)."""
   from focusnav.locomotion.teacher import PILOT_VERSION, pilot_version_of
 
-  if spec in PILOTS:
+  if is_pilot(spec):
     return PILOT_VERSION
   path = Path(spec)
   if is_builtin(spec) or path.suffix == ".onnx" or not path.is_file():
@@ -347,7 +409,7 @@ def checkpoint_digest(spec: str) -> str | None:
   file since replaced at the same path are told apart. None for the pilots and the
   built-in policies, and for a path that is not a file."""
   path = Path(spec)
-  if spec in PILOTS or is_builtin(spec) or not path.is_file():
+  if is_builtin(spec) or not path.is_file():
     return None
   return file_sha256(path)[:16]
 
@@ -361,16 +423,10 @@ def load_policy(spec: str, device: str = "cpu") -> EvalPolicy:
     CheckpointMismatchError: A file that is none of these.
     ValueError: An unknown scripted policy.
   """
-  if spec in PILOTS:
+  if is_pilot(spec):
     from focusnav.locomotion.env_pilot import PilotPolicy
-    from focusnav.locomotion.pilot import PilotCfg
-    from focusnav.locomotion.search import SearchCfg
 
-    if spec == PILOT_FAN:
-      return PilotPolicy(PilotCfg(spacetime=None))
-    if spec == PILOT_UPHILL:
-      return PilotPolicy(PilotCfg(uphill_speed=0.45))
-    return PilotPolicy(PilotCfg(search=SearchCfg()) if spec == PILOT_SEARCH else None)
+    return PilotPolicy(pilot_cfg(spec))
   if spec.startswith("loco:"):
     from focusnav.locomotion.env_pilot import LocoCommandPolicy
 

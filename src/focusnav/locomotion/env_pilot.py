@@ -361,6 +361,19 @@ class PilotPolicy:
         self._height, pos, yaw, half, cell, self.cfg.grade_reach, self.cfg.grade_window
       )
       steep = ground_steepness(self._height, pos, half, cell)
+    velocity = None
+    if self.cfg.response_lag is not None:
+      # The robot's (v_x, v_y, w_z) in its yaw frame (``lagged_rollout``).
+      v = data.root_link_lin_vel_w[:, :2]
+      c, s = yaw.cos(), yaw.sin()
+      velocity = torch.stack(
+        [
+          c * v[:, 0] + s * v[:, 1],
+          -s * v[:, 0] + c * v[:, 1],
+          data.root_link_ang_vel_w[:, 2],
+        ],
+        dim=-1,
+      )
     reference = None
     if self.cfg.search is not None and self.obstacles:
       reference = self._search_reference(pos)
@@ -385,6 +398,7 @@ class PilotPolicy:
       None if reference is None else torch.ones_like(self._dirty),
       grade,
       steep,
+      velocity,
     )
     self.prev = cmd
     self.last_command = cmd

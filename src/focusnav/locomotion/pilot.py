@@ -111,6 +111,14 @@ class PilotCfg:
   """How much of each commanded component the prior achieves on flat ground
   (measured: 0.71 m/s at v_x = 1, 0.13 m/s at v_y = 0.25, 1.0 rad/s at w_z = 1 in
   place); the roll-outs model the robot with it."""
+  response_lag: tuple[float, float, float] | None = None
+  """First-order time constants of the robot's (v_x, v_y, w_z) response to the
+  issued command [s]: where set, the fan's roll-outs start from the robot's
+  measured velocity and follow the rate-limited command with these lags
+  (``lagged_rollout``); None: the command at ``tracking`` from the first instant
+  (pilot version 2). Measured from standing (``focusnav bench pilot``'s command
+  response): 63 % of the steady speed after 0.36-0.50 s forward, 0.08 s sideways and
+  in yaw."""
   turn_speed_coupling: float = 0.5
   """|w_z| <= 1 - coupling x v_x / max_speed: no hard turns at speed."""
   time_weight: float = 0.15
@@ -185,6 +193,12 @@ class PilotCfg:
         f"spacetime.dt ({st.dt}) must equal rollout_dt ({self.rollout_dt}): both "
         "read the obstacles' tracks at the same times"
       )
+    if self.response_lag is not None and (
+      len(self.response_lag) != 3 or min(self.response_lag) < 0.0
+    ):
+      raise ValueError(
+        f"response_lag must be three time constants >= 0, got {self.response_lag}"
+      )
     if self.uphill_speed is not None and not 0.0 < self.uphill_speed <= 1.0:
       raise ValueError(f"uphill_speed must be in (0, 1], got {self.uphill_speed}")
     if not 0.0 < self.grade_window <= self.grade_reach:
@@ -223,6 +237,69 @@ def unicycle_rollout(
   dx = (vx * c - vy * s) * dt
   dy = (vx * s + vy * c) * dt
   return pos[:, None, None, :] + torch.stack([dx.cumsum(-1), dy.cumsum(-1)], dim=-1)
+
+
+def lagged_rollout(
+  pos: torch.Tensor,
+  yaw: torch.Tensor,
+  velocity: torch.Tensor,
+  cmd: torch.Tensor,
+  prev_cmd: torch.Tensor,
+  ratio: torch.Tensor,
+  lag: torch.Tensor,
+  rate: torch.Tensor,
+  dt: float,
+  steps: int,
+) -> torch.Tensor:
+  """Positions of candidate commands as the robot follows them: the issued command
+  ramps from ``prev_cmd`` towards each candidate at the pilot's rate limits, and
+  the robot's velocity follows ``ratio`` x the issued command with a first-order
+  lag per axis, from its measured velocity.
+
+  Per axis, over step k (t in [t_{k-1}, t_k], a = exp(-dt / lag)):
+  target_k = ratio x issued(t_k), v_k = target_k + (v_{k-1} - target_k) a, and the
+  step's mean velocity is target_k + (v_{k-1} - target_k) (lag / dt) (1 - a) (the
+  exact mean of the first-order response; lag 0 gives target_k). The heading
+  advances by the mean yaw rate; the step's displacement is the mean (v_x, v_y)
+  turned by the step's midpoint heading (``unicycle_rollout``'s rule).
+
+  Args:
+    pos: [B, 2] start [m]; yaw: [B] start heading [rad].
+    velocity: [B, 3] the robot's (v_x, v_y, w_z) now, yaw frame [m/s, rad/s].
+    cmd: [B, K, 3] the candidates (v_x, v_y, w_z) as commanded.
+    prev_cmd: [B, 3] the last issued command.
+    ratio: [3] how much of each commanded component the robot achieves.
+    lag: [3] the first-order time constants [s] (>= 0).
+    rate: [3] the issued command's rate limits [per s].
+    dt: step [s]; steps: how many.
+
+  Returns:
+    [B, K, steps, 2] positions after each step.
+  """
+  t = torch.arange(1, steps + 1, device=pos.device, dtype=pos.dtype) * dt  # [T]
+  step = (cmd - prev_cmd[:, None])[:, :, None, :]  # [B, K, 1, 3]
+  reach = rate * t[:, None]  # [T, 3]
+  issued = prev_cmd[:, None, None] + torch.maximum(torch.minimum(step, reach), -reach)
+  target = issued * ratio  # [B, K, T, 3]
+  a = torch.exp(-dt / lag.clamp(min=1e-9))
+  mean_w = lag / dt * (1.0 - a)  # [3] weight of the lag in the step's mean
+  v = velocity[:, None].expand(-1, cmd.shape[1], -1)
+  heading = yaw[:, None].expand(-1, cmd.shape[1])
+  out = []
+  xy = pos[:, None].expand(-1, cmd.shape[1], -1)
+  for k in range(steps):
+    tgt = target[:, :, k]
+    mean = tgt + (v - tgt) * mean_w
+    v = tgt + (v - tgt) * a
+    mid = heading + 0.5 * dt * mean[..., 2]
+    heading = heading + dt * mean[..., 2]
+    c, s = mid.cos(), mid.sin()
+    step_xy = torch.stack(
+      [mean[..., 0] * c - mean[..., 1] * s, mean[..., 0] * s + mean[..., 1] * c], dim=-1
+    )
+    xy = xy + step_xy * dt
+    out.append(xy)
+  return torch.stack(out, dim=2)
 
 
 def field_lookup(
@@ -487,6 +564,7 @@ def plan_command(
   use_reference: torch.Tensor | None = None,
   grade: torch.Tensor | None = None,
   steep: torch.Tensor | None = None,
+  velocity: torch.Tensor | None = None,
 ) -> torch.Tensor:
   """The pilot's command for every env.
 
@@ -516,6 +594,9 @@ def plan_command(
       ``uphill_grade`` the forward speed is capped at ``uphill_speed`` (where set).
     steep: [B] the slope under the robot (``ground_steepness``): beyond
       ``uphill_grade`` the holonomic walks are slowed (``slope_yaw``).
+    velocity: [B, 3] the robot's (v_x, v_y, w_z), yaw frame [m/s, rad/s]: where
+      ``response_lag`` is set, the fan's roll-outs start from it
+      (``lagged_rollout``) and so do the space-time layer's timings.
 
   Returns:
     [B, 3] (v_x, v_y, w_z), inside [-1, 1] each.
@@ -553,7 +634,11 @@ def plan_command(
       pos_rel,
       yaw,
       goal_rel,
-      prev_cmd[:, 0] * cfg.tracking[0],
+      # The speed along the heading now: measured where the roll-outs model the
+      # response (``response_lag``), else the last command's at ``tracking``.
+      velocity[:, 0]
+      if cfg.response_lag is not None and velocity is not None
+      else prev_cmd[:, 0] * cfg.tracking[0],
       obstacles,
       obstacle_radius,
       here_blocked,
@@ -604,7 +689,16 @@ def plan_command(
 
   cmd = cand.unsqueeze(0).expand(b, k, 3)
   track = torch.tensor(cfg.tracking, device=dev, dtype=cmd.dtype)
-  long_traj = unicycle_rollout(pos_rel, yaw, cmd * track, cfg.rollout_dt, long_steps)
+  if cfg.response_lag is not None and velocity is not None:
+    # Where the robot goes: from its velocity now, behind the rate-limited command.
+    rate = torch.tensor([cfg.accel, cfg.accel, cfg.yaw_accel], device=dev)
+    lag = torch.tensor(cfg.response_lag, device=dev, dtype=cmd.dtype)
+    long_traj = lagged_rollout(
+      pos_rel, yaw, velocity, cmd, prev_cmd, track, lag, rate, cfg.rollout_dt,
+      long_steps,
+    )  # fmt: skip
+  else:
+    long_traj = unicycle_rollout(pos_rel, yaw, cmd * track, cfg.rollout_dt, long_steps)
   traj = long_traj[:, :, :steps]
   # Progress: the best geodesic distance left along the roll-out (passing the goal
   # is not penalised for what comes after), a little worse the later it comes; a

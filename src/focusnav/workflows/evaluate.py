@@ -73,7 +73,7 @@ class PolicySpec:
 def parse_policies(specs: tuple[str, ...]) -> list[PolicySpec]:
   """``METHOD=PATH[,PATH...]`` -> specs; a clear error for a malformed one or a file
   that does not exist."""
-  from focusnav.evaluation.policies import SCRIPTED, is_builtin
+  from focusnav.evaluation.policies import SCRIPTED, is_builtin, pilot_options
 
   if not specs:
     raise ValueError("no --policy given: pass METHOD=PATH[,PATH...] at least once")
@@ -92,6 +92,7 @@ def parse_policies(specs: tuple[str, ...]) -> list[PolicySpec]:
         from focusnav.locomotion.env_pilot import LocoCommandPolicy
 
         LocoCommandPolicy.parse(p)  # a malformed command fails here, not minutes on
+      pilot_options(p)  # so does an unknown pilot option
       if not is_builtin(p) and not Path(p).is_file():
         raise FileNotFoundError(f"--policy {method}: no such file {p}")
       if p.startswith("scripted:") and not any(
@@ -520,10 +521,10 @@ PILOT_ROW_NOTE = (
 
 def _is_pilot_row(result: dict, method: str) -> bool:
   """Whether ``method`` of an evaluation ran the built-in pilot."""
-  from focusnav.evaluation.policies import PILOTS
+  from focusnav.evaluation.policies import is_pilot
 
   for spec in result.get("config", {}).get("policy", []):
     name, _, paths = str(spec).partition("=")
-    if name == method and paths in PILOTS:
+    if name == method and is_pilot(paths):
       return True
   return False
