@@ -1014,3 +1014,67 @@ def test_records_of_a_replaced_checkpoint_are_refused(tmp_path):
   refuse_other_policies([legacy], paths, versions, where, now)
   with pytest.raises(ValueError, match="checkpoint was replaced since"):
     refuse_other_policies([made, legacy], paths, versions, where, now)
+
+
+def test_a_stopped_evaluation_is_summarised_from_its_complete_seeds(tmp_path, capsys):
+  """``focusnav analyze RUN --partial OUT``: the records so far of the configured
+  policies, seeds and episodes, in every scenario recorded, and only the
+  (policy, scenario, seed) cells whose episodes are all there."""
+  from focusnav.workflows.evaluate import IDENTITY, RECORDS, write_partial
+
+  run, out = tmp_path / "run", tmp_path / "partial"
+  run.mkdir()
+  config = {
+    "policy": ["a=pilot", "b=x.pt,y.pt"],
+    "scenarios": ["flat-static"],
+    "episodes": 2,
+    "seeds": [0, 1],
+    "reference": "none",
+  }
+  (run / IDENTITY).write_text(
+    json.dumps({"identity": {"protocol": "v2"}, "config": config})
+  )
+  recs = [
+    # a, flat-static: seed 0 complete (1, 0 -> 50 %), seed 1 one episode: dropped.
+    _rec("a", "flat-static", 0, 0, episode=0, success=1.0),
+    _rec("a", "flat-static", 0, 0, episode=1, success=0.0),
+    _rec("a", "flat-static", 0, 1, episode=0, success=1.0),
+    # b's two checkpoints on flat-dynamic (another share's scenario): 100 %, 0 %.
+    *[
+      _rec("b", "flat-dynamic", 0, s, episode=e, success=1.0)
+      for s in (0, 1)
+      for e in (0, 1)
+    ],  # fmt: skip
+    *[_rec("b", "flat-dynamic", 1, s, episode=e) for s in (0, 1) for e in (0, 1)],
+    # Not asked: an episode beyond --episodes, a seed and a method not configured.
+    _rec("a", "flat-static", 0, 0, episode=2, success=1.0),
+    _rec("a", "flat-static", 0, 7, episode=0, success=1.0),
+    _rec("c", "flat-static", 0, 0, episode=0, success=1.0),
+  ]
+  (run / RECORDS).write_text("".join(json.dumps(r) + "\n" for r in recs))
+  result, _ = write_partial(run, out)
+  s = result["summary"]
+  assert s["a"]["flat-static"]["episodes"] == 2
+  assert s["a"]["flat-static"]["success"]["mean"] == pytest.approx(50.0)
+  assert s["b"]["flat-dynamic"]["episodes"] == 8
+  assert s["b"]["flat-dynamic"]["success"]["mean"] == pytest.approx(50.0)
+  assert "c" not in s and set(s) == {"a", "b"}
+  # 3 policies x 2 scenarios recorded x 2 seeds x 2 episodes asked; 10 used.
+  assert result["partial"]["episodes"] == 10 and result["partial"]["expected"] == 24
+  saved = json.loads((out / "summary.json").read_text())
+  assert saved["partial"]["expected"] == 24
+  table = (out / "table.md").read_text()
+  assert "Partial: 10 of the 24 episodes" in table
+  assert "Partial: 10 of the 24" in (out / "report.html").read_text()
+  assert not (run / "summary.json").exists()  # the run's folder is left alone
+  with pytest.raises(ValueError, match="another folder"):
+    write_partial(run, run)
+  with pytest.raises(FileNotFoundError, match="not an evaluation folder"):
+    write_partial(tmp_path / "nothing", out)
+  from focusnav.cli import main
+
+  main(["analyze", str(run), "--partial", str(tmp_path / "again")])
+  assert "10 of 24 episodes so far" in capsys.readouterr().out
+  with pytest.raises(SystemExit) as exit_:
+    main(["analyze", str(run), "--partial"])
+  assert exit_.value.code == 2

@@ -61,8 +61,9 @@ verbs:
                                 relative imitation error of students on a teacher roll-out
   pipeline [--preset smoke|cpu|paper] [--out DIR]
                                 teacher -> pretraining -> distillation -> evaluation
-  analyze DIR [--reference paper]
+  analyze DIR [--reference paper] [--partial OUT]
                                 redraw an evaluation's tables, figures and report.html
+                                (--partial: of a stopped one's records so far, in OUT)
   bench NAME [--json PATH]      benchmarks: """
   + ", ".join(BENCHES)
   + "\n"
@@ -488,18 +489,34 @@ def pipeline_main(argv: list[str]) -> None:
 
 
 def analyze_main(argv: list[str]) -> None:
-  from focusnav.workflows.evaluate import write_outputs
+  from focusnav.workflows.evaluate import write_outputs, write_partial
 
+  usage = (
+    "usage: focusnav analyze EVALUATION_DIR [--reference paper] [--partial OUT_DIR]"
+  )
   if len(argv) < 1 or argv[0].startswith("-"):
-    print("usage: focusnav analyze EVALUATION_DIR [--reference paper]")
+    print(usage)
     raise SystemExit(2)
   reference = "paper" if "--reference" in argv and "paper" in argv else "none"
+  partial = None
+  if "--partial" in argv:
+    i = argv.index("--partial")
+    if i + 1 >= len(argv) or argv[i + 1].startswith("-"):
+      print(usage)
+      raise SystemExit(2)
+    partial = argv[i + 1]
   try:
-    figures = write_outputs(argv[0], reference=reference)
+    if partial is None:
+      figures, where = write_outputs(argv[0], reference=reference), argv[0]
+    else:
+      result, figures = write_partial(argv[0], partial, reference=reference)
+      where = partial
+      done = result["partial"]
+      print(f"[focusnav] {done['episodes']} of {done['expected']} episodes so far")
   except (FileNotFoundError, ValueError) as exc:
     _fail(str(exc), code=1)
   count = sum(len(v) for v in figures.values())
-  print(f"[focusnav] {argv[0]}: tables, {count} figures, report.html")
+  print(f"[focusnav] {where}: tables, {count} figures, report.html")
 
 
 def curves_main(argv: list[str]) -> None:

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import gc
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Literal
 
@@ -444,6 +444,85 @@ def run_evaluate(cfg: EvaluateConfig, write_figures: bool = True) -> dict:
   return result
 
 
+def write_partial(
+  run: str | Path, out: str | Path, reference: str = "none"
+) -> tuple[dict, dict]:
+  """The summary, tables and report of an evaluation stopped part-way (or still
+  running), written to ``out`` (not into ``run``, whose files a resumed
+  evaluation and the pipeline's publishing own), summarised as at the end of a
+  run from the records of ``run`` so far: those of its configuration's
+  (``evaluate.json``) policies, seeds and episodes, in every scenario recorded
+  (runs sharing a folder may each have asked for other scenarios), and only each
+  (policy, scenario, evaluation seed) whose episodes are all there, so that no
+  mean leans on the episodes that happened to finish first. The table's footnote
+  and the report give the count used against the count asked.
+  ``focusnav analyze RUN --partial OUT``.
+
+  Returns:
+    (the summary written to ``out/summary.json``, figure kind -> files).
+
+  Raises:
+    FileNotFoundError: ``run`` holds no ``evaluate.json`` or no records.
+    ValueError: ``out`` is ``run``.
+  """
+  import json
+
+  from focusnav.evaluation.records import read_records
+  from focusnav.evaluation.table import summarize
+  from focusnav.io import write_json
+
+  run, out = Path(run), Path(out)
+  if out.resolve() == run.resolve():
+    raise ValueError(f"write the partial outputs of {run} to another folder")
+  ident_path, records_path = run / IDENTITY, run / RECORDS
+  for p in (ident_path, records_path):
+    if not p.is_file():
+      raise FileNotFoundError(f"{p}: not an evaluation folder (run focusnav evaluate)")
+  saved = json.loads(ident_path.read_text())
+  raw = saved.get("config", {})
+  known = {f.name for f in fields(EvaluateConfig)}
+  cfg = EvaluateConfig(
+    **{k: tuple(v) if isinstance(v, list) else v for k, v in raw.items() if k in known}
+  )
+  paths = {}
+  for spec in cfg.policy:
+    method, _, listed = spec.partition("=")
+    items = (
+      [listed] if listed.startswith("loco:") else [p for p in listed.split(",") if p]
+    )
+    paths.update({(method, i): p for i, p in enumerate(items)})
+  asked = [
+    r
+    for r in read_records(records_path)
+    if r["episode"] < cfg.episodes
+    and r["seed"] in cfg.seeds
+    and (r["method"], r["checkpoint"]) in paths
+  ]
+  cells: dict[tuple, set[int]] = {}
+  for r in asked:
+    key = (r["method"], r["checkpoint"], r["scenario"], r["seed"])
+    cells.setdefault(key, set()).add(r["episode"])
+  complete = {k for k, eps in cells.items() if len(eps) == cfg.episodes}
+  records = [
+    r
+    for r in asked
+    if (r["method"], r["checkpoint"], r["scenario"], r["seed"]) in complete
+  ]
+  scenarios = set(cfg.scenarios) | {r["scenario"] for r in asked}
+  expected = len(paths) * len(scenarios) * len(cfg.seeds) * cfg.episodes
+  result = {
+    "protocol": saved.get("identity", {}).get("protocol", "v1"),
+    "summary": summarize(with_terrain(records, cfg)),
+    "episodes": len(records),
+    "partial": {"episodes": len(records), "expected": expected, "of": str(run)},
+    "policies": {m: [paths[k] for k in sorted(paths) if k[0] == m] for m, _ in paths},
+    "config": asdict(cfg),
+  }
+  out.mkdir(parents=True, exist_ok=True)
+  write_json(result, out / "summary.json")
+  return result, write_outputs(out, reference=reference)
+
+
 def write_outputs(out: str | Path, reference: str = "none", note: str = "") -> dict:
   """Tables, figures and ``report.html`` of an evaluation folder, from its files
   alone (``summary.json``, ``rollouts/``); returns figure kind -> files. This is what
@@ -477,6 +556,16 @@ def write_outputs(out: str | Path, reference: str = "none", note: str = "") -> d
   protocol = result.get("protocol", "v1")
   table = with_paper_reference(summary) if reference == "paper" else summary
   footnote = f"\nEpisodes of protocol {protocol} (docs/evaluation.md).\n"
+  partial = result.get("partial")
+  if partial:
+    # An interrupted evaluation's records so far (``write_partial``).
+    done = (
+      f"Partial: {partial['episodes']} of the {partial['expected']} episodes asked "
+      f"of {partial['of']} in the scenarios recorded so far (only evaluation seeds "
+      "whose episodes are all there)."
+    )
+    footnote += done + "\n"
+    note = (note + " " if note else "") + done
   (out / "table.md").write_text(table_markdown(table) + footnote)
   (out / "table.csv").write_text(table_csv(table))
   (out / "table.tex").write_text(
