@@ -70,6 +70,12 @@ class PolicySpec:
   paths: list[str] = field(default_factory=list)
 
 
+def split_paths(paths: str) -> list[str]:
+  """The PATHs of ``METHOD=PATH[,PATH...]``: ``loco:VX,VY,WZ`` holds commas of its
+  own, so it is one policy, not three paths."""
+  return [paths] if paths.startswith("loco:") else [p for p in paths.split(",") if p]
+
+
 def parse_policies(specs: tuple[str, ...]) -> list[PolicySpec]:
   """``METHOD=PATH[,PATH...]`` -> specs; a clear error for a malformed one or a file
   that does not exist."""
@@ -85,8 +91,7 @@ def parse_policies(specs: tuple[str, ...]) -> list[PolicySpec]:
     if method in seen:
       raise ValueError(f"--policy: method {method!r} given twice")
     seen.add(method)
-    # ``loco:VX,VY,WZ`` holds commas of its own: it is one policy, not three paths.
-    items = [paths] if paths.startswith("loco:") else [p for p in paths.split(",") if p]
+    items = split_paths(paths)
     for p in items:
       if p.startswith("loco:"):
         from focusnav.locomotion.env_pilot import LocoCommandPolicy
@@ -487,10 +492,7 @@ def write_partial(
   paths = {}
   for spec in cfg.policy:
     method, _, listed = spec.partition("=")
-    items = (
-      [listed] if listed.startswith("loco:") else [p for p in listed.split(",") if p]
-    )
-    paths.update({(method, i): p for i, p in enumerate(items)})
+    paths.update({(method, i): p for i, p in enumerate(split_paths(listed))})
   asked = [
     r
     for r in read_records(records_path)
