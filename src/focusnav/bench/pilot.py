@@ -138,7 +138,7 @@ def command_response(
   from mjlab.envs import ManagerBasedRlEnv
   from mjlab.tasks.velocity.config.g1.env_cfgs import unitree_g1_flat_env_cfg
 
-  from focusnav.locomotion.env_pilot import PriorDriver
+  from focusnav.locomotion.env_pilot import PriorDriver, yaw_frame_velocity
   from focusnav.protocol import FOOT_FRICTION_RANGE
   from focusnav.tasks.nav.mdp.observations import base_yaw
 
@@ -170,18 +170,7 @@ def command_response(
       yaw = base_yaw(d.root_link_quat_w)
       yaw_sum += torch.remainder(yaw - yaw_prev + math.pi, 2 * math.pi) - math.pi
       yaw_prev = yaw.clone()
-      v = d.root_link_lin_vel_w[:, :2]
-      c, s = yaw.cos(), yaw.sin()
-      body.append(
-        torch.stack(
-          [
-            c * v[:, 0] + s * v[:, 1],
-            -s * v[:, 0] + c * v[:, 1],
-            d.root_link_ang_vel_w[:, 2],
-          ],
-          dim=-1,
-        ).cpu()
-      )
+      body.append(yaw_frame_velocity(d, yaw).cpu())
     hist = torch.stack(body)  # [T, B, 3]
     moved = robot.data.root_link_pos_w[:, :2].cpu() - start.cpu()
     yaw_rate = (yaw_sum - yaw0) / seconds

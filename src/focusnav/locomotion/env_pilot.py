@@ -55,6 +55,21 @@ def actuator_gains(mj_model, joint_names) -> tuple[np.ndarray, np.ndarray]:
   return np.asarray(kp), np.asarray(kd)
 
 
+def yaw_frame_velocity(data, yaw: torch.Tensor) -> torch.Tensor:
+  """[B, 3] the robot's (v_x, v_y, w_z): its planar velocity turned into the frame
+  of its heading ``yaw`` [B] [rad], and its world yaw rate (mjlab robot ``data``)."""
+  v = data.root_link_lin_vel_w[:, :2]
+  c, s = yaw.cos(), yaw.sin()
+  return torch.stack(
+    [
+      c * v[:, 0] + s * v[:, 1],
+      -s * v[:, 0] + c * v[:, 1],
+      data.root_link_ang_vel_w[:, 2],
+    ],
+    dim=-1,
+  )
+
+
 class PriorDriver:
   """``LocoPrior`` on an mjlab env (``ManagerBasedRlEnv``)."""
 
@@ -363,17 +378,7 @@ class PilotPolicy:
       steep = ground_steepness(self._height, pos, half, cell)
     velocity = None
     if self.cfg.response_lag is not None:
-      # The robot's (v_x, v_y, w_z) in its yaw frame (``lagged_rollout``).
-      v = data.root_link_lin_vel_w[:, :2]
-      c, s = yaw.cos(), yaw.sin()
-      velocity = torch.stack(
-        [
-          c * v[:, 0] + s * v[:, 1],
-          -s * v[:, 0] + c * v[:, 1],
-          data.root_link_ang_vel_w[:, 2],
-        ],
-        dim=-1,
-      )
+      velocity = yaw_frame_velocity(data, yaw)  # ``lagged_rollout``'s start
     reference = None
     if self.cfg.search is not None and self.obstacles:
       reference = self._search_reference(pos)
