@@ -269,6 +269,47 @@ def test_table_writers_reproduce_a_hand_made_summary():
   assert "**97.54" not in ref
 
 
+def test_scenarios_outside_table_1_get_a_table_of_their_own():
+  from focusnav.evaluation.table import other_scenarios
+
+  def entry(success, fall, time_out, traverse_of_time_outs):
+    return {
+      "success": {"mean": success, "std": 0.0, "n": 1},
+      "traverse_rate": {"mean": 70.0, "std": 5.0, "n": 1},
+      "collision_frequency": {"mean": 4.0, "std": 0.0, "n": 1},
+      "stability": {"mean": 0.8, "std": 0.01, "n": 1},
+      "episodes": 30,
+      "spread_over": "episodes",
+      "outcomes": {"success": success, "fall": fall, "time_out": time_out,
+                   "time_out_traverse": traverse_of_time_outs},
+    }  # fmt: skip
+
+  scenes = {
+    "pilot": {"crowd": entry(0.0, 10.0, 90.0, 21.0), "slope-22": entry(10.0, 90.0, 0.0, None)},
+    "focusnav": {"slope-22": entry(20.0, 70.0, 10.0, 44.4)},
+  }  # fmt: skip
+  assert other_scenarios(scenes) == ["slope-22", "crowd"]  # Fig. 11's order first
+  md = table_markdown(with_paper_reference(scenes)).splitlines()
+  # No Table 1 scenario ran: no empty Table 1, and never the paper's rows.
+  assert md[0].startswith("| Scenario | Method | success (%) | falls (%) |")
+  assert md[2] == (
+    "| slope-22 | pilot | 10.00 ± 0.00 | 90.0 | 0.0 | **70.00 ± 5.00** "
+    "| **4.00 ± 0.00** | **0.80 ± 0.01** | 30 |"
+  )
+  assert md[3].startswith(
+    "| slope-22 | FocusNav | **20.00 ± 0.00** | 70.0 | 10.0 (44) |"
+  )
+  assert md[4].startswith("| crowd | pilot | **0.00 ± 0.00** | 10.0 | 90.0 (21) |")
+  assert len([line for line in md if line.startswith("| ")]) == 1 + 3  # head, 3 rows
+  # Beside Table 1's scenarios they follow it.
+  both = table_markdown(HAND | {"pilot": scenes["pilot"]})
+  assert both.index("| **Static obstacles** |") < both.index("Other scenarios:")
+  assert "| crowd | pilot |" in both
+  csv = table_csv(scenes).splitlines()
+  assert csv[1] == "pilot,slope-22,success,10.0000,0.0000,1,episodes"
+  assert len(csv) == 1 + 3 * 4
+
+
 # --- policies and bad input --------------------------------------------------------------
 
 

@@ -348,10 +348,73 @@ def spread_note(summary: dict) -> str:
   )
 
 
+def other_scenarios(summary: dict) -> list[str]:
+  """The scenarios of this run's methods (not the paper's rows) that are not Table
+  1's: Fig. 11's scenes first, in the figure's order, then the rest by name."""
+  ran = {
+    sc
+    for method, s in summary.items()
+    if not method.endswith(PAPER_SUFFIX)
+    for sc in s
+    if sc not in TABLE1_SCENARIOS
+  }
+  return [sc for sc in FIG11_SCENES if sc in ran] + sorted(ran - set(FIG11_SCENES))
+
+
+def _share(entry: dict, key: str) -> str:
+  value = (entry.get("outcomes") or {}).get(key)
+  return "-" if value is None else f"{value:.1f}"
+
+
+def scenes_markdown(summary: dict) -> str:
+  """The scenarios outside Table 1 (``other_scenarios``) as Markdown, one row per
+  scenario and method: success, falls and time-outs (with the time-outs' traverse
+  rate) in % of the episodes, then the traverse rate, collisions per 100 s and
+  stability as mean ± std; "" when there are none."""
+  scenes = other_scenarios(summary)
+  if not scenes:
+    return ""
+  head = [
+    "Scenario", "Method", "success (%)", "falls (%)", "time-outs (%) (traverse %)",
+    "E_traverse (%)", "E_collision (/100 s)", "E_stability", "episodes",
+  ]  # fmt: skip
+  lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+  for sc in scenes:
+    for method in row_order(summary):
+      entry = summary[method].get(sc)
+      if entry is None or method.endswith(PAPER_SUFFIX):
+        continue
+      traverse = (entry.get("outcomes") or {}).get("time_out_traverse")
+      time_out = _share(entry, "time_out") + (
+        f" ({traverse:.0f})" if traverse is not None else ""
+      )
+      cells = [
+        sc,
+        _display(method),
+        _cell(summary, method, sc, "success", "**{}**") or "-",
+        _share(entry, "fall"),
+        time_out,
+        *(
+          _cell(summary, method, sc, m, "**{}**") or "-"
+          for m in ("traverse_rate", "collision_frequency", "stability")
+        ),
+        str(entry.get("episodes", "-")),
+      ]
+      lines.append("| " + " | ".join(cells) + " |")
+  return "\n".join(lines) + "\n"
+
+
 def table_markdown(summary: dict) -> str:
   """Table 1 as Markdown, in the paper's layout: flat and unstructured columns (four
   metrics each), a static and a dynamic block of rows, the best value of this run's
-  methods in bold, and what the spread is over."""
+  methods in bold, and what the spread is over. Scenarios outside Table 1 (Fig.
+  11's scenes, the crowd) follow in a table of their own (``scenes_markdown``); a
+  run of those alone gets that table only."""
+  note = spread_note(summary)
+  scenes = scenes_markdown(summary)
+  ours = [m for m in summary if not m.endswith(PAPER_SUFFIX)]
+  if scenes and not any(sc in summary[m] for m in ours for sc in TABLE1_SCENARIOS):
+    return scenes + (f"\n{note}.\n" if note else "")
   terrains = [terrain for terrain, _ in TABLE1_LAYOUT[0][1]]
   head = ["Method"] + [f"{t} {HEADERS[m][0]}" for t in terrains for m in TABLE_METRICS]
   lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
@@ -364,34 +427,37 @@ def table_markdown(summary: dict) -> str:
         for m in TABLE_METRICS
       ]
       lines.append("| " + " | ".join([_display(method), *cells]) + " |")
-  note = spread_note(summary)
-  return "\n".join(lines) + "\n" + (f"\n{note}.\n" if note else "")
+  table = "\n".join(lines) + "\n"
+  if scenes:
+    table += "\nOther scenarios:\n\n" + scenes
+  return table + (f"\n{note}.\n" if note else "")
 
 
 def table_csv(summary: dict) -> str:
-  """Table 1 as CSV, one line per method, scenario and metric (mean, std, n)."""
+  """Table 1 as CSV, one line per method, scenario and metric (mean, std, n); the
+  scenarios outside Table 1 (``other_scenarios``) after Table 1's."""
   buf = io.StringIO()
   writer = csv.writer(buf, lineterminator="\n")
   writer.writerow(["method", "scenario", "metric", "mean", "std", "n", "spread_over"])
+  scenarios = [*TABLE1_SCENARIOS, *other_scenarios(summary)]
   for method in row_order(summary):
-    for _, cols in TABLE1_LAYOUT:
-      for _, sc in cols:
-        entry = summary[method].get(sc)
-        if entry is None:
-          continue
-        for m in TABLE_METRICS:
-          e = entry[m]
-          writer.writerow(
-            [
-              _display(method),
-              sc,
-              m,
-              f"{e['mean']:.4f}",
-              f"{e['std']:.4f}",
-              e["n"],
-              entry.get("spread_over", ""),
-            ]
-          )
+    for sc in scenarios:
+      entry = summary[method].get(sc)
+      if entry is None:
+        continue
+      for m in TABLE_METRICS:
+        e = entry[m]
+        writer.writerow(
+          [
+            _display(method),
+            sc,
+            m,
+            f"{e['mean']:.4f}",
+            f"{e['std']:.4f}",
+            e["n"],
+            entry.get("spread_over", ""),
+          ]
+        )
   return buf.getvalue()
 
 
