@@ -95,13 +95,15 @@ def _require_task(argv: list[str], verb: str) -> tuple[str, list[str]]:
   return argv[0], argv[1:]
 
 
-def _parse_task_config(argv: list[str], verb: str, cls, play: bool):
-  """Stage 1: the task id; stage 2: ``cls`` filled with the task's env and agent configs,
-  overridden by typed flags. Returns (task id, parsed config)."""
+def _parse_task_config(argv: list[str], verb: str, cls, play: bool, agent: bool = True):
+  """Stage 1: the task id; stage 2: ``cls`` filled with the task's env config (and its
+  agent config, where ``agent``), overridden by typed flags. Returns (task id,
+  parsed config)."""
   from mjlab.tasks.registry import load_env_cfg, load_rl_cfg
 
   task, rest = _require_task(argv, verb)
-  default = cls(env=load_env_cfg(task, play=play), agent=load_rl_cfg(task))
+  env = load_env_cfg(task, play=play)
+  default = cls(env=env, agent=load_rl_cfg(task)) if agent else cls(env=env)
   cfg = tyro.cli(
     cls,
     args=rest,
@@ -185,21 +187,10 @@ def play_main(argv: list[str]) -> None:
 
 
 def distill_main(argv: list[str]) -> None:
-  from mjlab.tasks.registry import load_env_cfg
-
   from focusnav.io import CheckpointMismatchError
   from focusnav.workflows.distill import DistillConfig, run_distill
 
-  task, rest = _require_task(argv, "distill")
-  default = DistillConfig(env=load_env_cfg(task, play=False))
-  cfg = tyro.cli(
-    DistillConfig,
-    args=rest,
-    default=default,
-    prog=f"focusnav distill {task}",
-    config=_tyro_flags(),
-  )
-  _pick_backend(cfg, rest)
+  task, cfg = _parse_task_config(argv, "distill", DistillConfig, False, agent=False)
   try:
     run_dir = run_distill(task, cfg)
   except (CheckpointMismatchError, FileNotFoundError, ValueError) as exc:
@@ -208,21 +199,10 @@ def distill_main(argv: list[str]) -> None:
 
 
 def gait_main(argv: list[str]) -> None:
-  from mjlab.tasks.registry import load_env_cfg
-
   from focusnav.io import CheckpointMismatchError
   from focusnav.workflows.gait import GaitConfig, run_gait
 
-  task, rest = _require_task(argv, "gait")
-  default = GaitConfig(env=load_env_cfg(task, play=False))
-  cfg = tyro.cli(
-    GaitConfig,
-    args=rest,
-    default=default,
-    prog=f"focusnav gait {task}",
-    config=_tyro_flags(),
-  )
-  _pick_backend(cfg, rest)
+  _, cfg = _parse_task_config(argv, "gait", GaitConfig, False, agent=False)
   try:
     path = run_gait(cfg)
   except (CheckpointMismatchError, FileNotFoundError, ValueError) as exc:
