@@ -339,7 +339,10 @@ def test_bad_policy_specs_and_files_are_clear_errors(tmp_path):
   both = load_policy("pilot:search+lag").cfg
   assert both.search is not None and both.response_lag == (0.4, 0.1, 0.1)
   assert both.uphill_speed is None and load_policy("pilot").cfg.response_lag is None
-  for bad in ("pilot:fly", "pilot:fan+search", "pilot:lag+lag", "pilot:"):
+  assert both.search.lead_steps == 0
+  assert load_policy("pilot:search+lead").cfg.search.lead_steps == 1
+  assert load_policy("pilot:back").cfg.speeds[:2] == (-0.3, 0.0)
+  for bad in ("pilot:fly", "pilot:fan+search", "pilot:lag+lag", "pilot:", "pilot:lead"):
     with pytest.raises(ValueError, match="pilot:OPT"):
       parse_policies((f"p={bad}",))
   junk = tmp_path / "junk.pt"

@@ -150,3 +150,17 @@ def test_the_search_keeps_the_extra_clearance_but_near_the_robot_and_the_goal():
   near = free_cells(cfg, blocked, robot, far, cell, half)[0]
   assert near[10, 12] and near[11, 11] and not near[10, 10]
   assert int((~near).sum()) < 13
+
+
+def test_the_lead_in_follows_the_robots_velocity_by_hand():
+  from focusnav.locomotion.search import lead_in
+
+  pos = torch.tensor([[1.0, -2.0], [0.0, 0.0]])
+  vel = torch.tensor([[0.5, 0.0], [0.0, -0.3]])
+  out = lead_in(pos, vel, 0.31, 2)
+  assert out.shape == (2, 3, 2)
+  want = [[1.0, -2.0, 1.155, -2.0, 1.31, -2.0], [0.0, 0.0, 0.0, -0.093, 0.0, -0.186]]
+  assert out.flatten(1).tolist()[0] == pytest.approx(want[0])
+  assert out.flatten(1).tolist()[1] == pytest.approx(want[1])
+  with pytest.raises(ValueError, match="lead_steps"):
+    SearchCfg(lead_steps=-1)

@@ -319,12 +319,24 @@ PILOT_LAG = "pilot:lag"
 """The pilot whose fan rolls its commands out as the robot follows them: from its
 measured velocity, behind the rate limits, with the prior's lags
 (``PilotCfg.response_lag``): a candidate for the pilot's next version."""
-PILOTS = (PILOT, PILOT_FAN, PILOT_SEARCH, PILOT_UPHILL, PILOT_LAG)
+PILOT_SEARCH_LEAD = "pilot:search+lead"
+"""The space-time search planned from where the robot's velocity takes it in one
+plan step (``SearchCfg.lead_steps``): a candidate for the pilot's next version."""
+PILOT_BACK = "pilot:back"
+"""The pilot whose command fan also backs off (``BACK_SPEEDS``): a candidate for the
+pilot's next version."""
+PILOTS = (
+  PILOT, PILOT_FAN, PILOT_SEARCH, PILOT_UPHILL, PILOT_LAG, PILOT_SEARCH_LEAD, PILOT_BACK
+)  # fmt: skip
 """The named pilots; options combine with ``+`` (``pilot:search+lag``)."""
 
-PILOT_OPTIONS = ("fan", "search", "uphill", "lag")
+PILOT_OPTIONS = ("fan", "search", "uphill", "lag", "lead", "back")
 """What may follow ``pilot:``, joined by ``+`` (``fan`` and ``search`` exclude each
-other: the fan alone has no plan to track)."""
+other: the fan alone has no plan to track; ``lead`` needs ``search``)."""
+
+BACK_SPEEDS = (-0.3,)
+"""``pilot:back``'s backward speeds [m/s], added to the fan's forward ones (the prior
+walks 0.75 of a -0.3 command backward, without a fall in 4 envs over 4 s)."""
 
 RESPONSE_LAG = (0.4, 0.1, 0.1)
 """``pilot:lag``'s time constants [s] (v_x, v_y, w_z): the prior's 63 % rise times
@@ -345,10 +357,16 @@ def pilot_options(spec: str) -> tuple[str, ...] | None:
     return None
   opts = tuple(spec.split(":", 1)[1].split("+"))
   bad = [o for o in opts if o not in PILOT_OPTIONS]
-  if bad or len(set(opts)) != len(opts) or {"fan", "search"} <= set(opts):
+  if (
+    bad
+    or len(set(opts)) != len(opts)
+    or {"fan", "search"} <= set(opts)
+    or ("lead" in opts and "search" not in opts)
+  ):
     raise ValueError(
       f"{spec!r}: expected pilot or pilot:OPT[+OPT...] with OPT among "
-      f"{', '.join(PILOT_OPTIONS)} (each once; fan and search exclude each other)"
+      f"{', '.join(PILOT_OPTIONS)} (each once; fan and search exclude each other, "
+      "lead needs search)"
     )
   return opts
 
@@ -372,11 +390,13 @@ def pilot_cfg(spec: str):
   if "fan" in opts:
     kw["spacetime"] = None
   if "search" in opts:
-    kw["search"] = SearchCfg()
+    kw["search"] = SearchCfg(lead_steps=1 if "lead" in opts else 0)
   if "uphill" in opts:
     kw["uphill_speed"] = 0.45
   if "lag" in opts:
     kw["response_lag"] = RESPONSE_LAG
+  if "back" in opts:
+    kw["speeds"] = (*BACK_SPEEDS, *PilotCfg().speeds)
   return PilotCfg(**kw)
 
 

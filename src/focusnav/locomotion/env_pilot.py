@@ -324,6 +324,7 @@ class PilotPolicy:
     for the envs whose plan is old, strayed from or missing (``SearchCfg``)."""
     from focusnav.locomotion.search import (
       free_cells,
+      lead_in,
       reference_at,
       search,
       step_dt,
@@ -343,19 +344,34 @@ class PilotPolicy:
     due = (self._plan_age >= sc.replan_every - 1e-6) | strayed
     ids = due.nonzero().squeeze(-1)
     if ids.numel():
+      lead = sc.lead_steps
       u = torch.arange(sc.substeps + 1, device=pos.device) / sc.substeps
-      t = ((torch.arange(k, device=pos.device)[:, None] + u) * dt).reshape(-1)
+      t = ((torch.arange(k, device=pos.device)[:, None] + u + lead) * dt).reshape(-1)
       centres = self.obstacle_tracks(t)[ids]  # [I, O, K U, 2]
       centres = centres.reshape(*centres.shape[:2], k, sc.substeps + 1, 2)
       m = self._field.shape[-1]
       swept = swept_cells(sc, centres, self.radius[ids], m, cell, half, dt)
       goal = g.goal_w[ids, :2] - g.tile_center_w[ids]
-      free = free_cells(sc, self._blocked[ids], pos[ids], goal, cell, half)
-      out = search(sc, free, self._field[ids], cell, half, pos[ids], goal,
+      start = pos[ids]
+      if lead:
+        # Where the robot's velocity takes it first; from there if that is free.
+        v = self.driver.robot.data.root_link_lin_vel_w[ids, :2]
+        ahead = lead_in(start, v, dt, lead)
+        free = free_cells(sc, self._blocked[ids], start, goal, cell, half)
+        cell_of = ((ahead[:, -1] + half) / cell).floor().long().clamp(0, m - 1)
+        rows = torch.arange(len(ids), device=pos.device)
+        ok = free[rows, cell_of[:, 0], cell_of[:, 1]]
+        ahead = torch.where(ok[:, None, None], ahead, start[:, None].expand_as(ahead))
+        start = ahead[:, -1]
+      free = free_cells(sc, self._blocked[ids], start, goal, cell, half)
+      out = search(sc, free, self._field[ids], cell, half, start, goal,
                    self.cfg.arrive_radius, k, swept)  # fmt: skip
+      path = out["path"]
+      if lead:
+        path = torch.cat([ahead[:, :-1], path], dim=1)[:, : k + 1]
       if self._plan is None:
         self._plan = torch.zeros(self.base.num_envs, k + 1, 2, device=pos.device)
-      self._plan[ids] = out["path"]
+      self._plan[ids] = path
       self._plan_age[ids] = 0.0
     return reference_at(self._plan, dt, self._plan_age, self.times)
 

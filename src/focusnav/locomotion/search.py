@@ -63,12 +63,19 @@ class SearchCfg:
   escape: float = 0.5
   """Within this of the robot (pushed close to a pillar) and of the goal (beside
   one), the plan may use every unblocked cell [m]."""
+  lead_steps: int = 0
+  """The plan starts where the robot's velocity now takes it in this many plan
+  steps, against the obstacles' tracks from then on (``lead_in``): a walking robot
+  can neither stop nor turn at once (the prior's forward response rises to 63 % in
+  0.36-0.5 s). 0: from where it stands (pilot version 2's search)."""
 
   def __post_init__(self) -> None:
     if self.speed <= 0 or self.reach_cells < 1 or self.substeps < 1:
       raise ValueError("speed must be > 0, reach_cells and substeps >= 1")
     if self.horizon <= 0 or self.replan_every <= 0:
       raise ValueError("horizon and replan_every must be > 0")
+    if self.lead_steps < 0:
+      raise ValueError(f"lead_steps must be >= 0, got {self.lead_steps}")
 
 
 def step_dt(cfg: SearchCfg, cell: float) -> float:
@@ -235,6 +242,16 @@ def search(
   xy = (path.float() + 0.5) * cell - half
   xy[:, 0] = start  # the plan starts where the robot is
   return {"path": xy, "arrival": arrival, "found": found}
+
+
+def lead_in(
+  pos: torch.Tensor, velocity: torch.Tensor, dt: float, steps: int
+) -> torch.Tensor:
+  """[B, steps + 1, 2] where the robot at ``pos`` [B, 2] gets at ``velocity`` [B, 2]
+  (both in the plan's frame [m], [m/s]) at 0, dt, ..., steps dt: the plan's lead-in
+  (``SearchCfg.lead_steps``), whose last point is where the search starts."""
+  k = torch.arange(steps + 1, device=pos.device, dtype=pos.dtype) * dt
+  return pos[:, None] + k[None, :, None] * velocity[:, None]
 
 
 def reference_at(
