@@ -323,6 +323,7 @@ class PilotPolicy:
     """[B, T, 2] the search's plan at the roll-out times, tile frame; plans again
     for the envs whose plan is old, strayed from or missing (``SearchCfg``)."""
     from focusnav.locomotion.search import (
+      clear_cells,
       free_cells,
       lead_in,
       reference_at,
@@ -353,17 +354,19 @@ class PilotPolicy:
       swept = swept_cells(sc, centres, self.radius[ids], m, cell, half, dt)
       goal = g.goal_w[ids, :2] - g.tile_center_w[ids]
       start = pos[ids]
+      blocked = self._blocked[ids]
+      wide = clear_cells(sc, blocked, cell)  # the same for either start
       if lead:
         # Where the robot's velocity takes it first; from there if that is free.
         v = self.driver.robot.data.root_link_lin_vel_w[ids, :2]
         ahead = lead_in(start, v, dt, lead)
-        free = free_cells(sc, self._blocked[ids], start, goal, cell, half)
+        free = free_cells(sc, blocked, start, goal, cell, half, wide)
         cell_of = ((ahead[:, -1] + half) / cell).floor().long().clamp(0, m - 1)
         rows = torch.arange(len(ids), device=pos.device)
         ok = free[rows, cell_of[:, 0], cell_of[:, 1]]
         ahead = torch.where(ok[:, None, None], ahead, start[:, None].expand_as(ahead))
         start = ahead[:, -1]
-      free = free_cells(sc, self._blocked[ids], start, goal, cell, half)
+      free = free_cells(sc, blocked, start, goal, cell, half, wide)
       out = search(sc, free, self._field[ids], cell, half, start, goal,
                    self.cfg.arrive_radius, k, swept)  # fmt: skip
       path = out["path"]

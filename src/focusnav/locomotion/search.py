@@ -88,6 +88,15 @@ def radius_at(cfg: SearchCfg, t: torch.Tensor) -> torch.Tensor:
   return (cfg.near_radius + cfg.radius_growth * t).clamp(max=cfg.robot_radius)
 
 
+def clear_cells(cfg: SearchCfg, blocked: torch.Tensor, cell: float) -> torch.Tensor:
+  """[B, M, M] bool: the cells farther than ``extra_clearance`` from every blocked
+  one of ``blocked`` [B, M, M] (``free_cells``' part that depends on the world
+  alone)."""
+  from focusnav.planning.waypoints import dilate as grow
+
+  return ~grow(blocked, cfg.extra_clearance / cell)
+
+
 def free_cells(
   cfg: SearchCfg,
   blocked: torch.Tensor,
@@ -95,15 +104,15 @@ def free_cells(
   goal: torch.Tensor,
   cell: float,
   half: float,
+  wide: torch.Tensor | None = None,
 ) -> torch.Tensor:
   """[B, M, M] bool: the cells the search may enter: unblocked ones (``blocked``
   [B, M, M], row = x, column = y) farther than ``extra_clearance`` from every blocked
-  one, and any unblocked one within ``escape`` of ``start`` or ``goal`` [B, 2]
-  (tile frame [m])."""
-  from focusnav.planning.waypoints import dilate as grow
-
+  one (``wide``: those, from ``clear_cells``, where already computed), and any
+  unblocked one within ``escape`` of ``start`` or ``goal`` [B, 2] (tile frame [m])."""
   m = blocked.shape[-1]
-  wide = ~grow(blocked, cfg.extra_clearance / cell)
+  if wide is None:
+    wide = clear_cells(cfg, blocked, cell)
   near = disc_cells(m, cell, half, start, cfg.escape)
   near |= disc_cells(m, cell, half, goal, cfg.escape)
   return ~blocked & (wide | near)
